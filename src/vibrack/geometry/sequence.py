@@ -1,0 +1,287 @@
+"""Causal fusion of a fixed camera over a sequence of frames.
+
+A cab camera is fixed to the upper structure, so over a sequence
+* its intrinsics (f, cx, cy) are constant;
+* the mount frame's rotation in the camera frame, R_b = [m, u x m, u], is constant:
+  the rack hangs plumb (``u`` fixed) and boom and stick pitch about axes parallel to
+  the mount axis ``m`` (line 1-2);
+* the rack's origin stays in the arm plane m . t = d (the mount only moves in the
+  plane of boom and stick, which the rotation axis lies in).
+
+Only theta and the origin's two in-plane coordinates change from frame to frame.  The
+solver is an incremental bundle adjustment in information form: the shared state
+s = (log f, cx, cy, rotation of R_b, d) carries a quadratic model (information
+matrix, linear term) of the cost of all frames seen so far.  For each new frame:
+
+1. solve its local parameters (theta, a, b) with the current s
+   (:func:`~vibrack.geometry.rack_pose.fit_level`, 3 parameters);
+2. linearise its reprojection residuals in (s, theta, a, b), eliminate the local
+   ones by the Schur complement, add the frame's information;
+3. move s to the minimiser of the updated model and re-solve the local parameters:
+   that theta is the frame's answer.  Only frames up to the current one are used.
+
+Frames linearised while s was still poor would bias it, so on a doubling schedule
+(2, 4, ..., 128 frames) every buffered frame is re-fitted and re-linearised (Triggs
+et al., "Bundle adjustment: a modern synthesis", 2000, sec. 6.1 and 10).  The first
+frame is initialised by the free single-frame fit; a weak prior holds the principal
+point near the image centre.  Nothing here uses a vanishing point as a finite point,
+so a frame whose VP is at infinity is an ordinary frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vibrack.errors import GeometryDegenerate
+from vibrack.geometry.camera import Intrinsics, image_centre
+from vibrack.geometry.least_squares import _huber_weights, rodrigues_batch
+from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, _rot_z_batch, fit_level
+from vibrack.geometry.robust_method import (
+    fit_rack_vanishing_points,
+    oriented_axes,
+    solve_single_frame,
+    translation_given_rotation,
+)
+from vibrack.keypoints import RackObservation
+from vibrack.rack import DEFAULT_RACK, RackDimensions, rot_z
+
+#: a frame whose fit has an RMS above this (pixels) is not fused (a bad detection)
+MAX_FUSE_RMS_PX = 8.0
+#: prior 1-sigma of the principal point around the image centre, fraction of the width
+PRINCIPAL_POINT_PRIOR_SIGMA = 0.03
+#: prior 1-sigmas around the first frame's fit: log f, mount rotation (rad), d (m)
+LOG_FOCAL_PRIOR_SIGMA = 0.5
+ROTATION_PRIOR_SIGMA_RAD = 0.3
+ARM_PLANE_PRIOR_SIGMA_M = 2.0
+HUBER_PX = 3.0
+#: buffer sizes at which all buffered frames are relinearised (doubling schedule)
+RELINEARISE_AT = frozenset({2, 4, 8, 16, 32, 64, 128})
+#: while the buffer holds at most this many frames, relinearisation also tries
+#: restarting from the best-conditioned frames' own fits
+RESTART_WINDOW = 16
+RESTART_CANDIDATES = 3
+N_SHARED = 7
+
+
+class SequenceSolver:
+    """Causal per-camera solver: feed one camera's frames in time order.
+
+    Args:
+        dims: rack dimensions.
+        principal_point: prior principal point; default the image centre.
+    """
+
+    def __init__(self, dims: RackDimensions = DEFAULT_RACK, principal_point=None):
+        self.dims = dims
+        self.principal_point_prior = principal_point
+        self.R_b0: np.ndarray | None = None
+        # s = log f, cx, cy, omega (R_b = R_b0 @ exp(omega)), d
+        self.s = np.zeros(N_SHARED)
+        self.info = np.zeros((N_SHARED, N_SHARED))
+        self.lin = np.zeros(N_SHARED)
+        self.prior_info = np.zeros((N_SHARED, N_SHARED))
+        self.prior_mean = np.zeros(N_SHARED)
+        self.frames_fused = 0
+        self.last: RackPoseFit | None = None
+        self.buffer: list[tuple[RackObservation, RackPoseFit, RackPoseFit | None]] = []
+        self._pp_prior: tuple[float, float] = (0.0, 0.0)
+        self._width = 1
+
+    # ----------------------------------------------------------------- state
+    @property
+    def camera(self) -> Intrinsics:
+        return Intrinsics(float(np.exp(self.s[0])), float(self.s[1]), float(self.s[2]))
+
+    @property
+    def mount_rotation(self) -> np.ndarray:
+        """R_b: mount -> camera rotation (columns m, u x m, u)."""
+        return self.R_b0 @ rodrigues_batch(self.s[None, 3:6])[0]
+
+    @property
+    def arm_plane_offset_m(self) -> float:
+        return float(self.s[6])
+
+    def _initialise(self, obs: RackObservation) -> None:
+        W, H = obs.image_size
+        pp = self.principal_point_prior or image_centre(W, H)
+        self._pp_prior = pp
+        self._width = W
+        free, _ = solve_single_frame(obs, self.dims, pp)
+        self._set_state(free)
+
+    def _set_state(self, free: RackPoseFit) -> None:
+        """Restart the shared state from one frame's free fit (prior recentred on it)."""
+        pp = self._pp_prior
+        self.R_b0 = free.R @ rot_z(-np.deg2rad(free.rack_angle_deg))
+        d0 = float(self.R_b0[:, 0] @ free.t)
+        s0 = np.array([np.log(free.focal_px), pp[0], pp[1], 0.0, 0.0, 0.0, d0])
+        sig = np.array(
+            [LOG_FOCAL_PRIOR_SIGMA]
+            + [PRINCIPAL_POINT_PRIOR_SIGMA * self._width] * 2
+            + [ROTATION_PRIOR_SIGMA_RAD] * 3
+            + [ARM_PLANE_PRIOR_SIGMA_M]
+        )
+        self.prior_info = np.diag(1.0 / sig**2)
+        self.prior_mean = s0
+        self.info = self.prior_info.copy()
+        self.lin = -self.info @ s0
+        self.s = s0
+
+    # ------------------------------------------------------------------ step
+    def step(self, obs: RackObservation) -> RackPoseFit:
+        """Fuse this frame and solve its theta with the updated camera.
+
+        Raises:
+            GeometryDegenerate: too few keypoints, or the first frame cannot be fitted.
+        """
+        vis = obs.visible
+        if vis.sum() < 4 or vis[2:].sum() < 3:
+            raise GeometryDegenerate("missing_keypoints", "need at least 4 keypoints, 3 on the cuboid")
+        if self.R_b0 is None:
+            self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
+        fit = self._solve_local(obs)
+        if fit.rms_px <= MAX_FUSE_RMS_PX:
+            self._fuse(obs, fit)
+            fit = self._solve_local(obs, fit)
+            self.frames_fused += 1
+        self.last = fit
+        return fit
+
+    def _solve_local(self, obs: RackObservation, warm: RackPoseFit | None = None) -> RackPoseFit:
+        """Best (theta, a, b) fit for this frame at the current shared state."""
+        cam = self.camera
+        Rb = self.mount_rotation
+        proj = RackProjector(self.dims, obs.xy, obs.confidence, cam.principal_point)
+        if warm is not None:
+            starts = [(warm.rack_angle_deg, warm.t)]
+        else:
+            starts = [(th, None) for th in self._initial_angles(obs, cam, Rb)]
+        best: RackPoseFit | None = None
+        for theta0, t_hint in starts:
+            t0 = t_hint
+            if t0 is None:
+                t0 = translation_given_rotation(obs, Rb @ rot_z(np.deg2rad(theta0)), cam, self.dims)
+            fit = fit_level(
+                proj, Rb, t0, cam.focal_px, theta0, self.arm_plane_offset_m, huber_px=HUBER_PX
+            )
+            if best is None or fit.lsq.cost < best.lsq.cost:
+                best = fit
+        assert best is not None
+        return best
+
+    def _initial_angles(self, obs, cam, Rb) -> list[float]:
+        """Starting thetas: this frame's VPs, the previous frame, else a bracket."""
+        u, m = Rb[:, 2], Rb[:, 0]
+        starts: list[float] = []
+        vps = fit_rack_vanishing_points(obs)
+        R = oriented_axes(obs, vps, cam.K_inv) if len(vps) >= 2 else None
+        if R is not None:
+            x = R[:, 0] - u * (u @ R[:, 0])
+            starts.append(float(np.rad2deg(np.arctan2(np.cross(m, x) @ u, m @ x))))
+        if self.last is not None:
+            starts.append(self.last.rack_angle_deg)
+        return starts or [-60.0, 0.0, 60.0]
+
+    # ---------------------------------------------------------------- fusion
+    def _fuse(self, obs: RackObservation, fit: RackPoseFit) -> None:
+        """Add the frame's marginalised information and move s to the new optimum; on
+        the relinearisation schedule, re-solve every buffered frame instead."""
+        free = None
+        if len(self.buffer) < RESTART_WINDOW:
+            try:
+                free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
+            except GeometryDegenerate:
+                free = None
+        self.buffer.append((obs, fit, free))
+        if len(self.buffer) in RELINEARISE_AT:
+            if len(self.buffer) <= RESTART_WINDOW:
+                self._restart_from_best()
+            else:
+                self._relinearise()
+            if len(self.buffer) >= max(RELINEARISE_AT):
+                self.buffer.clear()  # the estimate has settled: keep memory bounded
+            return
+        H, g = self._marginal(obs, fit)
+        self.info = self.info + H
+        self.lin = self.lin + g - H @ self.s
+        self.s = np.linalg.solve(self.info, -self.lin)
+
+    def _restart_from_best(self) -> None:
+        """Relinearise from the current state and from the best-conditioned frames'
+        own fits; keep whichever explains the buffered frames best.
+
+        One early frame can be fitted into a wrong local minimum (a single frame fixes
+        the reference line poorly); a few restarts keep it from steering the camera.
+        """
+        frees = sorted(
+            (b[2] for b in self.buffer if b[2] is not None), key=lambda f: f.angle_std_deg
+        )[:RESTART_CANDIDATES]
+        saved = self._snapshot()
+        best_cost, best_state = self._relinearise(), self._snapshot()
+        for free in frees:
+            self._restore(saved)
+            self._set_state(free)
+            cost = self._relinearise()
+            if cost < best_cost:
+                best_cost, best_state = cost, self._snapshot()
+        self._restore(best_state)
+
+    def _snapshot(self):
+        return (self.R_b0.copy(), self.s.copy(), self.info.copy(), self.lin.copy(),
+                self.prior_info.copy(), self.prior_mean.copy(), list(self.buffer))
+
+    def _restore(self, snap) -> None:
+        (self.R_b0, self.s, self.info, self.lin, self.prior_info, self.prior_mean,
+         buf) = (snap[0].copy(), snap[1].copy(), snap[2].copy(), snap[3].copy(),
+                 snap[4].copy(), snap[5].copy(), list(snap[6]))
+        self.buffer = buf
+
+    def _relinearise(self, iterations: int = 2) -> float:
+        """Gauss-Newton on s over every buffered frame, each re-fitted at the current s.
+
+        Returns the robust cost of the buffered frames at the result (pixels^2).
+        """
+        cost = np.inf
+        for _ in range(iterations):
+            info = self.prior_info.copy()
+            grad = self.prior_info @ (self.s - self.prior_mean)
+            for i, (obs, fit, free) in enumerate(self.buffer):
+                fit = self._solve_local(obs, fit)
+                self.buffer[i] = (obs, fit, free)
+                H, g = self._marginal(obs, fit)
+                info += H
+                grad += g
+            self.info = info
+            self.lin = grad - info @ self.s
+            self.s = np.linalg.solve(self.info, -self.lin)
+        cost = 0.0
+        for i, (obs, fit, free) in enumerate(self.buffer):
+            fit = self._solve_local(obs, fit)
+            self.buffer[i] = (obs, fit, free)
+            cost += fit.lsq.cost
+        return cost
+
+    def _marginal(self, obs: RackObservation, fit: RackPoseFit):
+        """(H, g): the frame's Gauss-Newton information and gradient on s at the current
+        s, its own (theta, a, b) eliminated by the Schur complement."""
+        proj = RackProjector(self.dims, obs.xy, obs.confidence, (0.0, 0.0))
+        Rb = self.mount_rotation
+        local = [np.deg2rad(fit.rack_angle_deg), fit.t @ Rb[:, 1], fit.t @ Rb[:, 2]]
+        x0 = np.concatenate([self.s, local])
+        steps = np.array([1e-6, 1e-4, 1e-4, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6])
+        probes = np.vstack([x0, x0 + np.diag(steps)])
+        R_b = self.R_b0[None] @ rodrigues_batch(probes[:, 3:6])
+        R = R_b @ _rot_z_batch(probes[:, 7])
+        t = (
+            probes[:, 6:7] * R_b[:, :, 0]
+            + probes[:, 8:9] * R_b[:, :, 1]
+            + probes[:, 9:10] * R_b[:, :, 2]
+        )
+        r_all = proj.residuals(R, t, np.exp(probes[:, 0]), R_b, probes[:, 1:3])
+        r = r_all[0]
+        J = (r_all[1:] - r[None]).T / steps[None]
+        sw = np.sqrt(_huber_weights(r, HUBER_PX))
+        Js, Jl, rw = J[:, :N_SHARED] * sw[:, None], J[:, N_SHARED:] * sw[:, None], r * sw
+        Hll = Jl.T @ Jl + 1e-12 * np.eye(Jl.shape[1])
+        S = Js.T @ Jl @ np.linalg.inv(Hll)
+        return Js.T @ Js - S @ Jl.T @ Js, Js.T @ rw - S @ (Jl.T @ rw)
