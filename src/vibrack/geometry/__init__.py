@@ -1,0 +1,30 @@
+"""Rack-angle geometry: vanishing points, calibration and angle solvers (pure NumPy).
+
+Public API::
+
+    from vibrack.geometry import AngleEstimator, estimate_angles, calibrate, SegmentGroups
+"""
+
+from vibrack.geometry.angles import (
+    circular_mean_rack_angle_deg,
+    rack_angle_error_deg,
+    wrap_rack_angle_deg,
+)
+from vibrack.geometry.calibrate import Calibration, SegmentGroups, calibrate
+from vibrack.geometry.camera import Intrinsics
+from vibrack.geometry.result import AngleResult
+from vibrack.geometry.solvers import METHODS, AngleEstimator, estimate_angles
+
+__all__ = [
+    "METHODS",
+    "AngleEstimator",
+    "AngleResult",
+    "Calibration",
+    "Intrinsics",
+    "SegmentGroups",
+    "calibrate",
+    "circular_mean_rack_angle_deg",
+    "estimate_angles",
+    "rack_angle_error_deg",
+    "wrap_rack_angle_deg",
+]

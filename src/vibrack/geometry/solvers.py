@@ -1,0 +1,116 @@
+"""The rack-angle API: observations in, angle results out, one per observation.
+
+``AngleEstimator(method)`` holds one causal :class:`~vibrack.geometry.sequence.SequenceSolver`
+per camera sequence (robust method), so a caller can feed frames as they arrive;
+:func:`estimate_angles` runs it over an iterable.  Failures are results with a
+reason, never exceptions.
+
+Methods (a name -> implementation registry, so the pipeline and CLI share names):
+
+* ``robust`` (default): isolated frames by the joint single-frame fit
+  (:mod:`~vibrack.geometry.robust_method`); frames with a ``sequence`` key by the
+  fused camera (:mod:`~vibrack.geometry.sequence`).
+* ``paper``: Ren et al.'s recipe on each frame alone (:mod:`~vibrack.geometry.paper_method`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+
+import numpy as np
+
+from vibrack.errors import GeometryDegenerate, VibrackError
+from vibrack.geometry.angles import wrap_rack_angle_deg
+from vibrack.geometry.camera import Intrinsics
+from vibrack.geometry.homogeneous import VanishingPointFit
+from vibrack.geometry.paper_method import solve_paper
+from vibrack.geometry.rack_pose import RackPoseFit
+from vibrack.geometry.result import AngleResult
+from vibrack.geometry.robust_method import fit_rack_vanishing_points, solve_single_frame
+from vibrack.geometry.sequence import SequenceSolver
+from vibrack.keypoints import RackObservation
+from vibrack.rack import DEFAULT_RACK, RackDimensions
+
+METHODS = ("robust", "paper")
+
+
+class AngleEstimator:
+    """Stateful angle estimation over a stream of observations.
+
+    Args:
+        method: "robust" or "paper".
+        dims: rack dimensions (the robust method fits them).
+    """
+
+    def __init__(self, method: str = "robust", dims: RackDimensions = DEFAULT_RACK):
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
+        self.method = method
+        self.dims = dims
+        self._sequences: dict[tuple[str, tuple[int, int]], SequenceSolver] = {}
+
+    def solve(self, obs: RackObservation) -> AngleResult:
+        """The angle of one observation (frames of a sequence must come in time order)."""
+        if self.method == "paper":
+            result = solve_paper(obs)
+        else:
+            try:
+                result = self._solve_robust(obs)
+            except GeometryDegenerate as err:
+                result = AngleResult.failed(err.reason, str(err), method="robust")
+        result.id, result.sequence, result.t = obs.id, obs.sequence, obs.t
+        return result
+
+    def _solve_robust(self, obs: RackObservation) -> AngleResult:
+        if obs.sequence is None:
+            fit, vps = solve_single_frame(obs, self.dims)
+            cam = Intrinsics(fit.focal_px, *_pp(obs))
+            return _result(fit, vps, cam, fused_frames=1)
+        # A sequence is one camera: a change of image size is another camera.
+        key = (obs.sequence, tuple(obs.image_size))
+        solver = self._sequences.setdefault(key, SequenceSolver(self.dims))
+        fit = solver.step(obs)
+        vps = fit_rack_vanishing_points(obs)
+        return _result(fit, vps, solver.camera, fused_frames=solver.frames_fused)
+
+
+def estimate_angles(
+    observations: Iterable[RackObservation | VibrackError],
+    method: str = "robust",
+    dims: RackDimensions = DEFAULT_RACK,
+) -> Iterator[AngleResult]:
+    """One result per item, in order; an item that is already an error (a line that
+    did not parse) comes out as a failed result with its reason."""
+    estimator = AngleEstimator(method, dims)
+    for item in observations:
+        if isinstance(item, VibrackError):
+            yield AngleResult.failed(item.reason, str(item), method=method)
+        else:
+            yield estimator.solve(item)
+
+
+def _pp(obs: RackObservation) -> tuple[float, float]:
+    W, H = obs.image_size
+    return (W / 2 - 0.5, H / 2 - 0.5)
+
+
+def _result(fit: RackPoseFit, vps: dict[str, VanishingPointFit], cam: Intrinsics, fused_frames: int):
+    """AngleResult from a fit; AOB measured with the camera used (for a sequence, one
+    not fitted to this frame alone)."""
+    aob = None
+    if "A" in vps and "B" in vps:
+        a, b = cam.K_inv @ vps["A"].point, cam.K_inv @ vps["B"].point
+        c = abs(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b))
+        aob = float(np.rad2deg(np.arccos(np.clip(c, 0.0, 1.0))))
+    return AngleResult(
+        status="ok",
+        angle_deg=float(wrap_rack_angle_deg(fit.rack_angle_deg)),
+        focal_px=cam.focal_px,
+        principal_point=cam.principal_point,
+        method="robust",
+        angle_std_deg=fit.angle_std_deg,
+        rms_px=fit.rms_px,
+        vanishing_points={k: v.point.tolist() for k, v in vps.items()},
+        aob_deg=aob,
+        fused_frames=fused_frames,
+    )
