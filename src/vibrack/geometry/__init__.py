@@ -10,7 +10,7 @@ from vibrack.geometry.angles import (
     rack_angle_error_deg,
     wrap_rack_angle_deg,
 )
-from vibrack.geometry.calibrate import Calibration, SegmentGroups, calibrate
+from vibrack.geometry.calibration import Calibration, SegmentGroups, calibrate
 from vibrack.geometry.camera import Intrinsics
 from vibrack.geometry.result import AngleResult
 from vibrack.geometry.solvers import METHODS, AngleEstimator, estimate_angles

@@ -88,9 +88,12 @@ def fit_vanishing_point(
 ) -> VanishingPointFit:
     """Weighted total-least-squares vanishing point of image segments.
 
-    Minimises sum_i w_i (l_i . v)^2 over unit homogeneous v, with l_i the normalised
-    line of segment i in Hartley-normalised coordinates: the smallest right singular
-    vector (Hartley & Zisserman sec. 8.6.1).  Works for a VP at infinity.
+    Minimises sum_i w_i |s_i|^2 (l_i . v)^2 over unit homogeneous v, with l_i the
+    normalised line and |s_i| the length of segment i in Hartley-normalised
+    coordinates: the smallest right singular vector (Hartley & Zisserman sec. 8.6.1).
+    The length factor weights each segment by how well it fixes its direction (the
+    variance of a segment's angle under endpoint noise goes as 1 / length^2).  Works
+    for a VP at infinity.
 
     Args:
         starts, ends: segment endpoints, each shape (n, 2), pixels, n >= 2.
@@ -98,36 +101,50 @@ def fit_vanishing_point(
         transform: Hartley similarity to use (3x3); default from the endpoints.
 
     Raises:
-        GeometryDegenerate: fewer than two usable segments, or a zero-length segment.
+        GeometryDegenerate: fewer than two segments of positive weight, or a
+            zero-length one.
     """
     starts, ends = np.asarray(starts, float), np.asarray(ends, float)
     w = np.ones(len(starts)) if weights is None else np.asarray(weights, float)
     keep = w > 0
-    starts, ends, w = starts[keep], ends[keep], w[keep]
-    if len(starts) < 2:
+    if keep.sum() < 2:
         raise GeometryDegenerate("missing_keypoints", "a vanishing point needs two segments")
-    if np.any(np.linalg.norm(ends - starts, axis=1) < 1e-9):
+    T = hartley_transform(np.vstack([starts[keep], ends[keep]])) if transform is None else transform
+    return fit_vanishing_points(starts[None], ends[None], w[None], T)[0]
+
+
+def fit_vanishing_points(
+    starts: np.ndarray, ends: np.ndarray, weights: np.ndarray, transform: np.ndarray
+) -> list[VanishingPointFit]:
+    """:func:`fit_vanishing_point` for G groups of n segments at once.
+
+    Args:
+        starts, ends: (G, n, 2) pixels; weights: (G, n), 0 = segment absent;
+        transform: (3, 3) Hartley similarity shared by all groups.
+
+    Raises:
+        GeometryDegenerate: a group with fewer than 2 weighted segments, or a
+            weighted segment of zero length.
+    """
+    w = np.asarray(weights, float)
+    if np.any((w > 0).sum(axis=1) < 2):
+        raise GeometryDegenerate("missing_keypoints", "a vanishing point needs two segments")
+    seg_len = np.linalg.norm(ends - starts, axis=2)
+    if np.any((seg_len < 1e-9) & (w > 0)):
         raise GeometryDegenerate("coincident_keypoints", "a segment has zero length")
-    T = hartley_transform(np.vstack([starts, ends])) if transform is None else transform
+    T = transform
     ps = to_homogeneous(starts) @ T.T
     qs = to_homogeneous(ends) @ T.T
     lines = normalize_line(np.cross(ps, qs))
-    # Longer segments fix their direction better: weight by squared length too
-    # (variance of a segment's angle under endpoint noise ~ 1 / length^2).
-    length2 = np.sum((qs[:, :2] - ps[:, :2]) ** 2, axis=1)
-    sw = np.sqrt(w * length2)
-    _, _, vt = np.linalg.svd(lines * sw[:, None])
-    v_norm = vt[-1]
-    v = np.linalg.solve(T, v_norm)
-    v /= np.linalg.norm(v)
-    residual = _segment_residual_px(starts, ends, v, w)
-    return VanishingPointFit(point=v, residual_px=residual, n_segments=len(starts))
-
-
-def _segment_residual_px(starts, ends, v, w) -> float:
-    """Weighted RMS endpoint distance to the lines midpoint -> v (the consistency measure
-    of Rother, "A new approach to vanishing point detection", Image Vis. Comput. 2002)."""
+    length2 = np.sum((qs[..., :2] - ps[..., :2]) ** 2, axis=2)
+    _, _, vt = np.linalg.svd(lines * np.sqrt(w * length2)[..., None])
+    v = vt[:, -1, :] @ np.linalg.inv(T).T  # points map back as T^-1 v
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    # consistency: RMS endpoint distance (px) to the line midpoint -> VP (Rother,
+    # "A new approach to vanishing point detection", Image Vis. Comput. 2002)
     mids = to_homogeneous((starts + ends) / 2.0)
-    lines = normalize_line(np.cross(mids, v[None, :]))
-    d = np.abs(np.sum(lines * to_homogeneous(ends), axis=1))
-    return float(np.sqrt(np.sum(w * d**2) / max(np.sum(w), 1e-300)))
+    cons = normalize_line(np.cross(mids, v[:, None, :]))
+    d2 = np.sum(cons * to_homogeneous(ends), axis=2) ** 2
+    res = np.sqrt(np.sum(w * d2, axis=1) / np.maximum(w.sum(axis=1), 1e-300))
+    n = (w > 0).sum(axis=1)
+    return [VanishingPointFit(point=v[g], residual_px=float(res[g]), n_segments=int(n[g])) for g in range(len(v))]

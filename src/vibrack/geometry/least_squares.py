@@ -1,21 +1,20 @@
-"""A small batched Levenberg-Marquardt for the rack pose fits.
+"""A small Levenberg-Marquardt for the rack pose fits, plus rotation helpers.
 
-The problems here are tiny (4-8 parameters, <= 20 residuals), where SciPy's
-``least_squares`` spends most of its time in Python overhead.  This solver evaluates
-the residuals of all finite-difference probes in one vectorised call, so one
-iteration costs one NumPy pass (Madsen, Nielsen & Tingleff, *Methods for Non-Linear
-Least Squares Problems*, 2004, sec. 3.2, for the damping strategy).
+The problems here are tiny (3-8 parameters, <= 20 residuals), where SciPy's
+``least_squares`` spends most of its time in Python overhead.  This solver takes an
+analytic Jacobian and a ``plus`` (retraction) so rotations are updated on the
+manifold, R <- R exp([dw]x) (Madsen, Nielsen & Tingleff, *Methods for Non-Linear
+Least Squares Problems*, 2004, sec. 3.2, for the damping strategy).  A Huber loss is
+applied by iterative re-weighting so a few gross keypoint errors do not drag the fit.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-
-#: residual function: params (B, P) -> residuals (B, M)
-BatchedResiduals = Callable[[np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -23,14 +22,14 @@ class LeastSquaresResult:
     """Solution of a least-squares fit.
 
     Attributes:
-        x: (P,) parameters.
-        cost: sum of squared (weighted) residuals at x.
-        residuals: (M,) residuals at x.
-        jtj: (P, P) Gauss-Newton information J^T J at x (unit residual variance).
+        state: the solution (whatever the problem's state type is).
+        cost: sum of Huber-weighted squared residuals at the solution.
+        residuals: (M,) residuals.
+        jtj: (P, P) Gauss-Newton information J^T W J (unit residual variance).
         iterations: iterations run.
     """
 
-    x: np.ndarray
+    state: Any
     cost: float
     residuals: np.ndarray
     jtj: np.ndarray
@@ -38,75 +37,90 @@ class LeastSquaresResult:
 
 
 def levenberg_marquardt(
-    fun: BatchedResiduals,
-    x0: np.ndarray,
-    steps: np.ndarray,
+    evaluate: Callable[[Any], tuple[np.ndarray, np.ndarray]],
+    residual: Callable[[Any], np.ndarray],
+    plus: Callable[[Any, np.ndarray], Any],
+    state0: Any,
     max_iter: int = 30,
     huber: float | None = None,
-    rel_tol: float = 1e-10,
+    rel_tol: float = 1e-4,
+    step_tol: float = 1e-8,
 ) -> LeastSquaresResult:
-    """Minimise sum rho(r_i(x)^2) from x0.
+    """Minimise sum rho(r(state)^2).
 
     Args:
-        fun: batched residuals, (B, P) -> (B, M).
-        x0: (P,) start.
-        steps: (P,) forward-difference step per parameter (its natural scale).
-        max_iter: iteration cap.
-        huber: Huber threshold in residual units (None = plain squares).  Applied by
-            iteratively re-weighting, which keeps a few gross keypoint errors from
-            dragging the fit.
+        evaluate: state -> (r (M,), J (M, P)).
+        residual: state -> r (M,), the cheap call used to test a step.
+        plus: (state, dx (P,)) -> new state.
+        state0: the start.
+        huber: Huber threshold in residual units (None = plain squares).
         rel_tol: stop when the relative cost decrease falls below this.
+        step_tol: stop when max |dx| falls below this.
     """
-    x = np.asarray(x0, float).copy()
-    steps = np.asarray(steps, float)
-    P = x.size
-    probes = np.vstack([x, x + np.diag(steps)])
-    r_all = fun(probes)
-    lam = 1e-3
+    state = state0
+    r, J = evaluate(state)
+    lam = 1e-4
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007 - `it` is reported
-        r = r_all[0]
-        J = (r_all[1:] - r[None, :]).T / steps[None, :]
-        w = _huber_weights(r, huber)
+        w = huber_weights(r, huber)
         Jw = J * w[:, None]
         jtj = Jw.T @ J
         g = Jw.T @ r
-        cost = float(np.sum(w * r**2))
-        improved = False
-        for _ in range(8):
-            A = jtj + lam * np.diag(np.diag(jtj) + 1e-12)
+        cost = float(w @ r**2)
+        diag = np.diag(jtj) + 1e-12
+        accepted = converged = False
+        for _ in range(10):
             try:
-                dx = -np.linalg.solve(A, g)
+                dx = -np.linalg.solve(jtj + lam * np.diag(diag), g)
             except np.linalg.LinAlgError:
                 lam *= 10
                 continue
-            xn = x + dx
-            probes = np.vstack([xn, xn + np.diag(steps)])
-            rn_all = fun(probes)
-            rn = rn_all[0]
-            cost_new = float(np.sum(_huber_weights(rn, huber) * rn**2))
-            if np.isfinite(cost_new) and cost_new < cost:
-                x, r_all = xn, rn_all
-                lam = max(lam / 3, 1e-9)
-                improved = True
+            # the decrease the local quadratic model promises: when it is negligible
+            # the fit has converged, and testing the step would only cost evaluations
+            predicted = -(2.0 * g @ dx + dx @ jtj @ dx)
+            if predicted <= rel_tol * max(cost, 1e-300) or np.max(np.abs(dx)) < step_tol:
+                converged = True
+                break
+            cand = plus(state, dx)
+            rn = residual(cand)
+            cost_new = float(huber_weights(rn, huber) @ rn**2)
+            if np.isfinite(cost_new) and cost_new <= cost:
+                state, accepted = cand, True
+                lam = max(lam * 0.3, 1e-10)
                 break
             lam *= 10
-        if not improved or (cost - cost_new) <= rel_tol * max(cost, 1e-300):
+        if converged or not accepted:
             break
-    r = r_all[0]
-    J = (r_all[1:] - r[None, :]).T / steps[None, :]
-    w = _huber_weights(r, huber)
-    jtj = (J * w[:, None]).T @ J
+        r, J = evaluate(state)
+        if cost - cost_new <= rel_tol * max(cost, 1e-300):
+            break
+    w = huber_weights(r, huber)
     return LeastSquaresResult(
-        x=x, cost=float(np.sum(w * r**2)), residuals=r, jtj=jtj, iterations=it
+        state=state, cost=float(w @ r**2), residuals=r, jtj=(J * w[:, None]).T @ J, iterations=it
     )
 
 
-def _huber_weights(r: np.ndarray, huber: float | None) -> np.ndarray:
+def huber_weights(r: np.ndarray, huber: float | None) -> np.ndarray:
+    """IRLS weights of the Huber loss: 1 inside the threshold, huber / |r| outside."""
     if huber is None:
         return np.ones_like(r)
     a = np.abs(r)
     return np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-300))
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]x for v (..., 3) -> (..., 3, 3)."""
+    v = np.asarray(v, float)
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def rodrigues(omega: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,), radians -> rotation matrix (3, 3)."""
+    return rodrigues_batch(np.asarray(omega, float)[None])[0]
 
 
 def rodrigues_batch(omega: np.ndarray) -> np.ndarray:
@@ -114,12 +128,24 @@ def rodrigues_batch(omega: np.ndarray) -> np.ndarray:
     omega = np.asarray(omega, float)
     theta = np.linalg.norm(omega, axis=1)
     small = theta < 1e-12
-    k = omega / np.where(small, 1.0, theta)[:, None]
-    Kx = np.zeros((len(omega), 3, 3))
-    Kx[:, 0, 1], Kx[:, 0, 2] = -k[:, 2], k[:, 1]
-    Kx[:, 1, 0], Kx[:, 1, 2] = k[:, 2], -k[:, 0]
-    Kx[:, 2, 0], Kx[:, 2, 1] = -k[:, 1], k[:, 0]
+    Kx = skew(omega / np.where(small, 1.0, theta)[:, None])
     s, c = np.sin(theta)[:, None, None], np.cos(theta)[:, None, None]
     R = np.eye(3)[None] + s * Kx + (1 - c) * (Kx @ Kx)
     R[small] = np.eye(3)
     return R
+
+
+def finite_difference_problem(fun: Callable[[np.ndarray], np.ndarray], steps: np.ndarray):
+    """(evaluate, residual, plus) for a vector state from a *batched* residual function
+    fun: (B, P) -> (B, M); the Jacobian comes from forward differences of ``steps``
+    (P,), all probes evaluated in one vectorised call."""
+    steps = np.asarray(steps, float)
+
+    def evaluate(x):
+        r_all = fun(np.vstack([x, x + np.diag(steps)]))
+        return r_all[0], ((r_all[1:] - r_all[0][None]) / steps[:, None]).T
+
+    def residual(x):
+        return fun(x[None])[0]
+
+    return evaluate, residual, lambda x, dx: x + dx

@@ -50,11 +50,12 @@ def _solve(obs: RackObservation, max_vp_distance: float) -> AngleResult:
     vps: dict[str, np.ndarray] = {}
     for name, (e1, e2) in PAPER_EDGES.items():
         l1, l2 = line_through(xy[e1[0]], xy[e1[1]]), line_through(xy[e2[0]], xy[e2[1]])
-        if not (np.all(np.isfinite(l1)) and np.all(np.isfinite(l2))):
+        if min(np.linalg.norm(l1), np.linalg.norm(l2)) < 0.5:  # normalised lines have norm >= 1
             raise GeometryDegenerate("coincident_keypoints", f"an edge of VP {name} has zero length")
-        v = intersect(l1, l2)
-        if not np.all(np.isfinite(v)):
+        v = np.cross(l1, l2)
+        if np.linalg.norm(v) < 1e-12:
             raise GeometryDegenerate("coincident_keypoints", f"the edges of VP {name} coincide")
+        v /= np.linalg.norm(v)
         vps[name] = v
     homog = {k: v.tolist() for k, v in vps.items()}
     for name, v in vps.items():

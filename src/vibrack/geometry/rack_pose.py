@@ -1,18 +1,19 @@
-"""Reprojection fits of the rack model to its 10 keypoints.
+"""Reprojection fits of the rack model to its 10 keypoints (analytic Jacobians).
 
 Two models share one projection:
 
 * **free** (one frame, unknown camera): rack rotation R (3), translation t (3),
   log focal length (1) and rack angle theta (1); principal point fixed (the image
   centre, or a fused value).  8 parameters against up to 20 residuals.
-* **level** (a camera whose up direction ``u`` and mount axis ``m`` are known in its
-  own frame, e.g. fused over a sequence): rack heading psi about ``u`` measured from
-  ``m`` (which *is* theta) and t.  4 parameters.
+* **level** (a camera whose mount rotation R_b = [m, u x m, u] is known in its own
+  frame, e.g. fused over a sequence): theta about ``u`` measured from ``m`` and the
+  rack origin t (3), or its two coordinates in the arm plane m . t = d (2).
 
 Residuals are sqrt(confidence) * (projected - observed) pixels of the visible
 keypoints, so the fit is the maximum-likelihood pose under isotropic pixel noise with
 known rack dimensions (Hartley & Zisserman sec. 7.2, PnP by reprojection error).
-Convention: R maps rack-frame vectors to the camera frame, X_cam = R X_rack + t.
+Convention: R maps rack-frame vectors to the camera frame, X_cam = R X_rack + t; the
+mount points are X = R Rz(-theta) X_mount + t (RACK_GEOMETRY.md).
 """
 
 from __future__ import annotations
@@ -21,11 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vibrack.geometry.least_squares import LeastSquaresResult, levenberg_marquardt, rodrigues_batch
+from vibrack.geometry.least_squares import LeastSquaresResult, levenberg_marquardt, rodrigues, skew
 from vibrack.rack import RackDimensions
 
 #: residual assigned to a point that projects behind the camera (pixels)
 _BEHIND_CAMERA_PX = 1e4
+_MIN_DEPTH_M = 1e-6
 
 
 @dataclass(frozen=True)
@@ -36,7 +38,7 @@ class RackPoseFit:
         R: (3, 3) rack -> camera rotation.
         t: (3,) rack origin in the camera frame, metres.
         focal_px: focal length used or fitted.
-        rack_angle_deg: theta, wrapped into (-90, 90].
+        rack_angle_deg: theta (not wrapped).
         rms_px: RMS reprojection error of the visible keypoints.
         angle_std_deg: 1-sigma of theta at 1 px keypoint noise (from J^T J).
         focal_std_px: 1-sigma of f at 1 px noise (free model only, else 0).
@@ -53,8 +55,28 @@ class RackPoseFit:
     lsq: LeastSquaresResult
 
 
+def _rz(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _drz(a: float) -> np.ndarray:
+    """d Rz(a) / da."""
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[-s, -c, 0.0], [c, -s, 0.0], [0.0, 0.0, 0.0]])
+
+
+def rot_z_batch(angle_rad: np.ndarray) -> np.ndarray:
+    """Rz for a batch of angles (B,) -> (B, 3, 3)."""
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    out = np.zeros((len(angle_rad), 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
+    out[:, 2, 2] = 1.0
+    return out
+
+
 class RackProjector:
-    """Projects the rack model for batches of parameters.
+    """The visible keypoints of one observation and the rack model that explains them.
 
     Args:
         dims: rack dimensions.
@@ -68,19 +90,17 @@ class RackProjector:
         self.sqrt_w = np.sqrt(np.asarray(weights, float)[self.visible])
         self.obs = np.asarray(xy, float)[self.visible]
         self.c = np.asarray(principal_point, float)
-        cub = dims.cuboid_points_rack()
         s, h = dims.ref_separation_m / 2, dims.ref_height_m
-        self.mount_pts = np.array([[-s, 0.0, h], [s, 0.0, h]])  # in the mount frame
-        self.cuboid = cub
-        self.vis_ref = self.visible[:2]
-        self.vis_cub = self.visible[2:]
+        self.mount = np.array([[-s, 0.0, h], [s, 0.0, h]])[self.visible[:2]]  # mount frame
+        self.cuboid = dims.cuboid_points_rack()[self.visible[2:]]  # rack frame
+        self.n_ref = len(self.mount)
 
     @property
     def n_visible(self) -> int:
         return int(self.visible.sum())
 
-    def residuals(self, R, t, f, mount_R, principal_point=None):
-        """Batched residuals.
+    def residuals(self, R, t, f, mount_R, principal_point=None) -> np.ndarray:
+        """Batched residuals (for scans and finite differences).
 
         Args:
             R: (B, 3, 3) rack -> camera; t: (B, 3); f: (B,) pixels;
@@ -89,24 +109,35 @@ class RackProjector:
         Returns:
             (B, 2 * n_visible) weighted pixel residuals.
         """
-        Xc_cub = np.einsum("bij,nj->bni", R, self.cuboid[self.vis_cub]) + t[:, None, :]
-        Xc_ref = np.einsum("bij,nj->bni", mount_R, self.mount_pts[self.vis_ref]) + t[:, None, :]
+        Xc_ref = np.einsum("bij,nj->bni", mount_R, self.mount) + t[:, None, :]
+        Xc_cub = np.einsum("bij,nj->bni", R, self.cuboid) + t[:, None, :]
         Xc = np.concatenate([Xc_ref, Xc_cub], axis=1)
         z = Xc[..., 2]
-        safe_z = np.where(z > 1e-6, z, 1.0)
+        front = z > _MIN_DEPTH_M
         c = self.c if principal_point is None else principal_point[:, None, :]
-        uv = f[:, None, None] * Xc[..., :2] / safe_z[..., None] + c
+        uv = f[:, None, None] * Xc[..., :2] / np.where(front, z, 1.0)[..., None] + c
         r = (uv - self.obs[None]) * self.sqrt_w[None, :, None]
-        r = np.where((z > 1e-6)[..., None], r, _BEHIND_CAMERA_PX)
+        r = np.where(front[..., None], r, _BEHIND_CAMERA_PX)
         return r.reshape(len(R), -1)
 
-
-def _rot_z_batch(angle_rad: np.ndarray) -> np.ndarray:
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
-    out = np.zeros((len(angle_rad), 3, 3))
-    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
-    out[:, 2, 2] = 1.0
-    return out
+    def project(self, X: np.ndarray, f: float, jacobian: bool = True):
+        """Weighted residuals (2n,) of camera-frame points X (n, 3) (ref first, then
+        cuboid, as visible), and d r / d X as (n, 2, 3), and uv - c (n, 2)."""
+        z = X[:, 2]
+        front = z > _MIN_DEPTH_M
+        zs = np.where(front, z, 1.0)
+        rel = f * X[:, :2] / zs[:, None]
+        r = (rel + self.c - self.obs) * self.sqrt_w[:, None]
+        r = np.where(front[:, None], r, _BEHIND_CAMERA_PX).reshape(-1)
+        if not jacobian:
+            return r, None, rel
+        dr = np.zeros((len(X), 2, 3))
+        k = (self.sqrt_w * f / zs)[:, None]
+        dr[:, 0, 0] = k[:, 0]
+        dr[:, 1, 1] = k[:, 0]
+        dr[:, :, 2] = -k * X[:, :2] / zs[:, None]
+        dr[~front] = 0.0
+        return r, dr, rel
 
 
 def fit_free(
@@ -118,29 +149,47 @@ def fit_free(
     huber_px: float | None = 3.0,
 ) -> RackPoseFit:
     """Fit R, t, f and theta from an initial guess (see module docstring)."""
+    nr = proj.n_ref
+    sw = proj.sqrt_w
 
-    def fun(p: np.ndarray) -> np.ndarray:
-        R = R0[None] @ rodrigues_batch(p[:, :3])
-        mount_R = R @ _rot_z_batch(-p[:, 7])
-        return proj.residuals(R, p[:, 3:6], np.exp(p[:, 6]), mount_R)
+    def points(state):
+        R, t, _, th = state
+        Pm = proj.mount @ _rz(-th).T
+        return Pm, np.vstack([Pm, proj.cuboid]) @ R.T + t
 
-    depth = max(float(t0[2]), 1e-3)
-    x0 = np.concatenate([np.zeros(3), t0, [np.log(f0), np.deg2rad(theta0_deg)]])
-    steps = np.array([1e-6] * 3 + [1e-6 * depth] * 3 + [1e-6, 1e-6])
-    lsq = levenberg_marquardt(fun, x0, steps, huber=huber_px)
-    R = R0 @ rodrigues_batch(lsq.x[None, :3])[0]
-    f = float(np.exp(lsq.x[6]))
+    def residual(state):
+        return proj.project(points(state)[1], np.exp(state[2]), jacobian=False)[0]
+
+    def evaluate(state):
+        R, _, logf, th = state
+        Pm, X = points(state)
+        r, dr, rel = proj.project(X, np.exp(logf))
+        P = np.vstack([Pm, proj.cuboid])
+        dX = np.zeros((len(X), 3, 8))
+        dX[:, :, 0:3] = -R[None] @ skew(P)  # right perturbation R exp([dw]x)
+        dX[:, :, 3:6] = np.eye(3)
+        dX[:nr, :, 7] = (R @ (-_drz(-th)) @ proj.mount.T).T
+        J = np.einsum("nij,njk->nik", dr, dX)
+        J[:, :, 6] = rel * sw[:, None]  # d(f X/Z)/d log f
+        return r, J.reshape(-1, 8)
+
+    def plus(state, dx):
+        R, t, logf, th = state
+        return (R @ rodrigues(dx[:3]), t + dx[3:6], logf + dx[6], th + dx[7])
+
+    state0 = (np.asarray(R0, float), np.asarray(t0, float), float(np.log(f0)), np.deg2rad(theta0_deg))
+    lsq = levenberg_marquardt(evaluate, residual, plus, state0, huber=huber_px)
+    R, t, logf, th = lsq.state
     cov = _covariance(lsq.jtj)
-    theta_std = np.rad2deg(np.sqrt(max(cov[7, 7], 0.0)))
-    f_std = f * np.sqrt(max(cov[6, 6], 0.0))
+    f = float(np.exp(logf))
     return RackPoseFit(
         R=R,
-        t=lsq.x[3:6].copy(),
+        t=t.copy(),
         focal_px=f,
-        rack_angle_deg=float(np.rad2deg(lsq.x[7])),
+        rack_angle_deg=float(np.rad2deg(th)),
         rms_px=_rms(lsq, proj),
-        angle_std_deg=float(theta_std),
-        focal_std_px=float(f_std),
+        angle_std_deg=float(np.rad2deg(np.sqrt(max(cov[7, 7], 0.0)))),
+        focal_std_px=float(f * np.sqrt(max(cov[6, 6], 0.0))),
         lsq=lsq,
     )
 
@@ -164,33 +213,41 @@ def fit_level(
         arm_plane_offset_m: if given, the rack origin is held in the arm plane
             m . t = offset (the mount moves only in that plane), leaving 3 parameters.
     """
-    basis = np.asarray(mount_R, float)
-    m = basis[:, 0]
+    Rb = np.asarray(mount_R, float)
+    nr = proj.n_ref
+    Xm = proj.mount @ Rb.T  # the mount points do not turn with theta
     if arm_plane_offset_m is None:
+        T = np.eye(3)  # d t / d (local translation parameters)
+        base = np.zeros(3)
         x0 = np.concatenate([[np.deg2rad(theta0_deg)], t0])
-
-        def origin(p: np.ndarray) -> np.ndarray:
-            return p[:, 1:4]
     else:
-        x0 = np.array([np.deg2rad(theta0_deg), t0 @ basis[:, 1], t0 @ basis[:, 2]])
+        T = Rb[:, 1:3]
+        base = arm_plane_offset_m * Rb[:, 0]
+        x0 = np.array([np.deg2rad(theta0_deg), t0 @ Rb[:, 1], t0 @ Rb[:, 2]])
+    P = x0.size
 
-        def origin(p: np.ndarray) -> np.ndarray:
-            return arm_plane_offset_m * m + p[:, 1:2] * basis[:, 1] + p[:, 2:3] * basis[:, 2]
+    def points(x):
+        t = base + T @ x[1:]
+        return np.vstack([Xm + t, proj.cuboid @ (Rb @ _rz(x[0])).T + t])
 
-    def fun(p: np.ndarray) -> np.ndarray:
-        R = basis[None] @ _rot_z_batch(p[:, 0])
-        return proj.residuals(R, origin(p), np.full(len(p), f), np.broadcast_to(basis, R.shape))
+    def residual(x):
+        return proj.project(points(x), f, jacobian=False)[0]
 
-    depth = max(float(t0[2]), 1e-3)
-    steps = np.array([1e-6] + [1e-6 * depth] * (len(x0) - 1))
-    lsq = levenberg_marquardt(fun, x0, steps, huber=huber_px)
-    R = basis @ _rot_z_batch(lsq.x[:1])[0]
+    def evaluate(x):
+        r, dr, _ = proj.project(points(x), f)
+        dX = np.zeros((nr + len(proj.cuboid), 3, P))
+        dX[nr:, :, 0] = proj.cuboid @ (Rb @ _drz(x[0])).T
+        dX[:, :, 1:] = T
+        return r, np.einsum("nij,njk->nik", dr, dX).reshape(-1, P)
+
+    lsq = levenberg_marquardt(evaluate, residual, lambda x, dx: x + dx, x0, huber=huber_px)
+    x = lsq.state
     cov = _covariance(lsq.jtj)
     return RackPoseFit(
-        R=R,
-        t=origin(lsq.x[None])[0].copy(),
+        R=Rb @ _rz(x[0]),
+        t=base + T @ x[1:],
         focal_px=f,
-        rack_angle_deg=float(np.rad2deg(lsq.x[0])),
+        rack_angle_deg=float(np.rad2deg(x[0])),
         rms_px=_rms(lsq, proj),
         angle_std_deg=float(np.rad2deg(np.sqrt(max(cov[0, 0], 0.0)))),
         focal_std_px=0.0,

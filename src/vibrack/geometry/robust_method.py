@@ -21,9 +21,9 @@ import numpy as np
 
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import Intrinsics, image_centre, orient_direction, vp_direction
-from vibrack.geometry.homogeneous import VanishingPointFit, fit_vanishing_point, hartley_transform
+from vibrack.geometry.homogeneous import VanishingPointFit, fit_vanishing_points, hartley_transform
 from vibrack.geometry.intrinsics import focal_from_vps
-from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, _rot_z_batch, fit_free
+from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, rot_z_batch, fit_free
 from vibrack.keypoints import RackObservation
 from vibrack.rack import DEFAULT_RACK, EDGE_GROUPS, RackDimensions
 
@@ -34,18 +34,26 @@ GOOD_RMS_PX = 4.0
 MIN_CUBOID_POINTS = 5
 
 
+_GROUP_NAMES = tuple(EDGE_GROUPS)
+_GROUP_EDGES = np.array([EDGE_GROUPS[g] for g in _GROUP_NAMES])  # (3, 4, 2) keypoint indices
+
+
 def fit_rack_vanishing_points(obs: RackObservation) -> dict[str, VanishingPointFit]:
-    """VPs of the groups B, A, C that have at least two visible edges."""
+    """VPs of the groups B, A, C that have at least two visible edges (all four edges
+    of a group are used, weighted by the product of their endpoints' confidences)."""
     vis = obs.visible
-    T = hartley_transform(obs.xy[vis]) if vis.sum() >= 2 else np.eye(3)
-    out: dict[str, VanishingPointFit] = {}
-    for name, edges in EDGE_GROUPS.items():
-        e = np.array([ed for ed in edges if vis[ed[0]] and vis[ed[1]]], dtype=int).reshape(-1, 2)
-        if len(e) < 2:
-            continue
-        w = obs.confidence[e[:, 0]] * obs.confidence[e[:, 1]]
-        out[name] = fit_vanishing_point(obs.xy[e[:, 0]], obs.xy[e[:, 1]], w, T)
-    return out
+    if vis.sum() < 2:
+        return {}
+    T = hartley_transform(obs.xy[vis])
+    c = np.where(vis, obs.confidence, 0.0)
+    w = c[_GROUP_EDGES[..., 0]] * c[_GROUP_EDGES[..., 1]]  # (3, 4)
+    usable = (w > 0).sum(axis=1) >= 2
+    if not usable.any():
+        return {}
+    idx = _GROUP_EDGES[usable]
+    fits = fit_vanishing_points(obs.xy[idx[..., 0]], obs.xy[idx[..., 1]], w[usable], T)
+    names = [n for n, u in zip(_GROUP_NAMES, usable, strict=True) if u]
+    return dict(zip(names, fits, strict=True))
 
 
 def oriented_axes(obs: RackObservation, vps: dict[str, VanishingPointFit], K_inv: np.ndarray):
@@ -94,7 +102,7 @@ def scan_rack_angle(proj: RackProjector, R, t, f: float, step_deg: float = 5.0) 
     """theta (deg) minimising the mount points' reprojection error for a fixed pose."""
     grid = np.arange(-90.0, 90.0, step_deg)
     n = len(grid)
-    mount_R = R[None] @ _rot_z_batch(-np.deg2rad(grid))
+    mount_R = R[None] @ rot_z_batch(-np.deg2rad(grid))
     r = proj.residuals(np.broadcast_to(R, (n, 3, 3)), np.broadcast_to(t, (n, 3)), np.full(n, f), mount_R)
     return float(grid[np.argmin(np.sum(r**2, axis=1))])
 

@@ -30,12 +30,14 @@ so a frame whose VP is at infinity is an ordinary frame.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import Intrinsics, image_centre
-from vibrack.geometry.least_squares import _huber_weights, rodrigues_batch
-from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, _rot_z_batch, fit_level
+from vibrack.geometry.least_squares import huber_weights, rodrigues_batch
+from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, rot_z_batch, fit_level
 from vibrack.geometry.robust_method import (
     fit_rack_vanishing_points,
     oriented_axes,
@@ -56,10 +58,13 @@ ARM_PLANE_PRIOR_SIGMA_M = 2.0
 HUBER_PX = 3.0
 #: buffer sizes at which all buffered frames are relinearised (doubling schedule)
 RELINEARISE_AT = frozenset({2, 4, 8, 16, 32, 64, 128})
-#: while the buffer holds at most this many frames, relinearisation also tries
-#: restarting from the best-conditioned frames' own fits
-RESTART_WINDOW = 16
-RESTART_CANDIDATES = 3
+#: buffer sizes at which relinearisation also tries restarting from the
+#: best-conditioned frames' own fits (single-frame fits are kept until the last one)
+RESTART_AT = frozenset({4, 8, 16})
+RESTART_WINDOW = max(RESTART_AT)
+RESTART_CANDIDATES = 2
+#: a warm start from the previous frame with an RMS below this is not second-guessed
+GOOD_RMS_PX = 4.0
 N_SHARED = 7
 
 
@@ -85,6 +90,7 @@ class SequenceSolver:
         self.last: RackPoseFit | None = None
         self.buffer: list[tuple[RackObservation, RackPoseFit, RackPoseFit | None]] = []
         self._pp_prior: tuple[float, float] = (0.0, 0.0)
+        self.settled = False  # True once the last relinearisation is done
         self._width = 1
 
     # ----------------------------------------------------------------- state
@@ -141,8 +147,7 @@ class SequenceSolver:
             self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
         fit = self._solve_local(obs)
         if fit.rms_px <= MAX_FUSE_RMS_PX:
-            self._fuse(obs, fit)
-            fit = self._solve_local(obs, fit)
+            fit = self._fuse(obs, fit)
             self.frames_fused += 1
         self.last = fit
         return fit
@@ -153,10 +158,19 @@ class SequenceSolver:
         Rb = self.mount_rotation
         proj = RackProjector(self.dims, obs.xy, obs.confidence, cam.principal_point)
         if warm is not None:
-            starts = [(warm.rack_angle_deg, warm.t)]
-        else:
-            starts = [(th, None) for th in self._initial_angles(obs, cam, Rb)]
-        best: RackPoseFit | None = None
+            return self._best_of(obs, proj, cam, Rb, [(warm.rack_angle_deg, warm.t)])
+        first = None
+        if self.last is not None:
+            # consecutive frames: start from the previous answer, and look further only
+            # if that does not explain this frame (the rack turned fast, a bad frame)
+            first = self._best_of(obs, proj, cam, Rb, [(self.last.rack_angle_deg, self.last.t)])
+            if first.rms_px < GOOD_RMS_PX:
+                return first
+        starts = [(th, None) for th in self._initial_angles(obs, cam, Rb)]
+        return self._best_of(obs, proj, cam, Rb, starts, first)
+
+    def _best_of(self, obs, proj, cam, Rb, starts, best: RackPoseFit | None = None) -> RackPoseFit:
+        """The lowest-cost level fit over the starts (theta deg, t or None)."""
         for theta0, t_hint in starts:
             t0 = t_hint
             if t0 is None:
@@ -183,28 +197,46 @@ class SequenceSolver:
         return starts or [-60.0, 0.0, 60.0]
 
     # ---------------------------------------------------------------- fusion
-    def _fuse(self, obs: RackObservation, fit: RackPoseFit) -> None:
-        """Add the frame's marginalised information and move s to the new optimum; on
-        the relinearisation schedule, re-solve every buffered frame instead."""
-        free = None
-        if len(self.buffer) < RESTART_WINDOW:
-            try:
-                free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
-            except GeometryDegenerate:
-                free = None
-        self.buffer.append((obs, fit, free))
-        if len(self.buffer) in RELINEARISE_AT:
-            if len(self.buffer) <= RESTART_WINDOW:
-                self._restart_from_best()
-            else:
-                self._relinearise()
-            if len(self.buffer) >= max(RELINEARISE_AT):
-                self.buffer.clear()  # the estimate has settled: keep memory bounded
-            return
-        H, g = self._marginal(obs, fit)
+    def _fuse(self, obs: RackObservation, fit: RackPoseFit) -> RackPoseFit:
+        """Add the frame's marginalised information, move s to the new optimum, and
+        return the frame's fit moved with it.  On the relinearisation schedule every
+        buffered frame is re-solved instead."""
+        if not self.settled:
+            free = None
+            if len(self.buffer) < RESTART_WINDOW:
+                try:
+                    free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
+                except GeometryDegenerate:
+                    free = None
+            self.buffer.append((obs, fit, free))
+            n = len(self.buffer)
+            if n in RELINEARISE_AT:
+                if n in RESTART_AT:
+                    self._restart_from_best()
+                else:
+                    self._relinearise(iterations=2 if n <= RESTART_WINDOW else 1)
+                if n >= max(RELINEARISE_AT):
+                    self.buffer.clear()  # the estimate has settled: keep memory bounded
+                    self.settled = True
+                return self._solve_local(obs, fit)
+        H, g, local_gain = self._marginal(obs, fit, with_gain=True)
+        s_old = self.s
         self.info = self.info + H
         self.lin = self.lin + g - H @ self.s
         self.s = np.linalg.solve(self.info, -self.lin)
+        # The frame's own (theta, a, b) follow s to first order: d_local = -G d_s
+        # (G = Hll^-1 Hls).  s moves little per frame, so this replaces a re-fit.
+        d_local = -local_gain @ (self.s - s_old)
+        return self._moved(fit, d_local)
+
+    def _moved(self, fit: RackPoseFit, d_local: np.ndarray) -> RackPoseFit:
+        """The fit with its local parameters shifted, expressed at the current s."""
+        Rb_old = fit.R @ rot_z(-np.deg2rad(fit.rack_angle_deg))
+        a, b = fit.t @ Rb_old[:, 1] + d_local[1], fit.t @ Rb_old[:, 2] + d_local[2]
+        theta = fit.rack_angle_deg + np.rad2deg(d_local[0])
+        Rb = self.mount_rotation
+        t = self.arm_plane_offset_m * Rb[:, 0] + a * Rb[:, 1] + b * Rb[:, 2]
+        return replace(fit, R=Rb @ rot_z(np.deg2rad(theta)), t=t, rack_angle_deg=float(theta))
 
     def _restart_from_best(self) -> None:
         """Relinearise from the current state and from the best-conditioned frames'
@@ -217,11 +249,11 @@ class SequenceSolver:
             (b[2] for b in self.buffer if b[2] is not None), key=lambda f: f.angle_std_deg
         )[:RESTART_CANDIDATES]
         saved = self._snapshot()
-        best_cost, best_state = self._relinearise(), self._snapshot()
+        best_cost, best_state = self._relinearise(score=True), self._snapshot()
         for free in frees:
             self._restore(saved)
             self._set_state(free)
-            cost = self._relinearise()
+            cost = self._relinearise(score=True)
             if cost < best_cost:
                 best_cost, best_state = cost, self._snapshot()
         self._restore(best_state)
@@ -236,12 +268,12 @@ class SequenceSolver:
                  snap[4].copy(), snap[5].copy(), list(snap[6]))
         self.buffer = buf
 
-    def _relinearise(self, iterations: int = 2) -> float:
+    def _relinearise(self, iterations: int = 2, score: bool = False) -> float:
         """Gauss-Newton on s over every buffered frame, each re-fitted at the current s.
 
-        Returns the robust cost of the buffered frames at the result (pixels^2).
+        Returns the robust cost of the buffered frames at the result (pixels^2) when
+        ``score`` (it costs one more fit per frame), else NaN.
         """
-        cost = np.inf
         for _ in range(iterations):
             info = self.prior_info.copy()
             grad = self.prior_info @ (self.s - self.prior_mean)
@@ -254,6 +286,8 @@ class SequenceSolver:
             self.info = info
             self.lin = grad - info @ self.s
             self.s = np.linalg.solve(self.info, -self.lin)
+        if not score:
+            return float("nan")
         cost = 0.0
         for i, (obs, fit, free) in enumerate(self.buffer):
             fit = self._solve_local(obs, fit)
@@ -261,9 +295,10 @@ class SequenceSolver:
             cost += fit.lsq.cost
         return cost
 
-    def _marginal(self, obs: RackObservation, fit: RackPoseFit):
+    def _marginal(self, obs: RackObservation, fit: RackPoseFit, with_gain: bool = False):
         """(H, g): the frame's Gauss-Newton information and gradient on s at the current
-        s, its own (theta, a, b) eliminated by the Schur complement."""
+        s, its own (theta, a, b) eliminated by the Schur complement; with ``with_gain``
+        also G = Hll^-1 Hls (3, 7), how the local parameters follow s."""
         proj = RackProjector(self.dims, obs.xy, obs.confidence, (0.0, 0.0))
         Rb = self.mount_rotation
         local = [np.deg2rad(fit.rack_angle_deg), fit.t @ Rb[:, 1], fit.t @ Rb[:, 2]]
@@ -271,7 +306,7 @@ class SequenceSolver:
         steps = np.array([1e-6, 1e-4, 1e-4, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6])
         probes = np.vstack([x0, x0 + np.diag(steps)])
         R_b = self.R_b0[None] @ rodrigues_batch(probes[:, 3:6])
-        R = R_b @ _rot_z_batch(probes[:, 7])
+        R = R_b @ rot_z_batch(probes[:, 7])
         t = (
             probes[:, 6:7] * R_b[:, :, 0]
             + probes[:, 8:9] * R_b[:, :, 1]
@@ -280,8 +315,12 @@ class SequenceSolver:
         r_all = proj.residuals(R, t, np.exp(probes[:, 0]), R_b, probes[:, 1:3])
         r = r_all[0]
         J = (r_all[1:] - r[None]).T / steps[None]
-        sw = np.sqrt(_huber_weights(r, HUBER_PX))
+        sw = np.sqrt(huber_weights(r, HUBER_PX))
         Js, Jl, rw = J[:, :N_SHARED] * sw[:, None], J[:, N_SHARED:] * sw[:, None], r * sw
-        Hll = Jl.T @ Jl + 1e-12 * np.eye(Jl.shape[1])
-        S = Js.T @ Jl @ np.linalg.inv(Hll)
-        return Js.T @ Js - S @ Jl.T @ Js, Js.T @ rw - S @ (Jl.T @ rw)
+        Hll_inv = np.linalg.inv(Jl.T @ Jl + 1e-12 * np.eye(Jl.shape[1]))
+        Hls = Jl.T @ Js
+        S = Hls.T @ Hll_inv
+        H, g = Js.T @ Js - S @ Hls, Js.T @ rw - S @ (Jl.T @ rw)
+        if with_gain:
+            return H, g, Hll_inv @ Hls
+        return H, g

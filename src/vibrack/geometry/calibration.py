@@ -26,7 +26,11 @@ from vibrack.errors import GeometryDegenerate, InputFormatError
 from vibrack.geometry.camera import image_centre
 from vibrack.geometry.homogeneous import fit_vanishing_point, hartley_transform, normalize_line
 from vibrack.geometry.intrinsics import focal_from_vps
-from vibrack.geometry.least_squares import levenberg_marquardt, rodrigues_batch
+from vibrack.geometry.least_squares import (
+    finite_difference_problem,
+    levenberg_marquardt,
+    rodrigues_batch,
+)
 
 #: prior 1-sigma of the principal point around the image centre, fraction of the diagonal
 PRINCIPAL_POINT_PRIOR_SIGMA = 0.05
@@ -142,19 +146,20 @@ def calibrate(groups: SegmentGroups) -> Calibration:
         R0 = _rotation_from_vps(vps, used, f0, pp0)
         x0 = np.array([np.log(f0), pp0[0], pp0[1], 0.0, 0.0, 0.0])
         steps = np.array([1e-6, 1e-4, 1e-4, 1e-6, 1e-6, 1e-6])
-        res = levenberg_marquardt(lambda p, R0=R0: residuals(p, R0), x0, steps, max_iter=50)
-        if not log_f_min < res.x[0] < log_f_max:
+        problem = finite_difference_problem(lambda p, R0=R0: residuals(p, R0), steps)
+        res = levenberg_marquardt(*problem, x0, max_iter=50)
+        if not log_f_min < res.state[0] < log_f_max:
             continue  # ran off to a degenerate camera
         if best is None or res.cost < best[0].cost:
             best = (res, R0)
     if best is None:
         raise GeometryDegenerate("degenerate_view", "no camera explains these segment groups")
     res, R0 = best
-    R = R0 @ rodrigues_batch(res.x[None, 3:6])[0]
+    R = R0 @ rodrigues_batch(res.state[None, 3:6])[0]
     n = len(seg)
     return Calibration(
-        focal_px=float(np.exp(res.x[0])),
-        principal_point=(float(res.x[1]), float(res.x[2])),
+        focal_px=float(np.exp(res.state[0])),
+        principal_point=(float(res.state[1]), float(res.state[2])),
         directions=R.T.copy(),
         rms_px=float(np.sqrt(np.mean(res.residuals[:n] ** 2))),
         groups_used=tuple(used),

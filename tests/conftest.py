@@ -1,0 +1,22 @@
+"""Shared fixtures.  ``shared/`` (the design docs and data sets) sits beside the repo."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def shared_dir() -> Path:
+    return Path(os.environ.get("VIBRACK_SHARED", REPO.parent / "shared"))
+
+
+@pytest.fixture(scope="session")
+def york_urban_dir() -> Path:
+    path = shared_dir() / "datasets" / "york_urban" / "train"
+    if not path.is_dir():
+        pytest.skip(f"York Urban data set not found at {path} (set VIBRACK_SHARED)")
+    return path
