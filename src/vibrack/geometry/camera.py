@@ -84,7 +84,9 @@ def segment_sign(direction: np.ndarray, start_px: np.ndarray, end_px: np.ndarray
         start_px, end_px: (n, 2) segment endpoints, pixels.
     """
     rp, rq = rays(start_px, K_inv), rays(end_px, K_inv)
-    return np.sign(np.sum(np.cross(rq, rp) * np.cross(direction[None, :], rp), axis=1))
+    # (a x b) . (c x b) = (a . c)(b . b) - (a . b)(b . c)  (Binet-Cauchy), without np.cross
+    d = np.asarray(direction, float)
+    return np.sign((rq @ d) - np.sum(rq * rp, axis=1) * (rp @ d))
 
 
 def orient_direction(direction, start_px, end_px, K_inv, weights=None) -> np.ndarray:

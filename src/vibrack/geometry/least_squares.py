@@ -10,6 +10,7 @@ applied by iterative re-weighting so a few gross keypoint errors do not drag the
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -120,7 +121,20 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 def rodrigues(omega: np.ndarray) -> np.ndarray:
     """Rotation vector (3,), radians -> rotation matrix (3, 3)."""
-    return rodrigues_batch(np.asarray(omega, float)[None])[0]
+    x, y, z = float(omega[0]), float(omega[1]), float(omega[2])
+    theta = math.sqrt(x * x + y * y + z * z)
+    if theta < 1e-12:
+        return np.eye(3)
+    x, y, z = x / theta, y / theta, z / theta
+    s, c = math.sin(theta), math.cos(theta)
+    v = 1.0 - c
+    return np.array(
+        [
+            [c + x * x * v, x * y * v - z * s, x * z * v + y * s],
+            [y * x * v + z * s, c + y * y * v, y * z * v - x * s],
+            [z * x * v - y * s, z * y * v + x * s, c + z * z * v],
+        ]
+    )
 
 
 def rodrigues_batch(omega: np.ndarray) -> np.ndarray:

@@ -60,9 +60,14 @@ HUBER_PX = 3.0
 RELINEARISE_AT = frozenset({2, 4, 8, 16, 32, 64, 128})
 #: buffer sizes at which relinearisation also tries restarting from the
 #: best-conditioned frames' own fits (single-frame fits are kept until the last one)
-RESTART_AT = frozenset({4, 8, 16})
-RESTART_WINDOW = max(RESTART_AT)
-RESTART_CANDIDATES = 2
+RESTART_AT = frozenset({4, 8, 16, 32, 64, 128})
+#: frames whose own single-frame fits are kept as restart candidates
+RESTART_WINDOW = 32
+RESTART_CANDIDATES = 3
+#: turns of the mount-axis heading tried as restart candidates (deg)
+HEADING_TURNS_DEG = (-45.0, -20.0, -8.0, 8.0, 20.0, 45.0)
+#: buffered frames used to score a restart candidate
+SCORE_FRAMES = 8
 #: a warm start from the previous frame with an RMS below this is not second-guessed
 GOOD_RMS_PX = 4.0
 N_SHARED = 7
@@ -146,9 +151,10 @@ class SequenceSolver:
         if self.R_b0 is None:
             self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
         fit = self._solve_local(obs)
-        if fit.rms_px <= MAX_FUSE_RMS_PX:
+        if not self.settled and self._buffer(obs, fit):
+            fit = self._solve_local(obs, fit)  # the state was just re-solved
+        elif fit.rms_px <= self._gate_px([fit.rms_px for _, fit, _ in self.buffer]):
             fit = self._fuse(obs, fit)
-            self.frames_fused += 1
         self.last = fit
         return fit
 
@@ -197,33 +203,45 @@ class SequenceSolver:
         return starts or [-60.0, 0.0, 60.0]
 
     # ---------------------------------------------------------------- fusion
+    @staticmethod
+    def _gate_px(recent_rms: list[float]) -> float:
+        """RMS above which a frame is not fused: a fixed bound, loosened while the
+        state is still poor (then every frame fits badly, and all are needed)."""
+        if not recent_rms:
+            return MAX_FUSE_RMS_PX
+        return max(MAX_FUSE_RMS_PX, 3.0 * float(np.median(recent_rms)))
+
+    def _buffer(self, obs: RackObservation, fit: RackPoseFit) -> bool:
+        """Keep the frame for relinearisation; on the schedule relinearise (and on the
+        restart schedule, restart).  Returns True if the state was re-solved."""
+        free = None
+        if len(self.buffer) < RESTART_WINDOW:
+            try:
+                free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
+            except GeometryDegenerate:
+                free = None
+        self.buffer.append((obs, fit, free))
+        n = len(self.buffer)
+        if n not in RELINEARISE_AT:
+            return False
+        if n in RESTART_AT:
+            self._restart_from_best()
+        else:
+            self._relinearise(iterations=2 if n <= RESTART_WINDOW else 1)
+        if n >= max(RELINEARISE_AT):
+            self.buffer.clear()  # the estimate has settled: keep memory bounded
+            self.settled = True
+        return True
+
     def _fuse(self, obs: RackObservation, fit: RackPoseFit) -> RackPoseFit:
         """Add the frame's marginalised information, move s to the new optimum, and
-        return the frame's fit moved with it.  On the relinearisation schedule every
-        buffered frame is re-solved instead."""
-        if not self.settled:
-            free = None
-            if len(self.buffer) < RESTART_WINDOW:
-                try:
-                    free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
-                except GeometryDegenerate:
-                    free = None
-            self.buffer.append((obs, fit, free))
-            n = len(self.buffer)
-            if n in RELINEARISE_AT:
-                if n in RESTART_AT:
-                    self._restart_from_best()
-                else:
-                    self._relinearise(iterations=2 if n <= RESTART_WINDOW else 1)
-                if n >= max(RELINEARISE_AT):
-                    self.buffer.clear()  # the estimate has settled: keep memory bounded
-                    self.settled = True
-                return self._solve_local(obs, fit)
+        return the frame's fit moved with it."""
         H, g, local_gain = self._marginal(obs, fit, with_gain=True)
         s_old = self.s
         self.info = self.info + H
         self.lin = self.lin + g - H @ self.s
         self.s = np.linalg.solve(self.info, -self.lin)
+        self.frames_fused += 1
         # The frame's own (theta, a, b) follow s to first order: d_local = -G d_s
         # (G = Hll^-1 Hls).  s moves little per frame, so this replaces a re-fit.
         d_local = -local_gain @ (self.s - s_old)
@@ -239,24 +257,62 @@ class SequenceSolver:
         return replace(fit, R=Rb @ rot_z(np.deg2rad(theta)), t=t, rack_angle_deg=float(theta))
 
     def _restart_from_best(self) -> None:
-        """Relinearise from the current state and from the best-conditioned frames'
-        own fits; keep whichever explains the buffered frames best.
+        """Pick the best starting state among the current one, the current one turned
+        about ``u`` (the mount-axis heading is the least determined part early on),
+        and the best frames' own fits; relinearise from it.
 
-        One early frame can be fitted into a wrong local minimum (a single frame fixes
-        the reference line poorly); a few restarts keep it from steering the camera.
+        Candidates are scored by the cost of a few buffered frames fitted at each (no
+        relinearisation), so a wrong local minimum found from one early frame does
+        not steer the camera for the rest of the sequence.
         """
         frees = sorted(
-            (b[2] for b in self.buffer if b[2] is not None), key=lambda f: f.angle_std_deg
+            (b[2] for b in self.buffer if b[2] is not None), key=lambda f: f.rms_px
         )[:RESTART_CANDIDATES]
+        probe = self.buffer[:: max(1, len(self.buffer) // SCORE_FRAMES)][:SCORE_FRAMES]
         saved = self._snapshot()
-        best_cost, best_state = self._relinearise(score=True), self._snapshot()
+        candidates = []
+        for turn in (0.0, *HEADING_TURNS_DEG):
+            self._restore(saved)
+            if turn:
+                self._turn_mount(turn)
+            candidates.append((self._score(probe, -turn), self._snapshot()))
         for free in frees:
             self._restore(saved)
             self._set_state(free)
-            cost = self._relinearise(score=True)
-            if cost < best_cost:
-                best_cost, best_state = cost, self._snapshot()
-        self._restore(best_state)
+            candidates.append((self._score(probe), self._snapshot()))
+        best = min(candidates, key=lambda c: c[0])[1]
+        self._restore(best)
+        self._relinearise()
+
+    def _turn_mount(self, turn_deg: float) -> None:
+        """Turn the shared mount rotation about its own up axis (a candidate state)."""
+        Rb = self.mount_rotation @ rot_z(np.deg2rad(turn_deg))
+        # the arm plane turns with the axis: re-place it through the racks seen so far
+        d = float(np.mean([Rb[:, 0] @ fit.t for _, fit, _ in self.buffer]))
+        self.R_b0 = Rb
+        self.s = self.s.copy()
+        self.s[3:6] = 0.0
+        self.s[6] = d
+        self.prior_mean = self.s.copy()
+        self.info = self.prior_info.copy()
+        self.lin = -self.info @ self.s
+
+    def _score(self, frames, theta_shift_deg: float | None = None) -> float:
+        """Robust cost (px^2) of the given buffered frames fitted at the current state.
+
+        With ``theta_shift_deg`` each frame starts from its buffered fit turned by that
+        much (the state's mount axis was turned the other way); else from its own VPs.
+        """
+        cost, last = 0.0, self.last
+        self.last = None  # not from a neighbour's answer
+        for obs, fit, _ in frames:
+            if theta_shift_deg is None:
+                cost += self._solve_local(obs).lsq.cost
+            else:
+                warm = replace(fit, rack_angle_deg=fit.rack_angle_deg + theta_shift_deg)
+                cost += self._solve_local(obs, warm).lsq.cost
+        self.last = last
+        return cost
 
     def _snapshot(self):
         return (self.R_b0.copy(), self.s.copy(), self.info.copy(), self.lin.copy(),
@@ -278,14 +334,19 @@ class SequenceSolver:
             info = self.prior_info.copy()
             grad = self.prior_info @ (self.s - self.prior_mean)
             for i, (obs, fit, free) in enumerate(self.buffer):
-                fit = self._solve_local(obs, fit)
-                self.buffer[i] = (obs, fit, free)
-                H, g = self._marginal(obs, fit)
-                info += H
-                grad += g
+                self.buffer[i] = (obs, self._solve_local(obs, fit), free)
+            gate = self._gate_px([fit.rms_px for _, fit, _ in self.buffer])
+            used = 0
+            for obs, fit, _ in self.buffer:
+                if fit.rms_px <= gate:  # a frame fitted into a wrong minimum stays out
+                    H, g = self._marginal(obs, fit)
+                    info += H
+                    grad += g
+                    used += 1
             self.info = info
             self.lin = grad - info @ self.s
             self.s = np.linalg.solve(self.info, -self.lin)
+            self.frames_fused = used
         if not score:
             return float("nan")
         cost = 0.0

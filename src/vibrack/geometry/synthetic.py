@@ -123,11 +123,31 @@ class CabRig:
     position: np.ndarray
 
     @classmethod
-    def random(cls, rng: np.random.Generator) -> CabRig:
-        W, H, cam = random_camera(rng)
-        position = np.array([rng.uniform(0.0, 1.0), -rng.uniform(0.8, 1.6), rng.uniform(2.4, 3.4)])
-        target = np.array([rng.uniform(5.0, 7.5), rng.uniform(-0.3, 0.3), rng.uniform(0.3, 1.2)])
-        return cls(W, H, cam, look_at(position, target, rng.normal(0.0, 2.0)), position)
+    def random(cls, rng: np.random.Generator, dims: RackDimensions = DEFAULT_RACK) -> CabRig:
+        """A random rig installed so that it sees the whole working envelope (the rack
+        and mount at the nearest and farthest reach, raised and inserted)."""
+        while True:
+            W, H, cam = random_camera(rng)
+            position = np.array([rng.uniform(0.0, 1.0), -rng.uniform(0.8, 1.6), rng.uniform(2.4, 3.4)])
+            target = np.array([rng.uniform(5.0, 7.5), rng.uniform(-0.3, 0.3), rng.uniform(0.3, 1.2)])
+            rig = cls(W, H, cam, look_at(position, target, rng.normal(0.0, 2.0)), position)
+            if rig.sees_envelope(dims):
+                return rig
+
+    def sees_envelope(self, dims: RackDimensions = DEFAULT_RACK) -> bool:
+        """True if all 10 keypoints are in the image at the corners of the envelope."""
+        for reach in (4.5, 8.5):
+            for height in (0.4, 2.5):
+                for theta in (-85.0, 0.0, 85.0):
+                    R_cr = self.R_wc.T @ rot_z(-np.pi / 2 + np.deg2rad(theta))
+                    origin = np.array([reach, 0.0, height - dims.ref_height_m])
+                    X = dims.keypoints_rack(theta) @ R_cr.T + self.R_wc.T @ (origin - self.position)
+                    if np.any(X[:, 2] <= 0):
+                        return False
+                    xy = project(X, self.camera.K)
+                    if np.any(xy < 0) or np.any(xy > np.array([self.W, self.H]) - 1):
+                        return False
+        return True
 
 
 def cab_sequence(
@@ -144,7 +164,7 @@ def cab_sequence(
     Each cycle: move 4 s (mount travels in the arm plane at 2.5 m, the rack turns to
     a new target angle), lower 2 s, insert 2 s, vibrate 12-25 s (hold), pull out 2 s.
     """
-    rig = rig or CabRig.random(rng)
+    rig = rig or CabRig.random(rng, dims)
     dt = 1.0 / fps
     frames: list[SyntheticFrame] = []
     theta, reach, height = 0.0, 6.0, 2.5

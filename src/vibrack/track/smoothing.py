@@ -9,7 +9,8 @@
 * :class:`OneEuroAngleFilter` - the 1-euro filter (Casiez, Roussel & Vogel, CHI 2012),
   on the unwrapped angle.
 
-All are causal.  Which one the pipeline uses is chosen by ``benchmarks/bench_geometry.py``.
+All are causal.  Defaults were tuned on seeded synthetic cab sequences (a seed the
+benchmark does not use); ``benchmarks/bench_geometry.py`` compares them.
 Convention: angles in degrees, outputs in (-90, 90], times in seconds.
 """
 
@@ -85,7 +86,7 @@ class AngleKalmanFilter:
     def __init__(
         self,
         process_accel_deg_s2: float = 20.0,
-        measurement_std_deg: float = 1.5,
+        measurement_std_deg: float = 2.0,
         gate_sigma: float = 4.0,
         max_rejections: int = 3,
     ):
@@ -149,7 +150,7 @@ class OneEuroAngleFilter:
         d_cutoff_hz: cutoff of the speed estimate.
     """
 
-    def __init__(self, min_cutoff_hz: float = 0.3, beta: float = 0.05, d_cutoff_hz: float = 1.0):
+    def __init__(self, min_cutoff_hz: float = 0.1, beta: float = 0.2, d_cutoff_hz: float = 1.0):
         self.min_cutoff = min_cutoff_hz
         self.beta = beta
         self.d_cutoff = d_cutoff_hz

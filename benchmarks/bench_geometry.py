@@ -1,0 +1,150 @@
+"""Geometry benchmark: paper recipe vs robust method, per noise level; filters; speed.
+
+Generates its own seeded synthetic rack observations (vibrack.geometry.synthetic):
+random cameras and viewpoints for single frames, and cab-camera sequences with the
+mount moving in the arm plane.  Prints markdown tables (the README carries the latest).
+
+    python benchmarks/bench_geometry.py            # full run (~10 min on 2 cores)
+    python benchmarks/bench_geometry.py --quick    # a smaller run (~1 min)
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry.evaluation import score_method
+from vibrack.geometry.robust_method import solve_single_frame
+from vibrack.geometry.sequence import SequenceSolver
+from vibrack.geometry.synthetic import cab_sequence, random_view
+from vibrack.track import FILTERS, per_second_mean
+
+NOISE_LEVELS_PX = (0.0, 0.5, 1.0, 2.0, 3.0)
+
+
+def accuracy_table(n_views: int, n_seq: int, seq_len: int, seed: int) -> str:
+    rows = [
+        "| regime | noise px | method | mean ° | median ° | p95 ° | max ° | failures |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for noise in NOISE_LEVELS_PX:
+        rng = np.random.default_rng([seed, int(noise * 10), 1])
+        views = [[random_view(rng, noise)] for _ in range(n_views)]
+        rng = np.random.default_rng([seed, int(noise * 10), 2])
+        seqs = [cab_sequence(rng, seq_len, noise, sequence=f"cab{i}") for i in range(n_seq)]
+        for regime, data in (("single frame", views), ("cab sequence", seqs)):
+            for method in ("paper", "robust"):
+                s = score_method(data, method).summary()
+                rows.append(
+                    f"| {regime} | {noise:g} | {method} | {s['mean_deg']:.2f} | {s['median_deg']:.2f} "
+                    f"| {s['p95_deg']:.2f} | {s['max_deg']:.2f} | {100 * s['failure_rate']:.1f} % |"
+                )
+    return "\n".join(rows)
+
+
+def filter_table(n_seq: int, seq_len: int, seed: int, noise: float = 2.0) -> str:
+    """Robust per-frame answers of cab sequences at 4 fps (the site rate), raw and
+    smoothed by each filter: error per frame, and error of the per-second mean (the
+    paper's rule) of those frames against the true per-second mean; all seconds and
+    the seconds during which the rack held still.  The first 30 s (camera warm-up)
+    are left out."""
+    rng = np.random.default_rng([seed, 99])
+    variants = ["raw", *FILTERS]
+    frame_err = {k: [] for k in variants}
+    sec_err = {k: [] for k in variants}
+    hold_err = {k: [] for k in variants}
+    for i in range(n_seq):
+        frames = cab_sequence(rng, seq_len, noise, fps=4.0, sequence=f"f{i}")
+        solver = SequenceSolver()
+        t = np.array([fr.obs.t for fr in frames])
+        truth = np.array([fr.angle_deg for fr in frames])
+        est: list[float | None] = []
+        for fr in frames:
+            try:
+                est.append(solver.step(fr.obs).rack_angle_deg)
+            except Exception:  # noqa: BLE001 - a failed frame is a gap in the series
+                est.append(None)
+        sec_true = {s.second: s for s in per_second_mean(t, truth)}
+        for kind in variants:
+            f = FILTERS[kind]() if kind != "raw" else None
+            out = [f.update(tk, ek) if f else ek for tk, ek in zip(t, est, strict=True)]
+            keep = t >= 30.0
+            frame_err[kind] += [
+                abs(float(rack_angle_error_deg(o, tr))) for o, tr, k in zip(out, truth, keep, strict=True) if k and o is not None
+            ]
+            for s in per_second_mean(t, out):
+                if s.second < 30 or not s.frames:
+                    continue
+                e = abs(float(rack_angle_error_deg(s.angle_deg, sec_true[s.second].angle_deg)))
+                sec_err[kind].append(e)
+                if sec_true[s.second].resultant > 0.9999:  # the rack held still
+                    hold_err[kind].append(e)
+    rows = [
+        "| frames | mean ° per frame | per-second mean: mean ° | holds: mean ° | holds: max ° |",
+        "|---|---|---|---|---|",
+    ]
+    for kind in variants:
+        fe, se, he = (np.array(x[kind]) for x in (frame_err, sec_err, hold_err))
+        rows.append(f"| {kind} | {fe.mean():.2f} | {se.mean():.2f} | {he.mean():.2f} | {he.max():.2f} |")
+    return "\n".join(rows)
+
+
+def speed_table(seed: int, n: int) -> str:
+    """Per-frame solve cost on one core: single frames, and sequence frames after the
+    camera settled (frame 129 on) and during warm-up (frames 1-128, amortised)."""
+    rng = np.random.default_rng([seed, 7])
+    views = [random_view(rng, 2.0) for _ in range(n)]
+    t0 = time.perf_counter()
+    for fr in views:
+        solve_single_frame(fr.obs)
+    single = (time.perf_counter() - t0) / n
+    frames = cab_sequence(rng, 128 + n, 2.0, sequence="speed")
+    solver = SequenceSolver()
+    times = []
+    for fr in frames:
+        t0 = time.perf_counter()
+        solver.step(fr.obs)
+        times.append(time.perf_counter() - t0)
+    times = np.array(times) * 1e3
+    warm, steady = times[:128], times[128:]
+    rows = ["| solve | mean ms | median ms | p99 ms |", "|---|---|---|---|"]
+    single_ms = []
+    for fr in views[: min(n, 200)]:
+        t0 = time.perf_counter()
+        solve_single_frame(fr.obs)
+        single_ms.append((time.perf_counter() - t0) * 1e3)
+    single_ms = np.array(single_ms)
+    rows.append(
+        f"| robust, single frame | {1e3 * single:.2f} | {np.median(single_ms):.2f} | {np.percentile(single_ms, 99):.2f} |"
+    )
+    rows.append(
+        f"| robust, cab sequence (settled) | {steady.mean():.2f} | {np.median(steady):.2f} | {np.percentile(steady, 99):.2f} |"
+    )
+    rows.append(
+        f"| robust, cab sequence (first 128 frames) | {warm.mean():.2f} | {np.median(warm):.2f} | {np.percentile(warm, 99):.2f} |"
+    )
+    return "\n".join(rows)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smaller run")
+    ap.add_argument("--seed", type=int, default=2024)
+    args = ap.parse_args()
+    n_views, n_seq, seq_len = (150, 3, 240) if args.quick else (1000, 12, 600)
+    print(f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
+          f"{platform.python_version()}, numpy {np.__version__}; seed {args.seed}")
+    print(f"\n### Accuracy ({n_views} single frames, {n_seq} cab sequences x {seq_len} frames at 2 fps, per noise level)\n")
+    print(accuracy_table(n_views, n_seq, seq_len, args.seed))
+    print(f"\n### Temporal smoothing (robust method, 2 px, {n_seq} sequences at 4 fps)\n")
+    print(filter_table(n_seq, seq_len, args.seed))
+    print("\n### Speed (one core)\n")
+    print(speed_table(args.seed, 200 if args.quick else 1000))
+
+
+if __name__ == "__main__":
+    main()
