@@ -11,6 +11,7 @@ mount moving in the arm plane.  Prints markdown tables (the README carries the l
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 
@@ -39,9 +40,11 @@ def accuracy_table(n_views: int, n_seq: int, seq_len: int, seed: int) -> str:
         for regime, data in (("single frame", views), ("cab sequence", seqs)):
             for method in ("paper", "robust"):
                 s = score_method(data, method).summary()
+                stats = " | ".join(
+                    f"{s[k]:.2f}" for k in ("mean_deg", "median_deg", "p95_deg", "max_deg")
+                )
                 rows.append(
-                    f"| {regime} | {noise:g} | {method} | {s['mean_deg']:.2f} | {s['median_deg']:.2f} "
-                    f"| {s['p95_deg']:.2f} | {s['max_deg']:.2f} | {100 * s['failure_rate']:.1f} % |"
+                    f"| {regime} | {noise:g} | {method} | {stats} | {100 * s['failure_rate']:.1f} % |"
                 )
     return "\n".join(rows)
 
@@ -74,7 +77,9 @@ def filter_table(n_seq: int, seq_len: int, seed: int, noise: float = 2.0) -> str
             out = [f.update(tk, ek) if f else ek for tk, ek in zip(t, est, strict=True)]
             keep = t >= 30.0
             frame_err[kind] += [
-                abs(float(rack_angle_error_deg(o, tr))) for o, tr, k in zip(out, truth, keep, strict=True) if k and o is not None
+                abs(float(rack_angle_error_deg(o, tr)))
+                for o, tr, k in zip(out, truth, keep, strict=True)
+                if k and o is not None
             ]
             for s in per_second_mean(t, out):
                 if s.second < 30 or not s.frames:
@@ -89,45 +94,52 @@ def filter_table(n_seq: int, seq_len: int, seed: int, noise: float = 2.0) -> str
     ]
     for kind in variants:
         fe, se, he = (np.array(x[kind]) for x in (frame_err, sec_err, hold_err))
-        rows.append(f"| {kind} | {fe.mean():.2f} | {se.mean():.2f} | {he.mean():.2f} | {he.max():.2f} |")
+        rows.append(
+            f"| {kind} | {fe.mean():.2f} | {se.mean():.2f} | {he.mean():.2f} | {he.max():.2f} |"
+        )
     return "\n".join(rows)
+
+
+def _row(label: str, ms: np.ndarray) -> str:
+    return f"| {label} | {ms.mean():.2f} | {np.median(ms):.2f} | {np.percentile(ms, 99):.2f} |"
 
 
 def speed_table(seed: int, n: int) -> str:
-    """Per-frame solve cost on one core: single frames, and sequence frames after the
-    camera settled (frame 129 on) and during warm-up (frames 1-128, amortised)."""
+    """Per-frame solve cost on one core: single frames, and sequence frames during a
+    camera's warm-up (frames 1-128, when it relinearises and restarts) and after."""
     rng = np.random.default_rng([seed, 7])
-    views = [random_view(rng, 2.0) for _ in range(n)]
-    t0 = time.perf_counter()
-    for fr in views:
+    single = []
+    for fr in [random_view(rng, 2.0) for _ in range(n)]:
+        t0 = time.perf_counter()
         solve_single_frame(fr.obs)
-    single = (time.perf_counter() - t0) / n
-    frames = cab_sequence(rng, 128 + n, 2.0, sequence="speed")
+        single.append(time.perf_counter() - t0)
     solver = SequenceSolver()
-    times = []
-    for fr in frames:
+    seq = []
+    for fr in cab_sequence(rng, 128 + n, 2.0, sequence="speed"):
         t0 = time.perf_counter()
         solver.step(fr.obs)
-        times.append(time.perf_counter() - t0)
-    times = np.array(times) * 1e3
-    warm, steady = times[:128], times[128:]
-    rows = ["| solve | mean ms | median ms | p99 ms |", "|---|---|---|---|"]
-    single_ms = []
-    for fr in views[: min(n, 200)]:
-        t0 = time.perf_counter()
-        solve_single_frame(fr.obs)
-        single_ms.append((time.perf_counter() - t0) * 1e3)
-    single_ms = np.array(single_ms)
-    rows.append(
-        f"| robust, single frame | {1e3 * single:.2f} | {np.median(single_ms):.2f} | {np.percentile(single_ms, 99):.2f} |"
+        seq.append(time.perf_counter() - t0)
+    single_ms, seq_ms = 1e3 * np.array(single), 1e3 * np.array(seq)
+    return "\n".join(
+        [
+            "| solve | mean ms | median ms | p99 ms |",
+            "|---|---|---|---|",
+            _row("robust, single frame", single_ms),
+            _row("robust, cab sequence, frames 1-128 (warm-up)", seq_ms[:128]),
+            _row("robust, cab sequence, frames 129+ (settled)", seq_ms[128:]),
+        ]
     )
-    rows.append(
-        f"| robust, cab sequence (settled) | {steady.mean():.2f} | {np.median(steady):.2f} | {np.percentile(steady, 99):.2f} |"
-    )
-    rows.append(
-        f"| robust, cab sequence (first 128 frames) | {warm.mean():.2f} | {np.median(warm):.2f} | {np.percentile(warm, 99):.2f} |"
-    )
-    return "\n".join(rows)
+
+
+def machine() -> str:
+    cpu = platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            names = [ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores; CPython {platform.python_version()}, numpy {np.__version__}"
 
 
 def main() -> None:
@@ -136,9 +148,11 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2024)
     args = ap.parse_args()
     n_views, n_seq, seq_len = (150, 3, 240) if args.quick else (1000, 12, 600)
-    print(f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
-          f"{platform.python_version()}, numpy {np.__version__}; seed {args.seed}")
-    print(f"\n### Accuracy ({n_views} single frames, {n_seq} cab sequences x {seq_len} frames at 2 fps, per noise level)\n")
+    print(f"machine: {machine()}; seed {args.seed}")
+    print(
+        f"\n### Accuracy ({n_views} single frames, {n_seq} cab sequences x {seq_len} frames "
+        "at 2 fps, per noise level)\n"
+    )
     print(accuracy_table(n_views, n_seq, seq_len, args.seed))
     print(f"\n### Temporal smoothing (robust method, 2 px, {n_seq} sequences at 4 fps)\n")
     print(filter_table(n_seq, seq_len, args.seed))

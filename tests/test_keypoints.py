@@ -6,7 +6,11 @@ import pytest
 from vibrack.errors import InputFormatError
 from vibrack.keypoints import observation_to_record, parse_keypoints_line
 
-GOOD = {"id": "a", "image_size": [640, 480], "keypoints": [[10.0 * i, 5.0 * i, 0.9] for i in range(10)]}
+GOOD = {
+    "id": "a",
+    "image_size": [640, 480],
+    "keypoints": [[10.0 * i, 5.0 * i, 0.9] for i in range(10)],
+}
 
 
 def test_round_trip_keeps_extra_fields():
@@ -35,7 +39,12 @@ def test_null_coordinates_mean_missing():
         (json.dumps(dict(GOOD, keypoints=[[1, 2, 3, 4]] * 10)), r"\[x, y, c\]"),
         (json.dumps(dict(GOOD, keypoints=[["a", 2, 1]] * 10)), "numbers"),
         (json.dumps(dict(GOOD, keypoints=[[1, 2, 1.5]] * 10)), r"\[0, 1\]"),
-        ('{"image_size": [640, 480], "keypoints": ' + json.dumps([[1, 2, 1]] * 9)[:-1] + ', [NaN, 1, 1]]}', "NaN"),
+        (
+            '{"image_size": [640, 480], "keypoints": '
+            + json.dumps([[1, 2, 1]] * 9)[:-1]
+            + ", [NaN, 1, 1]]}",
+            "NaN",
+        ),
         (json.dumps(dict(GOOD, t="soon")), "t must be a number"),
     ],
 )

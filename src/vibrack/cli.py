@@ -61,7 +61,9 @@ def angle(
     dims = DEFAULT_RACK
     if rack_dims is not None:
         try:
-            dims = RackDimensions(length_m=rack_dims[0], width_m=rack_dims[1], height_m=rack_dims[2])
+            dims = RackDimensions(
+                length_m=rack_dims[0], width_m=rack_dims[1], height_m=rack_dims[2]
+            )
         except ValueError as err:
             fail(str(err))
 

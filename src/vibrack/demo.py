@@ -39,7 +39,9 @@ def run_demo(out: Path, seed: int = 7, n_frames: int = 240, noise_px: float = 2.
             fr.obs.id = f"frame-{i:05d}"
             fh.write(json.dumps(observation_to_record(fr.obs)) + "\n")
 
-    table = Table(title=f"Rack angle error, {n_frames} frames at 2 fps, {noise_px:g} px keypoint noise")
+    table = Table(
+        title=f"Rack angle error, {n_frames} frames at 2 fps, {noise_px:g} px keypoint noise"
+    )
     for col in ("method", "mean °", "median °", "p95 °", "max °", "failures", "per-second mean °"):
         table.add_column(col, justify="right")
     summary: dict = {"seed": seed, "frames": n_frames, "noise_px": noise_px, "methods": {}}
@@ -53,7 +55,9 @@ def run_demo(out: Path, seed: int = 7, n_frames: int = 240, noise_px: float = 2.
         est = [r.angle_deg if r.ok else None for r in score.results]
         sec_est = per_second_mean(times, est)
         sec_true = {s.second: s.angle_deg for s in per_second_mean(times, truth)}
-        sec_err = [abs(rack_angle_error_deg(s.angle_deg, sec_true[s.second])) for s in sec_est if s.frames]
+        sec_err = [
+            abs(rack_angle_error_deg(s.angle_deg, sec_true[s.second])) for s in sec_est if s.frames
+        ]
         s = score.summary()
         s["per_second_mean_deg"] = float(np.mean(sec_err)) if sec_err else float("nan")
         s["failures"] = dict(score.failures)
@@ -67,10 +71,10 @@ def run_demo(out: Path, seed: int = 7, n_frames: int = 240, noise_px: float = 2.
             f"{100 * s['failure_rate']:.1f} %",
             f"{s['per_second_mean_deg']:.2f}",
         )
-    table.caption = (
-        f"paper's reported mean {PAPER_MEAN_ERROR_DEG}°, people from the cab {MANUAL_MEAN_ERROR_DEG}°"
-    )
+    table.caption = f"paper's reported mean {PAPER_MEAN_ERROR_DEG}°, people from the cab {MANUAL_MEAN_ERROR_DEG}°"
     console.print(table)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    console.print(f"wrote {out}/keypoints.jsonl, angles_paper.jsonl, angles_robust.jsonl, summary.json")
+    console.print(
+        f"wrote {out}/keypoints.jsonl, angles_paper.jsonl, angles_robust.jsonl, summary.json"
+    )
     return summary

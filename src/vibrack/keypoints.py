@@ -90,7 +90,9 @@ def parse_keypoints_record(record: Any) -> RackObservation:
         raise InputFormatError("invalid_input", "image_size must be [W, H]")
     if not (isinstance(rows, list) and len(rows) == NUM_KEYPOINTS):
         got = len(rows) if isinstance(rows, list) else type(rows).__name__
-        raise InputFormatError("invalid_input", f"keypoints must be {NUM_KEYPOINTS} rows, got {got}")
+        raise InputFormatError(
+            "invalid_input", f"keypoints must be {NUM_KEYPOINTS} rows, got {got}"
+        )
     if not all(isinstance(r, list | tuple) and len(r) in (2, 3) for r in rows):
         raise InputFormatError("invalid_input", "each keypoint must be [x, y, c] (or [x, y])")
     if not all(_is_number(v) or v is None for r in rows for v in r):
@@ -121,7 +123,9 @@ def parse_keypoints_line(line: str) -> RackObservation:
     try:
         record = json.loads(line)
     except json.JSONDecodeError as err:
-        raise InputFormatError("invalid_input", f"not JSON ({err.msg} at column {err.colno})") from None
+        raise InputFormatError(
+            "invalid_input", f"not JSON ({err.msg} at column {err.colno})"
+        ) from None
     return parse_keypoints_record(record)
 
 

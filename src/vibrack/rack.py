@@ -136,7 +136,10 @@ class RackDimensions:
         Row -W/2 first, then row +W/2, each from -L/2 to +L/2.
         """
         xs = np.linspace(-self.length_m / 2, self.length_m / 2, self.rods_per_row)
-        rows = [np.column_stack([xs, np.full_like(xs, y)]) for y in (-self.width_m / 2, self.width_m / 2)]
+        rows = [
+            np.column_stack([xs, np.full_like(xs, y)])
+            for y in (-self.width_m / 2, self.width_m / 2)
+        ]
         return np.vstack(rows)
 
 

@@ -11,7 +11,17 @@ from vibrack.geometry.angles import (
 
 @pytest.mark.parametrize(
     "angle, wrapped",
-    [(0, 0), (90, 90), (-90, 90), (91, -89), (-91, 89), (180, 0), (270, 90), (-179, 1), (45.5, 45.5)],
+    [
+        (0, 0),
+        (90, 90),
+        (-90, 90),
+        (91, -89),
+        (-91, 89),
+        (180, 0),
+        (270, 90),
+        (-179, 1),
+        (45.5, 45.5),
+    ],
 )
 def test_wrap_into_half_open_range(angle, wrapped):
     assert wrap_rack_angle_deg(angle) == pytest.approx(wrapped)

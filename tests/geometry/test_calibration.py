@@ -64,8 +64,14 @@ def test_york_urban_regression(york_urban_dir):
     [
         ([], "one JSON object"),
         ({"width": 640, "height": 480, "segments": []}, "segment_vp"),
-        ({"width": 640, "height": 480, "segments": [[0, 0, 1, 1]], "segment_vp": [0, 1]}, "1 segments but 2"),
-        ({"width": 640, "height": 480, "segments": [[0, 0, 1, "x"]], "segment_vp": [0]}, "segments must be"),
+        (
+            {"width": 640, "height": 480, "segments": [[0, 0, 1, 1]], "segment_vp": [0, 1]},
+            "1 segments but 2",
+        ),
+        (
+            {"width": 640, "height": 480, "segments": [[0, 0, 1, "x"]], "segment_vp": [0]},
+            "segments must be",
+        ),
         ({"width": 640, "height": 480, "segments": [[0, 0, 1, 1]], "segment_vp": [3]}, "0, 1 or 2"),
     ],
 )

@@ -24,7 +24,9 @@ def test_projection_agrees_with_opencv_project_points():
     np.testing.assert_allclose(r, X / np.linalg.norm(X, axis=1, keepdims=True), atol=1e-12)
 
 
-@pytest.mark.parametrize("d", [np.array([1.0, 0.2, 0.5]), np.array([1.0, 0.0, 0.0]), np.array([0.3, 1.0, -0.4])])
+@pytest.mark.parametrize(
+    "d", [np.array([1.0, 0.2, 0.5]), np.array([1.0, 0.0, 0.0]), np.array([0.3, 1.0, -0.4])]
+)
 def test_segment_sign_recovers_the_3d_orientation(d):
     cam = Intrinsics(700.0, 320.0, 240.0)
     P = np.array([[0.5, -0.2, 6.0], [-1.0, 0.4, 8.0]])

@@ -69,7 +69,11 @@ def test_vp_weights_down_weight_a_bad_segment():
     "starts, ends, reason",
     [
         (np.zeros((1, 2)), np.ones((1, 2)), "missing_keypoints"),
-        (np.array([[0.0, 0.0], [5.0, 5.0]]), np.array([[0.0, 0.0], [9.0, 1.0]]), "coincident_keypoints"),
+        (
+            np.array([[0.0, 0.0], [5.0, 5.0]]),
+            np.array([[0.0, 0.0], [9.0, 1.0]]),
+            "coincident_keypoints",
+        ),
     ],
 )
 def test_vp_fit_degenerate_input(starts, ends, reason):

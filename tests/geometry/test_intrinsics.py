@@ -3,7 +3,12 @@ import pytest
 
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import Intrinsics
-from vibrack.geometry.intrinsics import altitude_foot, focal_from_vps, focal_squared_paper, orthocentre
+from vibrack.geometry.intrinsics import (
+    altitude_foot,
+    focal_from_vps,
+    focal_squared_paper,
+    orthocentre,
+)
 
 
 def random_rotation(rng):

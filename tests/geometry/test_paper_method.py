@@ -29,7 +29,9 @@ CAM = Intrinsics(900.0, 639.5, 359.5)
 @pytest.mark.parametrize("theta", [-75.0, -30.0, -5.0, 12.0, 45.0, 80.0])
 def test_sign_and_value_of_theta_from_an_oblique_view(theta):
     # camera behind-right of the rack and above it, like a cab camera
-    obs = observe_with_opencv(theta, cam_pos=[-3.0, -6.0, 4.0], target=[0, 0, -0.2], cam=CAM, mount_heading_deg=20.0)
+    obs = observe_with_opencv(
+        theta, cam_pos=[-3.0, -6.0, 4.0], target=[0, 0, -0.2], cam=CAM, mount_heading_deg=20.0
+    )
     res = solve_paper(obs)
     assert res.ok, res.message
     assert res.angle_deg == pytest.approx(theta, abs=1e-6)
@@ -57,7 +59,9 @@ def test_noise_free_answers_are_exact_and_only_ill_conditioned_frames_refused():
 def test_rows_parallel_to_the_image_plane_are_reported_at_infinity():
     # camera looking straight along -y_world at the rack: x_r (theta = 0, heading 0) is
     # parallel to the image plane, so VP B is at infinity
-    obs = observe_with_opencv(0.0, cam_pos=[0.0, -8.0, 3.0], target=[0.0, 0.0, 3.0 - 0.0001], cam=CAM)
+    obs = observe_with_opencv(
+        0.0, cam_pos=[0.0, -8.0, 3.0], target=[0.0, 0.0, 3.0 - 0.0001], cam=CAM
+    )
     res = solve_paper(obs)
     assert not res.ok and res.reason == "vp_at_infinity"
 

@@ -45,7 +45,11 @@ def test_a_half_visible_rack_is_still_solved():
 
 @pytest.mark.parametrize(
     "hidden, reason",
-    [([0], "missing_keypoints"), ([2, 3, 4, 5], "missing_keypoints"), (list(range(10)), "missing_keypoints")],
+    [
+        ([0], "missing_keypoints"),
+        ([2, 3, 4, 5], "missing_keypoints"),
+        (list(range(10)), "missing_keypoints"),
+    ],
 )
 def test_too_few_keypoints_is_a_named_failure(hidden, reason):
     fr = random_view(np.random.default_rng(6), 0.0)

@@ -56,7 +56,9 @@ class SegmentGroups:
             seg = np.asarray(rec["segments"], dtype=float).reshape(-1, 4)
             grp = np.asarray(rec["segment_vp"], dtype=int).reshape(-1)
         except (ValueError, TypeError):
-            raise InputFormatError("invalid_input", "segments must be [[x1, y1, x2, y2], ...]") from None
+            raise InputFormatError(
+                "invalid_input", "segments must be [[x1, y1, x2, y2], ...]"
+            ) from None
         if len(seg) != len(grp):
             raise InputFormatError(
                 "invalid_input", f"{len(seg)} segments but {len(grp)} segment_vp entries"
@@ -106,7 +108,9 @@ def calibrate(groups: SegmentGroups) -> Calibration:
     seg, grp = seg[keep], grp[keep]
     starts, ends = seg[:, :2], seg[:, 2:]
     T = hartley_transform(np.vstack([starts, ends]))
-    vps = np.array([fit_vanishing_point(starts[grp == g], ends[grp == g], transform=T).point for g in used])
+    vps = np.array(
+        [fit_vanishing_point(starts[grp == g], ends[grp == g], transform=T).point for g in used]
+    )
     W, H = groups.width, groups.height
     pp0 = np.array(image_centre(W, H))
     diag = float(np.hypot(W, H))

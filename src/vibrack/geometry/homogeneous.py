@@ -147,4 +147,7 @@ def fit_vanishing_points(
     d2 = np.sum(cons * to_homogeneous(ends), axis=2) ** 2
     res = np.sqrt(np.sum(w * d2, axis=1) / np.maximum(w.sum(axis=1), 1e-300))
     n = (w > 0).sum(axis=1)
-    return [VanishingPointFit(point=v[g], residual_px=float(res[g]), n_segments=int(n[g])) for g in range(len(v))]
+    return [
+        VanishingPointFit(point=v[g], residual_px=float(res[g]), n_segments=int(n[g]))
+        for g in range(len(v))
+    ]

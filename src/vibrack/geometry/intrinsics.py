@@ -29,7 +29,9 @@ def orthocentre(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
     M = np.array([B - A, C - B], dtype=float)
     rhs = np.array([C @ (B - A), A @ (C - B)], dtype=float)
     if abs(np.linalg.det(M)) < 1e-12 * max(np.abs(M).max() ** 2, 1e-300):
-        raise GeometryDegenerate("collinear_vanishing_points", "the three vanishing points are collinear")
+        raise GeometryDegenerate(
+            "collinear_vanishing_points", "the three vanishing points are collinear"
+        )
     return np.linalg.solve(M, rhs)
 
 

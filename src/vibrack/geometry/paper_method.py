@@ -29,7 +29,9 @@ from vibrack.rack import EDGE_REFERENCE, PAPER_EDGES
 DEFAULT_MAX_VP_DISTANCE = 30.0
 
 
-def solve_paper(obs: RackObservation, max_vp_distance: float = DEFAULT_MAX_VP_DISTANCE) -> AngleResult:
+def solve_paper(
+    obs: RackObservation, max_vp_distance: float = DEFAULT_MAX_VP_DISTANCE
+) -> AngleResult:
     """Rack angle of one observation by the paper's recipe; failures are results."""
     try:
         return _solve(obs, max_vp_distance)
@@ -51,7 +53,9 @@ def _solve(obs: RackObservation, max_vp_distance: float) -> AngleResult:
     for name, (e1, e2) in PAPER_EDGES.items():
         l1, l2 = line_through(xy[e1[0]], xy[e1[1]]), line_through(xy[e2[0]], xy[e2[1]])
         if min(np.linalg.norm(l1), np.linalg.norm(l2)) < 0.5:  # normalised lines have norm >= 1
-            raise GeometryDegenerate("coincident_keypoints", f"an edge of VP {name} has zero length")
+            raise GeometryDegenerate(
+                "coincident_keypoints", f"an edge of VP {name} has zero length"
+            )
         v = np.cross(l1, l2)
         if np.linalg.norm(v) < 1e-12:
             raise GeometryDegenerate("coincident_keypoints", f"the edges of VP {name} coincide")
@@ -87,7 +91,10 @@ def _solve(obs: RackObservation, max_vp_distance: float) -> AngleResult:
     Kinv = cam.K_inv
     ray = {k: Kinv @ v for k, v in (("A", vps["A"]), ("B", vps["B"]), ("F", F))}
     up = orient_direction(
-        Kinv @ vps["C"], xy[[e[0] for e in PAPER_EDGES["C"]]], xy[[e[1] for e in PAPER_EDGES["C"]]], Kinv
+        Kinv @ vps["C"],
+        xy[[e[0] for e in PAPER_EDGES["C"]]],
+        xy[[e[1] for e in PAPER_EDGES["C"]]],
+        Kinv,
     )
     theta = wrap_rack_angle_deg(signed_angle_about_deg(ray["F"], ray["B"], up))
     aob = _line_angle_deg(ray["A"], ray["B"])

@@ -177,7 +177,12 @@ def fit_free(
         R, t, logf, th = state
         return (R @ rodrigues(dx[:3]), t + dx[3:6], logf + dx[6], th + dx[7])
 
-    state0 = (np.asarray(R0, float), np.asarray(t0, float), float(np.log(f0)), np.deg2rad(theta0_deg))
+    state0 = (
+        np.asarray(R0, float),
+        np.asarray(t0, float),
+        float(np.log(f0)),
+        np.deg2rad(theta0_deg),
+    )
     lsq = levenberg_marquardt(evaluate, residual, plus, state0, huber=huber_px)
     R, t, logf, th = lsq.state
     cov = _covariance(lsq.jtj)

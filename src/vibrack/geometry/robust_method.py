@@ -23,7 +23,7 @@ from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import Intrinsics, image_centre, orient_direction, vp_direction
 from vibrack.geometry.homogeneous import VanishingPointFit, fit_vanishing_points, hartley_transform
 from vibrack.geometry.intrinsics import focal_from_vps
-from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, rot_z_batch, fit_free
+from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_free, rot_z_batch
 from vibrack.keypoints import RackObservation
 from vibrack.rack import DEFAULT_RACK, EDGE_GROUPS, RackDimensions
 
@@ -103,7 +103,9 @@ def scan_rack_angle(proj: RackProjector, R, t, f: float, step_deg: float = 5.0) 
     grid = np.arange(-90.0, 90.0, step_deg)
     n = len(grid)
     mount_R = R[None] @ rot_z_batch(-np.deg2rad(grid))
-    r = proj.residuals(np.broadcast_to(R, (n, 3, 3)), np.broadcast_to(t, (n, 3)), np.full(n, f), mount_R)
+    r = proj.residuals(
+        np.broadcast_to(R, (n, 3, 3)), np.broadcast_to(t, (n, 3)), np.full(n, f), mount_R
+    )
     return float(grid[np.argmin(np.sum(r**2, axis=1))])
 
 
@@ -127,7 +129,8 @@ def solve_single_frame(
     vis = obs.visible
     if vis[2:].sum() < MIN_CUBOID_POINTS:
         raise GeometryDegenerate(
-            "missing_keypoints", f"need {MIN_CUBOID_POINTS} of the 8 cuboid points, got {vis[2:].sum()}"
+            "missing_keypoints",
+            f"need {MIN_CUBOID_POINTS} of the 8 cuboid points, got {vis[2:].sum()}",
         )
     if not vis[:2].all():
         raise GeometryDegenerate("missing_keypoints", "the reference points 1-2 are both needed")
@@ -137,7 +140,11 @@ def solve_single_frame(
     candidates: list[float] = []
     if focal_hint_px:
         candidates.append(float(focal_hint_px))
-    f_vp = focal_from_vps(np.array([v.point for v in vps.values()]), pp, float(np.hypot(W, H))) if len(vps) >= 2 else None
+    f_vp = (
+        focal_from_vps(np.array([v.point for v in vps.values()]), pp, float(np.hypot(W, H)))
+        if len(vps) >= 2
+        else None
+    )
     if f_vp is not None and 0.1 * W < f_vp < 20 * W:
         candidates.append(f_vp)
     candidates += [(W / 2) / np.tan(np.deg2rad(h / 2)) for h in FALLBACK_HFOV_DEG]
@@ -148,7 +155,9 @@ def solve_single_frame(
         cam = Intrinsics(f0, *pp)
         R0 = oriented_axes(obs, vps, cam.K_inv)
         if R0 is None:
-            raise GeometryDegenerate("missing_keypoints", "need edges of two vanishing-point groups")
+            raise GeometryDegenerate(
+                "missing_keypoints", "need edges of two vanishing-point groups"
+            )
         t0 = translation_given_rotation(obs, R0, cam, dims)
         theta0 = scan_rack_angle(proj, R0, t0, f0)
         fit = fit_free(proj, R0, t0, f0, theta0)

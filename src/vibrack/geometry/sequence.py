@@ -37,7 +37,7 @@ import numpy as np
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import Intrinsics, image_centre
 from vibrack.geometry.least_squares import huber_weights, rodrigues_batch
-from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, rot_z_batch, fit_level
+from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level, rot_z_batch
 from vibrack.geometry.robust_method import (
     fit_rack_vanishing_points,
     oriented_axes,
@@ -147,7 +147,9 @@ class SequenceSolver:
         """
         vis = obs.visible
         if vis.sum() < 4 or vis[2:].sum() < 3:
-            raise GeometryDegenerate("missing_keypoints", "need at least 4 keypoints, 3 on the cuboid")
+            raise GeometryDegenerate(
+                "missing_keypoints", "need at least 4 keypoints, 3 on the cuboid"
+            )
         if self.R_b0 is None:
             self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
         fit = self._solve_local(obs)
@@ -265,9 +267,9 @@ class SequenceSolver:
         relinearisation), so a wrong local minimum found from one early frame does
         not steer the camera for the rest of the sequence.
         """
-        frees = sorted(
-            (b[2] for b in self.buffer if b[2] is not None), key=lambda f: f.rms_px
-        )[:RESTART_CANDIDATES]
+        frees = sorted((b[2] for b in self.buffer if b[2] is not None), key=lambda f: f.rms_px)[
+            :RESTART_CANDIDATES
+        ]
         probe = self.buffer[:: max(1, len(self.buffer) // SCORE_FRAMES)][:SCORE_FRAMES]
         saved = self._snapshot()
         candidates = []
@@ -315,13 +317,26 @@ class SequenceSolver:
         return cost
 
     def _snapshot(self):
-        return (self.R_b0.copy(), self.s.copy(), self.info.copy(), self.lin.copy(),
-                self.prior_info.copy(), self.prior_mean.copy(), list(self.buffer))
+        return (
+            self.R_b0.copy(),
+            self.s.copy(),
+            self.info.copy(),
+            self.lin.copy(),
+            self.prior_info.copy(),
+            self.prior_mean.copy(),
+            list(self.buffer),
+        )
 
     def _restore(self, snap) -> None:
-        (self.R_b0, self.s, self.info, self.lin, self.prior_info, self.prior_mean,
-         buf) = (snap[0].copy(), snap[1].copy(), snap[2].copy(), snap[3].copy(),
-                 snap[4].copy(), snap[5].copy(), list(snap[6]))
+        (self.R_b0, self.s, self.info, self.lin, self.prior_info, self.prior_mean, buf) = (
+            snap[0].copy(),
+            snap[1].copy(),
+            snap[2].copy(),
+            snap[3].copy(),
+            snap[4].copy(),
+            snap[5].copy(),
+            list(snap[6]),
+        )
         self.buffer = buf
 
     def _relinearise(self, iterations: int = 2, score: bool = False) -> float:

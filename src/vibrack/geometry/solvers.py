@@ -94,7 +94,9 @@ def _pp(obs: RackObservation) -> tuple[float, float]:
     return (W / 2 - 0.5, H / 2 - 0.5)
 
 
-def _result(fit: RackPoseFit, vps: dict[str, VanishingPointFit], cam: Intrinsics, fused_frames: int):
+def _result(
+    fit: RackPoseFit, vps: dict[str, VanishingPointFit], cam: Intrinsics, fused_frames: int
+):
     """AngleResult from a fit; AOB measured with the camera used (for a sequence, one
     not fitted to this frame alone)."""
     aob = None

@@ -102,12 +102,29 @@ def random_view(
         theta = float(rng.uniform(-90.0, 90.0))
         mount_heading = rng.uniform(-np.pi, np.pi)
         R_wr = rot_z(mount_heading + np.deg2rad(theta))
-        dist, elev, az = rng.uniform(4, 12), np.deg2rad(rng.uniform(10, 60)), rng.uniform(-np.pi, np.pi)
+        dist, elev, az = (
+            rng.uniform(4, 12),
+            np.deg2rad(rng.uniform(10, 60)),
+            rng.uniform(-np.pi, np.pi),
+        )
         centre = np.array([0.0, 0.0, -dims.height_m / 2])
-        pos = centre + dist * np.array([np.cos(elev) * np.cos(az), np.cos(elev) * np.sin(az), np.sin(elev)])
+        pos = centre + dist * np.array(
+            [np.cos(elev) * np.cos(az), np.cos(elev) * np.sin(az), np.sin(elev)]
+        )
         target = centre + rng.normal(0.0, 0.15 * dist * np.tan(np.deg2rad(20)), size=3)
         R_wc = look_at(pos, target, rng.normal(0.0, 3.0))
-        frame = observe(rng, W, H, cam, R_wc.T @ R_wr, R_wc.T @ (np.zeros(3) - pos), theta, noise_px, dims, **meta)
+        frame = observe(
+            rng,
+            W,
+            H,
+            cam,
+            R_wc.T @ R_wr,
+            R_wc.T @ (np.zeros(3) - pos),
+            theta,
+            noise_px,
+            dims,
+            **meta,
+        )
         if frame.obs.visible.all():
             return frame
 
@@ -128,8 +145,12 @@ class CabRig:
         and mount at the nearest and farthest reach, raised and inserted)."""
         while True:
             W, H, cam = random_camera(rng)
-            position = np.array([rng.uniform(0.0, 1.0), -rng.uniform(0.8, 1.6), rng.uniform(2.4, 3.4)])
-            target = np.array([rng.uniform(5.0, 7.5), rng.uniform(-0.3, 0.3), rng.uniform(0.3, 1.2)])
+            position = np.array(
+                [rng.uniform(0.0, 1.0), -rng.uniform(0.8, 1.6), rng.uniform(2.4, 3.4)]
+            )
+            target = np.array(
+                [rng.uniform(5.0, 7.5), rng.uniform(-0.3, 0.3), rng.uniform(0.3, 1.2)]
+            )
             rig = cls(W, H, cam, look_at(position, target, rng.normal(0.0, 2.0)), position)
             if rig.sees_envelope(dims):
                 return rig
@@ -190,7 +211,9 @@ def cab_sequence(
                     height = surface - 0.9 + (2.5 - surface + 0.9) * s
                 else:
                     height = height if phase == "vibrate" else surface
-                frames.append(_cab_frame(rng, rig, theta, reach, height, noise_px, dims, sequence, t_now))
+                frames.append(
+                    _cab_frame(rng, rig, theta, reach, height, noise_px, dims, sequence, t_now)
+                )
                 t_now += dt
                 if len(frames) >= n_frames:
                     return frames
@@ -205,5 +228,15 @@ def _cab_frame(rng, rig: CabRig, theta, reach, mount_height, noise_px, dims, seq
     R_cr = rig.R_wc.T @ R_wr
     t = rig.R_wc.T @ (origin - rig.position)
     return observe(
-        rng, rig.W, rig.H, rig.camera, R_cr, t, theta, noise_px, dims, sequence=sequence, t=round(t_s, 6)
+        rng,
+        rig.W,
+        rig.H,
+        rig.camera,
+        R_cr,
+        t,
+        theta,
+        noise_px,
+        dims,
+        sequence=sequence,
+        t=round(t_s, 6),
     )

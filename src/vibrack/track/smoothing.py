@@ -36,7 +36,9 @@ class PerSecondAngle:
     resultant: float
 
 
-def per_second_mean(times_s: Iterable[float], angles_deg: Iterable[float | None]) -> list[PerSecondAngle]:
+def per_second_mean(
+    times_s: Iterable[float], angles_deg: Iterable[float | None]
+) -> list[PerSecondAngle]:
     """Axial mean of the angles of each whole second; failed frames (None/NaN) are skipped.
 
     A second whose frames all failed is reported with ``frames=0`` and a NaN angle, so
@@ -99,7 +101,9 @@ class AngleKalmanFilter:
         self.t: float | None = None
         self.rejections = 0
 
-    def update(self, t_s: float, angle_deg: float | None, std_deg: float | None = None) -> float | None:
+    def update(
+        self, t_s: float, angle_deg: float | None, std_deg: float | None = None
+    ) -> float | None:
         """Feed one frame (angle None = failed frame) and return the filtered angle."""
         if self.x is not None and self.t is not None:
             self._predict(t_s - self.t)
@@ -163,7 +167,9 @@ class OneEuroAngleFilter:
         tau = 1.0 / (2 * math.pi * cutoff_hz)
         return 1.0 / (1.0 + tau / max(dt, 1e-6))
 
-    def update(self, t_s: float, angle_deg: float | None, std_deg: float | None = None) -> float | None:
+    def update(
+        self, t_s: float, angle_deg: float | None, std_deg: float | None = None
+    ) -> float | None:
         """Feed one frame (None = failed) and return the filtered angle."""
         if angle_deg is None or not math.isfinite(angle_deg):
             return self.value

@@ -1,0 +1,106 @@
+"""The command line, run as a user runs it (a subprocess), and through Typer's runner."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+from typer.testing import CliRunner
+
+from vibrack.cli import app
+from vibrack.geometry.synthetic import cab_sequence, random_view
+from vibrack.keypoints import observation_to_record
+
+runner = CliRunner()
+
+
+def keypoints_file(tmp_path, records):
+    path = tmp_path / "kp.jsonl"
+    path.write_text("".join((r if isinstance(r, str) else json.dumps(r)) + "\n" for r in records))
+    return path
+
+
+def test_angle_gives_one_result_per_line_and_survives_bad_lines(tmp_path):
+    rng = np.random.default_rng(0)
+    good = [observation_to_record(random_view(rng, 0.5).obs) for _ in range(3)]
+    coincident = json.loads(json.dumps(good[0]))
+    coincident["keypoints"][3] = coincident["keypoints"][2]
+    nan_line = json.dumps(good[1]).replace(str(good[1]["keypoints"][4][0]), "NaN", 1)
+    lines = [
+        good[0],
+        "this is not json",
+        good[1],
+        {"image_size": [640, 480]},
+        "",
+        coincident,
+        nan_line,
+        good[2],
+    ]
+    path = keypoints_file(tmp_path, lines)
+    for method in ("robust", "paper"):
+        res = runner.invoke(app, ["angle", str(path), "--method", method])
+        assert res.exit_code == 0, res.output
+        out = [json.loads(x) for x in res.stdout.splitlines()]
+        assert len(out) == len(lines)
+        assert "Traceback" not in res.output
+        status = [o["status"] for o in out]
+        assert status[1] == status[3] == status[4] == status[5] == status[6] == "failed"
+        assert out[5]["reason"] == "coincident_keypoints"
+        assert out[1]["reason"] == "invalid_input" and "line 2" in out[1]["message"]
+        assert out[6]["reason"] == "invalid_input" and "NaN" in out[6]["message"]
+        if method == "robust":
+            assert status[0] == status[2] == status[7] == "ok"
+
+
+def test_angle_fuses_a_sequence_and_reports_the_camera(tmp_path):
+    frames = cab_sequence(np.random.default_rng(1), 40, 1.0, sequence="cab-7")
+    path = keypoints_file(tmp_path, [observation_to_record(f.obs) for f in frames])
+    res = runner.invoke(app, ["angle", str(path)])
+    out = [json.loads(x) for x in res.stdout.splitlines()]
+    assert out[-1]["fused_frames"] == 40 and out[-1]["sequence"] == "cab-7"
+    assert abs(out[-1]["focal_px"] / frames[0].camera.focal_px - 1) < 0.1
+    assert abs(out[-1]["angle_deg"] - frames[-1].angle_deg) < 3.0
+
+
+def test_rack_dims_option_and_its_validation(tmp_path):
+    path = keypoints_file(
+        tmp_path, [observation_to_record(random_view(np.random.default_rng(2), 0.0).obs)]
+    )
+    assert (
+        runner.invoke(app, ["angle", str(path), "--rack-dims", "1.6", "0.6", "0.35"]).exit_code == 0
+    )
+    res = runner.invoke(app, ["angle", str(path), "--rack-dims", "1.6", "0", "0.35"])
+    assert res.exit_code == 2 and "must be a positive number" in res.output
+
+
+def test_user_mistakes_print_one_line_and_exit_2(tmp_path):
+    for args in (["angle", str(tmp_path / "missing.jsonl")], ["angle", "-", "--method", "magic"]):
+        proc = subprocess.run(
+            [sys.executable, "-m", "vibrack.cli", *args], capture_output=True, text=True, input=""
+        )
+        assert proc.returncode == 2
+        assert proc.stderr.startswith("error: ") and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_calibrate_one_line_per_file_and_failures_in_band(tmp_path, york_urban_dir):
+    good = sorted(york_urban_dir.glob("*.json"))[0]
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    res = runner.invoke(app, ["calibrate", str(good), str(bad), str(tmp_path / "nope.json")])
+    assert res.exit_code == 0
+    out = [json.loads(x) for x in res.stdout.splitlines()]
+    assert [o["status"] for o in out] == ["ok", "failed", "failed"]
+    truth = json.loads(good.read_text())["focal_px"]
+    assert abs(out[0]["focal_px"] / truth - 1) < 0.05
+    assert np.allclose(np.linalg.norm(out[0]["directions"], axis=1), 1.0)
+
+
+def test_demo_runs_and_writes_its_outputs(tmp_path):
+    res = runner.invoke(app, ["demo", "--out", str(tmp_path), "--frames", "60"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["methods"]["robust"]["frames"] == 60
+    assert (
+        summary["methods"]["robust"]["failure_rate"] < summary["methods"]["paper"]["failure_rate"]
+    )
+    assert len((tmp_path / "angles_robust.jsonl").read_text().splitlines()) == 60
