@@ -183,7 +183,7 @@ def fit_free(
         float(np.log(f0)),
         np.deg2rad(theta0_deg),
     )
-    lsq = levenberg_marquardt(evaluate, residual, plus, state0, huber=huber_px)
+    lsq = levenberg_marquardt(evaluate, residual, plus, state0, max_iter=15, huber=huber_px)
     R, t, logf, th = lsq.state
     cov = _covariance(lsq.jtj)
     f = float(np.exp(logf))

@@ -23,6 +23,7 @@ from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import Intrinsics, image_centre, orient_direction, vp_direction
 from vibrack.geometry.homogeneous import VanishingPointFit, fit_vanishing_points, hartley_transform
 from vibrack.geometry.intrinsics import focal_from_vps
+from vibrack.geometry.least_squares import skew
 from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_free, rot_z_batch
 from vibrack.keypoints import RackObservation
 from vibrack.rack import DEFAULT_RACK, EDGE_GROUPS, RackDimensions
@@ -87,12 +88,8 @@ def translation_given_rotation(obs: RackObservation, R, cam: Intrinsics, dims: R
     vis = obs.visible[2:]
     X = dims.cuboid_points_rack()[vis] @ R.T
     r = (np.column_stack([obs.xy[2:][vis], np.ones(vis.sum())])) @ cam.K_inv.T
-    rows, rhs = [], []
-    for ri, Xi in zip(r, X, strict=True):
-        S = np.array([[0, -ri[2], ri[1]], [ri[2], 0, -ri[0]], [-ri[1], ri[0], 0]])
-        rows.append(S)
-        rhs.append(-S @ Xi)
-    t, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
+    S = skew(r)  # (n, 3, 3): [r]x (X + t) = 0 for each point
+    t, *_ = np.linalg.lstsq(S.reshape(-1, 3), -np.einsum("nij,nj->ni", S, X).reshape(-1), rcond=None)
     if t[2] <= 0:  # the linear solution can land behind the camera: put it in front
         t = -t
     return t
