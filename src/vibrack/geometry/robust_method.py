@@ -89,7 +89,9 @@ def translation_given_rotation(obs: RackObservation, R, cam: Intrinsics, dims: R
     X = dims.cuboid_points_rack()[vis] @ R.T
     r = (np.column_stack([obs.xy[2:][vis], np.ones(vis.sum())])) @ cam.K_inv.T
     S = skew(r)  # (n, 3, 3): [r]x (X + t) = 0 for each point
-    t, *_ = np.linalg.lstsq(S.reshape(-1, 3), -np.einsum("nij,nj->ni", S, X).reshape(-1), rcond=None)
+    t, *_ = np.linalg.lstsq(
+        S.reshape(-1, 3), -np.einsum("nij,nj->ni", S, X).reshape(-1), rcond=None
+    )
     if t[2] <= 0:  # the linear solution can land behind the camera: put it in front
         t = -t
     return t
