@@ -1,0 +1,246 @@
+"""Build the MuJoCo model of a run: the MJCF template filled from the scenario.
+
+``assets/vibrator_site.xml`` holds the scene and the machine; this module fills its
+placeholders: dimensions (machine, block, rack from ``vibrack.rack``), the rack's
+frame tubes, rods and keypoint sites, the cameras, distractors, and the seeded
+randomisation of light, colours and camera mount (declared in one place:
+:func:`randomise`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from string import Template
+
+import numpy as np
+
+from vibrack.rack import EDGES_A, EDGES_B, EDGES_C, RackDimensions
+from vibrack.sim.scenario import Scenario
+
+ASSETS = Path(__file__).parent / "assets"
+
+#: machine geometry fixed by the template (metres, machine frame: x forward, z up)
+UPPER_Z_M = 1.15  # swing bearing height above the ground
+BOOM_FOOT_X_M = 0.7  # boom foot ahead of the swing axis
+BOOM_FOOT_Z_M = 0.9  # boom foot above the swing bearing
+CAB_OFFSET_M = (0.2, 1.25)  # cab body origin in the upper frame (left of the boom)
+RACK_DROP_M = 0.65  # mount pin to the rack's top face
+FRAME_TUBE_RADIUS_M = 0.04
+PERSON_HEIGHT_M = 1.75
+
+
+@dataclass
+class SceneVariation:
+    """The seeded choices of one episode (recorded with the data set)."""
+
+    sun_dir: tuple[float, float, float]
+    sun_diffuse: float
+    ambient: float
+    colours: dict[str, str]
+    camera_position_m: tuple[float, float, float]
+    camera_ypr_deg: tuple[float, float, float]
+    distractor_kinds: list[str] = field(default_factory=list)
+
+
+def _rgb(rng, lo, hi) -> str:
+    return " ".join(f"{v:.3f}" for v in rng.uniform(lo, hi))
+
+
+def randomise(scenario: Scenario, rng: np.random.Generator) -> SceneVariation:
+    """Every random choice of the scene, drawn from one generator (declared, not scattered)."""
+    r = scenario.randomization
+    if r.light:
+        az, el = rng.uniform(0, 2 * np.pi), rng.uniform(np.deg2rad(25), np.deg2rad(75))
+        sun = (-np.cos(el) * np.cos(az), -np.cos(el) * np.sin(az), -np.sin(el))
+        diffuse, ambient = rng.uniform(0.45, 0.9), rng.uniform(0.25, 0.45)
+    else:
+        sun, diffuse, ambient = (-0.3, -0.4, -0.87), 0.7, 0.35
+    if r.colours:
+        grey, rod = rng.uniform(0.45, 0.72), rng.uniform(0.25, 0.6)
+        colours = {
+            "concrete_rgb": _rgb(rng, [grey - 0.03] * 3, [grey + 0.03] * 3),
+            "concrete_rgb2": _rgb(rng, [grey - 0.12] * 3, [grey - 0.05] * 3),
+            "rack_rgba": _rgb(rng, [0.75, 0.4, 0.0], [0.95, 0.75, 0.15]) + " 1",
+            "rod_rgba": _rgb(rng, [rod - 0.03] * 3, [rod + 0.03] * 3) + " 1",
+            "mount_rgba": _rgb(rng, [0.1, 0.1, 0.1], [0.35, 0.35, 0.35]) + " 1",
+            "machine_rgba": _rgb(rng, [0.7, 0.5, 0.0], [0.95, 0.8, 0.15]) + " 1",
+            "person_rgba": _rgb(rng, [0.1, 0.2, 0.2], [0.9, 0.5, 0.6]) + " 1",
+            "sky_rgb1": _rgb(rng, [0.45, 0.6, 0.8], [0.7, 0.8, 0.95]),
+        }
+    else:
+        colours = {
+            "concrete_rgb": "0.6 0.6 0.58",
+            "concrete_rgb2": "0.5 0.5 0.48",
+            "rack_rgba": "0.85 0.6 0.05 1",
+            "rod_rgba": "0.45 0.45 0.45 1",
+            "mount_rgba": "0.2 0.2 0.2 1",
+            "machine_rgba": "0.9 0.7 0.05 1",
+            "person_rgba": "0.2 0.3 0.7 1",
+            "sky_rgb1": "0.6 0.75 0.9",
+        }
+    cam = scenario.camera
+    pos, ypr = np.array(cam.position_m), np.array([cam.yaw_deg, cam.pitch_deg, cam.roll_deg])
+    if r.camera_jitter:
+        pos = pos + rng.normal(0, cam.jitter_position_m, 3)
+        ypr = ypr + rng.normal(0, cam.jitter_angle_deg, 3)
+    d = scenario.distractors
+    kinds = ["person"] * d.people + ["machine"] * d.machines + ["bucket"] * d.buckets
+    return SceneVariation(
+        sun_dir=tuple(float(v) for v in sun),
+        sun_diffuse=float(diffuse),
+        ambient=float(ambient),
+        colours=colours,
+        camera_position_m=tuple(float(v) for v in pos),
+        camera_ypr_deg=tuple(float(v) for v in ypr),
+        distractor_kinds=kinds,
+    )
+
+
+def camera_xyaxes(yaw_deg: float, pitch_deg: float, roll_deg: float) -> str:
+    """MuJoCo ``xyaxes`` (image right, image up) of a camera looking at yaw/pitch/roll
+    in its parent frame (x forward, y left, z up; pitch < 0 looks down)."""
+    y, p, r = np.deg2rad([yaw_deg, pitch_deg, roll_deg])
+    fwd = np.array([np.cos(p) * np.cos(y), np.cos(p) * np.sin(y), np.sin(p)])
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    right, up = np.cos(r) * right + np.sin(r) * up, -np.sin(r) * right + np.cos(r) * up
+    return " ".join(f"{v:.6f}" for v in (*right, *up))
+
+
+def _rack_geoms(dims: RackDimensions) -> str:
+    """Frame tubes on the 12 cuboid edges, the rods, keypoint / rod-tip / laser sites."""
+    X = dims.cuboid_points_rack()
+    parts = []
+    for k, (a, b) in enumerate(EDGES_B + EDGES_A + EDGES_C):
+        p, q = X[a - 2], X[b - 2]
+        parts.append(
+            f'<geom name="frame_{k}" type="capsule" fromto="{_v(p)} {_v(q)}" '
+            f'size="{FRAME_TUBE_RADIUS_M}" material="rack"/>'
+        )
+    tip_z = -dims.height_m - dims.rod_length_m
+    for i, (x, y) in enumerate(dims.rod_offsets_rack()):
+        parts.append(
+            f'<geom name="rod_{i}" type="cylinder" fromto="{x:.4f} {y:.4f} 0 {x:.4f} {y:.4f} {tip_z:.4f}" '
+            f'size="{dims.rod_diameter_m / 2:.4f}" material="rod"/>'
+        )
+        parts.append(f'<site name="rod_tip_{i}" pos="{x:.4f} {y:.4f} {tip_z:.4f}"/>')
+    for i, p in enumerate(X):
+        parts.append(f'<site name="kp_{i + 3}" pos="{_v(p)}"/>')
+    for j, x in enumerate((-dims.length_m / 2, dims.length_m / 2)):
+        parts.append(f'<site name="laser_{j}" pos="{x:.4f} 0 {-dims.height_m - 0.05:.4f}"/>')
+    return "\n                ".join(parts)
+
+
+def _v(p) -> str:
+    return " ".join(f"{c:.4f}" for c in p)
+
+
+def _formwork(hx: float, hy: float, z_top: float) -> str:
+    t, h = 0.05, z_top / 2 + 0.15
+    boxes = [
+        (0, hy + t, hx + t, t),
+        (0, -hy - t, hx + t, t),
+        (hx + t, 0, t, hy + t),
+        (-hx - t, 0, t, hy + t),
+    ]
+    return "\n      ".join(
+        f'<geom name="formwork_{i}" type="box" pos="{x:.3f} {y:.3f} {h:.3f}" size="{sx:.3f} {sy:.3f} {h:.3f}" material="formwork"/>'
+        for i, (x, y, sx, sy) in enumerate(boxes)
+    )
+
+
+def _distractors(kinds: list[str]) -> str:
+    parts = []
+    for i, kind in enumerate(kinds):
+        if kind == "person":
+            geoms = (
+                f'<geom type="capsule" size="0.22 0.55" pos="0 0 0.8" material="person"/>'
+                f'<geom type="sphere" size="0.13" pos="0 0 {PERSON_HEIGHT_M - 0.12}" rgba="0.85 0.65 0.5 1"/>'
+                f'<geom type="cylinder" size="0.16 0.04" pos="0 0 {PERSON_HEIGHT_M}" rgba="0.95 0.85 0.1 1"/>'
+            )
+        elif kind == "machine":
+            geoms = (
+                '<geom type="box" size="2.0 1.2 0.9" pos="0 0 0.9" rgba="0.55 0.55 0.6 1"/>'
+                '<geom type="box" size="0.8 0.7 0.7" pos="0.8 0 2.4" rgba="0.3 0.35 0.4 1"/>'
+            )
+        else:  # a concrete bucket hanging from a crane
+            geoms = (
+                '<geom type="cylinder" size="0.8 0.7" pos="0 0 3.2" rgba="0.35 0.3 0.25 1"/>'
+                '<geom type="capsule" fromto="0 0 3.9 0 0 9" size="0.03" rgba="0.1 0.1 0.1 1"/>'
+            )
+        parts.append(f'<body name="distractor_{i}" mocap="true" pos="0 0 0">{geoms}</body>')
+    return "\n    ".join(parts)
+
+
+def build_mjcf(scenario: Scenario, variation: SceneVariation) -> str:
+    """The MJCF text of one episode."""
+    dims = scenario.rack.dims()
+    b = scenario.block
+    cam = scenario.camera
+    hx = (b.far_m - b.near_m) / 2 + 1.2
+    hy = b.half_width_m + 1.2
+    rack_drop = -RACK_DROP_M
+    s = dims.ref_separation_m / 2
+    z_ref = rack_drop + dims.ref_height_m
+    mount_sites = "\n                ".join(
+        f'<site name="kp_{i + 1}" pos="{x:.4f} 0 {z_ref:.4f}"/>' for i, x in enumerate((-s, s))
+    )
+    box_top, box_bottom = -0.05, rack_drop + 0.1
+    lo, hi = scenario.machine.rotator_range_deg
+    values = {
+        "timestep": scenario.physics_timestep_s,
+        "offwidth": max(cam.width, 640),
+        "offheight": max(cam.height, 480),
+        "ambient": f"{variation.ambient:.3f}",
+        "sky_rgb2": "0.95 0.95 0.97",
+        "ground_rgb": "0.42 0.38 0.33",
+        "ground_rgb2": "0.32 0.3 0.27",
+        "concrete_noise": "0.35",
+        "lift_rgb": "0.55 0.55 0.53",
+        "lift_rgb2": "0.5 0.5 0.48",
+        "formwork_rgba": "0.45 0.3 0.15 1",
+        "joint_damping": 2000.0,
+        "sun_dir": _v(variation.sun_dir),
+        "sun_diffuse": f"{variation.sun_diffuse:.3f}",
+        "ground_z": 0.0,
+        "block_x": (b.near_m + b.far_m) / 2,
+        "block_y": 0.0,
+        "lift_z": -b.previous_lift_m / 2,
+        "lift_hz": b.previous_lift_m / 2 - 0.001,
+        "layer_z": b.layer_m / 2,
+        "layer_hz": b.layer_m / 2,
+        "block_hx": hx,
+        "block_hy": hy,
+        "formwork": _formwork(hx, hy, b.layer_m),
+        "overhead_pos": f"{(b.near_m + b.far_m) / 2:.3f} 0 {scenario.overhead.height_m:.3f}",
+        "overhead_fovy": scenario.overhead.fovy_deg,
+        "base_x": 0.0,
+        "base_y": 0.0,
+        "base_z": 0.0,
+        "base_yaw": 0.0,
+        "cab_x": CAB_OFFSET_M[0],
+        "cab_y": CAB_OFFSET_M[1],
+        "cam_pos": _v(variation.camera_position_m),
+        "cam_xyaxes": camera_xyaxes(*variation.camera_ypr_deg),
+        "cam_fovy": cam.fovy_deg,
+        "boom_foot_x": BOOM_FOOT_X_M,
+        "boom_foot_z": BOOM_FOOT_Z_M,
+        "boom_len": scenario.machine.boom_m,
+        "stick_len": scenario.machine.stick_m,
+        "mount_box_z": (box_top + box_bottom) / 2,
+        "mount_box_hz": (box_top - box_bottom) / 2,
+        "mount_half_width": s,
+        "rack_drop": rack_drop,
+        "rotator_min": np.deg2rad(lo),
+        "rotator_max": np.deg2rad(hi),
+        "rotator_z": 0.05,
+        "rotator_hz": 0.05,
+        "rack_geoms": _rack_geoms(dims),
+        "mount_sites": mount_sites,
+        "distractors": _distractors(variation.distractor_kinds),
+        **variation.colours,
+    }
+    template = Template((ASSETS / "vibrator_site.xml").read_text(encoding="utf-8"))
+    return template.substitute(values)
