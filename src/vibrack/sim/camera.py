@@ -43,7 +43,9 @@ class CameraPose:
         return uv, z
 
 
-def camera_pose(model: mujoco.MjModel, data: mujoco.MjData, name: str, width: int, height: int) -> CameraPose:
+def camera_pose(
+    model: mujoco.MjModel, data: mujoco.MjData, name: str, width: int, height: int
+) -> CameraPose:
     """The named camera's pose after ``mj_forward`` / ``mj_step``."""
     cid = model.camera(name).id
     R = data.cam_xmat[cid].reshape(3, 3) @ _FLIP

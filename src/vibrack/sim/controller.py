@@ -86,7 +86,9 @@ class CycleTrajectory:
         self.arm = Arm(scenario.machine.boom_m, scenario.machine.stick_m)
         dims = scenario.rack.dims()
         b, v, mach = scenario.block, scenario.vibration, scenario.machine
-        travel_pin = pin_height_for_tip(b.layer_m + v.travel_clearance_m, dims.height_m, dims.rod_length_m)
+        travel_pin = pin_height_for_tip(
+            b.layer_m + v.travel_clearance_m, dims.height_m, dims.rod_length_m
+        )
         deep_pin = pin_height_for_tip(-v.depth_into_previous_m, dims.height_m, dims.rod_length_m)
         self.segments: list[Segment] = []
         t, q_prev = 0.0, np.asarray(q_home, float)

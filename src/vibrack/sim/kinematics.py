@@ -69,9 +69,13 @@ def pin_height_for_tip(tip_z_m: float, rack_height_m: float, rod_length_m: float
     return tip_z_m + rod_length_m + rack_height_m + RACK_DROP_M
 
 
-def rack_angle_for_heading(rows_heading_deg: float, swing_rad: float, base_yaw_rad: float = 0.0) -> float:
+def rack_angle_for_heading(
+    rows_heading_deg: float, swing_rad: float, base_yaw_rad: float = 0.0
+) -> float:
     """theta (deg) that turns the rows to a world heading, given the swing.
 
     The mount axis x_m points to the machine's right: heading = yaw + swing - 90 deg.
     """
-    return float(wrap_rack_angle_deg(rows_heading_deg - np.rad2deg(base_yaw_rad + swing_rad) + 90.0))
+    return float(
+        wrap_rack_angle_deg(rows_heading_deg - np.rad2deg(base_yaw_rad + swing_rad) + 90.0)
+    )

@@ -46,12 +46,23 @@ def rod_tips_world(model: mujoco.MjModel, data: mujoco.MjData, n_rods: int) -> n
     return np.array([data.site_xpos[model.site(f"rod_tip_{i}").id] for i in range(n_rods)])
 
 
-def visibility(uv: np.ndarray, z: np.ndarray, depth: np.ndarray | None, width: int, height: int,
-               tolerance_m: float = OCCLUSION_TOLERANCE_M) -> np.ndarray:
+def visibility(
+    uv: np.ndarray,
+    z: np.ndarray,
+    depth: np.ndarray | None,
+    width: int,
+    height: int,
+    tolerance_m: float = OCCLUSION_TOLERANCE_M,
+) -> np.ndarray:
     """Visibility (n,) in {0, 1, 2} of points at pixels uv (n, 2) and depths z (n,)."""
     v = np.zeros(len(uv), dtype=int)
     inside = (z > 0) & np.all(np.isfinite(uv), axis=1)
-    inside &= (uv[:, 0] >= -0.5) & (uv[:, 0] <= width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= height - 0.5)
+    inside &= (
+        (uv[:, 0] >= -0.5)
+        & (uv[:, 0] <= width - 0.5)
+        & (uv[:, 1] >= -0.5)
+        & (uv[:, 1] <= height - 0.5)
+    )
     for i in np.flatnonzero(inside):
         if depth is None:
             v[i] = 2
@@ -62,7 +73,9 @@ def visibility(uv: np.ndarray, z: np.ndarray, depth: np.ndarray | None, width: i
     return v
 
 
-def label_rack(pose: CameraPose, kp_world: np.ndarray, extent_world: np.ndarray, depth: np.ndarray | None) -> FrameLabels:
+def label_rack(
+    pose: CameraPose, kp_world: np.ndarray, extent_world: np.ndarray, depth: np.ndarray | None
+) -> FrameLabels:
     """Keypoints with visibility and the box of the rack's projected extent.
 
     Args:

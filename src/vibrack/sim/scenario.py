@@ -155,9 +155,13 @@ def load_scenario(path: Path | None, **overrides) -> Scenario:
         try:
             data = yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}
         except OSError as err:
-            raise ScenarioError("invalid_input", f"cannot read scenario {path}: {err.strerror}") from None
+            raise ScenarioError(
+                "invalid_input", f"cannot read scenario {path}: {err.strerror}"
+            ) from None
         except yaml.YAMLError as err:
-            raise ScenarioError("invalid_input", f"scenario {path} is not valid YAML: {err}") from None
+            raise ScenarioError(
+                "invalid_input", f"scenario {path} is not valid YAML: {err}"
+            ) from None
         if not isinstance(data, dict):
             raise ScenarioError("invalid_input", f"scenario {path} must be a mapping of settings")
     data.update({k: v for k, v in overrides.items() if v is not None})

@@ -106,7 +106,9 @@ def read_sensors(
         heading_deg=float(heading_measured),
         gnss_m=[float(v) for v in gnss],
         gnss_fix=fix,
-        rack_angle_deg=rack_angle_eq3_deg(rods_measured[0, :2], rods_measured[1, :2], heading_measured),
+        rack_angle_deg=rack_angle_eq3_deg(
+            rods_measured[0, :2], rods_measured[1, :2], heading_measured
+        ),
         rod_row_m=rods_measured.tolist(),
         laser_m=[float(v + (n(noise.laser_m) if noisy else 0.0)) for v in lasers],
     )
