@@ -81,6 +81,11 @@ SKELETON: tuple[tuple[int, int], ...] = EDGES_B + EDGES_A + EDGES_C + (EDGE_REFE
 #: mirrored image of a rack is labelled by swapping left and right.
 FLIP_IDX: tuple[int, ...] = (1, 0, 3, 2, 5, 4, 7, 6, 9, 8)
 
+#: OKS sigmas per keypoint (COCO's convention: the label spread as a fraction of the
+#: object scale).  Frame corners are sharp features, like COCO's eyes/ears (0.025-0.035)
+#: but on a larger, thinner object; the mount points are marks on a plate, less sharp.
+KPT_OKS_SIGMAS: tuple[float, ...] = (0.05, 0.05) + (0.035,) * 4 + (0.04,) * 4
+
 
 @dataclass(frozen=True)
 class RackDimensions:

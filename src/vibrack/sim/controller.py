@@ -177,7 +177,7 @@ class JointPID:
         ed = qd_ref - data.qvel[self.dadr]
         self.integral = np.clip(self.integral + e * dt, -0.05, 0.05)
         M = np.zeros((model.nv, model.nv))
-        mujoco.mj_fullM(model, M, data.qM)
+        mujoco.mj_fullM(model, data, M)
         accel = np.zeros(model.nv)
         accel[self.dadr] = self.kp * e + self.kd * ed + self.ki * self.integral
         data.ctrl[self.act] = (data.qfrc_bias + M @ accel)[self.dadr]

@@ -26,10 +26,10 @@ class CameraConfig(_Strict):
 
     width: int = Field(640, ge=64, le=4096)
     height: int = Field(640, ge=64, le=4096)
-    fovy_deg: float = Field(58.0, gt=5, lt=150)
-    position_m: tuple[float, float, float] = (0.6, -0.5, 1.7)  # right front corner of the cab
-    yaw_deg: float = -7.0  # positive turns left; negative looks towards the boom
-    pitch_deg: float = -17.0  # negative looks down
+    fovy_deg: float = Field(48.0, gt=5, lt=150)
+    position_m: tuple[float, float, float] = (0.6, -0.5, 2.0)  # right front corner of the cab roof
+    yaw_deg: float = -3.0  # positive turns left; negative looks towards the boom
+    pitch_deg: float = -19.0  # negative looks down
     roll_deg: float = 0.0
     jitter_position_m: float = Field(0.04, ge=0)
     jitter_angle_deg: float = Field(1.0, ge=0)

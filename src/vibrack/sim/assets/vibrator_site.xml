@@ -84,7 +84,9 @@
             <body name="mount" pos="$stick_len 0 0">
               <joint name="mount_pitch" type="hinge" axis="0 -1 0"/>
               <site name="stick_tip" pos="0 0 0"/>
-              <geom name="mount_box" type="box" pos="0 0 $mount_box_z" size="0.22 $mount_half_width $mount_box_hz" material="mount"/>
+              <!-- a plate across the arm, thin so both reference points show from the cab -->
+              <geom name="mount_box" type="box" pos="0 0 $mount_box_z" size="0.04 $mount_half_width $mount_box_hz" material="mount"/>
+              <geom name="mount_lug" type="box" pos="0 0 -0.03" size="0.15 0.12 0.05" material="mount"/>
               <frame name="mount_frame" euler="0 0 -1.5707963267948966">
                 $mount_sites
               </frame>

@@ -1,0 +1,1 @@
+"""Keypoint data sets: Ultralytics YOLO-pose and COCO keypoints, read and written."""

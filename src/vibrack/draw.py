@@ -1,0 +1,64 @@
+"""Drawing racks on images (OpenCV, BGR): keypoints, skeleton, box, text.
+
+Small style objects in the spirit of supervision's annotators: ``RackAnnotator().
+annotate(image, keypoints, box)`` returns the image with the rack drawn.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from vibrack.rack import SKELETON
+
+VISIBLE_BGR = (60, 220, 60)
+OCCLUDED_BGR = (0, 140, 255)
+EDGE_BGR = (255, 200, 0)
+BOX_BGR = (255, 80, 40)
+
+
+@dataclass
+class RackAnnotator:
+    """Draws the 10 keypoints (visible green, occluded orange), the cuboid skeleton and
+    the box; sizes scale with the image."""
+
+    radius_px: int | None = None
+    thickness_px: int | None = None
+
+    def annotate(self, image: np.ndarray, keypoints: np.ndarray, box_xyxy=None, text: str | None = None):
+        """image (H, W, 3) BGR uint8; keypoints (10, 3) x, y, v (v = 0: not drawn)."""
+        out = image.copy()
+        scale = max(out.shape[:2]) / 640
+        r = self.radius_px or max(2, int(round(3 * scale)))
+        t = self.thickness_px or max(1, int(round(1.5 * scale)))
+        kp = np.asarray(keypoints, float)
+        for a, b in SKELETON:
+            if kp[a, 2] > 0 and kp[b, 2] > 0:
+                cv2.line(out, _pt(kp[a]), _pt(kp[b]), EDGE_BGR, t, cv2.LINE_AA)
+        for i, (x, y, v) in enumerate(kp):
+            if v > 0:
+                colour = VISIBLE_BGR if v >= 2 else OCCLUDED_BGR
+                cv2.circle(out, _pt((x, y)), r, colour, -1, cv2.LINE_AA)
+                cv2.putText(out, str(i + 1), _pt((x + r, y - r)), cv2.FONT_HERSHEY_SIMPLEX, 0.35 * scale, colour, 1, cv2.LINE_AA)
+        if box_xyxy is not None:
+            x0, y0, x1, y1 = (int(round(v)) for v in box_xyxy)
+            cv2.rectangle(out, (x0, y0), (x1, y1), BOX_BGR, t)
+        if text:
+            cv2.putText(out, text, (8, int(22 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (0, 0, 0), 3, cv2.LINE_AA)
+            cv2.putText(out, text, (8, int(22 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (255, 255, 255), 1, cv2.LINE_AA)
+        return out
+
+
+def _pt(p) -> tuple[int, int]:
+    return (int(round(p[0])), int(round(p[1])))
+
+
+def contact_sheet(images: list[np.ndarray], columns: int = 4, tile_px: int = 320) -> np.ndarray:
+    """Images (BGR) in a grid of ``columns``, each resized to tile_px x tile_px."""
+    tiles = [cv2.resize(im, (tile_px, tile_px), interpolation=cv2.INTER_AREA) for im in images]
+    while len(tiles) % columns:
+        tiles.append(np.zeros_like(tiles[0]))
+    rows = [np.hstack(tiles[i : i + columns]) for i in range(0, len(tiles), columns)]
+    return np.vstack(rows)

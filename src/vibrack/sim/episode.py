@@ -1,0 +1,204 @@
+"""One simulated episode: the machine working a pour block, seen by the cab camera.
+
+``Episode(scenario, k).frames(n)`` yields :class:`SimFrame` records at the scenario's
+fps: the rendered cab image, its labels (keypoints with visibility, box), the exact
+rack angle (the rotator joint), the sensors exact and noisy, the joints, the rods and
+the phase of the vibration cycle.  Everything random comes from one generator seeded
+with (scenario seed, episode index), so the same seed gives the same output.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the import
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from vibrack.errors import VibrackError  # noqa: E402
+from vibrack.geometry.angles import wrap_rack_angle_deg  # noqa: E402
+from vibrack.sim.camera import CameraPose, camera_pose  # noqa: E402
+from vibrack.sim.controller import CycleTrajectory, JointPID, plan_block  # noqa: E402
+from vibrack.sim.kinematics import JOINTS, Arm, pin_height_for_tip  # noqa: E402
+from vibrack.sim.labels import FrameLabels, keypoints_world, label_rack, rod_tips_world  # noqa: E402
+from vibrack.sim.model import SceneVariation, build_mjcf, randomise  # noqa: E402
+from vibrack.sim.scenario import Scenario  # noqa: E402
+from vibrack.sim.sensors import SensorReading, read_sensors  # noqa: E402
+
+#: where distractors of each kind wander (machine frame x, y ranges, metres)
+DISTRACTOR_AREAS = {
+    "person": ((1.5, 9.5), (-5.0, 5.0)),
+    "machine": ((11.0, 17.0), (-9.0, 9.0)),
+    "bucket": ((4.5, 9.0), (-4.5, 4.5)),
+}
+
+
+class RenderingUnavailable(VibrackError):
+    """Headless OpenGL could not start."""
+
+
+@dataclass
+class SimFrame:
+    """One recorded frame (angles in degrees, positions in metres, world frame)."""
+
+    index: int
+    sequence: str
+    t_s: float
+    phase: str
+    insertion: int
+    image: np.ndarray | None  # (H, W, 3) uint8 RGB
+    labels: FrameLabels
+    camera: CameraPose
+    angle_deg: float
+    sensors: SensorReading
+    sensors_true: SensorReading
+    joints_deg: dict[str, float]
+    rods_world: np.ndarray
+    overhead_image: np.ndarray | None = None
+
+
+class Episode:
+    """A seeded episode of the machine at the block.
+
+    Args:
+        scenario: the run's settings.
+        index: episode number (part of the seed; names the sequence).
+        render: False skips the renderer (labels without occlusion test).
+    """
+
+    def __init__(self, scenario: Scenario, index: int = 0, render: bool = True, overhead: bool = False):
+        self.scenario = scenario
+        self.index = index
+        self.sequence = f"seq{index:03d}"
+        self.rng = np.random.default_rng([scenario.seed, index])
+        self.variation: SceneVariation = randomise(scenario, self.rng)
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(scenario, self.variation))
+        self.data = mujoco.MjData(self.model)
+        self.dims = scenario.rack.dims()
+        points = plan_block(scenario, self.rng)
+        start = int(self.rng.integers(len(points)))  # episodes start at different points
+        points = points[start:] + points[:start]
+        arm = Arm(scenario.machine.boom_m, scenario.machine.stick_m)
+        home_pin = np.array([5.5, 0.0, pin_height_for_tip(2.0, self.dims.height_m, self.dims.rod_length_m)])
+        q_home = arm.solve(home_pin, 0.0)
+        self.trajectory = CycleTrajectory(scenario, points, q_home)
+        self.pid = JointPID(self.model)
+        _, q0 = self.trajectory.at(0.0)
+        self.pid.set_joints(self.data, q0)
+        mujoco.mj_forward(self.model, self.data)
+        self._init_distractors()
+        self.renderer = None
+        self.overhead = overhead
+        if render:
+            cam = scenario.camera
+            try:
+                self.renderer = mujoco.Renderer(self.model, cam.height, cam.width)
+            except Exception as err:  # noqa: BLE001 - any GL failure means the same to a user
+                raise RenderingUnavailable(
+                    "rendering_unavailable",
+                    f"cannot render headless ({err}); install Mesa's EGL (Debian: libegl1 libgl1-mesa-dri) "
+                    "and keep MUJOCO_GL=egl",
+                ) from None
+
+    # ------------------------------------------------------------- distractors
+    def _init_distractors(self) -> None:
+        kinds = self.variation.distractor_kinds
+        self.d_kind = kinds
+        self.d_mocap = np.array(
+            [self.model.body_mocapid[self.model.body(f"distractor_{i}").id] for i in range(len(kinds))], dtype=int
+        )
+        lo, hi = self.scenario.distractors.speed_m_s
+        self.d_speed = self.rng.uniform(lo, hi, len(kinds))
+        self.d_pos = np.array([self._distractor_target(k) for k in kinds]).reshape(-1, 3)
+        self.d_target = np.array([self._distractor_target(k) for k in kinds]).reshape(-1, 3)
+        self._place_distractors()
+
+    def _distractor_target(self, kind: str) -> np.ndarray:
+        (x0, x1), (y0, y1) = DISTRACTOR_AREAS[kind]
+        z = self.scenario.block.layer_m if kind == "person" and self.rng.random() < 0.5 else 0.0
+        return np.array([self.rng.uniform(x0, x1), self.rng.uniform(y0, y1), z])
+
+    def _move_distractors(self, dt: float) -> None:
+        for i, kind in enumerate(self.d_kind):
+            d = self.d_target[i] - self.d_pos[i]
+            dist = np.linalg.norm(d[:2])
+            step = self.d_speed[i] * dt
+            if dist <= step:
+                self.d_pos[i] = self.d_target[i]
+                self.d_target[i] = self._distractor_target(kind)
+            else:
+                self.d_pos[i, :2] += d[:2] / dist * step
+                self.d_pos[i, 2] = self.d_target[i, 2]
+        self._place_distractors()
+
+    def _place_distractors(self) -> None:
+        if len(self.d_mocap):
+            self.data.mocap_pos[self.d_mocap] = self.d_pos
+
+    # ------------------------------------------------------------------ stepping
+    def _advance_to(self, t_s: float) -> None:
+        m, d = self.model, self.data
+        dt = m.opt.timestep
+        while d.time < t_s - 1e-9:
+            _, q_ref = self.trajectory.at(d.time + dt)
+            _, q_next = self.trajectory.at(d.time + 2 * dt)
+            self.pid.control(m, d, q_ref, (q_next - q_ref) / dt, dt)
+            mujoco.mj_step(m, d)
+            self._move_distractors(dt)
+
+    def frames(self, n_frames: int, start_s: float = 0.0) -> Iterator[SimFrame]:
+        """Advance the simulation and yield ``n_frames`` frames at the scenario fps."""
+        sc = self.scenario
+        for k in range(n_frames):
+            t = start_s + k / sc.fps
+            self._advance_to(t)
+            yield self._record(k, t)
+
+    def _record(self, k: int, t: float) -> SimFrame:
+        m, d, sc = self.model, self.data, self.scenario
+        # mj_step leaves the kinematics one integration step behind qpos: bring sites,
+        # cameras and lights up to the state the joints report
+        mujoco.mj_forward(m, d)
+        seg, _ = self.trajectory.at(t)
+        cam = sc.camera
+        pose = camera_pose(m, d, "cab", cam.width, cam.height)
+        image = depth = over = None
+        if self.renderer is not None:
+            self.renderer.update_scene(d, "cab")
+            image = self.renderer.render()
+            self.renderer.enable_depth_rendering()
+            self.renderer.update_scene(d, "cab")
+            depth = self.renderer.render()
+            self.renderer.disable_depth_rendering()
+            if self.overhead:
+                self.renderer.update_scene(d, "overhead")
+                over = self.renderer.render()
+        kp = keypoints_world(m, d)
+        tips = rod_tips_world(m, d, 2 * self.dims.rods_per_row)
+        tops = tips + np.array([0.0, 0.0, self.dims.rod_length_m + self.dims.height_m])
+        labels = label_rack(pose, kp, np.vstack([tips, tops]), depth)
+        q = self.pid.joints(d)
+        return SimFrame(
+            index=k,
+            sequence=self.sequence,
+            t_s=round(t, 6),
+            phase=seg.phase,
+            insertion=seg.insertion,
+            image=image,
+            labels=labels,
+            camera=pose,
+            angle_deg=float(wrap_rack_angle_deg(np.rad2deg(q[4]))),
+            sensors=read_sensors(m, d, 0.0, sc.noise, self.rng),
+            sensors_true=read_sensors(m, d, 0.0),
+            joints_deg={n: float(np.rad2deg(v)) for n, v in zip(JOINTS, q, strict=True)},
+            rods_world=tips,
+            overhead_image=over,
+        )
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
