@@ -7,6 +7,10 @@ from pathlib import Path
 
 import pytest
 
+# Ultralytics must not reach for the network (fonts, weights, update checks) in tests
+os.environ.setdefault("YOLO_OFFLINE", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 REPO = Path(__file__).resolve().parents[1]
 
 

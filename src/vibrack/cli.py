@@ -111,13 +111,17 @@ def calibrate(
 @app.command()
 def simulate(
     out: Annotated[Path, typer.Option("--out", help="output folder for the data set")],
-    scenario: Annotated[Path | None, typer.Option(help="scenario YAML (default: the paper's set-up)")] = None,
+    scenario: Annotated[
+        Path | None, typer.Option(help="scenario YAML (default: the paper's set-up)")
+    ] = None,
     frames: Annotated[int | None, typer.Option(help="frames per sequence")] = None,
     sequences: Annotated[int | None, typer.Option(help="independent episodes")] = None,
     fps: Annotated[float | None, typer.Option(help="frames per second of the cab camera")] = None,
     seed: Annotated[int | None, typer.Option(help="random seed")] = None,
     video: Annotated[bool, typer.Option("--video", help="also write DIR/video.mp4")] = False,
-    sheet: Annotated[bool, typer.Option("--contact-sheet", help="also write DIR/contact_sheet.png")] = False,
+    sheet: Annotated[
+        bool, typer.Option("--contact-sheet", help="also write DIR/contact_sheet.png")
+    ] = False,
 ) -> None:
     """Simulate the machine at a pour block: a labelled data set with exact ground truth."""
     from vibrack.errors import VibrackError

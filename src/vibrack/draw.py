@@ -27,7 +27,9 @@ class RackAnnotator:
     radius_px: int | None = None
     thickness_px: int | None = None
 
-    def annotate(self, image: np.ndarray, keypoints: np.ndarray, box_xyxy=None, text: str | None = None):
+    def annotate(
+        self, image: np.ndarray, keypoints: np.ndarray, box_xyxy=None, text: str | None = None
+    ):
         """image (H, W, 3) BGR uint8; keypoints (10, 3) x, y, v (v = 0: not drawn)."""
         out = image.copy()
         scale = max(out.shape[:2]) / 640
@@ -41,13 +43,40 @@ class RackAnnotator:
             if v > 0:
                 colour = VISIBLE_BGR if v >= 2 else OCCLUDED_BGR
                 cv2.circle(out, _pt((x, y)), r, colour, -1, cv2.LINE_AA)
-                cv2.putText(out, str(i + 1), _pt((x + r, y - r)), cv2.FONT_HERSHEY_SIMPLEX, 0.35 * scale, colour, 1, cv2.LINE_AA)
+                cv2.putText(
+                    out,
+                    str(i + 1),
+                    _pt((x + r, y - r)),
+                    cv2.FONT_HERSHEY_SIMPLEX,
+                    0.35 * scale,
+                    colour,
+                    1,
+                    cv2.LINE_AA,
+                )
         if box_xyxy is not None:
             x0, y0, x1, y1 = (int(round(v)) for v in box_xyxy)
             cv2.rectangle(out, (x0, y0), (x1, y1), BOX_BGR, t)
         if text:
-            cv2.putText(out, text, (8, int(22 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (0, 0, 0), 3, cv2.LINE_AA)
-            cv2.putText(out, text, (8, int(22 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (255, 255, 255), 1, cv2.LINE_AA)
+            cv2.putText(
+                out,
+                text,
+                (8, int(22 * scale)),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.6 * scale,
+                (0, 0, 0),
+                3,
+                cv2.LINE_AA,
+            )
+            cv2.putText(
+                out,
+                text,
+                (8, int(22 * scale)),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.6 * scale,
+                (255, 255, 255),
+                1,
+                cv2.LINE_AA,
+            )
         return out
 
 

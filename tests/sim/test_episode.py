@@ -44,21 +44,29 @@ def test_a_full_cycle_passes_through_all_phases_in_order():
     assert first == list(PHASES), phases
     assert phases[len(PHASES)] == "move"  # and on to the next point
     # the rods reached into the previous lift while vibrating
-    depths = [fr.rods_world[:, 2].max() for fr in Episode(sc, render=False).frames(90) if fr.phase == "vibrate"]
+    depths = [
+        fr.rods_world[:, 2].max()
+        for fr in Episode(sc, render=False).frames(90)
+        if fr.phase == "vibrate"
+    ]
     assert max(depths) < -0.5 * sc.vibration.depth_into_previous_m
 
 
 def test_pid_tracks_the_reference_closely():
     ep = Episode(Scenario(seed=7), render=False)
     errs = []
-    for fr in ep.frames(40):
+    for _ in ep.frames(40):
         _, q_ref = ep.trajectory.at(ep.data.time)
         errs.append(np.abs(ep.pid.joints(ep.data) - q_ref))
     assert np.rad2deg(np.max(errs)) < 0.5  # degrees, through moves and insertions
 
 
 def test_visibility_on_a_staged_occlusion():
-    sc = Scenario(seed=8, camera={"width": 320, "height": 320}, distractors={"people": 1, "machines": 0, "buckets": 0})
+    sc = Scenario(
+        seed=8,
+        camera={"width": 320, "height": 320},
+        distractors={"people": 1, "machines": 0, "buckets": 0},
+    )
     ep = Episode(sc)
     m, d = ep.model, ep.data
     fr = next(ep.frames(1))

@@ -23,7 +23,11 @@ def test_model_compiles_and_steps_without_warnings():
 @pytest.mark.parametrize("pixel", [(160.0, 160.0), (40.0, 250.0), (290.0, 30.0)])
 def test_fovy_intrinsics_match_the_renderer(pixel):
     """A small sphere placed on the ray of a pixel renders with its centroid there."""
-    sc = Scenario(seed=2, camera={"width": 320, "height": 320}, distractors={"people": 0, "machines": 0, "buckets": 0})
+    sc = Scenario(
+        seed=2,
+        camera={"width": 320, "height": 320},
+        distractors={"people": 0, "machines": 0, "buckets": 0},
+    )
     model = mujoco.MjModel.from_xml_string(build_mjcf(sc, randomise(sc, np.random.default_rng(0))))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -52,9 +56,16 @@ def test_eq3_without_noise_equals_the_joint_angle():
     model = mujoco.MjModel.from_xml_string(build_mjcf(sc, randomise(sc, np.random.default_rng(0))))
     data = mujoco.MjData(model)
     arm = Arm(sc.machine.boom_m, sc.machine.stick_m)
-    for pin, theta in [((6.0, 1.0, 3.0), 37.0), ((5.0, -2.5, 2.5), -81.5), ((7.5, 0.0, 3.5), 0.0), ((6.5, 2.0, 2.8), 89.0)]:
+    for pin, theta in [
+        ((6.0, 1.0, 3.0), 37.0),
+        ((5.0, -2.5, 2.5), -81.5),
+        ((7.5, 0.0, 3.5), 0.0),
+        ((6.5, 2.0, 2.8), 89.0),
+    ]:
         q = arm.solve(np.array(pin), theta)
-        for i, name in enumerate(("swing", "boom_pitch", "stick_pitch", "mount_pitch", "rack_rotate")):
+        for i, name in enumerate(
+            ("swing", "boom_pitch", "stick_pitch", "mount_pitch", "rack_rotate")
+        ):
             data.qpos[model.joint(name).qposadr[0]] = q[i]
         mujoco.mj_forward(model, data)
         exact = read_sensors(model, data, 0.0)
@@ -65,5 +76,7 @@ def test_eq3_without_noise_equals_the_joint_angle():
 
 
 def test_eq3_wraps_into_the_rack_range():
-    assert rack_angle_eq3_deg(np.array([0.0, 0.0]), np.array([-1.0, 0.0]), 90.0) == pytest.approx(0.0)
+    assert rack_angle_eq3_deg(np.array([0.0, 0.0]), np.array([-1.0, 0.0]), 90.0) == pytest.approx(
+        0.0
+    )
     assert -90 < rack_angle_eq3_deg(np.array([0.0, 0.0]), np.array([0.0, 1.0]), 90.0) <= 90

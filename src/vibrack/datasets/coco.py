@@ -36,13 +36,17 @@ class CocoWriter:
     def add(self, file_name: str, width: int, height: int, box_xyxy, keypoints) -> int:
         """Add an image and (if ``box_xyxy`` is not None) its rack; returns the image id."""
         image_id = len(self.images) + 1
-        self.images.append({"id": image_id, "file_name": file_name, "width": width, "height": height})
+        self.images.append(
+            {"id": image_id, "file_name": file_name, "width": width, "height": height}
+        )
         if box_xyxy is not None:
             x0, y0, x1, y1 = (float(v) for v in box_xyxy)
             kp = np.asarray(keypoints, float)
             flat = []
             for x, y, v in kp:
-                flat += [0.0, 0.0, 0] if v == 0 else [round(float(x), 3), round(float(y), 3), int(v)]
+                flat += (
+                    [0.0, 0.0, 0] if v == 0 else [round(float(x), 3), round(float(y), 3), int(v)]
+                )
             self.annotations.append(
                 {
                     "id": len(self.annotations) + 1,
@@ -77,7 +81,11 @@ def read_coco_keypoints(path: Path) -> dict[str, list[tuple[np.ndarray, np.ndarr
     for ann in doc["annotations"]:
         kp = np.asarray(ann["keypoints"], float)
         if kp.size != 3 * NUM_KEYPOINTS:
-            raise ValueError(f"annotation {ann.get('id')}: {kp.size // 3} keypoints, expected {NUM_KEYPOINTS}")
+            raise ValueError(
+                f"annotation {ann.get('id')}: {kp.size // 3} keypoints, expected {NUM_KEYPOINTS}"
+            )
         x, y, w, h = ann["bbox"]
-        out[names[ann["image_id"]]].append((np.array([x, y, x + w, y + h]), kp.reshape(NUM_KEYPOINTS, 3)))
+        out[names[ann["image_id"]]].append(
+            (np.array([x, y, x + w, y + h]), kp.reshape(NUM_KEYPOINTS, 3))
+        )
     return out

@@ -57,7 +57,9 @@ def parse_label_line(line: str, width: int, height: int) -> tuple[np.ndarray, np
     if len(vals) != 5 + 3 * NUM_KEYPOINTS:
         raise ValueError(f"a pose label has {5 + 3 * NUM_KEYPOINTS} values, got {len(vals)}")
     cx, cy, w, h = vals[1:5]
-    box = np.array([(cx - w / 2) * width, (cy - h / 2) * height, (cx + w / 2) * width, (cy + h / 2) * height])
+    box = np.array(
+        [(cx - w / 2) * width, (cy - h / 2) * height, (cx + w / 2) * width, (cy + h / 2) * height]
+    )
     kp = np.array(vals[5:]).reshape(NUM_KEYPOINTS, 3)
     kp[:, 0] *= width
     kp[:, 1] *= height

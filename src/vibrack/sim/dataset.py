@@ -68,7 +68,9 @@ def ground_truth_record(fr: SimFrame, image_rel: str, split: str) -> dict:
     }
 
 
-def simulate(scenario: Scenario, out: Path, video: bool = False, sheet: bool = False, quiet: bool = False) -> dict:
+def simulate(
+    scenario: Scenario, out: Path, video: bool = False, sheet: bool = False, quiet: bool = False
+) -> dict:
     """Run ``scenario.sequences`` episodes of ``scenario.frames`` frames into ``out``.
 
     Returns a summary: frames per split, labelled racks, seconds, frames per second.
@@ -79,7 +81,9 @@ def simulate(scenario: Scenario, out: Path, video: bool = False, sheet: bool = F
     for split in ("train", "val"):
         (out / "images" / split).mkdir(parents=True, exist_ok=True)
         (out / "labels" / split).mkdir(parents=True, exist_ok=True)
-    (out / "scenario.yaml").write_text(yaml.safe_dump(scenario.model_dump(mode="json"), sort_keys=False))
+    (out / "scenario.yaml").write_text(
+        yaml.safe_dump(scenario.model_dump(mode="json"), sort_keys=False)
+    )
     coco = CocoWriter()
     annot = RackAnnotator()
     total = scenario.sequences * scenario.frames
@@ -90,7 +94,10 @@ def simulate(scenario: Scenario, out: Path, video: bool = False, sheet: bool = F
     t0 = time.perf_counter()
     quality = [int(cv2.IMWRITE_JPEG_QUALITY), scenario.jpeg_quality]
     columns = (TextColumn("simulating"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
-    with (out / "ground_truth.jsonl").open("w") as gt, Progress(*columns, disable=quiet) as progress:
+    with (
+        (out / "ground_truth.jsonl").open("w") as gt,
+        Progress(*columns, disable=quiet) as progress,
+    ):
         task = progress.add_task("frames", total=total)
         n = 0
         for s in range(scenario.sequences):
@@ -113,11 +120,18 @@ def simulate(scenario: Scenario, out: Path, video: bool = False, sheet: bool = F
                     counts[split] += 1
                     if video:
                         if writer is None:
-                            writer = cv2.VideoWriter(str(out / "video.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), scenario.fps, (W, H))
+                            writer = cv2.VideoWriter(
+                                str(out / "video.mp4"),
+                                cv2.VideoWriter_fourcc(*"mp4v"),
+                                scenario.fps,
+                                (W, H),
+                            )
                         writer.write(bgr)
                     if sheet and n in sheet_at:
                         text = f"{fr.sequence} t={fr.t_s:.1f}s {fr.phase} theta={fr.angle_deg:.1f}"
-                        sheet_images.append(annot.annotate(bgr, lab.keypoints_2d, lab.box_xyxy, text))
+                        sheet_images.append(
+                            annot.annotate(bgr, lab.keypoints_2d, lab.box_xyxy, text)
+                        )
                     n += 1
                     progress.advance(task)
             finally:
@@ -129,4 +143,9 @@ def simulate(scenario: Scenario, out: Path, video: bool = False, sheet: bool = F
     if sheet and sheet_images:
         cv2.imwrite(str(out / "contact_sheet.png"), contact_sheet(sheet_images))
     seconds = time.perf_counter() - t0
-    return {**counts, "frames": n, "seconds": seconds, "fps": n / seconds if seconds > 0 else float("nan")}
+    return {
+        **counts,
+        "frames": n,
+        "seconds": seconds,
+        "fps": n / seconds if seconds > 0 else float("nan"),
+    }

@@ -69,7 +69,9 @@ class Episode:
         render: False skips the renderer (labels without occlusion test).
     """
 
-    def __init__(self, scenario: Scenario, index: int = 0, render: bool = True, overhead: bool = False):
+    def __init__(
+        self, scenario: Scenario, index: int = 0, render: bool = True, overhead: bool = False
+    ):
         self.scenario = scenario
         self.index = index
         self.sequence = f"seq{index:03d}"
@@ -82,7 +84,12 @@ class Episode:
         start = int(self.rng.integers(len(points)))  # episodes start at different points
         points = points[start:] + points[:start]
         arm = Arm(scenario.machine.boom_m, scenario.machine.stick_m)
-        home_pin = np.array([5.5, 0.0, pin_height_for_tip(2.0, self.dims.height_m, self.dims.rod_length_m)])
+        # start at travel height in the middle of the band, rack straight
+        travel_tip = scenario.block.layer_m + scenario.vibration.travel_clearance_m
+        mid = (scenario.block.near_m + scenario.block.far_m) / 2
+        home_pin = np.array(
+            [mid, 0.0, pin_height_for_tip(travel_tip, self.dims.height_m, self.dims.rod_length_m)]
+        )
         q_home = arm.solve(home_pin, 0.0)
         self.trajectory = CycleTrajectory(scenario, points, q_home)
         self.pid = JointPID(self.model)
@@ -108,7 +115,11 @@ class Episode:
         kinds = self.variation.distractor_kinds
         self.d_kind = kinds
         self.d_mocap = np.array(
-            [self.model.body_mocapid[self.model.body(f"distractor_{i}").id] for i in range(len(kinds))], dtype=int
+            [
+                self.model.body_mocapid[self.model.body(f"distractor_{i}").id]
+                for i in range(len(kinds))
+            ],
+            dtype=int,
         )
         lo, hi = self.scenario.distractors.speed_m_s
         self.d_speed = self.rng.uniform(lo, hi, len(kinds))

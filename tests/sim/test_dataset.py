@@ -1,0 +1,88 @@
+"""The written data set: layout, YOLO labels, COCO, ground truth, Ultralytics loading."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from vibrack.datasets.coco import read_coco_keypoints
+from vibrack.datasets.yolo import parse_label_line
+from vibrack.sim.dataset import simulate
+from vibrack.sim.scenario import Scenario
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim")
+    sc = Scenario(
+        seed=9, frames=5, sequences=2, val_fraction=0.5, camera={"width": 320, "height": 320}
+    )
+    summary = simulate(sc, out, video=True, sheet=True, quiet=True)
+    return out, summary
+
+
+def test_layout_and_split(dataset):
+    out, summary = dataset
+    assert summary["train"] == 5 and summary["val"] == 5  # one sequence each: split by sequence
+    for name in (
+        "data.yaml",
+        "annotations.json",
+        "ground_truth.jsonl",
+        "video.mp4",
+        "contact_sheet.png",
+        "scenario.yaml",
+    ):
+        assert (out / name).is_file(), name
+    assert len(list((out / "images" / "train").glob("*.jpg"))) == 5
+    spec = yaml.safe_load((out / "data.yaml").read_text())
+    assert (
+        spec["kpt_shape"] == [10, 3]
+        and spec["names"] == {0: "rack"}
+        and len(spec["flip_idx"]) == 10
+    )
+
+
+def test_yolo_labels_coco_and_ground_truth_agree(dataset):
+    out, _ = dataset
+    coco = read_coco_keypoints(out / "annotations.json")
+    records = [json.loads(line) for line in (out / "ground_truth.jsonl").read_text().splitlines()]
+    assert len(records) == 10
+    for rec in records:
+        W, H = rec["image_size"]
+        kp = np.array(rec["keypoints_2d"])
+        label = (
+            (out / rec["image"].replace("images/", "labels/").replace(".jpg", ".txt"))
+            .read_text()
+            .strip()
+        )
+        box, kp_yolo = parse_label_line(label, W, H)
+        np.testing.assert_allclose(kp_yolo[kp[:, 2] > 0], kp[kp[:, 2] > 0], atol=1e-3 * W)
+        ((coco_box, coco_kp),) = coco[rec["image"]]
+        np.testing.assert_allclose(coco_box, box, atol=1e-3 * W)
+        np.testing.assert_allclose(coco_kp[:, 2], kp[:, 2])
+        for key in (
+            "split",
+            "sequence",
+            "t",
+            "phase",
+            "K",
+            "angle_deg",
+            "sensor_angle_deg",
+            "keypoints_3d_cam",
+            "rods_world",
+            "sensors",
+            "sensors_true",
+        ):
+            assert key in rec
+        assert abs(rec["sensor_angle_deg"] - rec["angle_deg"]) < 10  # noisy Eq. 3 near the truth
+
+
+def test_ultralytics_accepts_the_data_set(dataset):
+    ultralytics = pytest.importorskip("ultralytics", reason="the detector extra is not installed")
+    from ultralytics.data.utils import check_det_dataset
+
+    out, _ = dataset
+    info = check_det_dataset(str(out / "data.yaml"))
+    assert info["kpt_shape"] == [10, 3] and info["nc"] == 1
+    assert ultralytics.__version__.startswith("8.")
