@@ -134,7 +134,7 @@ def simulate(
         summary = run_simulation(sc, out, video=video, sheet=sheet)
     except VibrackError as err:
         fail(str(err))
-    except ImportError as err:
+    except ModuleNotFoundError as err:
         fail(f"the simulator needs MuJoCo: pip install -e '.[sim]' ({err})")
     typer.echo(
         f"wrote {summary['frames']} frames ({summary['train']} train, {summary['val']} val, "

@@ -86,3 +86,23 @@ def test_ultralytics_accepts_the_data_set(dataset):
     info = check_det_dataset(str(out / "data.yaml"))
     assert info["kpt_shape"] == [10, 3] and info["nc"] == 1
     assert ultralytics.__version__.startswith("8.")
+
+
+@pytest.mark.parametrize("backend", ["osmesa", "glx"])
+def test_a_missing_gl_backend_is_one_clear_line(tmp_path, backend):
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, MUJOCO_GL=backend, DISPLAY="")
+    code = "from vibrack.cli import main; main()"
+    proc = subprocess.run(
+        [sys.executable, "-c", code, "simulate", "--out", str(tmp_path / "x"), "--frames", "1"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: ") and "MUJOCO_GL=egl" in last and "Traceback" not in proc.stderr

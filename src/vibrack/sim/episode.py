@@ -15,10 +15,28 @@ from dataclasses import dataclass
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the import
 
-import mujoco  # noqa: E402
+from vibrack.errors import VibrackError  # noqa: E402
+
+
+class RenderingUnavailable(VibrackError):
+    """Headless OpenGL could not start."""
+
+
+_GL_HELP = (
+    "use MUJOCO_GL=egl with Mesa's EGL installed (Debian: apt-get install libegl1 libgl1-mesa-dri)"
+)
+
+try:
+    import mujoco  # noqa: E402
+except ModuleNotFoundError:
+    raise
+except (ImportError, AttributeError, OSError) as err:  # a GL backend that cannot load
+    raise RenderingUnavailable(
+        "rendering_unavailable",
+        f"MuJoCo cannot load MUJOCO_GL={os.environ['MUJOCO_GL']} ({err}); {_GL_HELP}",
+    ) from None
 import numpy as np  # noqa: E402
 
-from vibrack.errors import VibrackError  # noqa: E402
 from vibrack.geometry.angles import wrap_rack_angle_deg  # noqa: E402
 from vibrack.sim.camera import CameraPose, camera_pose  # noqa: E402
 from vibrack.sim.controller import CycleTrajectory, JointPID, plan_block  # noqa: E402
@@ -34,10 +52,6 @@ DISTRACTOR_AREAS = {
     "machine": ((11.0, 17.0), (-9.0, 9.0)),
     "bucket": ((4.5, 9.0), (-4.5, 4.5)),
 }
-
-
-class RenderingUnavailable(VibrackError):
-    """Headless OpenGL could not start."""
 
 
 @dataclass
@@ -105,9 +119,7 @@ class Episode:
                 self.renderer = mujoco.Renderer(self.model, cam.height, cam.width)
             except Exception as err:  # noqa: BLE001 - any GL failure means the same to a user
                 raise RenderingUnavailable(
-                    "rendering_unavailable",
-                    f"cannot render headless ({err}); install Mesa's EGL (Debian: libegl1 libgl1-mesa-dri) "
-                    "and keep MUJOCO_GL=egl",
+                    "rendering_unavailable", f"cannot render headless ({err}); {_GL_HELP}"
                 ) from None
 
     # ------------------------------------------------------------- distractors
