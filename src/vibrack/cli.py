@@ -143,6 +143,54 @@ def simulate(
 
 
 @app.command()
+def train(
+    data: Annotated[
+        Path, typer.Option(help="Ultralytics pose data.yaml (e.g. from vibrack simulate)")
+    ],
+    model: Annotated[
+        str, typer.Option(help="yolov8{n,s,m}-pose-lska or yolov8{n,s,m}-pose")
+    ] = "yolov8n-pose-lska",
+    weights: Annotated[
+        Path | None, typer.Option(help="start from these weights (fine-tuning)")
+    ] = None,
+    epochs: Annotated[int, typer.Option(help="epochs")] = 30,
+    imgsz: Annotated[int, typer.Option(help="training image size, pixels")] = 320,
+    batch: Annotated[int, typer.Option(help="batch size")] = 16,
+    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+    device: Annotated[str, typer.Option(help="cpu, or a CUDA device such as 0")] = "cpu",
+    project: Annotated[Path, typer.Option(help="runs folder")] = Path("runs/pose"),
+    name: Annotated[str, typer.Option(help="run name")] = "train",
+    resume: Annotated[
+        bool, typer.Option("--resume", help="resume the run whose last.pt is --weights")
+    ] = False,
+) -> None:
+    """Train a keypoint model (from YAML, offline, seeded)."""
+    if not data.is_file() and not resume:
+        fail(f"{data}: no such data set file (make one with: vibrack simulate --out DIR)")
+    try:
+        from vibrack.detect.train import train_pose
+    except ModuleNotFoundError as err:
+        fail(f"training needs the detector extra: pip install -e '.[detect]' ({err})")
+    try:
+        run = train_pose(
+            data,
+            model,
+            weights,
+            project,
+            name,
+            resume,
+            epochs=epochs,
+            imgsz=imgsz,
+            batch=batch,
+            seed=seed,
+            device=device,
+        )
+    except (FileNotFoundError, ValueError) as err:
+        fail(str(err))
+    typer.echo(f"trained: {run}/weights/best.pt")
+
+
+@app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="output folder")] = Path("out/demo"),
     seed: Annotated[int, typer.Option(help="random seed")] = 7,

@@ -1,0 +1,91 @@
+"""LSKA from its definition, and the model YAMLs built through Ultralytics' parser."""
+
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from vibrack.detect.lska import LSKA, LSKA_KERNELS, SPPF_LSKA
+from vibrack.detect.register import model_yaml, register
+
+
+@pytest.mark.parametrize("k", sorted(LSKA_KERNELS))
+def test_lska_keeps_the_shape_and_uses_the_kernel_table(k):
+    m = LSKA(8, k)
+    x = torch.randn(2, 8, 40, 40)
+    assert m(x).shape == x.shape
+    k0, ks, dil = LSKA_KERNELS[k]
+    assert m.conv0h.kernel_size == (1, k0) and m.conv0v.kernel_size == (k0, 1)
+    assert m.conv_spatial_h.kernel_size == (1, ks) and m.conv_spatial_h.dilation[1] == dil
+    assert m.conv0h.groups == 8 and m.conv1.kernel_size == (1, 1)
+    # the receptive field of the separable chain is the nominal k
+    rf = (k0 - 1) + (ks - 1) * dil + 1
+    assert rf == k
+
+
+def test_lska_is_an_attention_gate():
+    m = LSKA(4, 7)
+    with torch.no_grad():
+        m.conv1.weight.zero_()
+        m.conv1.bias.fill_(1.0)
+    x = torch.randn(1, 4, 16, 16)
+    assert torch.allclose(m(x), x)  # attention of ones leaves the input as it is
+
+
+def test_bad_kernel_is_refused():
+    with pytest.raises(ValueError, match="one of"):
+        LSKA(8, 9)
+
+
+def test_sppf_lska_shapes():
+    assert SPPF_LSKA(64, 64)(torch.randn(1, 64, 10, 10)).shape == (1, 64, 10, 10)
+
+
+@pytest.mark.parametrize("scale", ["n", "s", "m"])
+def test_lska_yamls_build_and_carry_the_modules(scale):
+    register()
+    from ultralytics import YOLO
+
+    lska = YOLO(str(model_yaml(f"yolov8{scale}-pose-lska")), task="pose")
+    base = YOLO(str(model_yaml(f"yolov8{scale}-pose")), task="pose")
+    kinds = {type(m).__name__ for m in lska.model.modules()}
+    assert {"LSKA", "SPPF_LSKA"} <= kinds
+    assert lska.model.kpt_shape == [10, 3]
+    n_lska = sum(p.numel() for p in lska.model.parameters())
+    n_base = sum(p.numel() for p in base.model.parameters())
+    assert n_base < n_lska < 1.2 * n_base
+    out = lska.model(torch.zeros(1, 3, 160, 160))
+    assert out is not None
+
+
+def test_unknown_model_names_are_listed():
+    with pytest.raises(FileNotFoundError, match="yolov8n-pose-lska"):
+        model_yaml("yolov9-pose")
+
+
+def test_a_trained_checkpoint_loads_in_a_fresh_process(tiny_run):
+    """Pickled class paths: a new interpreter that never imported vibrack loads it."""
+    best = tiny_run / "weights" / "best.pt"
+    code = (
+        "import sys; from ultralytics import YOLO; m = YOLO(sys.argv[1]);"
+        "names = {type(x).__name__ for x in m.model.modules()};"
+        "assert 'LSKA' in names and 'SPPF_LSKA' in names, names; print('ok')"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code, str(best)], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0 and "ok" in proc.stdout, proc.stderr[-2000:]
+
+
+def test_the_trained_model_exports_to_onnx(tiny_run):
+    from ultralytics import YOLO
+
+    path = YOLO(str(tiny_run / "weights" / "best.pt")).export(
+        format="onnx", imgsz=160, simplify=False, dynamic=False
+    )
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    (out,) = sess.run(None, {sess.get_inputs()[0].name: torch.zeros(1, 3, 160, 160).numpy()})
+    assert out.shape[1] == 4 + 1 + 3 * 10  # box, class score, 10 keypoints x (x, y, conf)
