@@ -89,3 +89,26 @@ def test_the_trained_model_exports_to_onnx(tiny_run):
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     (out,) = sess.run(None, {sess.get_inputs()[0].name: torch.zeros(1, 3, 160, 160).numpy()})
     assert out.shape[1] == 4 + 1 + 3 * 10  # box, class score, 10 keypoints x (x, y, conf)
+
+
+def test_onnx_detector_matches_ultralytics_predict(tiny_run, tiny_dataset):
+    """Our ONNX Runtime path (letterbox, decode, NMS, back to pixels) = Ultralytics' predict."""
+    import cv2
+    import numpy as np
+    from ultralytics import YOLO
+
+    from vibrack.detect.onnx_detector import OnnxRackDetector
+
+    best = tiny_run / "weights" / "best.pt"
+    onnx_path = YOLO(str(best)).export(format="onnx", imgsz=160, simplify=False, dynamic=False)
+    image_path = sorted((tiny_dataset.parent / "images" / "val").glob("*.jpg"))[0]
+    image = cv2.imread(str(image_path))
+    ref = YOLO(str(best)).predict(image, imgsz=160, conf=0.0, iou=0.7, max_det=300, verbose=False)[0]
+    ours = OnnxRackDetector(onnx_path, conf=0.0, iou=0.7).raw(image)
+    assert len(ours) > 0 and len(ref.boxes) > 0
+    top_ref = int(np.argmax(ref.boxes.conf.numpy()))
+    top_ours = int(np.argmax(ours[:, 4]))
+    np.testing.assert_allclose(ours[top_ours, :4], ref.boxes.xyxy.numpy()[top_ref], atol=0.5)
+    np.testing.assert_allclose(ours[top_ours, 4], ref.boxes.conf.numpy()[top_ref], atol=1e-3)
+    kp_ref = ref.keypoints.data.numpy()[top_ref]
+    np.testing.assert_allclose(ours[top_ours, 5:].reshape(10, 3)[:, :2], kp_ref[:, :2], atol=0.5)

@@ -1,0 +1,149 @@
+"""The rack detector at run time: an exported LSKA-YOLOv8-Pose model in ONNX Runtime.
+
+No torch on the vehicle terminal: letterbox, inference, decoding, NMS and the mapping
+of keypoints back to image pixels are done here with NumPy and OpenCV, reproducing
+Ultralytics' own ``predict`` (tested against it on the same image and weights).
+
+Output convention: keypoints (10, 3) as x, y in image pixels (RACK_GEOMETRY.md) and a
+confidence in [0, 1]; the box (4,) xyxy pixels.  When several racks are detected the
+closest one, i.e. the largest box, is kept (as the paper does) and ``racks_in_view``
+says how many there were.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vibrack.errors import VibrackError
+from vibrack.rack import NUM_KEYPOINTS
+
+LETTERBOX_FILL = 114
+
+
+class DetectorError(VibrackError):
+    """A model file that cannot be used."""
+
+
+@dataclass
+class RackDetection:
+    """The kept rack of one image.
+
+    Attributes:
+        box_xyxy: (4,) pixels.
+        score: detection confidence in [0, 1].
+        keypoints: (10, 3) x, y pixels and confidence.
+        racks_in_view: detections after NMS (the largest box is this one).
+    """
+
+    box_xyxy: np.ndarray
+    score: float
+    keypoints: np.ndarray
+    racks_in_view: int
+
+
+def letterbox(image: np.ndarray, size: int) -> tuple[np.ndarray, float, tuple[int, int]]:
+    """Resize keeping the aspect ratio and pad to size x size (Ultralytics' LetterBox).
+
+    Returns (padded image, scale r, (left, top) padding in pixels).
+    """
+    h, w = image.shape[:2]
+    r = min(size / h, size / w)
+    new_w, new_h = int(round(w * r)), int(round(h * r))
+    dw, dh = (size - new_w) / 2, (size - new_h) / 2
+    if (w, h) != (new_w, new_h):
+        image = cv2.resize(image, (new_w, new_h), interpolation=cv2.INTER_LINEAR)
+    top, bottom = int(round(dh - 0.1)), int(round(dh + 0.1))
+    left, right = int(round(dw - 0.1)), int(round(dw + 0.1))
+    fill = (LETTERBOX_FILL,) * 3
+    out = cv2.copyMakeBorder(image, top, bottom, left, right, cv2.BORDER_CONSTANT, value=fill)
+    return out, r, (left, top)
+
+
+def nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
+    """Greedy non-maximum suppression; indices kept, best first."""
+    order = np.argsort(-scores)
+    keep = []
+    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    while len(order):
+        i = order[0]
+        keep.append(i)
+        xx0 = np.maximum(boxes[i, 0], boxes[order[1:], 0])
+        yy0 = np.maximum(boxes[i, 1], boxes[order[1:], 1])
+        xx1 = np.minimum(boxes[i, 2], boxes[order[1:], 2])
+        yy1 = np.minimum(boxes[i, 3], boxes[order[1:], 3])
+        inter = np.clip(xx1 - xx0, 0, None) * np.clip(yy1 - yy0, 0, None)
+        ious = inter / (area[i] + area[order[1:]] - inter + 1e-12)
+        order = order[1:][ious <= iou]
+    return np.array(keep, dtype=int)
+
+
+class OnnxRackDetector:
+    """Rack keypoints from an ONNX export of a pose model.
+
+    Args:
+        path: the .onnx file (``vibrack export`` or Ultralytics ``export(format='onnx')``).
+        conf: minimum detection confidence.
+        iou: NMS IoU threshold.
+        threads: ONNX Runtime intra-op threads (2 on the terminal's CPU).
+    """
+
+    def __init__(self, path: str | Path, conf: float = 0.25, iou: float = 0.7, threads: int = 2):
+        import onnxruntime as ort
+
+        path = Path(path)
+        if not path.is_file():
+            raise DetectorError("invalid_input", f"{path}: no such model file (export one with vibrack export)")
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        try:
+            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as err:  # noqa: BLE001 - ORT raises its own exception types
+            raise DetectorError("invalid_input", f"{path}: not a usable ONNX model ({err})") from None
+        inp = self.session.get_inputs()[0]
+        self.input_name = inp.name
+        self.size = int(inp.shape[2]) if isinstance(inp.shape[2], int) else 640
+        out = self.session.get_outputs()[0].shape
+        if isinstance(out[1], int) and out[1] != 5 + 3 * NUM_KEYPOINTS:
+            raise DetectorError(
+                "invalid_input", f"{path}: outputs {out[1]} channels, a 10-keypoint pose model gives {5 + 3 * NUM_KEYPOINTS}"
+            )
+        self.conf, self.iou = conf, iou
+
+    def raw(self, image_bgr: np.ndarray) -> np.ndarray:
+        """All detections after NMS, (n, 5 + 30): x0, y0, x1, y1, score, keypoints, image pixels."""
+        padded, r, (left, top) = letterbox(image_bgr, self.size)
+        blob = padded[:, :, ::-1].transpose(2, 0, 1)[None].astype(np.float32) / 255.0
+        (pred,) = self.session.run(None, {self.input_name: np.ascontiguousarray(blob)})
+        p = pred[0].T  # (N, 35): cx, cy, w, h, score, kpts
+        p = p[p[:, 4] >= self.conf]
+        if len(p) == 0:
+            return np.zeros((0, 5 + 3 * NUM_KEYPOINTS))
+        boxes = np.column_stack([p[:, 0] - p[:, 2] / 2, p[:, 1] - p[:, 3] / 2, p[:, 0] + p[:, 2] / 2, p[:, 1] + p[:, 3] / 2])
+        keep = nms(boxes, p[:, 4], self.iou)
+        boxes, p = boxes[keep], p[keep]
+        kp = p[:, 5:].reshape(-1, NUM_KEYPOINTS, 3).copy()
+        offset = np.array([left, top])
+        boxes = (boxes - np.tile(offset, 2)) / r
+        kp[..., :2] = (kp[..., :2] - offset) / r
+        h, w = image_bgr.shape[:2]
+        boxes = np.clip(boxes, 0, [w, h, w, h])
+        return np.column_stack([boxes, p[:, 4], kp.reshape(len(kp), -1)])
+
+    def detect(self, image_bgr: np.ndarray) -> RackDetection | None:
+        """The closest rack (largest box) of an image (H, W, 3) BGR, or None."""
+        dets = self.raw(image_bgr)
+        if len(dets) == 0:
+            return None
+        area = (dets[:, 2] - dets[:, 0]) * (dets[:, 3] - dets[:, 1])
+        best = dets[int(np.argmax(area))]
+        return RackDetection(
+            box_xyxy=best[:4].copy(),
+            score=float(best[4]),
+            keypoints=best[5:].reshape(NUM_KEYPOINTS, 3).copy(),
+            racks_in_view=len(dets),
+        )
