@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -14,10 +15,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # torchvision's model zoo loads CUDA bindings that crash when imported *after* MuJoCo has
 # made its EGL context (seen with torch 2.14.1 + MuJoCo 4.0.1 + Mesa); the other order is
 # fine, so load them first when they are installed.
-try:
+with contextlib.suppress(ImportError):
     import torchvision.models  # noqa: F401
-except ImportError:
-    pass
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -103,7 +103,9 @@ def test_onnx_detector_matches_ultralytics_predict(tiny_run, tiny_dataset):
     onnx_path = YOLO(str(best)).export(format="onnx", imgsz=160, simplify=False, dynamic=False)
     image_path = sorted((tiny_dataset.parent / "images" / "val").glob("*.jpg"))[0]
     image = cv2.imread(str(image_path))
-    ref = YOLO(str(best)).predict(image, imgsz=160, conf=0.0, iou=0.7, max_det=300, verbose=False)[0]
+    ref = YOLO(str(best)).predict(image, imgsz=160, conf=0.0, iou=0.7, max_det=300, verbose=False)[
+        0
+    ]
     ours = OnnxRackDetector(onnx_path, conf=0.0, iou=0.7).raw(image)
     assert len(ours) > 0 and len(ref.boxes) > 0
     top_ref = int(np.argmax(ref.boxes.conf.numpy()))

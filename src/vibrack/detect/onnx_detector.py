@@ -96,21 +96,26 @@ class OnnxRackDetector:
 
         path = Path(path)
         if not path.is_file():
-            raise DetectorError("invalid_input", f"{path}: no such model file (export one with vibrack export)")
+            raise DetectorError(
+                "invalid_input", f"{path}: no such model file (export one with vibrack export)"
+            )
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
         try:
             self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
         except Exception as err:  # noqa: BLE001 - ORT raises its own exception types
-            raise DetectorError("invalid_input", f"{path}: not a usable ONNX model ({err})") from None
+            raise DetectorError(
+                "invalid_input", f"{path}: not a usable ONNX model ({err})"
+            ) from None
         inp = self.session.get_inputs()[0]
         self.input_name = inp.name
         self.size = int(inp.shape[2]) if isinstance(inp.shape[2], int) else 640
         out = self.session.get_outputs()[0].shape
         if isinstance(out[1], int) and out[1] != 5 + 3 * NUM_KEYPOINTS:
             raise DetectorError(
-                "invalid_input", f"{path}: outputs {out[1]} channels, a 10-keypoint pose model gives {5 + 3 * NUM_KEYPOINTS}"
+                "invalid_input",
+                f"{path}: outputs {out[1]} channels, a 10-keypoint pose model gives {5 + 3 * NUM_KEYPOINTS}",
             )
         self.conf, self.iou = conf, iou
 
@@ -123,7 +128,14 @@ class OnnxRackDetector:
         p = p[p[:, 4] >= self.conf]
         if len(p) == 0:
             return np.zeros((0, 5 + 3 * NUM_KEYPOINTS))
-        boxes = np.column_stack([p[:, 0] - p[:, 2] / 2, p[:, 1] - p[:, 3] / 2, p[:, 0] + p[:, 2] / 2, p[:, 1] + p[:, 3] / 2])
+        boxes = np.column_stack(
+            [
+                p[:, 0] - p[:, 2] / 2,
+                p[:, 1] - p[:, 3] / 2,
+                p[:, 0] + p[:, 2] / 2,
+                p[:, 1] + p[:, 3] / 2,
+            ]
+        )
         keep = nms(boxes, p[:, 4], self.iou)
         boxes, p = boxes[keep], p[keep]
         kp = p[:, 5:].reshape(-1, NUM_KEYPOINTS, 3).copy()
