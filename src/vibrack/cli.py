@@ -190,6 +190,47 @@ def train(
     typer.echo(f"trained: {run}/weights/best.pt")
 
 
+@app.command("evaluate-detector")
+def evaluate_detector(
+    data: Annotated[Path, typer.Option(help="data set folder (with data.yaml) or its data.yaml")],
+    weights: Annotated[Path, typer.Option(help=".onnx or .pt weights")] = Path(
+        "weights/rack_pose.onnx"
+    ),
+    imgsz: Annotated[int, typer.Option(help="export size for a .pt")] = 640,
+    threads: Annotated[int, typer.Option(help="ONNX Runtime threads")] = 2,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """AP50, AP50-95, AR, keypoint pixel error, parameters, size and latency of a model."""
+    from vibrack.errors import VibrackError
+
+    if not weights.is_file():
+        fail(f"{weights}: no such weights file (train one with vibrack train, or give --weights)")
+    try:
+        from vibrack.detect.evaluate import evaluate_detector as run_eval
+
+        scores = run_eval(data, weights, imgsz, threads, quiet=as_json)
+    except VibrackError as err:
+        fail(str(err))
+    except ModuleNotFoundError as err:
+        fail(f"the detector needs its extra: pip install -e '.[detect]' ({err})")
+    if as_json:
+        typer.echo(json.dumps(scores))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{weights} on {data} ({scores['images']} images)")
+    for key in ("ap50", "ap50_95", "ar", "kpt_err_px", "params_m", "size_mb", "latency_ms"):
+        table.add_column(key, justify="right")
+    table.add_row(
+        *(
+            f"{scores[k]:.3f}"
+            for k in ("ap50", "ap50_95", "ar", "kpt_err_px", "params_m", "size_mb", "latency_ms")
+        )
+    )
+    Console().print(table)
+
+
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="output folder")] = Path("out/demo"),

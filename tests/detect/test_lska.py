@@ -114,3 +114,30 @@ def test_onnx_detector_matches_ultralytics_predict(tiny_run, tiny_dataset):
     np.testing.assert_allclose(ours[top_ours, 4], ref.boxes.conf.numpy()[top_ref], atol=1e-3)
     kp_ref = ref.keypoints.data.numpy()[top_ref]
     np.testing.assert_allclose(ours[top_ours, 5:].reshape(10, 3)[:, :2], kp_ref[:, :2], atol=0.5)
+
+
+def test_evaluate_detector_cli_prints_the_documented_json(tiny_run, tiny_dataset):
+    import json
+
+    from typer.testing import CliRunner
+
+    from vibrack.cli import app
+
+    res = CliRunner().invoke(
+        app,
+        [
+            "evaluate-detector",
+            "--data",
+            str(tiny_dataset.parent),
+            "--weights",
+            str(tiny_run / "weights" / "best.pt"),
+            "--imgsz",
+            "160",
+            "--json",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    for key in ("ap50", "ap50_95", "ar", "kpt_err_px", "params_m", "size_mb", "latency_ms"):
+        assert key in out
+    assert 3.0 < out["params_m"] < 4.0 and out["images"] == 4 and 0.0 <= out["ap50"] <= 1.0

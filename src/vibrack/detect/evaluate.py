@@ -1,0 +1,103 @@
+"""``vibrack evaluate-detector``: keypoint AP / AR / pixel error / size / latency of a model
+on a data set's validation split (YOLO-pose labels), through the ONNX Runtime detector.
+
+Weights: an ``.onnx`` file is used as it is; a ``.pt`` is exported to ONNX first (needs
+Ultralytics).  Latency is the mean wall time of one ``detect`` call (letterbox,
+inference, decoding) with the detector's thread count, after two warm-up frames.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+from rich.progress import Progress
+
+from vibrack.datasets.yolo import parse_label_line
+from vibrack.detect.metrics import ImageResult, score_keypoints
+from vibrack.detect.onnx_detector import DetectorError, OnnxRackDetector
+
+
+def to_onnx(weights: Path, imgsz: int) -> Path:
+    """An ONNX file for ``weights`` (exported beside a .pt if needed)."""
+    weights = Path(weights)
+    if weights.suffix == ".onnx":
+        return weights
+    if weights.suffix != ".pt":
+        raise DetectorError("invalid_input", f"{weights}: give a .onnx or an Ultralytics .pt file")
+    from vibrack.detect.register import offline_ultralytics, register
+
+    offline_ultralytics()
+    register()
+    from ultralytics import YOLO
+
+    return Path(
+        YOLO(str(weights)).export(format="onnx", imgsz=imgsz, simplify=False, dynamic=False)
+    )
+
+
+def count_parameters(onnx_path: Path) -> int:
+    """Parameters of an ONNX model: the elements of its weight initialisers."""
+    import onnx
+
+    model = onnx.load(str(onnx_path))
+    return int(sum(np.prod(t.dims) for t in model.graph.initializer if len(t.dims) > 0))
+
+
+def evaluate_detector(
+    data_root: Path, weights: Path, imgsz: int = 640, threads: int = 2, quiet: bool = False
+) -> dict:
+    """Scores of ``weights`` on the validation split of the data set at ``data_root``."""
+    data_root = Path(data_root)
+    spec_path = data_root / "data.yaml" if data_root.is_dir() else data_root
+    if not spec_path.is_file():
+        raise DetectorError(
+            "invalid_input", f"{spec_path}: no data.yaml (make a data set with vibrack simulate)"
+        )
+    spec = yaml.safe_load(spec_path.read_text())
+    root = Path(spec.get("path") or spec_path.parent)
+    images = sorted((root / spec["val"]).glob("*.jpg"))
+    if not images:
+        raise DetectorError("invalid_input", f"{root / spec['val']}: no validation images")
+    onnx_path = to_onnx(weights, imgsz)
+    det = OnnxRackDetector(onnx_path, conf=0.001, threads=threads)
+    results, latencies = [], []
+    with Progress(disable=quiet) as progress:
+        task = progress.add_task("evaluating", total=len(images))
+        for k, img_path in enumerate(images):
+            image = cv2.imread(str(img_path))
+            if image is None:
+                raise DetectorError("invalid_input", f"{img_path}: unreadable image")
+            H, W = image.shape[:2]
+            label = Path(str(img_path).replace("/images/", "/labels/")).with_suffix(".txt")
+            gts = [
+                parse_label_line(line, W, H)
+                for line in label.read_text().splitlines()
+                if line.strip()
+            ]
+            t0 = time.perf_counter()
+            raw = det.raw(image)
+            if k >= 2:
+                latencies.append(time.perf_counter() - t0)
+            gt_kp = np.array([g[1] for g in gts]).reshape(-1, 10, 3)
+            gt_area = np.array([(g[0][2] - g[0][0]) * (g[0][3] - g[0][1]) for g in gts])
+            results.append(ImageResult(gt_kp, gt_area, raw[:, 5:].reshape(-1, 10, 3), raw[:, 4]))
+            progress.advance(task)
+    s = score_keypoints(results)
+    return {
+        "ap50": s.ap50,
+        "ap50_95": s.ap50_95,
+        "ar": s.ar,
+        "kpt_err_px": s.kpt_err_px,
+        "params_m": count_parameters(onnx_path) / 1e6,
+        "size_mb": onnx_path.stat().st_size / 1e6,
+        "latency_ms": 1e3 * float(np.mean(latencies)) if latencies else float("nan"),
+        "images": len(images),
+        "racks": s.ground_truth,
+        "imgsz": det.size,
+        "threads": threads,
+        "weights": str(weights),
+    }
