@@ -106,3 +106,18 @@ def test_a_missing_gl_backend_is_one_clear_line(tmp_path, backend):
     assert proc.returncode == 2
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("error: ") and "MUJOCO_GL=egl" in last and "Traceback" not in proc.stderr
+
+
+def test_crop_dataset_keeps_the_labels(dataset, tmp_path):
+    from vibrack.datasets.crops import make_crop_dataset
+
+    out, _ = dataset
+    spec = make_crop_dataset(out, tmp_path / "crops", size=256, whole_fraction=0.0, seed=1)
+    assert spec.is_file()
+    crops = sorted((tmp_path / "crops" / "labels" / "val").glob("*.txt"))
+    assert len(crops) == 5
+    for lab in crops:
+        box, kp = parse_label_line(lab.read_text().strip(), 256, 256)
+        # the rack fills the crop: its box is 1 / 1.4 of the side along its larger extent
+        assert 0.6 < max(box[2] - box[0], box[3] - box[1]) / 256 < 0.8
+        assert np.all(kp[kp[:, 2] > 0, :2] >= -0.5) and np.all(kp[kp[:, 2] > 0, :2] <= 255.5)

@@ -1,0 +1,109 @@
+"""Rack-centred crops of a YOLO-pose data set, for the crop stage of the detector.
+
+At run time the detector tracks the rack's box and runs the pose model on a square
+crop around it (``vibrack.detect.tracker``), so the rack fills most of the model's
+input.  This module makes the matching training data: for every labelled image a
+square crop around its box, side = max(w, h) x U(scale range), centre jittered, resized
+to ``size``; labels transformed, points falling outside the crop get v = 0.  A share of
+images is also kept whole (letterboxed to ``size``) so the same model finds the rack
+when there is no track yet.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from vibrack.datasets.yolo import SPLITS, label_line, parse_label_line, write_data_yaml
+
+#: crop side as a multiple of the box's larger side (the tracker uses the middle)
+CROP_SCALE = (1.2, 1.6)
+CENTRE_JITTER = 0.08  # of the crop side
+
+
+def square_crop(box_xyxy: np.ndarray, scale: float, shift: np.ndarray = np.zeros(2)) -> np.ndarray:
+    """Square region (x0, y0, side) around a box: side = scale * max(w, h)."""
+    x0, y0, x1, y1 = box_xyxy
+    side = scale * max(x1 - x0, y1 - y0, 1.0)
+    cx, cy = (x0 + x1) / 2 + shift[0] * side, (y0 + y1) / 2 + shift[1] * side
+    return np.array([cx - side / 2, cy - side / 2, side])
+
+
+def cut(image: np.ndarray, region: np.ndarray, size: int) -> np.ndarray:
+    """The square region (x0, y0, side) of ``image`` resized to size x size (pixels outside
+    the image filled grey); one affine warp, so it is exact to the pixel convention."""
+    x0, y0, side = region
+    s = size / side
+    # pixel centres: output u = (x - x0) * s + (s - 1) / 2 maps centres onto centres
+    M = np.array([[s, 0, -x0 * s + (s - 1) / 2], [0, s, -y0 * s + (s - 1) / 2]])
+    return cv2.warpAffine(
+        image, M, (size, size), flags=cv2.INTER_LINEAR, borderValue=(114, 114, 114)
+    )
+
+
+def to_crop(points_xy: np.ndarray, region: np.ndarray, size: int) -> np.ndarray:
+    x0, y0, side = region
+    s = size / side
+    return (points_xy - [x0, y0]) * s + (s - 1) / 2
+
+
+def from_crop(points_xy: np.ndarray, region: np.ndarray, size: int) -> np.ndarray:
+    x0, y0, side = region
+    s = size / side
+    return (points_xy - (s - 1) / 2) / s + [x0, y0]
+
+
+def make_crop_dataset(
+    src: Path, out: Path, size: int = 320, whole_fraction: float = 0.3, seed: int = 0
+) -> Path:
+    """Write the crop data set of ``src`` (a data set root) into ``out``; returns its data.yaml."""
+    rng = np.random.default_rng(seed)
+    src, out = Path(src), Path(out)
+    spec = yaml.safe_load((src / "data.yaml").read_text())
+    root = Path(spec.get("path") or src)
+    if out.exists():
+        shutil.rmtree(out)
+    for split in SPLITS:
+        (out / "images" / split).mkdir(parents=True)
+        (out / "labels" / split).mkdir(parents=True)
+        for img_path in sorted((root / spec[split]).glob("*.jpg")):
+            image = cv2.imread(str(img_path))
+            H, W = image.shape[:2]
+            label = Path(str(img_path).replace("/images/", "/labels/")).with_suffix(".txt")
+            lines = [ln for ln in label.read_text().splitlines() if ln.strip()]
+            stem = img_path.stem
+            if not lines or (split == "train" and rng.random() < whole_fraction):
+                region = (
+                    np.array([0.0, -(W - H) / 2, W]) if W >= H else np.array([-(H - W) / 2, 0.0, H])
+                )
+            else:
+                box, _ = parse_label_line(lines[0], W, H)
+                shift = (
+                    rng.uniform(-CENTRE_JITTER, CENTRE_JITTER, 2)
+                    if split == "train"
+                    else np.zeros(2)
+                )
+                scale = rng.uniform(*CROP_SCALE) if split == "train" else float(np.mean(CROP_SCALE))
+                region = square_crop(box, scale, shift)
+            cv2.imwrite(
+                str(out / "images" / split / f"{stem}.jpg"),
+                cut(image, region, size),
+                [cv2.IMWRITE_JPEG_QUALITY, 92],
+            )
+            with (out / "labels" / split / f"{stem}.txt").open("w") as fh:
+                for ln in lines:
+                    box, kp = parse_label_line(ln, W, H)
+                    corners = to_crop(box.reshape(2, 2), region, size)
+                    new_box = np.clip(corners.reshape(-1), 0, size - 1)
+                    if np.any(new_box[2:] - new_box[:2] <= 1):
+                        continue
+                    kp = kp.copy()
+                    kp[:, :2] = to_crop(kp[:, :2], region, size)
+                    outside = np.any((kp[:, :2] < -0.5) | (kp[:, :2] > size - 0.5), axis=1)
+                    kp[outside | (kp[:, 2] == 0)] = 0.0
+                    fh.write(label_line(new_box, kp, size, size) + "\n")
+    return write_data_yaml(out)

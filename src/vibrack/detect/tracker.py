@@ -1,0 +1,52 @@
+"""Track-and-crop detection: the pose model runs on a square crop around the rack's
+last box, so the rack fills the model's input (more pixels per keypoint for the same
+input size, hence the same speed).  Without a track (first frame, lost rack) it runs on
+the whole frame.  Crops follow ``vibrack.datasets.crops`` (the training data's recipe).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vibrack.datasets.crops import CROP_SCALE, cut, from_crop, square_crop
+from vibrack.detect.onnx_detector import OnnxRackDetector, RackDetection
+
+#: lose the track after this many frames without a rack
+MAX_MISSES = 2
+
+
+class TrackedRackDetector:
+    """Wraps an :class:`OnnxRackDetector`; call :meth:`detect` on consecutive frames."""
+
+    def __init__(self, detector: OnnxRackDetector, crop_scale: float = float(np.mean(CROP_SCALE))):
+        self.detector = detector
+        self.crop_scale = crop_scale
+        self.box: np.ndarray | None = None
+        self.misses = 0
+        self.last_mode = "full"
+
+    def reset(self) -> None:
+        self.box, self.misses = None, 0
+
+    def detect(self, image_bgr: np.ndarray) -> RackDetection | None:
+        """The rack of this frame (keypoints in full-image pixels), or None."""
+        det = None
+        if self.box is not None:
+            region = square_crop(self.box, self.crop_scale)
+            size = self.detector.size
+            crop = cut(image_bgr, region, size)
+            det = self.detector.detect(crop)
+            if det is not None:
+                det.box_xyxy = from_crop(det.box_xyxy.reshape(2, 2), region, size).reshape(-1)
+                det.keypoints[:, :2] = from_crop(det.keypoints[:, :2], region, size)
+                self.last_mode = "crop"
+        if det is None:
+            det = self.detector.detect(image_bgr)
+            self.last_mode = "full"
+        if det is None:
+            self.misses += 1
+            if self.misses > MAX_MISSES:
+                self.reset()
+            return None
+        self.box, self.misses = det.box_xyxy.copy(), 0
+        return det
