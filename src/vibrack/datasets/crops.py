@@ -25,8 +25,10 @@ CROP_SCALE = (1.2, 1.6)
 CENTRE_JITTER = 0.08  # of the crop side
 
 
-def square_crop(box_xyxy: np.ndarray, scale: float, shift: np.ndarray = np.zeros(2)) -> np.ndarray:
-    """Square region (x0, y0, side) around a box: side = scale * max(w, h)."""
+def square_crop(box_xyxy: np.ndarray, scale: float, shift: np.ndarray | None = None) -> np.ndarray:
+    """Square region (x0, y0, side) around a box: side = scale * max(w, h), centre moved
+    by ``shift`` (2,) crop sides."""
+    shift = np.zeros(2) if shift is None else shift
     x0, y0, x1, y1 = box_xyxy
     side = scale * max(x1 - x0, y1 - y0, 1.0)
     cx, cy = (x0 + x1) / 2 + shift[0] * side, (y0 + y1) / 2 + shift[1] * side
