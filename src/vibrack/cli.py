@@ -190,6 +190,29 @@ def train(
     typer.echo(f"trained: {run}/weights/best.pt")
 
 
+@app.command()
+def export(
+    weights: Annotated[
+        Path, typer.Argument(help="an Ultralytics .pt (e.g. runs/pose/train/weights/best.pt)")
+    ],
+    imgsz: Annotated[int, typer.Option(help="input size of the exported model, pixels")] = 320,
+) -> None:
+    """Export a trained pose model to ONNX (the run-time detector's format)."""
+    from vibrack.errors import VibrackError
+
+    if not weights.is_file():
+        fail(f"{weights}: no such weights file")
+    try:
+        from vibrack.detect.evaluate import to_onnx
+
+        path = to_onnx(weights, imgsz)
+    except VibrackError as err:
+        fail(str(err))
+    except ModuleNotFoundError as err:
+        fail(f"exporting needs the detector extra: pip install -e '.[detect]' ({err})")
+    typer.echo(f"exported: {path}")
+
+
 @app.command("evaluate-detector")
 def evaluate_detector(
     data: Annotated[Path, typer.Option(help="data set folder (with data.yaml) or its data.yaml")],
