@@ -190,6 +190,34 @@ def train(
     typer.echo(f"trained: {run}/weights/best.pt")
 
 
+@app.command("import-coco")
+def import_coco_cmd(
+    coco_json: Annotated[
+        Path, typer.Argument(help="COCO keypoints file (CVAT, Label Studio export)")
+    ],
+    images: Annotated[Path, typer.Option(help="folder of the images it names")],
+    out: Annotated[Path, typer.Option(help="output YOLO-pose data set folder")],
+    val_fraction: Annotated[float, typer.Option(help="share of images for validation")] = 0.2,
+) -> None:
+    """Import real annotations into a training data set; every bad label is reported."""
+    if not coco_json.is_file():
+        fail(f"{coco_json}: no such file")
+    if not images.is_dir():
+        fail(f"{images}: no such image folder")
+    from vibrack.datasets.importers import import_coco
+
+    try:
+        rep = import_coco(coco_json, images, out, val_fraction)
+    except (ValueError, json.JSONDecodeError) as err:
+        fail(str(err))
+    for line in rep.notes + rep.problems:
+        typer.echo(f"  {line}")
+    typer.echo(
+        f"imported {rep.imported} of {rep.annotations} labels from {rep.images} images into {out}; "
+        f"{len(rep.problems)} problems (also in {out}/import_report.txt)"
+    )
+
+
 @app.command()
 def export(
     weights: Annotated[
