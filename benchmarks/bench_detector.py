@@ -1,0 +1,134 @@
+"""Detector benchmarks: the paper's Table 3 (YOLOv8-Pose vs LSKA-YOLOv8-Pose at the same
+scale, data and budget) and CPU latency of the ONNX Runtime detector.
+
+    # Table 3: train both for the same epochs on the same data, evaluate on held-out data
+    python benchmarks/bench_detector.py table3 --train data/sim/data.yaml --val data/sim_val \
+        --scale n --epochs 16 --imgsz 320
+    # latency of one model: full frame vs track-and-crop, 2 threads
+    python benchmarks/bench_detector.py latency --weights weights/rack_pose.onnx --images data/sim_val
+
+Prints markdown tables (the README carries the latest, with the machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+def table3(args) -> None:
+    from vibrack.detect.evaluate import evaluate_detector
+
+    rows = []
+    for model in (f"yolov8{args.scale}-pose", f"yolov8{args.scale}-pose-lska"):
+        name = f"table3_{model}"
+        cmd = [
+            sys.executable,
+            "-m",
+            "vibrack.cli",
+            "train",
+            "--data",
+            str(args.train),
+            "--model",
+            model,
+            "--epochs",
+            str(args.epochs),
+            "--imgsz",
+            str(args.imgsz),
+            "--seed",
+            str(args.seed),
+            "--project",
+            str(args.project),
+            "--name",
+            name,
+            "--device",
+            args.device,
+        ]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True)  # its own process: see tests/conftest.py on torch and EGL
+        hours = (time.perf_counter() - t0) / 3600
+        s = evaluate_detector(
+            args.val,
+            Path(args.project) / name / "weights" / "best.pt",
+            imgsz=args.imgsz,
+            quiet=True,
+        )
+        rows.append((model, s, hours))
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, device {args.device}; "
+        f"{args.epochs} epochs at {args.imgsz} px, seed {args.seed}\n"
+    )
+    print(
+        "| model | AP50 | AP50-95 | AR | kpt err px | params M | ONNX MB | latency ms (2 threads) | train h |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for model, s, hours in rows:
+        print(
+            f"| {model} | {s['ap50']:.3f} | {s['ap50_95']:.3f} | {s['ar']:.3f} | {s['kpt_err_px']:.2f} | "
+            f"{s['params_m']:.2f} | {s['size_mb']:.1f} | {s['latency_ms']:.1f} | {hours:.2f} |"
+        )
+
+
+def latency(args) -> None:
+    from vibrack.detect.onnx_detector import OnnxRackDetector
+    from vibrack.detect.tracker import TrackedRackDetector
+
+    det = OnnxRackDetector(args.weights, threads=args.threads)
+    images = [cv2.imread(str(p)) for p in sorted(Path(args.images).rglob("*.jpg"))[: args.n]]
+    if not images:
+        sys.exit(f"error: no .jpg images under {args.images}")
+    for im in images[:3]:
+        det.detect(im)
+    t0 = time.perf_counter()
+    for im in images:
+        det.detect(im)
+    full = (time.perf_counter() - t0) / len(images)
+    tracked = TrackedRackDetector(det)
+    t0 = time.perf_counter()
+    for im in images:
+        tracked.detect(im)
+    crop = (time.perf_counter() - t0) / len(images)
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores; ONNX Runtime, {args.threads} threads; "
+        f"model input {det.size} px; {len(images)} frames {images[0].shape[1]}x{images[0].shape[0]}\n"
+    )
+    print("| mode | ms per frame | frames/s |")
+    print("|---|---|---|")
+    print(f"| whole frame, letterboxed | {1e3 * full:.1f} | {1 / full:.1f} |")
+    print(f"| track and crop | {1e3 * crop:.1f} | {1 / crop:.1f} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    t = sub.add_parser("table3")
+    t.add_argument("--train", type=Path, required=True)
+    t.add_argument("--val", type=Path, required=True)
+    t.add_argument("--scale", default="n", choices=list("nsm"))
+    t.add_argument("--epochs", type=int, default=16)
+    t.add_argument("--imgsz", type=int, default=320)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--device", default="cpu")
+    t.add_argument("--project", type=Path, default=Path("runs/table3"))
+    t.set_defaults(fn=table3)
+    lat = sub.add_parser("latency")
+    lat.add_argument("--weights", type=Path, required=True)
+    lat.add_argument("--images", type=Path, required=True)
+    lat.add_argument("--threads", type=int, default=2)
+    lat.add_argument("--n", type=int, default=200)
+    lat.set_defaults(fn=latency)
+    args = ap.parse_args()
+    np.random.seed(0)
+    args.fn(args)
+
+
+if __name__ == "__main__":
+    main()
