@@ -250,6 +250,9 @@ def evaluate_detector(
     imgsz: Annotated[int, typer.Option(help="export size for a .pt")] = 640,
     threads: Annotated[int, typer.Option(help="ONNX Runtime threads")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    track: Annotated[
+        bool, typer.Option("--track", help="frames as sequences, through track-and-crop")
+    ] = False,
 ) -> None:
     """AP50, AP50-95, AR, keypoint pixel error, parameters, size and latency of a model."""
     from vibrack.errors import VibrackError
@@ -259,7 +262,7 @@ def evaluate_detector(
     try:
         from vibrack.detect.evaluate import evaluate_detector as run_eval
 
-        scores = run_eval(data, weights, imgsz, threads, quiet=as_json)
+        scores = run_eval(data, weights, imgsz, threads, quiet=as_json, track=track)
     except VibrackError as err:
         fail(str(err))
     except ModuleNotFoundError as err:

@@ -19,6 +19,7 @@ from rich.progress import Progress
 from vibrack.datasets.yolo import parse_label_line
 from vibrack.detect.metrics import ImageResult, score_keypoints
 from vibrack.detect.onnx_detector import DetectorError, OnnxRackDetector
+from vibrack.detect.tracker import TrackedRackDetector
 
 
 def to_onnx(weights: Path, imgsz: int) -> Path:
@@ -63,7 +64,9 @@ def evaluate_detector(
     if not images:
         raise DetectorError("invalid_input", f"{root / spec['val']}: no validation images")
     onnx_path = to_onnx(weights, imgsz)
-    det = OnnxRackDetector(onnx_path, conf=0.001, threads=threads)
+    det = OnnxRackDetector(onnx_path, conf=0.001 if not track else 0.25, threads=threads)
+    tracker = TrackedRackDetector(det) if track else None
+    sequence = None
     results, latencies = [], []
     with Progress(disable=quiet) as progress:
         task = progress.add_task("evaluating", total=len(images))
@@ -79,7 +82,19 @@ def evaluate_detector(
                 if line.strip()
             ]
             t0 = time.perf_counter()
-            raw = det.raw(image)
+            if tracker is None:
+                raw = det.raw(image)
+            else:
+                seq = img_path.stem.rsplit("_", 1)[0]
+                if seq != sequence:
+                    tracker.reset()
+                    sequence = seq
+                d = tracker.detect(image)
+                raw = (
+                    np.zeros((0, 35))
+                    if d is None
+                    else np.concatenate([d.box_xyxy, [d.score], d.keypoints.ravel()])[None]
+                )
             if k >= 2:
                 latencies.append(time.perf_counter() - t0)
             gt_kp = np.array([g[1] for g in gts]).reshape(-1, 10, 3)
@@ -99,5 +114,6 @@ def evaluate_detector(
         "racks": s.ground_truth,
         "imgsz": det.size,
         "threads": threads,
+        "mode": "track-and-crop" if track else "whole frame",
         "weights": str(weights),
     }
