@@ -49,9 +49,18 @@ def count_parameters(onnx_path: Path) -> int:
 
 
 def evaluate_detector(
-    data_root: Path, weights: Path, imgsz: int = 640, threads: int = 2, quiet: bool = False
+    data_root: Path,
+    weights: Path,
+    imgsz: int = 640,
+    threads: int = 2,
+    quiet: bool = False,
+    track: bool = False,
 ) -> dict:
-    """Scores of ``weights`` on the validation split of the data set at ``data_root``."""
+    """Scores of ``weights`` on the validation split of the data set at ``data_root``.
+
+    With ``track`` the images are taken as sequences (file names ``<sequence>_<frame>``
+    in order) and run through the track-and-crop detector, which keeps one rack a frame.
+    """
     data_root = Path(data_root)
     spec_path = data_root / "data.yaml" if data_root.is_dir() else data_root
     if not spec_path.is_file():
