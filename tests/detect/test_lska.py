@@ -141,3 +141,11 @@ def test_evaluate_detector_cli_prints_the_documented_json(tiny_run, tiny_dataset
     for key in ("ap50", "ap50_95", "ar", "kpt_err_px", "params_m", "size_mb", "latency_ms"):
         assert key in out
     assert 3.0 < out["params_m"] < 4.0 and out["images"] == 4 and 0.0 <= out["ap50"] <= 1.0
+
+
+def test_evaluate_detector_track_mode_runs_sequences(tiny_run, tiny_dataset):
+    from vibrack.detect.evaluate import evaluate_detector
+
+    onnx = next((tiny_run / "weights").glob("*.onnx"), None) or (tiny_run / "weights" / "best.pt")
+    out = evaluate_detector(tiny_dataset.parent, onnx, imgsz=160, quiet=True, track=True)
+    assert out["mode"] == "track-and-crop" and out["images"] == 4
