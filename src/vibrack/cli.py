@@ -286,6 +286,48 @@ def evaluate_detector(
 
 
 @app.command()
+def estimate(
+    source: Annotated[
+        str, typer.Argument(help="video file, image folder, rtsp:// / http:// URL or camera index")
+    ],
+    weights: Annotated[Path, typer.Option(help="ONNX pose model")] = Path("weights/rack_pose.onnx"),
+    fps: Annotated[
+        float | None, typer.Option(help="site rate: process this many frames per second")
+    ] = None,
+    method: Annotated[str, typer.Option(help="robust (default) or paper")] = "robust",
+    out: Annotated[
+        Path | None, typer.Option(help="write JSON lines here (default: stdout)")
+    ] = None,
+    annotate: Annotated[
+        Path | None, typer.Option(help="write an annotated video (.mp4) here")
+    ] = None,
+    no_track: Annotated[
+        bool, typer.Option("--no-track", help="run the model on whole frames only")
+    ] = False,
+) -> None:
+    """Video / images / stream -> per-frame and per-second rack angles (JSON lines)."""
+    from vibrack.errors import VibrackError
+
+    if method not in ("robust", "paper"):
+        fail(f"unknown method {method!r}: choose robust or paper")
+    if not weights.is_file():
+        fail(f"{weights}: no such model (export one with vibrack export, or give --weights)")
+    try:
+        from vibrack.estimate import estimate_source
+
+        summary = estimate_source(source, weights, fps, method, out, annotate, track=not no_track)
+    except VibrackError as err:
+        fail(str(err))
+    except ModuleNotFoundError as err:
+        fail(f"the detector needs its extra: pip install -e '.[detect]' ({err})")
+    typer.echo(
+        f"{summary['frames']} frames ({summary['ok']} with an angle, {summary['corrupt']} corrupt skipped, "
+        f"{summary['reopened']} reopenings), {summary['seconds']} seconds, {summary['fps']:.1f} frames/s",
+        err=True,
+    )
+
+
+@app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="output folder")] = Path("out/demo"),
     seed: Annotated[int, typer.Option(help="random seed")] = 7,

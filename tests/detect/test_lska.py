@@ -149,3 +149,47 @@ def test_evaluate_detector_track_mode_runs_sequences(tiny_run, tiny_dataset):
     onnx = next((tiny_run / "weights").glob("*.onnx"), None) or (tiny_run / "weights" / "best.pt")
     out = evaluate_detector(tiny_dataset.parent, onnx, imgsz=160, quiet=True, track=True)
     assert out["mode"] == "track-and-crop" and out["images"] == 4
+
+
+def test_estimate_a_short_video_file_end_to_end(tiny_run, tiny_dataset, tmp_path):
+    """A video file through the ONNX detector and the pipeline: one line per frame, per
+    second and a summary; failures carry a reason."""
+    import json
+    import subprocess
+    import sys
+
+    import cv2
+    from ultralytics import YOLO
+
+    onnx = YOLO(str(tiny_run / "weights" / "best.pt")).export(
+        format="onnx", imgsz=160, simplify=False
+    )
+    images = sorted((tiny_dataset.parent / "images").rglob("*.jpg"))
+    video = tmp_path / "clip.mp4"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 2.0, (320, 320))
+    for p in images:
+        w.write(cv2.imread(str(p)))
+    w.release()
+    out = tmp_path / "res.jsonl"
+    ann = tmp_path / "ann.mp4"
+    cmd = [
+        sys.executable,
+        "-m",
+        "vibrack.cli",
+        "estimate",
+        str(video),
+        "--weights",
+        str(onnx),
+        "--out",
+        str(out),
+        "--annotate",
+        str(ann),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = [json.loads(x) for x in out.read_text().splitlines()]
+    frames = [x for x in lines if x["type"] == "frame"]
+    assert len(frames) == len(images)
+    assert all(f["status"] == "ok" or f["reason"] for f in frames)
+    assert lines[-1]["type"] == "summary" and lines[-1]["frames"] == len(images)
+    assert ann.is_file() and ann.stat().st_size > 0

@@ -1,0 +1,187 @@
+"""From frames to the rack angle: the one function the CLI, the terminal and the
+evaluation share (the paper's Figure 2).
+
+frames -> (site-rate sampling) -> detector (track-and-crop, closest rack) -> geometry
+(robust fused solver by default, or the paper's recipe) -> per-frame angle with its
+quality and reason -> 1-euro filter -> per-second angle (the paper's mean of that
+second's frames, axial).  A frame with no rack, or whose geometry fails, is a result
+with a reason, not an exception.
+
+``keypoints_from`` lets the caller replace the detector (``oracle`` keypoints from the
+simulator's ground truth: the ablation that isolates the geometry).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vibrack.geometry import AngleEstimator, AngleResult
+from vibrack.keypoints import RackObservation
+from vibrack.sources import Frame
+from vibrack.track import FILTERS, per_second_mean, subsample_to_fps
+
+
+@dataclass
+class FrameEstimate:
+    """One processed frame: the angle result plus what the detector saw."""
+
+    index: int
+    t_s: float
+    result: AngleResult
+    filtered_deg: float | None
+    keypoints: np.ndarray | None = None
+    box_xyxy: np.ndarray | None = None
+    racks_in_view: int = 0
+    detector_mode: str | None = None
+
+    def to_record(self) -> dict:
+        rec = {"frame": self.index, "t": round(self.t_s, 6), **self.result.to_record()}
+        rec["filtered_deg"] = self.filtered_deg
+        rec["racks_in_view"] = self.racks_in_view
+        if self.detector_mode:
+            rec["detector_mode"] = self.detector_mode
+        if self.keypoints is not None:
+            rec["keypoints"] = np.round(self.keypoints, 2).tolist()
+        if self.box_xyxy is not None:
+            rec["box_xyxy"] = np.round(self.box_xyxy, 1).tolist()
+        return rec
+
+
+@dataclass
+class SecondEstimate:
+    """The angle of one second: the axial mean of its frames and of their filtered values."""
+
+    second: int
+    angle_deg: float | None
+    filtered_deg: float | None
+    frames: int
+    resultant: float
+
+    def to_record(self) -> dict:
+        return {
+            "second": self.second,
+            "angle_deg": self.angle_deg,
+            "filtered_deg": self.filtered_deg,
+            "frames": self.frames,
+            "resultant": round(self.resultant, 6),
+        }
+
+
+@dataclass
+class PipelineRun:
+    frames: list[FrameEstimate] = field(default_factory=list)
+    seconds: list[SecondEstimate] = field(default_factory=list)
+
+
+KeypointsFn = Callable[[Frame], tuple[np.ndarray | None, np.ndarray | None, int, str | None]]
+
+
+def detector_keypoints(detector) -> KeypointsFn:
+    """Keypoints from a (tracked) ONNX detector: (kp (10, 3), box, racks in view, mode)."""
+
+    def fn(frame: Frame):
+        det = detector.detect(frame.image)
+        mode = getattr(detector, "last_mode", "full")
+        if det is None:
+            return None, None, 0, mode
+        return det.keypoints, det.box_xyxy, det.racks_in_view, mode
+
+    return fn
+
+
+def oracle_keypoints(frame: Frame):
+    """Exact keypoints of a simulated frame (visibility > 0 as confidence 1)."""
+    lab = frame.meta["sim"].labels
+    kp = lab.keypoints_2d.copy()
+    kp[:, 2] = (kp[:, 2] > 0).astype(float)
+    return kp, lab.box_xyxy, 1 if lab.box_xyxy is not None else 0, "oracle"
+
+
+class AnglePipeline:
+    """Stateful per-camera pipeline.
+
+    Args:
+        keypoints_from: frame -> (keypoints, box, racks_in_view, mode) (see above).
+        method: "robust" or "paper".
+        sequence: the camera's sequence key (the robust solver fuses over it).
+        smoothing: a name in ``vibrack.track.FILTERS``.
+        min_keypoint_conf: keypoints below this confidence count as missing.
+    """
+
+    def __init__(
+        self,
+        keypoints_from: KeypointsFn,
+        method: str = "robust",
+        sequence: str = "camera",
+        smoothing: str = "one_euro",
+        min_keypoint_conf: float = 0.3,
+    ):
+        self.keypoints_from = keypoints_from
+        self.estimator = AngleEstimator(method)
+        self.sequence = sequence
+        self.filter = FILTERS[smoothing]()
+        self.min_conf = min_keypoint_conf
+
+    def process(self, frame: Frame) -> FrameEstimate:
+        kp, box, n, mode = self.keypoints_from(frame)
+        H, W = frame.image.shape[:2]
+        if kp is None:
+            result = AngleResult.failed(
+                "no_rack", "no rack detected in this frame", method=self.estimator.method
+            )
+        else:
+            conf = np.where(kp[:, 2] >= self.min_conf, np.clip(kp[:, 2], 0, 1), 0.0)
+            obs = RackObservation(
+                kp[:, :2], conf, (W, H), id=frame.index, sequence=self.sequence, t=frame.t_s
+            )
+            result = self.estimator.solve(obs)
+        filtered = self.filter.update(frame.t_s, result.angle_deg if result.ok else None)
+        return FrameEstimate(frame.index, frame.t_s, result, filtered, kp, box, n, mode)
+
+
+def run_pipeline(
+    frames: Iterable[Frame], pipeline: AnglePipeline, site_fps: float | None = None
+) -> Iterator[FrameEstimate]:
+    """Process frames (sub-sampled to ``site_fps`` when given), yielding each estimate."""
+    next_tick = None
+    for frame in frames:
+        if site_fps:
+            if next_tick is None:
+                next_tick = np.ceil(frame.t_s * site_fps - 1e-9) / site_fps
+            if frame.t_s + 1e-9 < next_tick:
+                continue
+            while next_tick <= frame.t_s + 1e-9:
+                next_tick += 1.0 / site_fps
+        yield pipeline.process(frame)
+
+
+def per_second(estimates: list[FrameEstimate]) -> list[SecondEstimate]:
+    """Per-second means of the raw and filtered angles (failed frames left out)."""
+    t = [e.t_s for e in estimates]
+    raw = per_second_mean(t, [e.result.angle_deg if e.result.ok else None for e in estimates])
+    filt = {s.second: s for s in per_second_mean(t, [e.filtered_deg for e in estimates])}
+    return [
+        SecondEstimate(
+            s.second,
+            s.angle_deg if s.frames else None,
+            filt[s.second].angle_deg if filt[s.second].frames else None,
+            s.frames,
+            s.resultant,
+        )
+        for s in raw
+    ]
+
+
+__all__ = [
+    "AnglePipeline",
+    "FrameEstimate",
+    "SecondEstimate",
+    "detector_keypoints",
+    "oracle_keypoints",
+    "per_second",
+    "run_pipeline",
+    "subsample_to_fps",
+]
