@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -29,6 +30,19 @@ def fail(message: str) -> None:
     """Print a one-line user error and exit 2."""
     typer.echo(f"error: {message}", err=True)
     raise typer.Exit(2)
+
+
+@contextmanager
+def user_errors(missing_extra: str):
+    """Turn the project's typed errors, and a missing optional package, into one line."""
+    from vibrack.errors import VibrackError
+
+    try:
+        yield
+    except VibrackError as err:
+        fail(str(err))
+    except ModuleNotFoundError as err:
+        fail(f"{missing_extra} ({err})")
 
 
 def _read_lines(path: Path):
@@ -124,18 +138,13 @@ def simulate(
     ] = False,
 ) -> None:
     """Simulate the machine at a pour block: a labelled data set with exact ground truth."""
-    from vibrack.errors import VibrackError
     from vibrack.sim.scenario import load_scenario
 
-    try:
+    with user_errors("the simulator needs MuJoCo: pip install -e '.[sim]'"):
         sc = load_scenario(scenario, frames=frames, sequences=sequences, fps=fps, seed=seed)
         from vibrack.sim.dataset import simulate as run_simulation
 
         summary = run_simulation(sc, out, video=video, sheet=sheet)
-    except VibrackError as err:
-        fail(str(err))
-    except ModuleNotFoundError as err:
-        fail(f"the simulator needs MuJoCo: pip install -e '.[sim]' ({err})")
     typer.echo(
         f"wrote {summary['frames']} frames ({summary['train']} train, {summary['val']} val, "
         f"{summary['racks']} labelled racks) to {out} at {summary['fps']:.1f} frames/s"
@@ -226,18 +235,12 @@ def export(
     imgsz: Annotated[int, typer.Option(help="input size of the exported model, pixels")] = 320,
 ) -> None:
     """Export a trained pose model to ONNX (the run-time detector's format)."""
-    from vibrack.errors import VibrackError
-
     if not weights.is_file():
         fail(f"{weights}: no such weights file")
-    try:
+    with user_errors("exporting needs the detector extra: pip install -e '.[detect]'"):
         from vibrack.detect.evaluate import to_onnx
 
         path = to_onnx(weights, imgsz)
-    except VibrackError as err:
-        fail(str(err))
-    except ModuleNotFoundError as err:
-        fail(f"exporting needs the detector extra: pip install -e '.[detect]' ({err})")
     typer.echo(f"exported: {path}")
 
 
@@ -255,18 +258,12 @@ def evaluate_detector(
     ] = False,
 ) -> None:
     """AP50, AP50-95, AR, keypoint pixel error, parameters, size and latency of a model."""
-    from vibrack.errors import VibrackError
-
     if not weights.is_file():
         fail(f"{weights}: no such weights file (train one with vibrack train, or give --weights)")
-    try:
+    with user_errors("the detector needs its extra: pip install -e '.[detect]'"):
         from vibrack.detect.evaluate import evaluate_detector as run_eval
 
         scores = run_eval(data, weights, imgsz, threads, quiet=as_json, track=track)
-    except VibrackError as err:
-        fail(str(err))
-    except ModuleNotFoundError as err:
-        fail(f"the detector needs its extra: pip install -e '.[detect]' ({err})")
     if as_json:
         typer.echo(json.dumps(scores))
         return
@@ -306,20 +303,14 @@ def estimate(
     ] = False,
 ) -> None:
     """Video / images / stream -> per-frame and per-second rack angles (JSON lines)."""
-    from vibrack.errors import VibrackError
-
     if method not in ("robust", "paper"):
         fail(f"unknown method {method!r}: choose robust or paper")
     if not weights.is_file():
         fail(f"{weights}: no such model (export one with vibrack export, or give --weights)")
-    try:
+    with user_errors("the detector needs its extra: pip install -e '.[detect]'"):
         from vibrack.estimate import estimate_source
 
         summary = estimate_source(source, weights, fps, method, out, annotate, track=not no_track)
-    except VibrackError as err:
-        fail(str(err))
-    except ModuleNotFoundError as err:
-        fail(f"the detector needs its extra: pip install -e '.[detect]' ({err})")
     typer.echo(
         f"{summary['frames']} frames ({summary['ok']} with an angle, {summary['corrupt']} corrupt skipped, "
         f"{summary['reopened']} reopenings), {summary['seconds']} seconds, {summary['fps']:.1f} frames/s",

@@ -56,27 +56,19 @@ class RackAnnotator:
         if box_xyxy is not None:
             x0, y0, x1, y1 = (int(round(v)) for v in box_xyxy)
             cv2.rectangle(out, (x0, y0), (x1, y1), BOX_BGR, t)
-        if text:
-            cv2.putText(
-                out,
-                text,
-                (8, int(22 * scale)),
-                cv2.FONT_HERSHEY_SIMPLEX,
-                0.6 * scale,
-                (0, 0, 0),
-                3,
-                cv2.LINE_AA,
-            )
-            cv2.putText(
-                out,
-                text,
-                (8, int(22 * scale)),
-                cv2.FONT_HERSHEY_SIMPLEX,
-                0.6 * scale,
-                (255, 255, 255),
-                1,
-                cv2.LINE_AA,
-            )
+        if text:  # white on a black outline: legible on sky and concrete alike
+            for colour, width in (((0, 0, 0), 3), ((255, 255, 255), 1)):
+                org = (8, int(22 * scale))
+                cv2.putText(
+                    out,
+                    text,
+                    org,
+                    cv2.FONT_HERSHEY_SIMPLEX,
+                    0.6 * scale,
+                    colour,
+                    width,
+                    cv2.LINE_AA,
+                )
         return out
 
 
