@@ -1,0 +1,1 @@
+"""The monitoring server: ingest, storage, coverage engine, dashboard and reports."""
