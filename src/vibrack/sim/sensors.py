@@ -1,7 +1,7 @@
 """The machine's sensors, exact and noisy (Ren et al. 2024, Eqs. 2 and 3).
 
 * inclinometers on boom and stick: the angle of the line between the hinge points to
-  the horizontal, atan(dz / sqrt(dx^2 + dy^2)) (Eq. 2);
+  the horizontal, atan(dz / sqrt(dx^2 + dy^2)) (Eq. 2), the run signed along the heading;
 * machine heading: base yaw + swing (a dual-antenna GNSS or a compass);
 * GNSS antenna on the upper structure: RTK-fixed (NMEA quality 4, ~1.5 cm) or, now
   and then, float (quality 5, decimetres: too coarse for R = 0.5 m, and flagged);
@@ -49,10 +49,17 @@ def _site(model, data, name) -> np.ndarray:
     return data.site_xpos[model.site(name).id].copy()
 
 
-def incline_deg(p: np.ndarray, q: np.ndarray) -> float:
-    """Eq. 2: angle of p -> q to the horizontal, degrees (positive up)."""
+def incline_deg(p: np.ndarray, q: np.ndarray, heading_deg: float) -> float:
+    """Eq. 2: angle of p -> q to the horizontal, degrees (positive up).
+
+    The horizontal run is signed along the machine heading, as an inclinometer mounted
+    in the arm plane reads it: beyond vertical (a stick folded back towards the cab) the
+    paper's sqrt(dx^2 + dy^2) would lose the sign and fold the angle back.
+    """
     d = q - p
-    return float(np.rad2deg(np.arctan2(d[2], np.hypot(d[0], d[1]))))
+    h = np.deg2rad(heading_deg)
+    run = d[0] * np.cos(h) + d[1] * np.sin(h)
+    return float(np.rad2deg(np.arctan2(d[2], run)))
 
 
 def rack_angle_eq3_deg(rod_a_xy: np.ndarray, rod_b_xy: np.ndarray, heading_deg: float) -> float:
@@ -89,8 +96,8 @@ def read_sensors(
 
     swing = np.rad2deg(data.qpos[model.joint("swing").qposadr[0]])
     heading = float(base_yaw_deg + swing)
-    boom = incline_deg(_site(model, data, "boom_foot"), _site(model, data, "stick_foot"))
-    stick = incline_deg(_site(model, data, "stick_foot"), _site(model, data, "stick_tip"))
+    boom = incline_deg(_site(model, data, "boom_foot"), _site(model, data, "stick_foot"), heading)
+    stick = incline_deg(_site(model, data, "stick_foot"), _site(model, data, "stick_tip"), heading)
     fix = FIX_RTK
     gnss = _site(model, data, "gnss_antenna")
     if noisy:

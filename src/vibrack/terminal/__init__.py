@@ -1,0 +1,1 @@
+"""The vehicle terminal: sensor readers, rod placement, insertion detection, outbox."""
