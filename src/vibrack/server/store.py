@@ -1,0 +1,276 @@
+"""Storage through SQLAlchemy 2: SQLite (WAL) embedded by default, PostgreSQL by URL.
+
+Tables: vehicles (token hashes), blocks (outline, layer, elevation), insertions and
+telemetry (unique ``message_id``: a resend is recognised and ignored), rejections
+(counted by reason).  Schema versions are applied in order by :func:`migrate`
+(``schema_version`` records the last), so a database made by an older release is
+brought up to date on start.  Tokens are stored as scrypt hashes with a salt and
+shown once, when made.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import json
+import secrets
+import time
+from dataclasses import dataclass
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    Column,
+    Float,
+    Integer,
+    MetaData,
+    String,
+    Table,
+    create_engine,
+    event,
+    func,
+    insert,
+    select,
+    update,
+)
+from sqlalchemy.exc import IntegrityError
+
+from vibrack.server.messages import InsertionMessage, Telemetry
+
+metadata = MetaData()
+
+schema_version = Table("schema_version", metadata, Column("version", Integer, primary_key=True))
+vehicles = Table(
+    "vehicles",
+    metadata,
+    Column("name", String(64), primary_key=True),
+    Column("token_salt", String(64), nullable=False),
+    Column("token_hash", String(128), nullable=False),
+    Column("revoked", Boolean, nullable=False, default=False),
+    Column("created_s", Float, nullable=False),
+)
+blocks = Table(
+    "blocks",
+    metadata,
+    Column("id", String(64), primary_key=True),
+    Column("name", String(128), nullable=False),
+    Column("outline_xy_m", JSON, nullable=False),
+    Column("layer", Integer, nullable=False, default=1),
+    Column("elevation_m", Float, nullable=True),
+    Column("cell_m", Float, nullable=False, default=0.05),
+)
+insertions = Table(
+    "insertions",
+    metadata,
+    Column("id", Integer, primary_key=True, autoincrement=True),
+    Column("message_id", String(96), unique=True, nullable=False),
+    Column("machine", String(64), nullable=False, index=True),
+    Column("seq", Integer, nullable=False),
+    Column("block_id", String(64), nullable=False, index=True),
+    Column("start_s", Float, nullable=False, index=True),
+    Column("end_s", Float, nullable=False),
+    Column("dwell_s", Float, nullable=False),
+    Column("rods_xy_m", JSON, nullable=False),
+    Column("depth_ok", JSON, nullable=False),
+    Column("max_depth_m", Float, nullable=False),
+    Column("rack_angle_deg", Float, nullable=True),
+    Column("angle_quality", Float, nullable=True),
+    Column("received_s", Float, nullable=False),
+)
+telemetry = Table(
+    "telemetry",
+    metadata,
+    Column("id", Integer, primary_key=True, autoincrement=True),
+    Column("message_id", String(96), unique=True, nullable=False),
+    Column("machine", String(64), nullable=False, index=True),
+    Column("t_s", Float, nullable=False, index=True),
+    Column("body", JSON, nullable=False),
+)
+rejections = Table(
+    "rejections",
+    metadata,
+    Column("reason", String(64), primary_key=True),
+    Column("count", Integer, nullable=False, default=0),
+)
+
+#: version -> tables it introduced (applied in order; never edit a released version)
+MIGRATIONS: dict[int, tuple[Table, ...]] = {
+    1: (vehicles, blocks, insertions, telemetry, rejections)
+}
+
+
+@dataclass(frozen=True)
+class StoreCounts:
+    insertions: int
+    telemetry: int
+    rejected: dict[str, int]
+
+
+def _hash(token: str, salt: str) -> str:
+    return hashlib.scrypt(token.encode(), salt=bytes.fromhex(salt), n=2**14, r=8, p=1).hex()
+
+
+class Store:
+    """The server's database.
+
+    Args:
+        url: SQLAlchemy URL; default an SQLite file ``vibrack.db`` (WAL mode).
+    """
+
+    def __init__(self, url: str = "sqlite:///vibrack.db"):
+        self.url = url
+        self._verified: dict[str, str] = {}
+        self.engine = create_engine(url, future=True, pool_pre_ping=True)
+        if self.engine.dialect.name == "sqlite":
+
+            @event.listens_for(self.engine, "connect")
+            def _sqlite_pragmas(conn, _record):  # WAL: readers never block the writer
+                cur = conn.cursor()
+                cur.execute("PRAGMA journal_mode=WAL")
+                cur.execute("PRAGMA synchronous=NORMAL")
+                cur.execute("PRAGMA busy_timeout=5000")
+                cur.close()
+
+        self.migrate()
+
+    def migrate(self) -> int:
+        """Bring the schema to the latest version; returns it."""
+        schema_version.create(self.engine, checkfirst=True)
+        with self.engine.begin() as conn:
+            current = conn.execute(select(func.max(schema_version.c.version))).scalar() or 0
+            for version in sorted(v for v in MIGRATIONS if v > current):
+                for table in MIGRATIONS[version]:
+                    table.create(conn, checkfirst=True)
+                conn.execute(insert(schema_version).values(version=version))
+                current = version
+        return current
+
+    # ------------------------------------------------------------------ vehicles
+    def add_vehicle(self, name: str) -> str:
+        """Register a vehicle; returns its token ``<name>.<secret>`` (shown once; only a
+        salted scrypt hash of it is kept)."""
+        token = f"{name}.{secrets.token_urlsafe(32)}"
+        salt = secrets.token_hex(16)
+        with self.engine.begin() as conn:
+            conn.execute(
+                insert(vehicles).values(
+                    name=name,
+                    token_salt=salt,
+                    token_hash=_hash(token, salt),
+                    revoked=False,
+                    created_s=time.time(),
+                )
+            )
+        return token
+
+    def vehicle_for_token(self, token: str) -> str | None:
+        """The vehicle a valid, unrevoked token belongs to."""
+        with self.engine.connect() as conn:
+            rows = conn.execute(select(vehicles).where(vehicles.c.revoked.is_(False))).fetchall()
+        for row in rows:
+            if hmac.compare_digest(_hash(token, row.token_salt), row.token_hash):
+                return row.name
+        return None
+
+    def revoke(self, name: str) -> bool:
+        with self.engine.begin() as conn:
+            return (
+                conn.execute(
+                    update(vehicles).where(vehicles.c.name == name).values(revoked=True)
+                ).rowcount
+                > 0
+            )
+
+    # -------------------------------------------------------------------- blocks
+    def add_block(
+        self,
+        block_id: str,
+        name: str,
+        outline_xy_m,
+        layer: int = 1,
+        elevation_m: float | None = None,
+        cell_m: float = 0.05,
+    ) -> None:
+        with self.engine.begin() as conn:
+            conn.execute(
+                insert(blocks).values(
+                    id=block_id,
+                    name=name,
+                    outline_xy_m=[list(map(float, p)) for p in outline_xy_m],
+                    layer=layer,
+                    elevation_m=elevation_m,
+                    cell_m=cell_m,
+                )
+            )
+
+    def blocks(self) -> list[dict]:
+        with self.engine.connect() as conn:
+            return [dict(r._mapping) for r in conn.execute(select(blocks).order_by(blocks.c.id))]
+
+    # ------------------------------------------------------------------ messages
+    def add_insertion(self, msg: InsertionMessage) -> bool:
+        """Store an insertion; False if this message id was stored before (a resend)."""
+        values = msg.model_dump()
+        values.pop("message_id")
+        values["rods_xy_m"] = [list(p) for p in msg.rods_xy_m]
+        values["received_s"] = time.time()
+        try:
+            with self.engine.begin() as conn:
+                conn.execute(insert(insertions).values(message_id=msg.message_id, **values))
+            return True
+        except IntegrityError:
+            return False
+
+    def add_telemetry(self, msg: Telemetry) -> bool:
+        try:
+            with self.engine.begin() as conn:
+                conn.execute(
+                    insert(telemetry).values(
+                        message_id=msg.message_id,
+                        machine=msg.machine,
+                        t_s=msg.t_s,
+                        body=json.loads(msg.model_dump_json()),
+                    )
+                )
+            return True
+        except IntegrityError:
+            return False
+
+    def count_rejection(self, reason: str) -> None:
+        reason = reason[:64]
+        with self.engine.begin() as conn:
+            if (
+                conn.execute(
+                    update(rejections)
+                    .where(rejections.c.reason == reason)
+                    .values(count=rejections.c.count + 1)
+                ).rowcount
+                == 0
+            ):
+                try:
+                    with conn.begin_nested():
+                        conn.execute(insert(rejections).values(reason=reason, count=1))
+                except IntegrityError:  # a concurrent first rejection of the same reason
+                    conn.execute(
+                        update(rejections)
+                        .where(rejections.c.reason == reason)
+                        .values(count=rejections.c.count + 1)
+                    )
+
+    def insertions(self, block_id: str | None = None) -> list[dict]:
+        """Insertions in time order (out-of-order arrivals placed by their start)."""
+        q = select(insertions).order_by(insertions.c.start_s, insertions.c.message_id)
+        if block_id is not None:
+            q = q.where(insertions.c.block_id == block_id)
+        with self.engine.connect() as conn:
+            return [dict(r._mapping) for r in conn.execute(q)]
+
+    def counts(self) -> StoreCounts:
+        with self.engine.connect() as conn:
+            n_ins = conn.execute(select(func.count()).select_from(insertions)).scalar()
+            n_tel = conn.execute(select(func.count()).select_from(telemetry)).scalar()
+            rej = {r.reason: r.count for r in conn.execute(select(rejections))}
+        return StoreCounts(int(n_ins), int(n_tel), rej)
+
+    def close(self) -> None:
+        self.engine.dispose()

@@ -1,0 +1,98 @@
+"""The store on both databases: idempotent ingest, time order, tokens, migrations."""
+
+import pytest
+from pydantic import ValidationError
+
+from vibrack.server.messages import InsertionMessage, Telemetry
+
+
+def insertion(seq, start, machine="vib-1", **kw):
+    body = {
+        "message_id": f"{machine}:{seq}",
+        "machine": machine,
+        "seq": seq,
+        "block_id": "B7",
+        "start_s": start,
+        "end_s": start + 25.0,
+        "dwell_s": 20.0,
+        "rods_xy_m": [[1.0, 2.0], [1.8, 2.0]],
+        "depth_ok": [True, True],
+        "max_depth_m": 0.6,
+        "rack_angle_deg": 12.5,
+    }
+    body.update(kw)
+    return InsertionMessage.model_validate(body)
+
+
+def test_duplicates_are_ignored_and_order_follows_the_timestamps(store):
+    assert store.add_insertion(insertion(2, 2000.0))
+    assert store.add_insertion(insertion(1, 1000.0))  # arrived late
+    assert not store.add_insertion(insertion(2, 2000.0))  # a resend
+    rows = store.insertions("B7")
+    assert [r["message_id"] for r in rows] == ["vib-1:1", "vib-1:2"]
+    assert rows[0]["rods_xy_m"] == [[1.0, 2.0], [1.8, 2.0]] and rows[0]["depth_ok"] == [True, True]
+    assert store.counts().insertions == 2
+
+
+def test_tokens_are_hashed_checked_and_revocable(store):
+    token = store.add_vehicle("vib-1")
+    assert store.vehicle_for_token(token) == "vib-1"
+    assert store.vehicle_for_token(token + "x") is None
+    assert store.vehicle_for_token("vib-2.whatever") is None
+    assert store.revoke("vib-1")
+    assert store.vehicle_for_token(token) is None
+    from sqlalchemy import select
+
+    from vibrack.server.store import vehicles
+
+    with store.engine.connect() as conn:
+        row = conn.execute(select(vehicles)).fetchone()
+    assert token not in (row.token_hash, row.token_salt)  # no secret at rest
+
+
+def test_rejections_are_counted(store):
+    store.count_rejection("invalid_body")
+    store.count_rejection("invalid_body")
+    store.count_rejection("unauthenticated")
+    assert store.counts().rejected == {"invalid_body": 2, "unauthenticated": 1}
+
+
+def test_telemetry_is_idempotent_too(store):
+    t = Telemetry.model_validate(
+        {
+            "message_id": "vib-1:9",
+            "machine": "vib-1",
+            "seq": 9,
+            "t_s": 5.0,
+            "position_m": [1, 2, 3],
+            "gnss_fix": 4,
+            "heading_deg": 10,
+            "boom_deg": 30,
+            "stick_deg": -60,
+        }
+    )
+    assert store.add_telemetry(t) and not store.add_telemetry(t)
+
+
+def test_migrations_are_recorded_and_rerun_safely(store):
+    from vibrack.server.store import MIGRATIONS
+
+    assert store.migrate() == max(MIGRATIONS)
+    assert store.migrate() == max(MIGRATIONS)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"message_id": "vib-1:99"}, "message_id must be"),
+        ({"depth_ok": [True]}, "2 rods but 1 depth_ok"),
+        ({"dwell_s": -1}, "greater than or equal"),
+        ({"rods_xy_m": [[0.0, 0.0]] * 30, "depth_ok": [True] * 30}, "at most 24"),
+        ({"rack_angle_deg": 95.0}, "less than or equal to 90"),
+        ({"surprise": 1}, "Extra inputs"),
+        ({"start_s": "yesterday"}, "valid number"),
+    ],
+)
+def test_bad_messages_are_rejected_with_the_field_named(change, message):
+    with pytest.raises(ValidationError, match=message):
+        insertion(1, 1000.0, **change)
