@@ -331,6 +331,50 @@ def demo(
     run_demo(out, seed=seed, n_frames=frames, noise_px=noise_px)
 
 
+vehicles_app = typer.Typer(help="Vehicle tokens for the monitoring server.", no_args_is_help=True)
+app.add_typer(vehicles_app, name="vehicles")
+
+DB_OPTION = typer.Option(
+    help="SQLAlchemy URL of the server's store (default: SQLite file vibrack.db)"
+)
+
+
+@vehicles_app.command("add")
+def vehicles_add(
+    name: Annotated[str, typer.Argument(help="vehicle name (letters, digits, _ . -)")],
+    db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
+) -> None:
+    """Register a vehicle and print its token once (only a hash is stored)."""
+    import re
+
+    if not re.fullmatch(r"[A-Za-z0-9_.\-]{1,64}", name):
+        fail(f"{name!r}: a vehicle name is 1-64 letters, digits, '_', '.' or '-'")
+    with user_errors("the server needs its extra: pip install -e '.[server]'"):
+        from sqlalchemy.exc import IntegrityError
+
+        from vibrack.server.store import Store
+
+        try:
+            token = Store(db).add_vehicle(name)
+        except IntegrityError:
+            fail(f"vehicle {name!r} exists already: choose another name")
+    typer.echo(token)
+
+
+@vehicles_app.command("revoke")
+def vehicles_revoke(
+    name: Annotated[str, typer.Argument(help="vehicle name")],
+    db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
+) -> None:
+    """Revoke a vehicle's token: its messages are refused (401) from now on."""
+    with user_errors("the server needs its extra: pip install -e '.[server]'"):
+        from vibrack.server.store import Store
+
+        if not Store(db).revoke(name):
+            fail(f"no vehicle {name!r}")
+    typer.echo(f"revoked {name}")
+
+
 @app.command()
 def version() -> None:
     """Print the version."""

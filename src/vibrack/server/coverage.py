@@ -134,15 +134,16 @@ class CoverageGrid:
         return {
             "cells": total,
             "area_m2": total * a,
-            "covered_pct": 100.0 * (self.counts[OK] + self.counts[OVER]) / total,
+            "covered_pct": float(100.0 * (self.counts[OK] + self.counts[OVER]) / total),
             "missed_m2": float(self.counts[MISSED] * a),
             "under_m2": float(self.counts[UNDER] * a),
             "over_cells": int(self.counts[OVER]),
             "over_m2": float(self.counts[OVER] * a),
             "insertions": len(ins),
-            "dwell_in_window_pct": 100.0 * np.mean(dwell_ok) if ins else float("nan"),
-            "deep_enough_pct": 100.0 * np.mean(deep) if ins else float("nan"),
-            "spacing_ok_pct": 100.0 * np.mean(spacing) if spacing else float("nan"),
+            # None where a share is undefined (no insertions yet; spacing needs two)
+            "dwell_in_window_pct": float(100.0 * np.mean(dwell_ok)) if ins else None,
+            "deep_enough_pct": float(100.0 * np.mean(deep)) if ins else None,
+            "spacing_ok_pct": float(100.0 * np.mean(spacing)) if spacing else None,
         }
 
     def _spacing_ok(self) -> list[bool]:

@@ -1,0 +1,140 @@
+"""The monitoring server's HTTP API (FastAPI; documented at /docs by its OpenAPI).
+
+Ingest needs a vehicle's bearer token (``vibrack vehicles add NAME`` makes one);
+without a valid one it is 401.  A body that fails validation is 422 with the field
+named, a body over ``MAX_BODY_BYTES`` is 413; each rejection is counted by reason and
+nothing of it is stored.  A resent message (same ``message_id``) is acknowledged again
+and stored once.  Coverage is computed from the stored insertions of a block
+(:mod:`vibrack.server.coverage`) and kept incrementally per block.
+"""
+
+from __future__ import annotations
+
+import json
+
+from fastapi import Depends, FastAPI, Header, HTTPException, Request
+from fastapi.responses import JSONResponse
+from pydantic import ValidationError
+
+from vibrack import __version__
+from vibrack.server.coverage import CoverageGrid, Insertion
+from vibrack.server.messages import InsertionMessage, Telemetry
+from vibrack.server.store import Store
+
+MAX_BODY_BYTES = 64 * 1024
+
+
+class BlockCoverage:
+    """Coverage grids per block, fed incrementally from the store."""
+
+    def __init__(self, store: Store):
+        self.store = store
+        self.grids: dict[str, CoverageGrid] = {}
+        self.seen: dict[str, set[str]] = {}
+
+    def grid(self, block_id: str) -> CoverageGrid:
+        if block_id not in self.grids:
+            block = next((b for b in self.store.blocks() if b["id"] == block_id), None)
+            if block is None:
+                raise HTTPException(404, f"no block {block_id!r}")
+            self.grids[block_id] = CoverageGrid(block["outline_xy_m"], cell_m=block["cell_m"])
+            self.seen[block_id] = set()
+        g = self.grids[block_id]
+        for row in self.store.insertions(block_id):
+            if row["message_id"] not in self.seen[block_id]:
+                self.seen[block_id].add(row["message_id"])
+                g.add(
+                    Insertion(
+                        row["message_id"],
+                        row["rods_xy_m"],
+                        row["dwell_s"],
+                        row["depth_ok"],
+                        row["start_s"],
+                    )
+                )
+        return g
+
+
+def create_app(store: Store) -> FastAPI:
+    app = FastAPI(title="vibrack monitoring server", version=__version__)
+    app.state.store = store
+    app.state.coverage = BlockCoverage(store)
+
+    def vehicle(authorization: str | None = Header(default=None)) -> str:
+        if not authorization or not authorization.lower().startswith("bearer "):
+            store.count_rejection("unauthenticated")
+            raise HTTPException(401, "send the vehicle's token as 'Authorization: Bearer <token>'")
+        name = store.vehicle_for_token(authorization.split(" ", 1)[1].strip())
+        if name is None:
+            store.count_rejection("unauthenticated")
+            raise HTTPException(401, "unknown or revoked vehicle token")
+        return name
+
+    async def parse(request: Request, model):
+        body = await request.body()
+        if len(body) > MAX_BODY_BYTES:
+            store.count_rejection("too_large")
+            raise HTTPException(413, f"body of {len(body)} bytes; the limit is {MAX_BODY_BYTES}")
+        try:
+            return model.model_validate(json.loads(body))
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            store.count_rejection("invalid_json")
+            raise HTTPException(422, "the body is not JSON") from None
+        except ValidationError as err:
+            store.count_rejection("invalid_body")
+            first = err.errors()[0]
+            where = ".".join(str(p) for p in first["loc"]) or "body"
+            raise HTTPException(422, f"{where}: {first['msg']}") from None
+
+    def same_vehicle(name: str, msg) -> None:
+        if msg.machine != name:
+            store.count_rejection("wrong_vehicle")
+            raise HTTPException(403, f"token of {name!r} cannot send for {msg.machine!r}")
+
+    @app.get("/api/health")
+    def health():
+        c = store.counts()
+        return {
+            "status": "ok",
+            "version": __version__,
+            "insertions": c.insertions,
+            "telemetry": c.telemetry,
+            "rejected": c.rejected,
+        }
+
+    @app.post("/api/v1/telemetry")
+    async def post_telemetry(request: Request, name: str = Depends(vehicle)):
+        msg = await parse(request, Telemetry)
+        same_vehicle(name, msg)
+        new = store.add_telemetry(msg)
+        return {"ack": msg.message_id, "duplicate": not new}
+
+    @app.post("/api/v1/insertions")
+    async def post_insertion(request: Request, name: str = Depends(vehicle)):
+        msg = await parse(request, InsertionMessage)
+        same_vehicle(name, msg)
+        if msg.block_id not in {b["id"] for b in store.blocks()}:
+            store.count_rejection("unknown_block")
+            raise HTTPException(422, f"block_id: no block {msg.block_id!r}")
+        new = store.add_insertion(msg)
+        return {"ack": msg.message_id, "duplicate": not new}
+
+    @app.get("/api/v1/blocks")
+    def get_blocks():
+        return store.blocks()
+
+    @app.get("/api/v1/blocks/{block_id}/coverage")
+    def get_coverage(block_id: str, raster: bool = False):
+        g = app.state.coverage.grid(block_id)
+        out = {
+            "block_id": block_id,
+            "kpis": g.kpis(),
+            "cell_m": g.cell_m,
+            "origin_m": [float(g.x0), float(g.y0)],
+            "shape": list(g.shape),
+        }
+        if raster:
+            out["status"] = g.status_raster().tolist()
+        return JSONResponse(out)
+
+    return app

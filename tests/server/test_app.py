@@ -1,0 +1,84 @@
+"""The HTTP API: authentication, validation, idempotency, coverage."""
+
+import json
+
+import pytest
+
+fastapi = pytest.importorskip("fastapi")
+from fastapi.testclient import TestClient  # noqa: E402
+
+from vibrack.server.app import MAX_BODY_BYTES, create_app  # noqa: E402
+
+
+@pytest.fixture
+def client(store):
+    store.add_block("B7", "block 7, lift 12", [[0, 0], [10, 0], [10, 6], [0, 6]], layer=12)
+    token = store.add_vehicle("vib-1")
+    c = TestClient(create_app(store))
+    c.headers.update({"Authorization": f"Bearer {token}"})
+    return c, store
+
+
+def body(seq, **kw):
+    b = {
+        "message_id": f"vib-1:{seq}",
+        "machine": "vib-1",
+        "seq": seq,
+        "block_id": "B7",
+        "start_s": 100.0 * seq,
+        "end_s": 100.0 * seq + 25,
+        "dwell_s": 20.0,
+        "rods_xy_m": [[2.0, 2.0], [2.8, 2.0]],
+        "depth_ok": [True, True],
+        "max_depth_m": 0.6,
+    }
+    b.update(kw)
+    return b
+
+
+def test_ingest_is_idempotent_and_feeds_coverage(client):
+    c, store = client
+    r = c.post("/api/v1/insertions", json=body(1))
+    assert r.status_code == 200 and r.json() == {"ack": "vib-1:1", "duplicate": False}
+    assert c.post("/api/v1/insertions", json=body(1)).json()["duplicate"] is True
+    cov = c.get("/api/v1/blocks/B7/coverage").json()
+    assert cov["kpis"]["insertions"] == 1 and cov["kpis"]["covered_pct"] > 0
+    assert store.counts().insertions == 1
+
+
+@pytest.mark.parametrize(
+    "headers, status, reason",
+    [
+        ({"Authorization": ""}, 401, "unauthenticated"),
+        ({"Authorization": "Bearer vib-1.nope"}, 401, "unauthenticated"),
+    ],
+)
+def test_unauthenticated_is_401_and_stores_nothing(client, headers, status, reason):
+    c, store = client
+    r = c.post("/api/v1/insertions", json=body(1), headers=headers)
+    assert r.status_code == status
+    assert store.counts().insertions == 0 and store.counts().rejected[reason] == 1
+
+
+@pytest.mark.parametrize(
+    "payload, status, reason",
+    [
+        (b"{not json", 422, "invalid_json"),
+        (json.dumps(body(1, dwell_s="long")).encode(), 422, "invalid_body"),
+        (json.dumps(body(1, block_id="B99")).encode(), 422, "unknown_block"),
+        (json.dumps(body(1, machine="vib-2", message_id="vib-2:1")).encode(), 403, "wrong_vehicle"),
+        (b" " * (MAX_BODY_BYTES + 1), 413, "too_large"),
+    ],
+)
+def test_bad_bodies_are_rejected_counted_and_not_stored(client, payload, status, reason):
+    c, store = client
+    r = c.post("/api/v1/insertions", content=payload, headers={"Content-Type": "application/json"})
+    assert r.status_code == status, r.text
+    assert store.counts().insertions == 0 and store.counts().rejected.get(reason) == 1
+
+
+def test_health_and_openapi(client):
+    c, _ = client
+    assert c.get("/api/health").json()["status"] == "ok"
+    paths = c.get("/openapi.json").json()["paths"]
+    assert "/api/v1/insertions" in paths and "/api/v1/blocks/{block_id}/coverage" in paths
