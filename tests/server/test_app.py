@@ -82,3 +82,36 @@ def test_health_and_openapi(client):
     assert c.get("/api/health").json()["status"] == "ok"
     paths = c.get("/openapi.json").json()["paths"]
     assert "/api/v1/insertions" in paths and "/api/v1/blocks/{block_id}/coverage" in paths
+
+
+def test_http_sender_drains_the_outbox_and_survives_a_dead_link(client, tmp_path):
+    import httpx
+
+    from vibrack.terminal.outbox import Outbox
+    from vibrack.terminal.transport import HttpSender
+
+    c, store = client
+    box = Outbox(tmp_path / "o.db", "vib-1")
+    for k in range(5):
+        box.put(
+            "insertion",
+            {
+                "block_id": "B7",
+                "start_s": 10.0 * k,
+                "end_s": 10.0 * k + 5,
+                "dwell_s": 4.0,
+                "rods_xy_m": [[1.0, 2.0]],
+                "depth_ok": [True],
+                "max_depth_m": 0.6,
+            },
+        )
+
+    class Dead(httpx.Client):
+        def post(self, *a, **k):
+            raise httpx.ConnectError("link down")
+
+    token = c.headers["Authorization"].split(" ", 1)[1]
+    assert HttpSender(box, token, "http://x", client=Dead()).flush() == 0
+    assert box.counts()["pending"] == 5  # nothing lost while the link is down
+    assert HttpSender(box, token, "http://testserver", client=c).flush() == 5
+    assert box.counts()["pending"] == 0 and store.counts().insertions == 5

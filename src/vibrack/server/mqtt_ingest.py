@@ -1,0 +1,97 @@
+"""MQTT ingest: the server's subscriber on the site broker (Mosquitto), QoS 1.
+
+Topics (``<m>`` = machine):
+    vibrack/<m>/insertions, vibrack/<m>/telemetry   terminal -> server, JSON messages
+    vibrack/<m>/acks                                server -> terminal, {"ack": [ids]}
+    vibrack/<m>/status                              the terminal's "online" / last-will "offline"
+
+A message is acknowledged on ``acks`` only once it is stored (or recognised as a
+duplicate), so the terminal's outbox drops it only then; the broker's own QoS 1
+PUBACK only says the broker has it.  Every message must carry its vehicle's token
+(``"token"`` field) because MQTT topics are not authenticated per vehicle here; a bad
+one is counted and dropped without an ack.  For several ingest workers behind one
+broker cluster, subscribe with a shared subscription (``$share/ingest/vibrack/+/...``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+
+import paho.mqtt.client as mqtt
+from pydantic import ValidationError
+
+from vibrack.server.messages import InsertionMessage, Telemetry
+from vibrack.server.store import Store
+
+log = logging.getLogger(__name__)
+KINDS = {"insertions": InsertionMessage, "telemetry": Telemetry}
+
+
+class MqttIngest:
+    """Subscribes to the terminals' topics and stores what they send.
+
+    Args:
+        store: the server's store.
+        host, port: the broker.
+        shared_group: a shared-subscription group name (several workers), or None.
+    """
+
+    def __init__(
+        self,
+        store: Store,
+        host: str = "127.0.0.1",
+        port: int = 1883,
+        shared_group: str | None = None,
+        client_id: str = "vibrack-ingest",
+    ):
+        self.store = store
+        self.host, self.port = host, port
+        prefix = f"$share/{shared_group}/" if shared_group else ""
+        self.topics = [f"{prefix}vibrack/+/{kind}" for kind in KINDS]
+        self.client = mqtt.Client(
+            mqtt.CallbackAPIVersion.VERSION2, client_id=client_id, clean_session=False
+        )
+        self.client.on_connect = self._on_connect
+        self.client.on_message = self._on_message
+        self.client.reconnect_delay_set(min_delay=1, max_delay=16)
+        self.stored = 0
+
+    def start(self) -> None:
+        self.client.connect(self.host, self.port, keepalive=30)
+        self.client.loop_start()
+
+    def stop(self) -> None:
+        self.client.loop_stop()
+        self.client.disconnect()
+
+    def _on_connect(self, client, _userdata, _flags, reason, _props=None):
+        if reason.is_failure:
+            log.error("broker refused the ingest connection: %s", reason)
+            return
+        client.subscribe([(t, 1) for t in self.topics])
+
+    def _on_message(self, client, _userdata, message):
+        try:
+            _, machine, kind = message.topic.split("/")[-3:]
+            raw = json.loads(message.payload)
+            token = raw.pop("token", None)
+            if not isinstance(token, str) or self.store.vehicle_for_token(token) != machine:
+                self.store.count_rejection("unauthenticated")
+                return
+            msg = KINDS[kind].model_validate(raw)
+            if msg.machine != machine:
+                self.store.count_rejection("wrong_vehicle")
+                return
+            if kind == "insertions" and msg.block_id not in {b["id"] for b in self.store.blocks()}:
+                self.store.count_rejection("unknown_block")
+                return
+            new = (
+                self.store.add_insertion(msg)
+                if kind == "insertions"
+                else self.store.add_telemetry(msg)
+            )
+            self.stored += int(new)
+            client.publish(f"vibrack/{machine}/acks", json.dumps({"ack": [msg.message_id]}), qos=1)
+        except (ValueError, KeyError, ValidationError, json.JSONDecodeError):
+            self.store.count_rejection("invalid_body")

@@ -1,0 +1,101 @@
+"""Sending the outbox: MQTT (QoS 1, last-will "offline") or HTTP POST as the fallback.
+
+Both send the pending messages oldest first and mark them acknowledged only on the
+server's word (the MQTT ``acks`` topic, or a 200 answer), so a dropped link, a broker
+restart or a server restart loses nothing: the outbox still holds the message and the
+next :meth:`flush` sends it again (the server ignores the duplicate).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+
+from vibrack.terminal.outbox import Outbox
+
+TOPIC_FOR_KIND = {"insertion": "insertions", "telemetry": "telemetry"}
+
+
+class MqttSender:
+    """Publishes the outbox to ``vibrack/<machine>/<kind>`` and listens for acks."""
+
+    def __init__(self, outbox: Outbox, token: str, host: str = "127.0.0.1", port: int = 1883):
+        import paho.mqtt.client as mqtt
+
+        self.outbox, self.token = outbox, token
+        m = outbox.machine
+        self.client = mqtt.Client(
+            mqtt.CallbackAPIVersion.VERSION2, client_id=f"vibrack-terminal-{m}", clean_session=False
+        )
+        self.client.will_set(f"vibrack/{m}/status", "offline", qos=1, retain=True)
+        self.client.on_connect = lambda c, *_: (
+            c.subscribe(f"vibrack/{m}/acks", qos=1),
+            c.publish(f"vibrack/{m}/status", "online", qos=1, retain=True),
+        )
+        self.client.on_message = self._on_ack
+        self.client.reconnect_delay_set(min_delay=1, max_delay=16)
+        self.acked = threading.Event()
+        self.host, self.port = host, port
+
+    def start(self) -> None:
+        self.client.connect_async(self.host, self.port, keepalive=15)
+        self.client.loop_start()
+
+    def stop(self) -> None:
+        self.client.loop_stop()
+        self.client.disconnect()
+
+    def _on_ack(self, _client, _userdata, message) -> None:
+        try:
+            ids = json.loads(message.payload)["ack"]
+        except (ValueError, KeyError, TypeError):
+            return
+        self.outbox.ack([i for i in ids if isinstance(i, str)])
+        self.acked.set()
+
+    def flush(self, limit: int = 200) -> int:
+        """Publish up to ``limit`` pending messages; returns how many were handed to the client."""
+        if not self.client.is_connected():
+            return 0
+        pending = self.outbox.pending(limit)
+        for msg in pending:
+            body = {**msg.body, "token": self.token}
+            self.client.publish(
+                f"vibrack/{self.outbox.machine}/{TOPIC_FOR_KIND[msg.kind]}", json.dumps(body), qos=1
+            )
+        self.outbox.mark_attempt([m.message_id for m in pending])
+        return len(pending)
+
+
+class HttpSender:
+    """POSTs the outbox to the server (``/api/v1/insertions`` | ``/api/v1/telemetry``)."""
+
+    def __init__(
+        self, outbox: Outbox, token: str, base_url: str, client=None, timeout_s: float = 5.0
+    ):
+        import httpx
+
+        self.outbox = outbox
+        self.client = client or httpx.Client(base_url=base_url, timeout=timeout_s)
+        self.client.headers["Authorization"] = f"Bearer {token}"
+
+    def flush(self, limit: int = 200) -> int:
+        """Send pending messages until one fails; returns how many the server acknowledged."""
+        import httpx
+
+        sent = 0
+        for msg in self.outbox.pending(limit):
+            path = f"/api/v1/{TOPIC_FOR_KIND[msg.kind]}"
+            try:
+                r = self.client.post(path, json=msg.body)
+            except httpx.HTTPError:
+                break  # link down: keep everything for the next flush
+            self.outbox.mark_attempt([msg.message_id])
+            if r.status_code == 200:
+                self.outbox.ack([msg.message_id])
+                sent += 1
+            elif r.status_code in (401, 403):
+                break  # our token is refused: nothing else will pass either
+            else:
+                break  # 422 / 5xx: keep it, and say so in the terminal's log
+        return sent

@@ -1,0 +1,96 @@
+"""MQTT ingest through the real Mosquitto on loopback: acked once stored, nothing lost,
+resends stored once, a bad token dropped."""
+
+import socket
+import time
+
+import pytest
+
+pytest.importorskip("paho.mqtt")
+
+
+def broker_up():
+    try:
+        with socket.create_connection(("127.0.0.1", 1883), timeout=1):
+            return True
+    except OSError:
+        return False
+
+
+pytestmark = pytest.mark.skipif(
+    not broker_up(), reason="no MQTT broker on 127.0.0.1:1883 (Mosquitto)"
+)
+
+
+def wait(cond, timeout=10.0):
+    end = time.time() + timeout
+    while time.time() < end:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_outbox_over_mqtt_is_stored_once_and_acknowledged(tmp_path):
+    from vibrack.server.mqtt_ingest import MqttIngest
+    from vibrack.server.store import Store
+    from vibrack.terminal.outbox import Outbox
+    from vibrack.terminal.transport import MqttSender
+
+    store = Store(f"sqlite:///{tmp_path / 's.db'}")
+    store.add_block("B1", "b", [[0, 0], [10, 0], [10, 10], [0, 10]])
+    machine = f"vib-{int(time.time() * 1000) % 100000}"
+    token = store.add_vehicle(machine)
+    ingest = MqttIngest(store, client_id=f"ingest-{machine}")
+    ingest.start()
+    box = Outbox(tmp_path / "o.db", machine)
+    for k in range(20):
+        box.put(
+            "insertion",
+            {
+                "block_id": "B1",
+                "start_s": 10.0 * k,
+                "end_s": 10.0 * k + 5,
+                "dwell_s": 4.0,
+                "rods_xy_m": [[1.0 + k * 0.3, 2.0]],
+                "depth_ok": [True],
+                "max_depth_m": 0.6,
+            },
+        )
+    sender = MqttSender(box, token)
+    sender.start()
+    try:
+        assert wait(lambda: sender.client.is_connected() and ingest.client.is_connected())
+        time.sleep(0.3)  # let both subscriptions settle
+        sender.flush()
+        assert wait(lambda: box.counts()["pending"] == 0), box.counts()
+        assert store.counts().insertions == 20
+        # a resend of everything (as after a lost ack) stores nothing new
+        for m in box._db.execute("SELECT message_id FROM outbox").fetchall():
+            box._db.execute("UPDATE outbox SET acked_s = NULL WHERE message_id = ?", m)
+        sender.flush()
+        assert wait(lambda: box.counts()["pending"] == 0)
+        assert store.counts().insertions == 20
+        # a message with a wrong token is dropped and counted, never acknowledged
+        bad = MqttSender(Outbox(tmp_path / "b.db", machine), token + "x")
+        bad.outbox.put(
+            "insertion",
+            {
+                "block_id": "B1",
+                "start_s": 1.0,
+                "end_s": 2.0,
+                "dwell_s": 1.0,
+                "rods_xy_m": [[1.0, 1.0]],
+                "depth_ok": [True],
+                "max_depth_m": 0.6,
+            },
+        )
+        bad.start()
+        assert wait(bad.client.is_connected)
+        bad.flush()
+        assert wait(lambda: store.counts().rejected.get("unauthenticated", 0) >= 1)
+        assert bad.outbox.counts()["pending"] == 1 and store.counts().insertions == 20
+        bad.stop()
+    finally:
+        sender.stop()
+        ingest.stop()
