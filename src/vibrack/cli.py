@@ -376,6 +376,71 @@ def vehicles_revoke(
 
 
 @app.command()
+def serve(
+    db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
+    host: Annotated[str, typer.Option(help="address to listen on")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="port")] = 8000,
+    mqtt: Annotated[
+        str | None, typer.Option(help="broker HOST:PORT to ingest from (e.g. 127.0.0.1:1883)")
+    ] = None,
+    mqtt_group: Annotated[
+        str | None, typer.Option(help="shared-subscription group, for several ingest workers")
+    ] = None,
+) -> None:
+    """The monitoring server: HTTP ingest + API (and MQTT ingest with --mqtt)."""
+    with user_errors("the server needs its extra: pip install -e '.[server]'"):
+        import uvicorn
+
+        from vibrack.server.app import create_app
+        from vibrack.server.store import Store
+
+        broker = None
+        if mqtt:
+            h, _, p = mqtt.rpartition(":")
+            if not h or not p.isdigit():
+                fail(f"--mqtt {mqtt!r}: give HOST:PORT")
+            broker = (h, int(p))
+        uvicorn.run(
+            create_app(Store(db), broker, mqtt_group), host=host, port=port, log_level="info"
+        )
+
+
+blocks_app = typer.Typer(help="Pour blocks on the monitoring server.", no_args_is_help=True)
+app.add_typer(blocks_app, name="blocks")
+
+
+@blocks_app.command("add")
+def blocks_add(
+    block_id: Annotated[str, typer.Argument(help="block id, e.g. B7-L12")],
+    outline: Annotated[str, typer.Option(help="corners in plan metres: 'x,y;x,y;x,y;...'")],
+    name: Annotated[str, typer.Option(help="a readable name")] = "",
+    layer: Annotated[int, typer.Option(help="layer number")] = 1,
+    cell_m: Annotated[float, typer.Option(help="coverage raster cell, metres")] = 0.05,
+    origin: Annotated[
+        str | None, typer.Option(help="WGS-84 'lon,lat' of plan (0, 0), for GeoJSON")
+    ] = None,
+    db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
+) -> None:
+    """Add a pour block (its outline in the site's plan grid)."""
+    try:
+        corners = [tuple(float(v) for v in p.split(",")) for p in outline.split(";") if p.strip()]
+        if len(corners) < 3 or any(len(c) != 2 for c in corners):
+            raise ValueError
+        lonlat = tuple(float(v) for v in origin.split(",")) if origin else None
+        if lonlat is not None and len(lonlat) != 2:
+            raise ValueError
+    except ValueError:
+        fail("--outline needs at least 3 'x,y' corners separated by ';' (and --origin 'lon,lat')")
+    with user_errors("the server needs its extra: pip install -e '.[server]'"):
+        from vibrack.server.store import Store
+
+        Store(db).add_block(
+            block_id, name or block_id, corners, layer=layer, cell_m=cell_m, origin_lonlat=lonlat
+        )
+    typer.echo(f"added block {block_id} ({len(corners)} corners)")
+
+
+@app.command()
 def version() -> None:
     """Print the version."""
     typer.echo(__version__)

@@ -115,3 +115,23 @@ def test_http_sender_drains_the_outbox_and_survives_a_dead_link(client, tmp_path
     assert box.counts()["pending"] == 5  # nothing lost while the link is down
     assert HttpSender(box, token, "http://testserver", client=c).flush() == 5
     assert box.counts()["pending"] == 0 and store.counts().insertions == 5
+
+
+def test_coverage_geojson_is_rfc7946(store):
+    store.add_block("G1", "geo", [[0, 0], [8, 0], [8, 4], [0, 4]], origin_lonlat=(102.5, 26.9))
+    token = store.add_vehicle("vib-1")
+    c = TestClient(create_app(store))
+    c.headers.update({"Authorization": f"Bearer {token}"})
+    assert c.post("/api/v1/insertions", json=body(1, block_id="G1")).status_code == 200
+    r = c.get("/api/v1/blocks/G1/coverage.geojson")
+    assert r.headers["content-type"].startswith("application/geo+json")
+    doc = r.json()
+    assert doc["type"] == "FeatureCollection"
+    kinds = [f["properties"]["kind"] for f in doc["features"]]
+    assert kinds[0] == "block" and "missed_zone" in kinds and kinds.count("rod") == 2
+    ring = doc["features"][0]["geometry"]["coordinates"][0]
+    assert ring[0] == ring[-1] and all(
+        102.4 < lon < 102.6 and 26.8 < lat < 27.0 for lon, lat in ring
+    )
+    area2 = sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(ring, ring[1:], strict=False))
+    assert area2 > 0  # counter-clockwise exterior ring

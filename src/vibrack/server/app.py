@@ -11,6 +11,7 @@ and stored once.  Coverage is computed from the stored insertions of a block
 from __future__ import annotations
 
 import json
+from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI, Header, HTTPException, Request
 from fastapi.responses import JSONResponse
@@ -18,6 +19,7 @@ from pydantic import ValidationError
 
 from vibrack import __version__
 from vibrack.server.coverage import CoverageGrid, Insertion
+from vibrack.server.geojson import coverage_geojson
 from vibrack.server.messages import InsertionMessage, Telemetry
 from vibrack.server.store import Store
 
@@ -55,8 +57,26 @@ class BlockCoverage:
         return g
 
 
-def create_app(store: Store) -> FastAPI:
-    app = FastAPI(title="vibrack monitoring server", version=__version__)
+def create_app(
+    store: Store, mqtt_broker: tuple[str, int] | None = None, mqtt_group: str | None = None
+) -> FastAPI:
+    """The app over ``store``; with ``mqtt_broker`` (host, port) an MQTT ingest subscriber
+    runs for the app's lifetime (``mqtt_group``: a shared-subscription group)."""
+
+    @asynccontextmanager
+    async def lifespan(app_: FastAPI):
+        ingest = None
+        if mqtt_broker is not None:
+            from vibrack.server.mqtt_ingest import MqttIngest
+
+            ingest = MqttIngest(store, *mqtt_broker, shared_group=mqtt_group)
+            ingest.start()
+        app_.state.mqtt = ingest
+        yield
+        if ingest is not None:
+            ingest.stop()
+
+    app = FastAPI(title="vibrack monitoring server", version=__version__, lifespan=lifespan)
     app.state.store = store
     app.state.coverage = BlockCoverage(store)
 
@@ -136,5 +156,14 @@ def create_app(store: Store) -> FastAPI:
         if raster:
             out["status"] = g.status_raster().tolist()
         return JSONResponse(out)
+
+    @app.get("/api/v1/blocks/{block_id}/coverage.geojson")
+    def get_coverage_geojson(block_id: str):
+        g = app.state.coverage.grid(block_id)
+        block = next(b for b in store.blocks() if b["id"] == block_id)
+        origin = tuple(block["origin_lonlat"]) if block.get("origin_lonlat") else None
+        return JSONResponse(
+            coverage_geojson(g, block_id, origin), media_type="application/geo+json"
+        )
 
     return app

@@ -58,6 +58,7 @@ blocks = Table(
     Column("layer", Integer, nullable=False, default=1),
     Column("elevation_m", Float, nullable=True),
     Column("cell_m", Float, nullable=False, default=0.05),
+    Column("origin_lonlat", JSON, nullable=True),  # WGS-84 of plan (0, 0), for GeoJSON
 )
 insertions = Table(
     "insertions",
@@ -190,7 +191,10 @@ class Store:
         layer: int = 1,
         elevation_m: float | None = None,
         cell_m: float = 0.05,
+        origin_lonlat: tuple[float, float] | None = None,
     ) -> None:
+        """A pour block: outline (plan metres), layer, elevation, raster cell, and the
+        WGS-84 lon / lat of plan (0, 0) when the site grid is tied to it."""
         with self.engine.begin() as conn:
             conn.execute(
                 insert(blocks).values(
@@ -200,6 +204,7 @@ class Store:
                     layer=layer,
                     elevation_m=elevation_m,
                     cell_m=cell_m,
+                    origin_lonlat=list(origin_lonlat) if origin_lonlat else None,
                 )
             )
 
