@@ -405,6 +405,87 @@ def serve(
         )
 
 
+@app.command()
+def terminal(
+    machine: Annotated[
+        str, typer.Option(help="this machine's name (as registered with vibrack vehicles add)")
+    ],
+    token: Annotated[str, typer.Option(help="the machine's token", envvar="VIBRACK_TOKEN")],
+    block: Annotated[str, typer.Option(help="the pour block being worked")],
+    server: Annotated[
+        str | None, typer.Option(help="HTTP server URL, e.g. http://127.0.0.1:8000")
+    ] = None,
+    mqtt: Annotated[
+        str | None, typer.Option(help="MQTT broker HOST:PORT (preferred over --server)")
+    ] = None,
+    weights: Annotated[Path | None, typer.Option(help="ONNX pose model for the camera")] = None,
+    oracle: Annotated[
+        bool, typer.Option("--oracle", help="simulator only: exact keypoints instead of a model")
+    ] = False,
+    seconds: Annotated[float, typer.Option(help="simulated seconds to run")] = 120.0,
+    seed: Annotated[int, typer.Option(help="simulator seed")] = 0,
+    outbox: Annotated[Path, typer.Option(help="the durable outbox file")] = Path("outbox.db"),
+) -> None:
+    """The vehicle terminal on a simulated machine: camera + sensors -> insertions -> server."""
+    if (server is None) == (mqtt is None):
+        fail("give one transport: --mqtt HOST:PORT or --server URL")
+    if not oracle and (weights is None or not weights.is_file()):
+        fail("give --weights MODEL.onnx for the camera (or --oracle on the simulator)")
+    with user_errors(
+        "the terminal needs the sim, detect and server extras: pip install -e '.[test]'"
+    ):
+        import time
+
+        from vibrack.pipeline import AnglePipeline, detector_keypoints, oracle_keypoints
+        from vibrack.sim.scenario import Scenario
+        from vibrack.sources import SimulatorSource
+        from vibrack.terminal.outbox import Outbox
+        from vibrack.terminal.rods import MachineGeometry
+        from vibrack.terminal.run import TerminalConfig, TerminalLoop
+
+        sc = Scenario(seed=seed, frames=int(seconds * 2.0))
+        if oracle:
+            keypoints = oracle_keypoints
+        else:
+            from vibrack.detect.onnx_detector import OnnxRackDetector
+            from vibrack.detect.tracker import TrackedRackDetector
+
+            keypoints = detector_keypoints(TrackedRackDetector(OnnxRackDetector(weights)))
+        box = Outbox(outbox, machine)
+        if mqtt:
+            from vibrack.terminal.transport import MqttSender
+
+            h, _, p = mqtt.rpartition(":")
+            sender = MqttSender(box, token, h, int(p))
+            sender.start()
+        else:
+            from vibrack.terminal.transport import HttpSender
+
+            sender = HttpSender(box, token, server)
+        loop = TerminalLoop(
+            TerminalConfig(machine, block, MachineGeometry(), sc.block.layer_m + 0.05),
+            AnglePipeline(keypoints, sequence=machine),
+            box,
+        )
+        last_flush = 0.0
+        for frame in SimulatorSource(sc):
+            loop.step(frame, frame.meta["sim"].sensors)
+            if frame.t_s - last_flush >= 1.0:
+                sender.flush()
+                last_flush = frame.t_s
+        deadline = time.time() + 10
+        while box.counts()["pending"] and time.time() < deadline:
+            sender.flush()
+            time.sleep(0.2)
+        if mqtt:
+            sender.stop()
+    c = box.counts()
+    typer.echo(
+        f"{machine}: {loop.stats['insertions']} insertions, {loop.stats['telemetry']} telemetry; "
+        f"{c['acked']} acknowledged, {c['pending']} still in the outbox ({outbox})"
+    )
+
+
 blocks_app = typer.Typer(help="Pour blocks on the monitoring server.", no_args_is_help=True)
 app.add_typer(blocks_app, name="blocks")
 

@@ -1,0 +1,49 @@
+"""The terminal loop on a simulated machine: insertions and telemetry reach the outbox,
+with the rods where the simulator put them (camera angle from oracle keypoints)."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+
+def test_terminal_loop_on_the_simulator(tmp_path):
+    from vibrack.pipeline import AnglePipeline, oracle_keypoints
+    from vibrack.sim.scenario import Scenario
+    from vibrack.sources import SimulatorSource
+    from vibrack.terminal.outbox import Outbox
+    from vibrack.terminal.rods import MachineGeometry
+    from vibrack.terminal.run import TerminalConfig, TerminalLoop
+
+    sc = Scenario(
+        seed=51,
+        fps=2.0,
+        frames=80,
+        vibration={"dwell_s": (8.0, 8.0)},
+        camera={"width": 320, "height": 320},
+        distractors={"people": 0, "machines": 0, "buckets": 0},
+    )
+    src = SimulatorSource(sc)
+    box = Outbox(tmp_path / "o.db", "vib-1")
+    loop = TerminalLoop(
+        TerminalConfig("vib-1", "B1", MachineGeometry(), required_depth_m=sc.block.layer_m + 0.05),
+        AnglePipeline(oracle_keypoints, sequence="vib-1"),
+        box,
+    )
+    truth = []
+    for frame in src:
+        fr = frame.meta["sim"]
+        loop.step(frame, fr.sensors)
+        if fr.phase == "vibrate":
+            truth.append(fr.rods_world[:, :2])
+    msgs = box.pending(1000)
+    kinds = [m.kind for m in msgs]
+    assert kinds.count("telemetry") == pytest.approx(40, abs=2)
+    ins = [m.body for m in msgs if m.kind == "insertion"]
+    assert (
+        len(ins) >= 1
+        and ins[0]["dwell_s"] == pytest.approx(8.0, abs=1.5)
+        and all(ins[0]["depth_ok"])
+    )
+    err = np.linalg.norm(np.array(ins[0]["rods_xy_m"]) - truth[0], axis=1).max()
+    assert err < 0.15  # RTK noise, inclinometers, Eq.-free camera angle from the pipeline
