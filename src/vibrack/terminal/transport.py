@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 
 from vibrack.terminal.outbox import Outbox
 
@@ -19,7 +20,14 @@ TOPIC_FOR_KIND = {"insertion": "insertions", "telemetry": "telemetry"}
 class MqttSender:
     """Publishes the outbox to ``vibrack/<machine>/<kind>`` and listens for acks."""
 
-    def __init__(self, outbox: Outbox, token: str, host: str = "127.0.0.1", port: int = 1883):
+    def __init__(
+        self,
+        outbox: Outbox,
+        token: str,
+        host: str = "127.0.0.1",
+        port: int = 1883,
+        resend_after_s: float = 15.0,
+    ):
         import paho.mqtt.client as mqtt
 
         self.outbox, self.token = outbox, token
@@ -28,14 +36,15 @@ class MqttSender:
             mqtt.CallbackAPIVersion.VERSION2, client_id=f"vibrack-terminal-{m}", clean_session=False
         )
         self.client.will_set(f"vibrack/{m}/status", "offline", qos=1, retain=True)
-        self.client.on_connect = lambda c, *_: (
-            c.subscribe(f"vibrack/{m}/acks", qos=1),
-            c.publish(f"vibrack/{m}/status", "online", qos=1, retain=True),
-        )
+        self.client.on_connect = self._on_connect
         self.client.on_message = self._on_ack
         self.client.reconnect_delay_set(min_delay=1, max_delay=16)
         self.acked = threading.Event()
         self.host, self.port = host, port
+        # message id -> when it was last published: a message waiting for its ack is not
+        # published again before resend_after_s (else a slow server drowns in duplicates)
+        self.inflight: dict[str, float] = {}
+        self.resend_after_s = resend_after_s
 
     def start(self) -> None:
         self.client.connect_async(self.host, self.port, keepalive=15)
@@ -45,20 +54,34 @@ class MqttSender:
         self.client.loop_stop()
         self.client.disconnect()
 
+    def _on_connect(self, client, *_):
+        m = self.outbox.machine
+        client.subscribe(f"vibrack/{m}/acks", qos=1)
+        client.publish(f"vibrack/{m}/status", "online", qos=1, retain=True)
+        self.inflight.clear()  # after a reconnect, send whatever is still pending
+
     def _on_ack(self, _client, _userdata, message) -> None:
         try:
-            ids = json.loads(message.payload)["ack"]
+            ids = [i for i in json.loads(message.payload)["ack"] if isinstance(i, str)]
         except (ValueError, KeyError, TypeError):
             return
-        self.outbox.ack([i for i in ids if isinstance(i, str)])
+        self.outbox.ack(ids)
+        for i in ids:
+            self.inflight.pop(i, None)
         self.acked.set()
 
     def flush(self, limit: int = 200) -> int:
         """Publish up to ``limit`` pending messages; returns how many were handed to the client."""
         if not self.client.is_connected():
             return 0
-        pending = self.outbox.pending(limit)
+        now = time.monotonic()
+        pending = [
+            m
+            for m in self.outbox.pending(limit)
+            if now - self.inflight.get(m.message_id, -1e9) >= self.resend_after_s
+        ]
         for msg in pending:
+            self.inflight[msg.message_id] = now
             body = {**msg.body, "token": self.token}
             self.client.publish(
                 f"vibrack/{self.outbox.machine}/{TOPIC_FOR_KIND[msg.kind]}", json.dumps(body), qos=1

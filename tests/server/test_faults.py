@@ -1,0 +1,135 @@
+"""Faults: the broker stops mid-run and comes back, the server is killed and restarted,
+the terminal's link is down for a while; afterwards the server holds every insertion
+exactly once.  Runs a private Mosquitto on a free loopback port (so the site broker is
+left alone) and the server as its own process."""
+
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("paho.mqtt")
+MOSQUITTO = shutil.which("mosquitto") or (
+    "/usr/sbin/mosquitto" if Path("/usr/sbin/mosquitto").exists() else None
+)
+pytestmark = pytest.mark.skipif(
+    MOSQUITTO is None, reason="no mosquitto binary to run a private broker"
+)
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait(cond, timeout=15.0):
+    end = time.time() + timeout
+    while time.time() < end:
+        if cond():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def start_broker(port, tmp_path):
+    conf = tmp_path / "mosquitto.conf"
+    conf.write_text(
+        f"listener {port} 127.0.0.1\nallow_anonymous true\npersistence true\n"
+        f"persistence_location {tmp_path}/\n"
+    )
+    return subprocess.Popen(
+        [MOSQUITTO, "-c", str(conf)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+
+
+def start_server(db, mqtt_port, http_port):
+    code = (
+        "import sys; from vibrack.cli import main; sys.argv=['vibrack','serve','--db',sys.argv[1],"
+        "'--port',sys.argv[2],'--mqtt','127.0.0.1:'+sys.argv[3]]; main()"
+    )
+    log = open(Path(db.replace("sqlite:///", "")).with_suffix(".log"), "a")  # noqa: SIM115 - the child keeps it
+    return subprocess.Popen(
+        [sys.executable, "-c", code, db, str(http_port), str(mqtt_port)],
+        stdout=log,
+        stderr=log,
+    )
+
+
+def test_every_insertion_arrives_exactly_once_through_faults(tmp_path):
+    from vibrack.server.store import Store
+    from vibrack.terminal.outbox import Outbox
+    from vibrack.terminal.transport import MqttSender
+
+    mqtt_port, http_port = free_port(), free_port()
+    db = f"sqlite:///{tmp_path / 'server.db'}"
+    store = Store(db)
+    store.add_block("B1", "b", [[0, 0], [50, 0], [50, 50], [0, 50]])
+    token = store.add_vehicle("vib-f")
+    broker = start_broker(mqtt_port, tmp_path)
+    server = start_server(db, mqtt_port, http_port)
+    box = Outbox(tmp_path / "outbox.db", "vib-f")
+    sender = MqttSender(box, token, "127.0.0.1", mqtt_port)
+    sender.start()
+    n = 0
+
+    def produce(k):
+        nonlocal n
+        for _ in range(k):
+            box.put(
+                "insertion",
+                {
+                    "block_id": "B1",
+                    "start_s": 10.0 * n,
+                    "end_s": 10.0 * n + 5,
+                    "dwell_s": 4.0,
+                    "rods_xy_m": [[1.0 + (n % 40), 2.0 + n // 40]],
+                    "depth_ok": [True],
+                    "max_depth_m": 0.6,
+                },
+            )
+            n += 1
+
+    def pump(seconds):
+        end = time.time() + seconds
+        while time.time() < end:
+            sender.flush()
+            time.sleep(0.2)
+
+    try:
+        assert wait(sender.client.is_connected)
+        time.sleep(1.5)  # the server's subscriber comes up
+        produce(10)
+        pump(2)
+        broker.terminate()
+        broker.wait(5)  # the broker stops mid-run
+        produce(10)
+        pump(2)
+        broker = start_broker(mqtt_port, tmp_path)
+        pump(4)
+        server.kill()
+        server.wait(5)  # the server dies
+        produce(10)
+        pump(2)
+        server = start_server(db, mqtt_port, http_port)
+        time.sleep(2)
+        sender.stop()  # the terminal's link is down
+        produce(10)
+        time.sleep(2)
+        sender = MqttSender(box, token, "127.0.0.1", mqtt_port)
+        sender.start()
+        assert wait(sender.client.is_connected)
+        assert wait(
+            lambda: (sender.flush() or True) and box.counts()["pending"] == 0, timeout=40
+        ), box.counts()
+        rows = Store(db).insertions("B1")
+        ids = [r["message_id"] for r in rows]
+        assert len(ids) == 40 and len(set(ids)) == 40
+    finally:
+        sender.stop()
+        server.kill()
+        broker.terminate()
