@@ -319,6 +319,69 @@ def estimate(
 
 
 @app.command()
+def evaluate(
+    out: Annotated[Path, typer.Option(help="output folder: report.md, PNG plots, summary.json")],
+    scenario: Annotated[
+        Path | None, typer.Option(help="scenario YAML (default: the paper's set-up)")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="seed of the validation runs")] = 2024,
+    runs: Annotated[int, typer.Option(help="validation runs (the paper has three)")] = 3,
+    seconds: Annotated[float, typer.Option(help="simulated seconds per run")] = 60.0,
+    weights: Annotated[
+        Path | None, typer.Option(help="ONNX pose model (default weights/rack_pose.onnx)")
+    ] = None,
+    oracle_keypoints: Annotated[
+        bool, typer.Option("--oracle-keypoints", help="the ablation: exact keypoints, no detector")
+    ] = False,
+) -> None:
+    """The paper's Tables 1-2 and Figures 12, 17 on simulated runs, through the full pipeline."""
+    weights = weights or Path("weights/rack_pose.onnx")
+    if not oracle_keypoints and not weights.is_file():
+        fail(
+            f"{weights}: no such model (give --weights, or --oracle-keypoints for the geometry alone)"
+        )
+    with user_errors("evaluation needs the sim and detect extras: pip install -e '.[sim,detect]'"):
+        from rich.progress import Progress
+
+        from vibrack.evaluate.report import write_report
+        from vibrack.evaluate.run import evaluate_runs
+        from vibrack.sim.scenario import load_scenario
+
+        sc = load_scenario(scenario, seed=seed)
+        sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
+        kp = None
+        if not oracle_keypoints:
+            from vibrack.detect.onnx_detector import OnnxRackDetector
+            from vibrack.detect.tracker import TrackedRackDetector
+            from vibrack.pipeline import detector_keypoints
+
+            kp = detector_keypoints(TrackedRackDetector(OnnxRackDetector(weights)))
+        with Progress() as progress:
+            task = progress.add_task("evaluating", total=runs * sc.frames)
+            result = evaluate_runs(sc, runs, kp, progress=lambda: progress.advance(task))
+        title = "vibrack evaluation: " + (
+            "exact keypoints (ablation)" if oracle_keypoints else f"detector {weights}"
+        )
+        summary = write_report(result, runs, out, title)
+    typer.echo(
+        json.dumps(
+            {
+                k: summary[k]
+                for k in (
+                    "angle_mean_abs_err_deg",
+                    "angle_max_abs_err_deg",
+                    "failure_rate",
+                    "frames",
+                    "fps_end_to_end",
+                    "hold_precision_deg",
+                )
+            }
+        )
+    )
+    typer.echo(f"wrote {out}/report.md, errors.png, fps.png, summary.json")
+
+
+@app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="output folder")] = Path("out/demo"),
     seed: Annotated[int, typer.Option(help="random seed")] = 7,

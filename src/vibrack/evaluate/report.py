@@ -1,0 +1,140 @@
+"""Writing the evaluation: report.md side by side with the paper, PNG plots, summary.json."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from vibrack.evaluate.run import (
+    MANUAL_MEAN_DEG,
+    PAPER_HOLD_PRECISION_DEG,
+    PAPER_TABLE1,
+    RunResult,
+    fps_study,
+    table1,
+    table2,
+)
+
+
+def _f(v, fmt="{:.2f}"):
+    return "–" if v is None else fmt.format(v)
+
+
+def write_report(result: RunResult, runs: int, out: Path, title: str) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t1, t2, fps = table1(result, runs), table2(result), fps_study(result)
+    total = t1[-1]
+    lines = [
+        f"# {title}",
+        "",
+        "## Table 1: rotation-angle error per validation run (degrees)",
+        "",
+        "| run | frames | robust mean | robust max | robust min | robust failures | paper-recipe mean | paper-recipe max | paper-recipe failures | ∠AOB error mean (fused camera) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in t1:
+        r, p = row["robust"], row["paper"]
+        lines.append(
+            f"| {row['run']} | {row['frames']} | {_f(r['mean'])} | {_f(r['max'])} | {_f(r['min'])} | "
+            f"{100 * r['failure_rate']:.1f} % | {_f(p['mean'])} | {_f(p['max'])} | {100 * p['failure_rate']:.1f} % | "
+            f"{_f(row['aob_err']['mean'])} |"
+        )
+    lines += [
+        "",
+        f"Paper (its Table 1, sum of three runs): mean {PAPER_TABLE1['mean']}°, max {PAPER_TABLE1['max']}°, "
+        f"{100 * PAPER_TABLE1['failure_rate']:.1f} % failures. People estimating from the cab camera (its Table 4): "
+        f"{MANUAL_MEAN_DEG}° mean.",
+        "",
+        f"## Table 2: one vibration cycle (insertion {t2['insertion']}, run 1)",
+        "",
+        "| phase | seconds | true θ ° | estimated θ ° |",
+        "|---|---|---|---|",
+    ]
+    for i, row in enumerate(t2["phases"]):
+        lines.append(
+            f"| {chr(ord('a') + i)}. {row['phase']} | {row['seconds']} | {row['true_deg']:.2f} | {_f(row['estimated_deg'])} |"
+        )
+    lines += [
+        "",
+        f"Hold precision (max per-second deviation while vibrating): {_f(t2['hold_precision_deg'])}° "
+        f"(paper: ±{PAPER_HOLD_PRECISION_DEG}°).",
+        "",
+        "![error distributions](errors.png)",
+        "",
+        "![per-second angle at several camera rates](fps.png)",
+        "",
+    ]
+    (out / "report.md").write_text("\n".join(lines), encoding="utf-8")
+
+    fs = result.frames
+    rob = np.array(
+        [
+            abs(((f.robust_deg - f.truth_deg + 90) % 180) - 90)
+            for f in fs
+            if f.robust_deg is not None
+        ]
+    )
+    pap = np.array(
+        [abs(((f.paper_deg - f.truth_deg + 90) % 180) - 90) for f in fs if f.paper_deg is not None]
+    )
+    fig, ax = plt.subplots(figsize=(7, 4))
+    bins = np.linspace(0, 30, 61)
+    ax.hist(
+        np.clip(rob, 0, 30),
+        bins,
+        alpha=0.7,
+        label=f"robust (mean {rob.mean():.2f}°)" if len(rob) else "robust",
+    )
+    if len(pap):
+        ax.hist(
+            np.clip(pap, 0, 30), bins, alpha=0.5, label=f"paper recipe (mean {pap.mean():.2f}°)"
+        )
+    ax.axvline(
+        MANUAL_MEAN_DEG, color="k", ls="--", label=f"people from the cab, {MANUAL_MEAN_DEG}°"
+    )
+    ax.set_xlabel("|θ error| per frame, degrees (clipped at 30)")
+    ax.set_ylabel("frames")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "errors.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    first = True
+    for rate, rows in fps.items():
+        if not rows:
+            continue
+        s, tr, es = zip(*rows, strict=True)
+        if first:
+            ax.plot(s, tr, "k-", lw=2, label="true")
+            first = False
+        ax.plot(s, es, ".-", label=f"estimated, {rate:g} fps")
+    ax.set_xlabel("second")
+    ax.set_ylabel("θ, degrees (per-second mean)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "fps.png", dpi=110)
+    plt.close(fig)
+    r = total["robust"]
+    summary = {
+        "angle_mean_abs_err_deg": r["mean"],
+        "angle_max_abs_err_deg": r["max"],
+        "angle_min_abs_err_deg": r["min"],
+        "failure_rate": r["failure_rate"],
+        "frames": total["frames"],
+        "fps_end_to_end": len(fs) / result.seconds if result.seconds > 0 else None,
+        "paper_recipe": total["paper"],
+        "aob_err_mean_deg": total["aob_err"]["mean"],
+        "hold_precision_deg": t2["hold_precision_deg"],
+        "table1": t1,
+        "table2": t2,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary

@@ -1,0 +1,181 @@
+"""``vibrack evaluate``: simulated runs through the full pipeline, scored like the paper.
+
+For each validation run (a seeded episode; the paper's three runs by default) every
+frame's keypoints come from the detector on the rendered frame (or, with
+``oracle=True``, from the simulator's ground truth: the ablation), and both the robust
+solver and the paper's recipe are run on the same keypoints.  Scored per frame against
+the rotator joint:
+
+* Table 1: mean / max / min |error| of theta per run and over all, failure rate, and
+  ∠AOB measured with a camera not fitted on that frame (the robust solver's fused one);
+* Table 2: one vibration cycle, per phase: true vs estimated per-second angle, and the
+  hold precision (max per-second deviation while vibrating);
+* Figure 12: error distributions; Figure 17: per-second estimates at several camera rates.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vibrack.geometry import AngleEstimator
+from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.keypoints import RackObservation
+from vibrack.pipeline import oracle_keypoints
+from vibrack.sim.scenario import Scenario
+from vibrack.sources import SimulatorSource
+from vibrack.track import OneEuroAngleFilter, per_second_mean
+
+PAPER_TABLE1 = {"mean": 6.97, "max": 17.0, "failure_rate": 0.003}
+PAPER_HOLD_PRECISION_DEG = 2.51
+MANUAL_MEAN_DEG = 8.32
+
+
+@dataclass
+class FrameScore:
+    run: int
+    t_s: float
+    phase: str
+    insertion: int
+    truth_deg: float
+    robust_deg: float | None
+    paper_deg: float | None
+    filtered_deg: float | None
+    aob_deg: float | None
+    reason: str | None
+
+
+@dataclass
+class RunResult:
+    frames: list[FrameScore] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def evaluate_runs(scenario: Scenario, runs: int, keypoints_from=None, progress=None) -> RunResult:
+    """Score ``runs`` seeded episodes (episode index = run number)."""
+    out = RunResult()
+    t0 = time.perf_counter()
+    kp_fn = keypoints_from or oracle_keypoints
+    for run in range(runs):
+        src = SimulatorSource(scenario, episode=run)
+        robust, paper = AngleEstimator("robust"), AngleEstimator("paper")
+        smooth = OneEuroAngleFilter()
+        for frame in src:
+            fr = frame.meta["sim"]
+            kp, _, _, _ = kp_fn(frame)
+            r = p = None
+            reason = "no_rack"
+            if kp is not None:
+                H, W = frame.image.shape[:2]
+                conf = np.where(kp[:, 2] >= 0.3, np.clip(kp[:, 2], 0, 1), 0.0)
+                obs = RackObservation(kp[:, :2], conf, (W, H), sequence=f"run{run}", t=frame.t_s)
+                r, p = robust.solve(obs), paper.solve(RackObservation(kp[:, :2], conf, (W, H)))
+                reason = None if r.ok else r.reason
+            rob = r.angle_deg if r is not None and r.ok else None
+            out.frames.append(
+                FrameScore(
+                    run,
+                    frame.t_s,
+                    fr.phase,
+                    fr.insertion,
+                    fr.angle_deg,
+                    rob,
+                    p.angle_deg if p is not None and p.ok else None,
+                    smooth.update(frame.t_s, rob),
+                    r.aob_deg if r is not None and r.ok else None,
+                    reason,
+                )
+            )
+            if progress:
+                progress()
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def _err(est, truth):
+    return abs(float(rack_angle_error_deg(est, truth)))
+
+
+def table1(result: RunResult, runs: int) -> list[dict]:
+    rows = []
+    for run in [*range(runs), None]:
+        fs = [f for f in result.frames if run is None or f.run == run]
+        row = {"run": "sum" if run is None else run + 1, "frames": len(fs)}
+        for method in ("robust", "paper"):
+            errs = [
+                _err(getattr(f, f"{method}_deg"), f.truth_deg)
+                for f in fs
+                if getattr(f, f"{method}_deg") is not None
+            ]
+            row[method] = {
+                "mean": float(np.mean(errs)) if errs else None,
+                "max": float(np.max(errs)) if errs else None,
+                "min": float(np.min(errs)) if errs else None,
+                "failure_rate": 1 - len(errs) / max(len(fs), 1),
+            }
+        aob = [abs(f.aob_deg - 90.0) for f in fs if f.aob_deg is not None]
+        row["aob_err"] = {
+            "mean": float(np.mean(aob)) if aob else None,
+            "max": float(np.max(aob)) if aob else None,
+        }
+        rows.append(row)
+    return rows
+
+
+def table2(result: RunResult) -> dict:
+    """The first complete vibration cycle of run 1, per phase (per-second means)."""
+    fs = [f for f in result.frames if f.run == 0]
+    cycles = sorted({f.insertion for f in fs if f.phase == "pull_out"})
+    target = cycles[0] if cycles else fs[0].insertion
+    cyc = [f for f in fs if f.insertion == target]
+    rows = []
+    for phase in ("move", "stop", "insert", "vibrate", "pull_out"):
+        ph = [f for f in cyc if f.phase == phase]
+        if not ph:
+            continue
+        t = [f.t_s for f in ph]
+        true_s = per_second_mean(t, [f.truth_deg for f in ph])
+        est_s = per_second_mean(t, [f.robust_deg for f in ph])
+        est_mean = [s.angle_deg for s in est_s if s.frames]
+        rows.append(
+            {
+                "phase": phase,
+                "true_deg": float(np.mean([s.angle_deg for s in true_s])),
+                "estimated_deg": float(np.mean(est_mean)) if est_mean else None,
+                "seconds": len(true_s),
+            }
+        )
+    hold = [f for f in cyc if f.phase == "vibrate"]
+    t = [f.t_s for f in hold]
+    true_s = {s.second: s.angle_deg for s in per_second_mean(t, [f.truth_deg for f in hold])}
+    dev = [
+        _err(s.angle_deg, true_s[s.second])
+        for s in per_second_mean(t, [f.robust_deg for f in hold])
+        if s.frames
+    ]
+    return {
+        "insertion": target,
+        "phases": rows,
+        "hold_precision_deg": float(max(dev)) if dev else None,
+    }
+
+
+def fps_study(result: RunResult, rates=(1.0, 2.0)) -> dict[float, list[tuple[int, float, float]]]:
+    """Per-second (second, true, estimated) at several camera rates, sub-sampling run 1's frames."""
+    fs = [f for f in result.frames if f.run == 0]
+    t = np.array([f.t_s for f in fs])
+    out = {}
+    base = 1 / np.median(np.diff(t)) if len(t) > 1 else 2.0
+    for rate in rates:
+        step = max(int(round(base / rate)), 1)
+        sub = fs[::step]
+        ts = [f.t_s for f in sub]
+        true_s = {s.second: s.angle_deg for s in per_second_mean(ts, [f.truth_deg for f in sub])}
+        out[rate] = [
+            (s.second, true_s[s.second], s.angle_deg)
+            for s in per_second_mean(ts, [f.robust_deg for f in sub])
+            if s.frames
+        ]
+    return out
