@@ -381,6 +381,46 @@ def evaluate(
     typer.echo(f"wrote {out}/report.md, errors.png, fps.png, summary.json")
 
 
+@app.command("bench")
+def bench_cmd(
+    images: Annotated[
+        Path, typer.Option(help="folder of frames (e.g. a simulated data set's images)")
+    ],
+    weights: Annotated[Path, typer.Option(help="ONNX pose model")] = Path("weights/rack_pose.onnx"),
+    pt: Annotated[
+        Path | None,
+        typer.Option(help="the same model's .pt, to time Ultralytics' predict beside ours"),
+    ] = None,
+    frames: Annotated[int, typer.Option(help="frames to time")] = 200,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """End-to-end frames/s (decode -> detect -> solve) vs Ultralytics' predict; solver cost."""
+    if not weights.is_file():
+        fail(f"{weights}: no such model")
+    with user_errors("the benchmark needs the detect extra: pip install -e '.[detect]'"):
+        from vibrack.bench import bench
+
+        try:
+            out = bench(images, weights, pt, frames)
+        except FileNotFoundError as err:
+            fail(str(err))
+    if as_json:
+        typer.echo(json.dumps(out))
+        return
+    typer.echo("| pipeline | frames/s |\n|---|---|")
+    typer.echo(
+        f"| vibrack (decode, track-and-crop ONNX, fused solver, filter) | {out['ours_fps']:.1f} |"
+    )
+    if "ultralytics_predict_fps" in out:
+        typer.echo(
+            f"| Ultralytics predict, same weights (decode, detect) | {out['ultralytics_predict_fps']:.1f} |"
+        )
+    typer.echo(
+        f"\nsolver alone: {out['solver_ms']:.2f} ms/frame; model input {out['model_input_px']} px, "
+        f"{out['threads']} threads; {out['machine']}"
+    )
+
+
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="output folder")] = Path("out/demo"),

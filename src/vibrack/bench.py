@@ -1,0 +1,76 @@
+"""``vibrack bench``: end-to-end frames per second of our pipeline (decode -> detect ->
+solve) beside Ultralytics' own ``predict`` of the same weights in the same run, and the
+solver's cost alone.  Frames: the JPEGs of a folder (decoded each time, as a camera
+stream would be), processed in order as one camera."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vibrack.detect.onnx_detector import OnnxRackDetector
+from vibrack.detect.tracker import TrackedRackDetector
+from vibrack.pipeline import AnglePipeline, detector_keypoints
+from vibrack.sources import Frame
+
+
+def bench(
+    images_dir: Path, onnx_path: Path, pt_path: Path | None = None, n: int = 200, threads: int = 2
+) -> dict:
+    files = sorted(Path(images_dir).rglob("*.jpg"))[:n]
+    if not files:
+        raise FileNotFoundError(f"{images_dir}: no .jpg frames")
+    det = OnnxRackDetector(onnx_path, threads=threads)
+    pipe = AnglePipeline(detector_keypoints(TrackedRackDetector(det)), sequence="bench")
+    t0 = time.perf_counter()
+    for i, f in enumerate(files):
+        pipe.process(Frame(i, i / 4.0, cv2.imread(str(f))))
+    ours = time.perf_counter() - t0
+    # the solver alone, on the keypoints the detector found
+    from vibrack.geometry import AngleEstimator
+    from vibrack.keypoints import RackObservation
+
+    kps = []
+    tracked = TrackedRackDetector(det)
+    for f in files:
+        d = tracked.detect(cv2.imread(str(f)))
+        if d is not None:
+            kps.append(d.keypoints)
+    est = AngleEstimator()
+    t0 = time.perf_counter()
+    for i, kp in enumerate(kps):
+        est.solve(
+            RackObservation(
+                kp[:, :2], np.where(kp[:, 2] >= 0.3, 1.0, 0.0), (640, 640), sequence="s", t=i / 4
+            )
+        )
+    solver = (time.perf_counter() - t0) / max(len(kps), 1)
+    out = {
+        "frames": len(files),
+        "ours_fps": len(files) / ours,
+        "solver_ms": 1e3 * solver,
+        "model_input_px": det.size,
+        "threads": threads,
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+    }
+    if pt_path is not None:
+        from vibrack.detect.register import offline_ultralytics, register
+
+        offline_ultralytics()
+        register()
+        import torch
+        from ultralytics import YOLO
+
+        torch.set_num_threads(threads)
+        model = YOLO(str(pt_path))
+        model.predict(cv2.imread(str(files[0])), imgsz=det.size, verbose=False)
+        t0 = time.perf_counter()
+        for f in files:
+            model.predict(cv2.imread(str(f)), imgsz=det.size, verbose=False, device="cpu")
+        out["ultralytics_predict_fps"] = len(files) / (time.perf_counter() - t0)
+    return out
