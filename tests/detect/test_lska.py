@@ -193,3 +193,19 @@ def test_estimate_a_short_video_file_end_to_end(tiny_run, tiny_dataset, tmp_path
     assert all(f["status"] == "ok" or f["reason"] for f in frames)
     assert lines[-1]["type"] == "summary" and lines[-1]["frames"] == len(images)
     assert ann.is_file() and ann.stat().st_size > 0
+
+
+def test_bench_reports_both_pipelines(tiny_run, tiny_dataset):
+    from ultralytics import YOLO
+
+    from vibrack.bench import bench
+
+    best = tiny_run / "weights" / "best.pt"
+    onnx = YOLO(str(best)).export(format="onnx", imgsz=160, simplify=False)
+    out = bench(tiny_dataset.parent / "images", onnx, best, n=6)
+    assert (
+        out["frames"] == 6
+        and out["ours_fps"] > 0
+        and out["ultralytics_predict_fps"] > 0
+        and out["solver_ms"] >= 0
+    )
