@@ -1,0 +1,3 @@
+from vibrack.cli import main
+
+main()

@@ -1,0 +1,59 @@
+"""The Typer app and the user-error helpers every command uses.
+
+A user's mistake (a missing file, a bad option) prints one line starting with
+``error:`` and exits with status 2; a bad record inside a batch file becomes a failed
+result line and the batch goes on.
+"""
+
+from __future__ import annotations
+
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+import typer
+
+app = typer.Typer(
+    name="vibrack",
+    help="Vibrator rack pose estimation and vibration-quality monitoring.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def fail(message: str) -> None:
+    """Print a one-line user error and exit 2."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+@contextmanager
+def user_errors(missing_extra: str):
+    """Turn the project's typed errors, and a missing optional package, into one line."""
+    from vibrack.errors import VibrackError
+
+    try:
+        yield
+    except VibrackError as err:
+        fail(str(err))
+    except ModuleNotFoundError as err:
+        fail(f"{missing_extra} ({err})")
+
+
+def read_lines(path: Path):
+    if str(path) == "-":
+        yield from sys.stdin
+        return
+    if not path.is_file():
+        fail(f"{path}: no such file (give a keypoints .jsonl file, or - for standard input)")
+    with path.open(encoding="utf-8", errors="replace") as fh:
+        yield from fh
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,142 @@
+"""Commands of the detector: train, import-coco, export, evaluate-detector."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from vibrack.cli.core import app, fail, user_errors
+
+
+@app.command()
+def train(
+    data: Annotated[
+        Path, typer.Option(help="Ultralytics pose data.yaml (e.g. from vibrack simulate)")
+    ],
+    model: Annotated[
+        str, typer.Option(help="yolov8{n,s,m}-pose-lska or yolov8{n,s,m}-pose")
+    ] = "yolov8n-pose-lska",
+    weights: Annotated[
+        Path | None, typer.Option(help="start from these weights (fine-tuning)")
+    ] = None,
+    epochs: Annotated[int, typer.Option(help="epochs")] = 30,
+    imgsz: Annotated[int, typer.Option(help="training image size, pixels")] = 320,
+    batch: Annotated[int, typer.Option(help="batch size")] = 16,
+    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+    device: Annotated[str, typer.Option(help="cpu, or a CUDA device such as 0")] = "cpu",
+    project: Annotated[Path, typer.Option(help="runs folder")] = Path("runs/pose"),
+    name: Annotated[str, typer.Option(help="run name")] = "train",
+    resume: Annotated[
+        bool, typer.Option("--resume", help="resume the run whose last.pt is --weights")
+    ] = False,
+) -> None:
+    """Train a keypoint model (from YAML, offline, seeded)."""
+    if not data.is_file() and not resume:
+        fail(f"{data}: no such data set file (make one with: vibrack simulate --out DIR)")
+    try:
+        from vibrack.detect.train import train_pose
+    except ModuleNotFoundError as err:
+        fail(f"training needs the detector extra: pip install -e '.[detect]' ({err})")
+    try:
+        run = train_pose(
+            data,
+            model,
+            weights,
+            project,
+            name,
+            resume,
+            epochs=epochs,
+            imgsz=imgsz,
+            batch=batch,
+            seed=seed,
+            device=device,
+        )
+    except (FileNotFoundError, ValueError) as err:
+        fail(str(err))
+    typer.echo(f"trained: {run}/weights/best.pt")
+
+
+@app.command("import-coco")
+def import_coco_cmd(
+    coco_json: Annotated[
+        Path, typer.Argument(help="COCO keypoints file (CVAT, Label Studio export)")
+    ],
+    images: Annotated[Path, typer.Option(help="folder of the images it names")],
+    out: Annotated[Path, typer.Option(help="output YOLO-pose data set folder")],
+    val_fraction: Annotated[float, typer.Option(help="share of images for validation")] = 0.2,
+) -> None:
+    """Import real annotations into a training data set; every bad label is reported."""
+    if not coco_json.is_file():
+        fail(f"{coco_json}: no such file")
+    if not images.is_dir():
+        fail(f"{images}: no such image folder")
+    from vibrack.datasets.importers import import_coco
+
+    try:
+        rep = import_coco(coco_json, images, out, val_fraction)
+    except (ValueError, json.JSONDecodeError) as err:
+        fail(str(err))
+    for line in rep.notes + rep.problems:
+        typer.echo(f"  {line}")
+    typer.echo(
+        f"imported {rep.imported} of {rep.annotations} labels from {rep.images} images into {out}; "
+        f"{len(rep.problems)} problems (also in {out}/import_report.txt)"
+    )
+
+
+@app.command()
+def export(
+    weights: Annotated[
+        Path, typer.Argument(help="an Ultralytics .pt (e.g. runs/pose/train/weights/best.pt)")
+    ],
+    imgsz: Annotated[int, typer.Option(help="input size of the exported model, pixels")] = 320,
+) -> None:
+    """Export a trained pose model to ONNX (the run-time detector's format)."""
+    if not weights.is_file():
+        fail(f"{weights}: no such weights file")
+    with user_errors("exporting needs the detector extra: pip install -e '.[detect]'"):
+        from vibrack.detect.evaluate import to_onnx
+
+        path = to_onnx(weights, imgsz)
+    typer.echo(f"exported: {path}")
+
+
+@app.command("evaluate-detector")
+def evaluate_detector(
+    data: Annotated[Path, typer.Option(help="data set folder (with data.yaml) or its data.yaml")],
+    weights: Annotated[Path, typer.Option(help=".onnx or .pt weights")] = Path(
+        "weights/rack_pose.onnx"
+    ),
+    imgsz: Annotated[int, typer.Option(help="export size for a .pt")] = 640,
+    threads: Annotated[int, typer.Option(help="ONNX Runtime threads")] = 2,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    track: Annotated[
+        bool, typer.Option("--track", help="frames as sequences, through track-and-crop")
+    ] = False,
+) -> None:
+    """AP50, AP50-95, AR, keypoint pixel error, parameters, size and latency of a model."""
+    if not weights.is_file():
+        fail(f"{weights}: no such weights file (train one with vibrack train, or give --weights)")
+    with user_errors("the detector needs its extra: pip install -e '.[detect]'"):
+        from vibrack.detect.evaluate import evaluate_detector as run_eval
+
+        scores = run_eval(data, weights, imgsz, threads, quiet=as_json, track=track)
+    if as_json:
+        typer.echo(json.dumps(scores))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{weights} on {data} ({scores['images']} images)")
+    for key in ("ap50", "ap50_95", "ar", "kpt_err_px", "params_m", "size_mb", "latency_ms"):
+        table.add_column(key, justify="right")
+    table.add_row(
+        *(
+            f"{scores[k]:.3f}"
+            for k in ("ap50", "ap50_95", "ar", "kpt_err_px", "params_m", "size_mb", "latency_ms")
+        )
+    )
+    Console().print(table)

@@ -1,0 +1,79 @@
+"""Commands of the geometry: angle, calibrate."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from vibrack.cli.core import read_lines, app, fail
+
+
+@app.command()
+def angle(
+    file: Annotated[Path, typer.Argument(help="keypoints file (JSON Lines), or - for stdin")],
+    method: Annotated[str, typer.Option(help="robust (default) or paper")] = "robust",
+    rack_dims: Annotated[
+        tuple[float, float, float] | None,
+        typer.Option("--rack-dims", help="rack cuboid L W H in metres (default 1.6 0.6 0.35)"),
+    ] = None,
+) -> None:
+    """Keypoints file -> one angle result per input line, in order, on stdout."""
+    from vibrack.errors import InputFormatError
+    from vibrack.geometry import METHODS, estimate_angles
+    from vibrack.keypoints import parse_keypoints_line
+    from vibrack.rack import DEFAULT_RACK, RackDimensions
+
+    if method not in METHODS:
+        fail(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
+    dims = DEFAULT_RACK
+    if rack_dims is not None:
+        try:
+            dims = RackDimensions(
+                length_m=rack_dims[0], width_m=rack_dims[1], height_m=rack_dims[2]
+            )
+        except ValueError as err:
+            fail(str(err))
+
+    def observations():
+        for n, line in enumerate(read_lines(file), start=1):
+            try:
+                if not line.strip():
+                    raise InputFormatError("invalid_input", "empty line")
+                yield parse_keypoints_line(line)
+            except InputFormatError as err:
+                err.args = (f"line {n}: {err}",)
+                yield err
+
+    out = sys.stdout
+    for result in estimate_angles(observations(), method=method, dims=dims):
+        out.write(json.dumps(result.to_record()) + "\n")
+    out.flush()
+
+
+@app.command()
+def calibrate(
+    files: Annotated[list[Path], typer.Argument(help="parallel-segment group files (JSON)")],
+) -> None:
+    """Parallel-segment groups -> f, principal point, directions: one JSON line per file."""
+    from vibrack.errors import VibrackError
+    from vibrack.geometry import SegmentGroups
+    from vibrack.geometry import calibrate as run_calibration
+
+    for path in files:
+        rec: dict
+        try:
+            if not path.is_file():
+                raise VibrackError("invalid_input", f"{path}: no such file")
+            try:
+                data = json.loads(path.read_text(encoding="utf-8"))
+            except json.JSONDecodeError as err:
+                raise VibrackError("invalid_input", f"{path}: not JSON ({err.msg})") from None
+            rec = run_calibration(SegmentGroups.from_record(data)).to_record()
+        except VibrackError as err:
+            rec = {"status": "failed", "reason": err.reason, "message": str(err)}
+        rec = {"file": str(path), **rec}
+        typer.echo(json.dumps(rec))

@@ -1,0 +1,163 @@
+"""Commands of the pipeline: estimate, evaluate, bench, demo."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from vibrack.cli.core import app, fail, user_errors
+
+
+@app.command()
+def estimate(
+    source: Annotated[
+        str, typer.Argument(help="video file, image folder, rtsp:// / http:// URL or camera index")
+    ],
+    weights: Annotated[Path, typer.Option(help="ONNX pose model")] = Path("weights/rack_pose.onnx"),
+    fps: Annotated[
+        float | None, typer.Option(help="site rate: process this many frames per second")
+    ] = None,
+    method: Annotated[str, typer.Option(help="robust (default) or paper")] = "robust",
+    out: Annotated[
+        Path | None, typer.Option(help="write JSON lines here (default: stdout)")
+    ] = None,
+    annotate: Annotated[
+        Path | None, typer.Option(help="write an annotated video (.mp4) here")
+    ] = None,
+    no_track: Annotated[
+        bool, typer.Option("--no-track", help="run the model on whole frames only")
+    ] = False,
+) -> None:
+    """Video / images / stream -> per-frame and per-second rack angles (JSON lines)."""
+    if method not in ("robust", "paper"):
+        fail(f"unknown method {method!r}: choose robust or paper")
+    if not weights.is_file():
+        fail(f"{weights}: no such model (export one with vibrack export, or give --weights)")
+    with user_errors("the detector needs its extra: pip install -e '.[detect]'"):
+        from vibrack.estimate import estimate_source
+
+        summary = estimate_source(source, weights, fps, method, out, annotate, track=not no_track)
+    typer.echo(
+        f"{summary['frames']} frames ({summary['ok']} with an angle, {summary['corrupt']} corrupt skipped, "
+        f"{summary['reopened']} reopenings), {summary['seconds']} seconds, {summary['fps']:.1f} frames/s",
+        err=True,
+    )
+
+
+@app.command()
+def evaluate(
+    out: Annotated[Path, typer.Option(help="output folder: report.md, PNG plots, summary.json")],
+    scenario: Annotated[
+        Path | None, typer.Option(help="scenario YAML (default: the paper's set-up)")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="seed of the validation runs")] = 2024,
+    runs: Annotated[int, typer.Option(help="validation runs (the paper has three)")] = 3,
+    seconds: Annotated[float, typer.Option(help="simulated seconds per run")] = 60.0,
+    weights: Annotated[
+        Path | None, typer.Option(help="ONNX pose model (default weights/rack_pose.onnx)")
+    ] = None,
+    oracle_keypoints: Annotated[
+        bool, typer.Option("--oracle-keypoints", help="the ablation: exact keypoints, no detector")
+    ] = False,
+) -> None:
+    """The paper's Tables 1-2 and Figures 12, 17 on simulated runs, through the full pipeline."""
+    weights = weights or Path("weights/rack_pose.onnx")
+    if not oracle_keypoints and not weights.is_file():
+        fail(
+            f"{weights}: no such model (give --weights, or --oracle-keypoints for the geometry alone)"
+        )
+    with user_errors("evaluation needs the sim and detect extras: pip install -e '.[sim,detect]'"):
+        from rich.progress import Progress
+
+        from vibrack.evaluate.report import write_report
+        from vibrack.evaluate.run import evaluate_runs
+        from vibrack.sim.scenario import load_scenario
+
+        sc = load_scenario(scenario, seed=seed)
+        sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
+        kp = None
+        if not oracle_keypoints:
+            from vibrack.detect.onnx_detector import OnnxRackDetector
+            from vibrack.detect.tracker import TrackedRackDetector
+            from vibrack.pipeline import detector_keypoints
+
+            kp = detector_keypoints(TrackedRackDetector(OnnxRackDetector(weights)))
+        with Progress() as progress:
+            task = progress.add_task("evaluating", total=runs * sc.frames)
+            result = evaluate_runs(sc, runs, kp, progress=lambda: progress.advance(task))
+        title = "vibrack evaluation: " + (
+            "exact keypoints (ablation)" if oracle_keypoints else f"detector {weights}"
+        )
+        summary = write_report(result, runs, out, title)
+    typer.echo(
+        json.dumps(
+            {
+                k: summary[k]
+                for k in (
+                    "angle_mean_abs_err_deg",
+                    "angle_max_abs_err_deg",
+                    "failure_rate",
+                    "frames",
+                    "fps_end_to_end",
+                    "hold_precision_deg",
+                )
+            }
+        )
+    )
+    typer.echo(f"wrote {out}/report.md, errors.png, fps.png, summary.json")
+
+
+@app.command("bench")
+def bench_cmd(
+    images: Annotated[
+        Path, typer.Option(help="folder of frames (e.g. a simulated data set's images)")
+    ],
+    weights: Annotated[Path, typer.Option(help="ONNX pose model")] = Path("weights/rack_pose.onnx"),
+    pt: Annotated[
+        Path | None,
+        typer.Option(help="the same model's .pt, to time Ultralytics' predict beside ours"),
+    ] = None,
+    frames: Annotated[int, typer.Option(help="frames to time")] = 200,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """End-to-end frames/s (decode -> detect -> solve) vs Ultralytics' predict; solver cost."""
+    if not weights.is_file():
+        fail(f"{weights}: no such model")
+    with user_errors("the benchmark needs the detect extra: pip install -e '.[detect]'"):
+        from vibrack.bench import bench
+
+        try:
+            out = bench(images, weights, pt, frames)
+        except FileNotFoundError as err:
+            fail(str(err))
+    if as_json:
+        typer.echo(json.dumps(out))
+        return
+    typer.echo("| pipeline | frames/s |\n|---|---|")
+    typer.echo(
+        f"| vibrack (decode, track-and-crop ONNX, fused solver, filter) | {out['ours_fps']:.1f} |"
+    )
+    if "ultralytics_predict_fps" in out:
+        typer.echo(
+            f"| Ultralytics predict, same weights (decode, detect) | {out['ultralytics_predict_fps']:.1f} |"
+        )
+    typer.echo(
+        f"\nsolver alone: {out['solver_ms']:.2f} ms/frame; model input {out['model_input_px']} px, "
+        f"{out['threads']} threads; {out['machine']}"
+    )
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("out/demo"),
+    seed: Annotated[int, typer.Option(help="random seed")] = 7,
+    frames: Annotated[int, typer.Option(help="frames of the cab sequence (2 fps)")] = 240,
+    noise_px: Annotated[float, typer.Option(help="keypoint noise, pixels")] = 2.0,
+) -> None:
+    """The main job on embedded defaults (see the README for what it does today)."""
+    from vibrack.demo import run_demo
+
+    run_demo(out, seed=seed, n_frames=frames, noise_px=noise_px)

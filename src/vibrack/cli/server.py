@@ -1,0 +1,199 @@
+"""Commands of the monitoring system: vehicles, blocks, serve, terminal."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from vibrack.cli.core import app, fail, user_errors
+
+vehicles_app = typer.Typer(help="Vehicle tokens for the monitoring server.", no_args_is_help=True)
+app.add_typer(vehicles_app, name="vehicles")
+
+DB_OPTION = typer.Option(
+    help="SQLAlchemy URL of the server's store (default: SQLite file vibrack.db)"
+)
+
+
+@vehicles_app.command("add")
+def vehicles_add(
+    name: Annotated[str, typer.Argument(help="vehicle name (letters, digits, _ . -)")],
+    db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
+) -> None:
+    """Register a vehicle and print its token once (only a hash is stored)."""
+    import re
+
+    if not re.fullmatch(r"[A-Za-z0-9_.\-]{1,64}", name):
+        fail(f"{name!r}: a vehicle name is 1-64 letters, digits, '_', '.' or '-'")
+    with user_errors("the server needs its extra: pip install -e '.[server]'"):
+        from sqlalchemy.exc import IntegrityError
+
+        from vibrack.server.store import Store
+
+        try:
+            token = Store(db).add_vehicle(name)
+        except IntegrityError:
+            fail(f"vehicle {name!r} exists already: choose another name")
+    typer.echo(token)
+
+
+@vehicles_app.command("revoke")
+def vehicles_revoke(
+    name: Annotated[str, typer.Argument(help="vehicle name")],
+    db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
+) -> None:
+    """Revoke a vehicle's token: its messages are refused (401) from now on."""
+    with user_errors("the server needs its extra: pip install -e '.[server]'"):
+        from vibrack.server.store import Store
+
+        if not Store(db).revoke(name):
+            fail(f"no vehicle {name!r}")
+    typer.echo(f"revoked {name}")
+
+
+@app.command()
+def serve(
+    db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
+    host: Annotated[str, typer.Option(help="address to listen on")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="port")] = 8000,
+    mqtt: Annotated[
+        str | None, typer.Option(help="broker HOST:PORT to ingest from (e.g. 127.0.0.1:1883)")
+    ] = None,
+    mqtt_group: Annotated[
+        str | None, typer.Option(help="shared-subscription group, for several ingest workers")
+    ] = None,
+) -> None:
+    """The monitoring server: HTTP ingest + API (and MQTT ingest with --mqtt)."""
+    with user_errors("the server needs its extra: pip install -e '.[server]'"):
+        import uvicorn
+
+        from vibrack.server.app import create_app
+        from vibrack.server.store import Store
+
+        broker = None
+        if mqtt:
+            h, _, p = mqtt.rpartition(":")
+            if not h or not p.isdigit():
+                fail(f"--mqtt {mqtt!r}: give HOST:PORT")
+            broker = (h, int(p))
+        uvicorn.run(
+            create_app(Store(db), broker, mqtt_group), host=host, port=port, log_level="info"
+        )
+
+
+@app.command()
+def terminal(
+    machine: Annotated[
+        str, typer.Option(help="this machine's name (as registered with vibrack vehicles add)")
+    ],
+    token: Annotated[str, typer.Option(help="the machine's token", envvar="VIBRACK_TOKEN")],
+    block: Annotated[str, typer.Option(help="the pour block being worked")],
+    server: Annotated[
+        str | None, typer.Option(help="HTTP server URL, e.g. http://127.0.0.1:8000")
+    ] = None,
+    mqtt: Annotated[
+        str | None, typer.Option(help="MQTT broker HOST:PORT (preferred over --server)")
+    ] = None,
+    weights: Annotated[Path | None, typer.Option(help="ONNX pose model for the camera")] = None,
+    oracle: Annotated[
+        bool, typer.Option("--oracle", help="simulator only: exact keypoints instead of a model")
+    ] = False,
+    seconds: Annotated[float, typer.Option(help="simulated seconds to run")] = 120.0,
+    seed: Annotated[int, typer.Option(help="simulator seed")] = 0,
+    outbox: Annotated[Path, typer.Option(help="the durable outbox file")] = Path("outbox.db"),
+) -> None:
+    """The vehicle terminal on a simulated machine: camera + sensors -> insertions -> server."""
+    if (server is None) == (mqtt is None):
+        fail("give one transport: --mqtt HOST:PORT or --server URL")
+    if not oracle and (weights is None or not weights.is_file()):
+        fail("give --weights MODEL.onnx for the camera (or --oracle on the simulator)")
+    with user_errors(
+        "the terminal needs the sim, detect and server extras: pip install -e '.[test]'"
+    ):
+        import time
+
+        from vibrack.pipeline import AnglePipeline, detector_keypoints, oracle_keypoints
+        from vibrack.sim.scenario import Scenario
+        from vibrack.sources import SimulatorSource
+        from vibrack.terminal.outbox import Outbox
+        from vibrack.terminal.rods import MachineGeometry
+        from vibrack.terminal.run import TerminalConfig, TerminalLoop
+
+        sc = Scenario(seed=seed, frames=int(seconds * 2.0))
+        if oracle:
+            keypoints = oracle_keypoints
+        else:
+            from vibrack.detect.onnx_detector import OnnxRackDetector
+            from vibrack.detect.tracker import TrackedRackDetector
+
+            keypoints = detector_keypoints(TrackedRackDetector(OnnxRackDetector(weights)))
+        box = Outbox(outbox, machine)
+        if mqtt:
+            from vibrack.terminal.transport import MqttSender
+
+            h, _, p = mqtt.rpartition(":")
+            sender = MqttSender(box, token, h, int(p))
+            sender.start()
+        else:
+            from vibrack.terminal.transport import HttpSender
+
+            sender = HttpSender(box, token, server)
+        loop = TerminalLoop(
+            TerminalConfig(machine, block, MachineGeometry(), sc.block.layer_m + 0.05),
+            AnglePipeline(keypoints, sequence=machine),
+            box,
+        )
+        last_flush = 0.0
+        for frame in SimulatorSource(sc):
+            loop.step(frame, frame.meta["sim"].sensors)
+            if frame.t_s - last_flush >= 1.0:
+                sender.flush()
+                last_flush = frame.t_s
+        deadline = time.time() + 10
+        while box.counts()["pending"] and time.time() < deadline:
+            sender.flush()
+            time.sleep(0.2)
+        if mqtt:
+            sender.stop()
+    c = box.counts()
+    typer.echo(
+        f"{machine}: {loop.stats['insertions']} insertions, {loop.stats['telemetry']} telemetry; "
+        f"{c['acked']} acknowledged, {c['pending']} still in the outbox ({outbox})"
+    )
+
+
+blocks_app = typer.Typer(help="Pour blocks on the monitoring server.", no_args_is_help=True)
+app.add_typer(blocks_app, name="blocks")
+
+
+@blocks_app.command("add")
+def blocks_add(
+    block_id: Annotated[str, typer.Argument(help="block id, e.g. B7-L12")],
+    outline: Annotated[str, typer.Option(help="corners in plan metres: 'x,y;x,y;x,y;...'")],
+    name: Annotated[str, typer.Option(help="a readable name")] = "",
+    layer: Annotated[int, typer.Option(help="layer number")] = 1,
+    cell_m: Annotated[float, typer.Option(help="coverage raster cell, metres")] = 0.05,
+    origin: Annotated[
+        str | None, typer.Option(help="WGS-84 'lon,lat' of plan (0, 0), for GeoJSON")
+    ] = None,
+    db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
+) -> None:
+    """Add a pour block (its outline in the site's plan grid)."""
+    try:
+        corners = [tuple(float(v) for v in p.split(",")) for p in outline.split(";") if p.strip()]
+        if len(corners) < 3 or any(len(c) != 2 for c in corners):
+            raise ValueError
+        lonlat = tuple(float(v) for v in origin.split(",")) if origin else None
+        if lonlat is not None and len(lonlat) != 2:
+            raise ValueError
+    except ValueError:
+        fail("--outline needs at least 3 'x,y' corners separated by ';' (and --origin 'lon,lat')")
+    with user_errors("the server needs its extra: pip install -e '.[server]'"):
+        from vibrack.server.store import Store
+
+        Store(db).add_block(
+            block_id, name or block_id, corners, layer=layer, cell_m=cell_m, origin_lonlat=lonlat
+        )
+    typer.echo(f"added block {block_id} ({len(corners)} corners)")
