@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from vibrack.cli.core import read_lines, app, fail
+from vibrack.cli.core import app, fail, read_lines
 
 
 @app.command()
