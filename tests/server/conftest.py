@@ -1,6 +1,7 @@
 """Stores on SQLite and on the loopback PostgreSQL (a throw-away database per session)."""
 
 import secrets
+import socket
 
 import pytest
 
@@ -49,3 +50,12 @@ def store(request, tmp_path):
     s = Store(url)
     yield s
     s.close()
+
+
+def broker_up(host: str = "127.0.0.1", port: int = 1883) -> bool:
+    """Whether an MQTT broker answers on the site's loopback port."""
+    try:
+        with socket.create_connection((host, port), timeout=1):
+            return True
+    except OSError:
+        return False

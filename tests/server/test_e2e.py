@@ -6,22 +6,15 @@ few centimetres, which moves disc edges and changes the covered share by well un
 percentage point; the camera angle comes from exact keypoints here (the detector has its
 own benchmark), so the angle adds nothing."""
 
-import socket
 import time
 
 import numpy as np
 import pytest
 
+from tests.server.conftest import broker_up
+
 pytest.importorskip("mujoco")
 pytest.importorskip("paho.mqtt")
-
-
-def broker_up():
-    try:
-        with socket.create_connection(("127.0.0.1", 1883), timeout=1):
-            return True
-    except OSError:
-        return False
 
 
 @pytest.mark.skipif(not broker_up(), reason="no MQTT broker on 127.0.0.1:1883 (Mosquitto)")

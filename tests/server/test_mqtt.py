@@ -1,20 +1,13 @@
 """MQTT ingest through the real Mosquitto on loopback: acked once stored, nothing lost,
 resends stored once, a bad token dropped."""
 
-import socket
 import time
 
 import pytest
 
+from tests.server.conftest import broker_up
+
 pytest.importorskip("paho.mqtt")
-
-
-def broker_up():
-    try:
-        with socket.create_connection(("127.0.0.1", 1883), timeout=1):
-            return True
-    except OSError:
-        return False
 
 
 pytestmark = pytest.mark.skipif(
