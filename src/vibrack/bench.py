@@ -27,29 +27,23 @@ def bench(
         raise FileNotFoundError(f"{images_dir}: no .jpg frames")
     det = OnnxRackDetector(onnx_path, threads=threads)
     pipe = AnglePipeline(detector_keypoints(TrackedRackDetector(det)), sequence="bench")
+    seen = []  # the keypoints the detector found, to time the solver alone after
     t0 = time.perf_counter()
     for i, f in enumerate(files):
-        pipe.process(Frame(i, i / 4.0, cv2.imread(str(f))))
+        image = cv2.imread(str(f))
+        est = pipe.process(Frame(i, i / 4.0, image))
+        if est.keypoints is not None:
+            seen.append((est.keypoints, (image.shape[1], image.shape[0])))
     ours = time.perf_counter() - t0
-    # the solver alone, on the keypoints the detector found
     from vibrack.geometry import AngleEstimator
     from vibrack.keypoints import RackObservation
 
-    kps = []
-    tracked = TrackedRackDetector(det)
-    for f in files:
-        d = tracked.detect(cv2.imread(str(f)))
-        if d is not None:
-            kps.append(d.keypoints)
     est = AngleEstimator()
     t0 = time.perf_counter()
-    for i, kp in enumerate(kps):
-        est.solve(
-            RackObservation(
-                kp[:, :2], np.where(kp[:, 2] >= 0.3, 1.0, 0.0), (640, 640), sequence="s", t=i / 4
-            )
-        )
-    solver = (time.perf_counter() - t0) / max(len(kps), 1)
+    for i, (kp, size) in enumerate(seen):
+        conf = np.where(kp[:, 2] >= 0.3, 1.0, 0.0)
+        est.solve(RackObservation(kp[:, :2], conf, size, sequence="s", t=i / 4))
+    solver = (time.perf_counter() - t0) / max(len(seen), 1)
     out = {
         "frames": len(files),
         "ours_fps": len(files) / ours,

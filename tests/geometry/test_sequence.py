@@ -32,8 +32,6 @@ def test_the_fused_camera_converges_to_the_true_focal_length():
 def test_answers_are_causal():
     rng = np.random.default_rng(33)
     frames = cab_sequence(rng, 60, 2.0, sequence="c")
-    full = [AngleEstimator().solve(fr.obs) for fr in frames]  # fresh estimator per frame: no
-    assert len(full) == 60
     est_a, est_b = AngleEstimator(), AngleEstimator()
     a = [est_a.solve(fr.obs).angle_deg for fr in frames[:30]]
     b = [est_b.solve(fr.obs).angle_deg for fr in frames][:30]
