@@ -20,7 +20,7 @@ pytest.importorskip("paho.mqtt")
 @pytest.mark.skipif(not broker_up(), reason="no MQTT broker on 127.0.0.1:1883 (Mosquitto)")
 def test_two_terminals_one_block_kpis_match_the_ground_truth(tmp_path):
     from vibrack.pipeline import AnglePipeline, oracle_keypoints
-    from vibrack.server.app import BlockCoverage
+    from vibrack.server.block_state import SiteState
     from vibrack.server.coverage import CoverageGrid, Insertion
     from vibrack.server.mqtt_ingest import MqttIngest
     from vibrack.server.store import Store
@@ -85,7 +85,7 @@ def test_two_terminals_one_block_kpis_match_the_ground_truth(tmp_path):
                 sender.flush()
                 time.sleep(0.2)
             assert box.counts()["pending"] == 0, box.counts()
-        served = BlockCoverage(store).grid("E2E").kpis()
+        served = SiteState(store).grid("E2E").kpis()
         expected = truth.kpis()
         assert served["insertions"] == expected["insertions"] >= 2
         assert served["covered_pct"] == pytest.approx(expected["covered_pct"], abs=1.0)

@@ -12,49 +12,33 @@ from __future__ import annotations
 
 import json
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 from fastapi import Depends, FastAPI, Header, HTTPException, Request
-from fastapi.responses import JSONResponse
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
 from pydantic import ValidationError
 
 from vibrack import __version__
-from vibrack.server.coverage import CoverageGrid, Insertion
+from vibrack.server.block_state import SiteState, as_insertion
+from vibrack.server.coverage import display_raster, insertion_status
+from vibrack.server.dashboard_api import router as dashboard_router
 from vibrack.server.geojson import coverage_geojson
 from vibrack.server.messages import InsertionMessage, Telemetry
 from vibrack.server.store import Store
 
 MAX_BODY_BYTES = 64 * 1024
+STATIC = Path(__file__).parent / "static"
 
 
-class BlockCoverage:
-    """Coverage grids per block, fed incrementally from the store."""
+def plotly_bundle() -> Path:
+    """plotly.min.js of the installed plotly package (the server extra installs it)."""
+    import plotly
 
-    def __init__(self, store: Store):
-        self.store = store
-        self.grids: dict[str, CoverageGrid] = {}
-        self.seen: dict[str, set[str]] = {}
-
-    def grid(self, block_id: str) -> CoverageGrid:
-        if block_id not in self.grids:
-            block = next((b for b in self.store.blocks() if b["id"] == block_id), None)
-            if block is None:
-                raise HTTPException(404, f"no block {block_id!r}")
-            self.grids[block_id] = CoverageGrid(block["outline_xy_m"], cell_m=block["cell_m"])
-            self.seen[block_id] = set()
-        g = self.grids[block_id]
-        for row in self.store.insertions(block_id):
-            if row["message_id"] not in self.seen[block_id]:
-                self.seen[block_id].add(row["message_id"])
-                g.add(
-                    Insertion(
-                        row["message_id"],
-                        row["rods_xy_m"],
-                        row["dwell_s"],
-                        row["depth_ok"],
-                        row["start_s"],
-                    )
-                )
-        return g
+    path = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+    if not path.is_file():
+        raise HTTPException(500, "plotly.min.js is missing: pip install -e '.[server]'")
+    return path
 
 
 def create_app(
@@ -78,7 +62,18 @@ def create_app(
 
     app = FastAPI(title="vibrack monitoring server", version=__version__, lifespan=lifespan)
     app.state.store = store
-    app.state.coverage = BlockCoverage(store)
+    app.state.site = SiteState(store)
+    app.state.coverage = app.state.site  # grid(block_id), as before
+    app.state.sessions = {}  # operator session token -> (name, expiry s)
+    app.state.camera = {}  # machine -> (latest JPEG, received s)
+    app.include_router(dashboard_router)
+
+    @app.get("/static/vendor/plotly.min.js", include_in_schema=False)
+    def plotly_js():
+        # served from the installed plotly package: the dashboard needs no CDN
+        return FileResponse(plotly_bundle(), media_type="text/javascript")
+
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
 
     def vehicle(authorization: str | None = Header(default=None)) -> str:
         if not authorization or not authorization.lower().startswith("bearer "):
@@ -133,7 +128,7 @@ def create_app(
     async def post_insertion(request: Request, name: str = Depends(vehicle)):
         msg = await parse(request, InsertionMessage)
         same_vehicle(name, msg)
-        if msg.block_id not in {b["id"] for b in store.blocks()}:
+        if not store.has_block(msg.block_id):
             store.count_rejection("unknown_block")
             raise HTTPException(422, f"block_id: no block {msg.block_id!r}")
         new = store.add_insertion(msg)
@@ -144,22 +139,39 @@ def create_app(
         return store.blocks()
 
     @app.get("/api/v1/blocks/{block_id}/coverage")
-    def get_coverage(block_id: str, raster: bool = False):
-        g = app.state.coverage.grid(block_id)
+    def get_coverage(block_id: str, raster: bool = False, max_side: int | None = None):
+        """KPIs; with ``raster`` the cell statuses (-1 outside, 0 missed, 1 under, 2 ok,
+        3 over), thinned to ``max_side`` cells a side when given (the dashboard's map)."""
+        g = app.state.site.grid(block_id)
         out = {
             "block_id": block_id,
             "kpis": g.kpis(),
             "cell_m": g.cell_m,
             "origin_m": [float(g.x0), float(g.y0)],
             "shape": list(g.shape),
+            "outline_xy_m": g.outline_xy_m.tolist(),
         }
         if raster:
-            out["status"] = g.status_raster().tolist()
+            s, cell = display_raster(g, max_side) if max_side else (g.status_raster(), g.cell_m)
+            out.update(status=s.tolist(), raster_cell_m=cell)
         return JSONResponse(out)
+
+    @app.get("/api/v1/blocks/{block_id}/insertions")
+    def get_insertions(block_id: str):
+        """The block's insertions in time order, each with its marker status."""
+        g = app.state.site.grid(block_id)
+        rows = store.insertions(block_id)
+        for r in rows:
+            r["status"] = insertion_status(as_insertion(r), g.rules)
+        return rows
+
+    @app.get("/", include_in_schema=False)
+    def dashboard():
+        return FileResponse(STATIC / "dashboard.html")
 
     @app.get("/api/v1/blocks/{block_id}/coverage.geojson")
     def get_coverage_geojson(block_id: str):
-        g = app.state.coverage.grid(block_id)
+        g = app.state.site.grid(block_id)
         block = next(b for b in store.blocks() if b["id"] == block_id)
         origin = tuple(block["origin_lonlat"]) if block.get("origin_lonlat") else None
         return JSONResponse(

@@ -172,3 +172,22 @@ class CoverageGrid:
         s = self.status(self.seconds)
         s[~self.inside] = -1
         return s
+
+
+def display_raster(grid: CoverageGrid, max_side: int = 400) -> tuple[np.ndarray, float]:
+    """The status raster thinned for a browser: every ``step``-th cell (its centre
+    sample), at most ``max_side`` cells a side; returns (raster int8, its cell m)."""
+    step = max(1, int(np.ceil(max(grid.shape) / max_side)))
+    s = grid.status_raster()[step // 2 :: step, step // 2 :: step]
+    return s, grid.cell_m * step
+
+
+def insertion_status(ins: Insertion, rules: VibrationRules) -> str:
+    """One word for an insertion's marker: shallow, short, long or ok."""
+    if not ins.depth_ok.all():
+        return "shallow"
+    if ins.dwell_s < rules.dwell_window_s[0]:
+        return "short"
+    if ins.dwell_s > rules.dwell_window_s[1]:
+        return "long"
+    return "ok"

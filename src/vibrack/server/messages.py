@@ -49,6 +49,8 @@ class Telemetry(_Message):
     )
     depth_m: float | None = Field(default=None, ge=-50, le=50, allow_inf_nan=False)
     phase: str | None = Field(default=None, max_length=32)
+    #: a simulated machine accepts operator commands from the dashboard's panel
+    simulated: bool = False
 
 
 class InsertionMessage(_Message):

@@ -83,7 +83,7 @@ class MqttIngest:
             if msg.machine != machine:
                 self.store.count_rejection("wrong_vehicle")
                 return
-            if kind == "insertions" and msg.block_id not in {b["id"] for b in self.store.blocks()}:
+            if kind == "insertions" and not self.store.has_block(msg.block_id):
                 self.store.count_rejection("unknown_block")
                 return
             new = (

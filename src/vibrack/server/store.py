@@ -23,7 +23,6 @@ from sqlalchemy import (
     Column,
     Float,
     Integer,
-    MetaData,
     String,
     Table,
     create_engine,
@@ -36,8 +35,14 @@ from sqlalchemy import (
 from sqlalchemy.exc import IntegrityError
 
 from vibrack.server.messages import InsertionMessage, Telemetry
-
-metadata = MetaData()
+from vibrack.server.site_records import (
+    SiteRecords,
+    alarms,
+    commands,
+    metadata,
+    operators,
+    secret_hash,
+)
 
 schema_version = Table("schema_version", metadata, Column("version", Integer, primary_key=True))
 vehicles = Table(
@@ -96,7 +101,8 @@ rejections = Table(
 
 #: version -> tables it introduced (applied in order; never edit a released version)
 MIGRATIONS: dict[int, tuple[Table, ...]] = {
-    1: (vehicles, blocks, insertions, telemetry, rejections)
+    1: (vehicles, blocks, insertions, telemetry, rejections),
+    2: (operators, alarms, commands),
 }
 
 
@@ -107,11 +113,7 @@ class StoreCounts:
     rejected: dict[str, int]
 
 
-def _hash(token: str, salt: str) -> str:
-    return hashlib.scrypt(token.encode(), salt=bytes.fromhex(salt), n=2**14, r=8, p=1).hex()
-
-
-class Store:
+class Store(SiteRecords):
     """The server's database.
 
     Args:
@@ -121,6 +123,10 @@ class Store:
     def __init__(self, url: str = "sqlite:///vibrack.db"):
         self.url = url
         self._verified: dict[str, str] = {}
+        #: called as fn(kind, row) after a new insertion / telemetry / alarm is stored
+        #: (from whichever thread stored it: HTTP handler or MQTT ingest)
+        self.listeners: list = []
+        self._blocks_cache: list[dict] | None = None
         self.engine = create_engine(url, future=True, pool_pre_ping=True)
         if self.engine.dialect.name == "sqlite":
 
@@ -157,7 +163,7 @@ class Store:
                 insert(vehicles).values(
                     name=name,
                     token_salt=salt,
-                    token_hash=_hash(token, salt),
+                    token_hash=secret_hash(token, salt),
                     revoked=False,
                     created_s=time.time(),
                 )
@@ -165,15 +171,28 @@ class Store:
         return token
 
     def vehicle_for_token(self, token: str) -> str | None:
-        """The vehicle a valid, unrevoked token belongs to."""
+        """The vehicle a valid, unrevoked token belongs to.
+
+        The token names its vehicle (``<name>.<secret>``), so one scrypt check is made,
+        and a verified token is remembered (by its SHA-256) until it is revoked: scrypt
+        is slow on purpose and ingest must not pay it per message."""
+        digest = hashlib.sha256(token.encode()).hexdigest()
+        if digest in self._verified:
+            return self._verified[digest]
+        name = token.split(".", 1)[0]
         with self.engine.connect() as conn:
-            rows = conn.execute(select(vehicles).where(vehicles.c.revoked.is_(False))).fetchall()
-        for row in rows:
-            if hmac.compare_digest(_hash(token, row.token_salt), row.token_hash):
-                return row.name
-        return None
+            row = conn.execute(
+                select(vehicles).where(vehicles.c.name == name, vehicles.c.revoked.is_(False))
+            ).first()
+        if row is None or not hmac.compare_digest(
+            secret_hash(token, row.token_salt), row.token_hash
+        ):
+            return None
+        self._verified[digest] = name
+        return name
 
     def revoke(self, name: str) -> bool:
+        self._verified = {d: n for d, n in self._verified.items() if n != name}
         with self.engine.begin() as conn:
             return (
                 conn.execute(
@@ -210,7 +229,16 @@ class Store:
 
     def blocks(self) -> list[dict]:
         with self.engine.connect() as conn:
-            return [dict(r._mapping) for r in conn.execute(select(blocks).order_by(blocks.c.id))]
+            rows = [dict(r._mapping) for r in conn.execute(select(blocks).order_by(blocks.c.id))]
+        self._blocks_cache = rows
+        return rows
+
+    def has_block(self, block_id: str) -> bool:
+        """Whether the block exists (cached; re-read when an id is not known yet, so a
+        block added by another process is found)."""
+        if self._blocks_cache is not None and any(b["id"] == block_id for b in self._blocks_cache):
+            return True
+        return any(b["id"] == block_id for b in self.blocks())
 
     # ------------------------------------------------------------------ messages
     def add_insertion(self, msg: InsertionMessage) -> bool:
@@ -222,9 +250,10 @@ class Store:
         try:
             with self.engine.begin() as conn:
                 conn.execute(insert(insertions).values(message_id=msg.message_id, **values))
-            return True
         except IntegrityError:
             return False
+        self._notify("insertion", {"message_id": msg.message_id, **values})
+        return True
 
     def add_telemetry(self, msg: Telemetry) -> bool:
         try:
@@ -237,9 +266,14 @@ class Store:
                         body=json.loads(msg.model_dump_json()),
                     )
                 )
-            return True
         except IntegrityError:
             return False
+        self._notify("telemetry", json.loads(msg.model_dump_json()))
+        return True
+
+    def _notify(self, kind: str, row: dict) -> None:
+        for fn in list(self.listeners):
+            fn(kind, row)
 
     def count_rejection(self, reason: str) -> None:
         reason = reason[:64]

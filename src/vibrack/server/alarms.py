@@ -1,0 +1,98 @@
+"""Alarms as they happen, from each newly stored insertion (DOMAIN.md's rules).
+
+Per insertion:
+- ``dwell_long``: dwell above the window (over-vibration risk; segregation, laitance);
+- ``dwell_short``: dwell below the window;
+- ``shallow``: a rod did not reach the previous layer (the layers are not knitted);
+- ``left_under``: the machine has moved on (its next insertion is more than
+  ``LEAVE_M`` away) from an insertion whose footprint (cells within R of its rods)
+  is still missed or under-vibrated: a spot that will stay weak unless someone goes
+  back.  Checked after the new insertion is on the grid, so an overlap that completes
+  the spot clears it.
+
+Each alarm has a key from its cause (``kind:message_id``), so a resent insertion or a
+re-check after a restart never raises it twice.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vibrack.server.coverage import MISSED, UNDER, CoverageGrid, Insertion
+
+#: the machine has left a spot when its next insertion's centre is this far away
+LEAVE_M = 2.0
+#: ignore specks below this area (cell rounding at disc edges)
+MIN_SPOT_M2 = 0.05
+
+
+def footprint_weak_cells(grid: CoverageGrid, ins: Insertion) -> tuple[float, np.ndarray | None]:
+    """(area m², centroid (2,) m) of the missed / under cells within R of any rod of
+    ``ins`` (deep enough or not: a shallow rod's disc is what it should have done)."""
+    R = grid.rules.radius_m
+    rods = ins.rods_xy_m
+    lo = np.floor((rods.min(axis=0) - R - [grid.x0, grid.y0]) / grid.cell_m).astype(int)
+    hi = np.ceil((rods.max(axis=0) + R - [grid.x0, grid.y0]) / grid.cell_m).astype(int)
+    c0, r0 = np.maximum(lo, 0)
+    c1, r1 = np.minimum(hi, [grid.shape[1], grid.shape[0]])
+    if c1 <= c0 or r1 <= r0:
+        return 0.0, None
+    yc = grid.y0 + (np.arange(r0, r1) + 0.5) * grid.cell_m
+    xc = grid.x0 + (np.arange(c0, c1) + 0.5) * grid.cell_m
+    d2 = (xc[None, :, None] - rods[:, 0]) ** 2 + (yc[:, None, None] - rods[:, 1]) ** 2
+    near = (d2 <= R * R).any(axis=2) & grid.inside[r0:r1, c0:c1]
+    status = grid.status(grid.seconds[r0:r1, c0:c1])
+    weak = near & ((status == MISSED) | (status == UNDER))
+    if not weak.any():
+        return 0.0, None
+    ii, jj = np.nonzero(weak)
+    centre = np.array([xc[jj].mean(), yc[ii].mean()])
+    return float(weak.sum() * grid.cell_area_m2), centre
+
+
+class AlarmMonitor:
+    """Raises alarms into the store for each new insertion of a block's grid."""
+
+    def __init__(self, store):
+        self.store = store
+        self.last_by_machine: dict[tuple[str, str], Insertion] = {}
+
+    def check(self, grid: CoverageGrid, block_id: str, row: dict, ins: Insertion) -> list[dict]:
+        """Alarms for the stored insertion ``row`` (already added to ``grid`` as ``ins``)."""
+        r = grid.rules
+        lo, hi = r.dwell_window_s
+        m, mid, t = row["machine"], row["message_id"], row["end_s"]
+        centre = tuple(ins.rods_xy_m.mean(axis=0))
+        raised = []
+
+        def raise_(kind: str, message: str, xy) -> None:
+            a = self.store.add_alarm(f"{kind}:{mid}", block_id, m, kind, t, message, xy)
+            if a is not None:
+                raised.append(a)
+
+        if ins.dwell_s > hi:
+            raise_("dwell_long", f"{m}: dwell {ins.dwell_s:.0f} s, above {hi:.0f} s", centre)
+        elif ins.dwell_s < lo:
+            raise_("dwell_short", f"{m}: dwell {ins.dwell_s:.0f} s, below {lo:.0f} s", centre)
+        if not ins.depth_ok.all():
+            n = int((~ins.depth_ok).sum())
+            raise_("shallow", f"{m}: {n} rod(s) did not reach the previous layer", centre)
+        prev = self.last_by_machine.get((block_id, m))
+        self.last_by_machine[(block_id, m)] = ins
+        if prev is not None and prev.start_s <= ins.start_s:
+            moved = float(np.linalg.norm(ins.rods_xy_m.mean(axis=0) - prev.rods_xy_m.mean(axis=0)))
+            if moved > LEAVE_M:
+                area, at = footprint_weak_cells(grid, prev)
+                if area >= MIN_SPOT_M2:
+                    a = self.store.add_alarm(
+                        f"left_under:{prev.id}",
+                        block_id,
+                        m,
+                        "left_under",
+                        t,
+                        f"{m} left {area:.2f} m² under-vibrated at ({at[0]:.1f}, {at[1]:.1f}) m",
+                        tuple(at),
+                    )
+                    if a is not None:
+                        raised.append(a)
+        return raised

@@ -1,0 +1,87 @@
+"""The server's working state per pour block: coverage grids kept up to date from the
+store, the alarms they raise, and the live feed they publish to.
+
+The store calls :meth:`SiteState.on_stored` after each new row (from an HTTP handler
+or the MQTT thread).  An insertion is put on its block's grid (incrementally, in the
+order stored; the grid reads any rows it has not seen from the store first, so a
+restart or another ingest worker's rows are caught up), checked for alarms, and
+published with its status and the block's new KPIs.  One lock serialises the grids:
+an insertion touches ~2 000 cells, so holding it is short.
+"""
+
+from __future__ import annotations
+
+import threading
+
+from fastapi import HTTPException
+
+from vibrack.server.alarms import AlarmMonitor
+from vibrack.server.coverage import CoverageGrid, Insertion, insertion_status
+from vibrack.server.live import LiveFeed
+
+
+def as_insertion(row: dict) -> Insertion:
+    return Insertion(
+        row["message_id"], row["rods_xy_m"], row["dwell_s"], row["depth_ok"], row["start_s"]
+    )
+
+
+class SiteState:
+    """Grids, alarms and live feed over one store."""
+
+    def __init__(self, store, feed: LiveFeed | None = None):
+        self.store = store
+        self.feed = feed or LiveFeed()
+        self.alarms = AlarmMonitor(store)
+        self.grids: dict[str, CoverageGrid] = {}
+        self.seen: dict[str, set[str]] = {}
+        self._lock = threading.RLock()
+        store.listeners.append(self.on_stored)
+
+    def grid(self, block_id: str) -> CoverageGrid:
+        """The block's grid, caught up with the store (404 for an unknown block)."""
+        with self._lock:
+            self._catch_up(block_id)
+            return self.grids[block_id]
+
+    def _catch_up(self, block_id: str) -> list[tuple[dict, Insertion]]:
+        if block_id not in self.grids:
+            block = next((b for b in self.store.blocks() if b["id"] == block_id), None)
+            if block is None:
+                raise HTTPException(404, f"no block {block_id!r}; list them at /api/v1/blocks")
+            self.grids[block_id] = CoverageGrid(block["outline_xy_m"], cell_m=block["cell_m"])
+            self.seen[block_id] = set()
+        g, seen = self.grids[block_id], self.seen[block_id]
+        added = []
+        for row in self.store.insertions(block_id):
+            if row["message_id"] not in seen:
+                seen.add(row["message_id"])
+                ins = as_insertion(row)
+                g.add(ins)
+                added.append((row, ins))
+                self.alarms.check(g, block_id, row, ins)
+        return added
+
+    def on_stored(self, kind: str, row: dict) -> None:
+        if kind != "insertion":
+            self.feed.publish(kind, row)
+            return
+        block_id = row["block_id"]
+        with self._lock:
+            for new_row, ins in self._catch_up(block_id):
+                g = self.grids[block_id]
+                self.feed.publish(
+                    "insertion",
+                    {
+                        "message_id": new_row["message_id"],
+                        "machine": new_row["machine"],
+                        "block_id": block_id,
+                        "start_s": new_row["start_s"],
+                        "end_s": new_row["end_s"],
+                        "dwell_s": new_row["dwell_s"],
+                        "rods_xy_m": [list(map(float, p)) for p in new_row["rods_xy_m"]],
+                        "rack_angle_deg": new_row.get("rack_angle_deg"),
+                        "status": insertion_status(ins, g.rules),
+                        "kpis": g.kpis(),
+                    },
+                )

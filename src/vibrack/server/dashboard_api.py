@@ -1,0 +1,162 @@
+"""The dashboard's API: operator login, live events, machines, alarms, commands, camera.
+
+Reading is open on the site network (the dashboard is a monitoring screen); every
+write action (acknowledging an alarm, commanding a simulated machine) needs an
+operator session: ``POST /api/v1/login`` with a name and password made by ``vibrack
+operators add`` sets an HttpOnly, SameSite=Strict cookie.  Sessions live in the
+server's memory (a restart asks operators to log in again).  A terminal fetches its
+commands and uploads its latest camera frame with its vehicle token.
+"""
+
+from __future__ import annotations
+
+import secrets
+import time
+from typing import Literal
+
+from fastapi import APIRouter, Cookie, Depends, Header, HTTPException, Request, Response
+from fastapi.responses import StreamingResponse
+from pydantic import BaseModel, ConfigDict, Field
+
+SESSION_COOKIE = "vibrack_session"
+SESSION_S = 12 * 3600  # a shift
+MAX_JPEG_BYTES = 512 * 1024
+
+router = APIRouter()
+
+
+class Login(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(min_length=1, max_length=64)
+    password: str = Field(min_length=1, max_length=256)
+
+
+class Command(BaseModel):
+    """An operator's command to a simulated machine (the paper's UGUI panel)."""
+
+    model_config = ConfigDict(extra="forbid")
+    action: Literal["cycle", "goto"]
+    x_m: float | None = Field(default=None, ge=-1e4, le=1e4)  # rack centre, machine frame
+    y_m: float | None = Field(default=None, ge=-1e4, le=1e4)
+    angle_deg: float = Field(default=0.0, gt=-90, le=90)
+    dwell_s: float = Field(default=20.0, ge=1, le=600)
+
+
+def operator(request: Request, session: str | None = Cookie(default=None, alias=SESSION_COOKIE)):
+    """The logged-in operator's name, else 401."""
+    sessions = request.app.state.sessions
+    entry = sessions.get(session or "")
+    if entry is None or entry[1] < time.time():
+        sessions.pop(session or "", None)
+        raise HTTPException(401, "log in as an operator first (POST /api/v1/login)")
+    return entry[0]
+
+
+def vehicle_named(request: Request, machine: str, authorization: str | None = Header(None)) -> str:
+    store = request.app.state.store
+    token = (authorization or "").split(" ", 1)[-1].strip()
+    name = store.vehicle_for_token(token) if authorization else None
+    if name is None:
+        raise HTTPException(401, "send the vehicle's token as 'Authorization: Bearer <token>'")
+    if name != machine:
+        raise HTTPException(403, f"token of {name!r} cannot act for {machine!r}")
+    return name
+
+
+@router.post("/api/v1/login")
+def login(request: Request, response: Response, body: Login):
+    if not request.app.state.store.check_operator(body.name, body.password):
+        raise HTTPException(401, "wrong operator name or password")
+    token = secrets.token_urlsafe(32)
+    request.app.state.sessions[token] = (body.name, time.time() + SESSION_S)
+    response.set_cookie(
+        SESSION_COOKIE, token, max_age=SESSION_S, httponly=True, samesite="strict", path="/"
+    )
+    return {"operator": body.name}
+
+
+@router.post("/api/v1/logout")
+def logout(
+    request: Request, response: Response, session: str | None = Cookie(None, alias=SESSION_COOKIE)
+):
+    request.app.state.sessions.pop(session or "", None)
+    response.delete_cookie(SESSION_COOKIE, path="/")
+    return {"operator": None}
+
+
+@router.get("/api/v1/me")
+def me(request: Request, session: str | None = Cookie(None, alias=SESSION_COOKIE)):
+    try:
+        return {"operator": operator(request, session)}
+    except HTTPException:
+        return {"operator": None}
+
+
+@router.get("/api/v1/events")
+async def events(request: Request, last_event_id: str | None = Header(default=None)):
+    """Server-Sent Events: insertion, telemetry, alarm, alarm_ack, command."""
+    feed = request.app.state.site.feed
+    start = int(last_event_id) if (last_event_id or "").isdigit() else feed.last_id
+    return StreamingResponse(
+        feed.stream(start, request.is_disconnected),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+    )
+
+
+@router.get("/api/v1/machines")
+def machines(request: Request):
+    """Each machine's latest telemetry (since this server started) and its age."""
+    now = time.time()
+    out = []
+    for name, t in sorted(request.app.state.site.feed.machines.items()):
+        out.append(
+            {**t, "age_s": now - t["received_s"], "has_camera": name in request.app.state.camera}
+        )
+    return out
+
+
+@router.get("/api/v1/alarms")
+def alarms(request: Request, block_id: str | None = None):
+    return request.app.state.store.alarms(block_id)
+
+
+@router.post("/api/v1/alarms/{alarm_id}/ack")
+def ack_alarm(request: Request, alarm_id: int, who: str = Depends(operator)):
+    if not request.app.state.store.ack_alarm(alarm_id, who):
+        raise HTTPException(404, f"no unacknowledged alarm {alarm_id}")
+    return {"id": alarm_id, "ack_by": who}
+
+
+@router.post("/api/v1/machines/{machine}/commands")
+def post_command(request: Request, machine: str, cmd: Command, who: str = Depends(operator)):
+    t = request.app.state.site.feed.machines.get(machine)
+    if t is None or not t.get("simulated"):
+        raise HTTPException(409, f"{machine!r} is not a simulated machine reporting now")
+    if cmd.action == "goto" and (cmd.x_m is None or cmd.y_m is None):
+        raise HTTPException(422, "goto needs x_m and y_m (rack centre, machine frame, m)")
+    cid = request.app.state.store.add_command(machine, cmd.model_dump(), who)
+    return {"id": cid}
+
+
+@router.get("/api/v1/machines/{machine}/commands")
+def get_commands(request: Request, machine: str, after: int = 0, _: str = Depends(vehicle_named)):
+    return request.app.state.store.commands(machine, after)
+
+
+@router.put("/api/v1/machines/{machine}/camera")
+async def put_camera(request: Request, machine: str, _: str = Depends(vehicle_named)):
+    """The machine's latest camera frame (one JPEG body), shown on the operator panel."""
+    jpeg = await request.body()
+    if len(jpeg) > MAX_JPEG_BYTES or not jpeg.startswith(b"\xff\xd8"):
+        raise HTTPException(422, f"send one JPEG of at most {MAX_JPEG_BYTES} bytes")
+    request.app.state.camera[machine] = (jpeg, time.time())
+    return {"bytes": len(jpeg)}
+
+
+@router.get("/api/v1/machines/{machine}/camera.jpg")
+def get_camera(request: Request, machine: str):
+    frame = request.app.state.camera.get(machine)
+    if frame is None:
+        raise HTTPException(404, f"no camera frame from {machine!r} yet")
+    return Response(frame[0], media_type="image/jpeg", headers={"Cache-Control": "no-store"})
