@@ -4,7 +4,7 @@ Per insertion:
 - ``dwell_long``: dwell above the window (over-vibration risk; segregation, laitance);
 - ``dwell_short``: dwell below the window;
 - ``shallow``: a rod did not reach the previous layer (the layers are not knitted);
-- ``left_under``: the machine has moved on (its next insertion is more than
+- ``left_under``: the machine has moved on (a later insertion of it is more than
   ``LEAVE_M`` away) from an insertion whose footprint (cells within R of its rods)
   is still missed or under-vibrated: a spot that will stay weak unless someone goes
   back.  Checked after the new insertion is on the grid, so an overlap that completes
@@ -55,7 +55,7 @@ class AlarmMonitor:
 
     def __init__(self, store):
         self.store = store
-        self.last_by_machine: dict[tuple[str, str], Insertion] = {}
+        self.near_by_machine: dict[tuple[str, str], list[Insertion]] = {}
 
     def check(self, grid: CoverageGrid, block_id: str, row: dict, ins: Insertion) -> list[dict]:
         """Alarms for the stored insertion ``row`` (already added to ``grid`` as ``ins``)."""
@@ -65,8 +65,8 @@ class AlarmMonitor:
         centre = tuple(ins.rods_xy_m.mean(axis=0))
         raised = []
 
-        def raise_(kind: str, message: str, xy) -> None:
-            a = self.store.add_alarm(f"{kind}:{mid}", block_id, m, kind, t, message, xy)
+        def raise_(kind: str, message: str, xy, cause: str = mid) -> None:
+            a = self.store.add_alarm(f"{kind}:{cause}", block_id, m, kind, t, message, xy)
             if a is not None:
                 raised.append(a)
 
@@ -77,22 +77,20 @@ class AlarmMonitor:
         if not ins.depth_ok.all():
             n = int((~ins.depth_ok).sum())
             raise_("shallow", f"{m}: {n} rod(s) did not reach the previous layer", centre)
-        prev = self.last_by_machine.get((block_id, m))
-        self.last_by_machine[(block_id, m)] = ins
-        if prev is not None and prev.start_s <= ins.start_s:
-            moved = float(np.linalg.norm(ins.rods_xy_m.mean(axis=0) - prev.rods_xy_m.mean(axis=0)))
-            if moved > LEAVE_M:
-                area, at = footprint_weak_cells(grid, prev)
-                if area >= MIN_SPOT_M2:
-                    a = self.store.add_alarm(
-                        f"left_under:{prev.id}",
-                        block_id,
-                        m,
-                        "left_under",
-                        t,
-                        f"{m} left {area:.2f} m² under-vibrated at ({at[0]:.1f}, {at[1]:.1f}) m",
-                        tuple(at),
-                    )
-                    if a is not None:
-                        raised.append(a)
+        # the machine's insertions it has not left yet: checked once it is LEAVE_M away
+        pending = self.near_by_machine.setdefault((block_id, m), [])
+        here = ins.rods_xy_m.mean(axis=0)
+        for prev in list(pending):
+            if float(np.linalg.norm(here - prev.rods_xy_m.mean(axis=0))) <= LEAVE_M:
+                continue
+            pending.remove(prev)
+            area, at = footprint_weak_cells(grid, prev)
+            if area >= MIN_SPOT_M2:
+                raise_(
+                    "left_under",
+                    f"{m} left {area:.2f} m² under-vibrated at ({at[0]:.1f}, {at[1]:.1f}) m",
+                    tuple(at),
+                    cause=prev.id,
+                )
+        pending.append(ins)
         return raised

@@ -1,0 +1,182 @@
+"""The dashboard in a real headless Chromium (Playwright driving Debian's /usr/bin/chromium;
+no browser is downloaded): it loads, shows an insertion the moment it is stored, lets a
+logged-in operator acknowledge a live alarm, and saves a screenshot (README figure:
+``VIBRACK_SCREENSHOT_DIR=docs/images python -m pytest tests/server/test_dashboard_browser.py``).
+"""
+
+import os
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("fastapi")
+sync_api = pytest.importorskip("playwright.sync_api", reason="pip install -e '.[test]'")
+CHROMIUM = Path("/usr/bin/chromium")
+pytestmark = pytest.mark.skipif(
+    not CHROMIUM.exists(), reason="no /usr/bin/chromium: apt-get install chromium (.ci/run does)"
+)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def insertion(seq, x, y, dwell=20.0, deep=True, t0=1.7e9):
+    rods = [[x + dx, y + dy] for dx in (0.0, 0.8, 1.6) for dy in (0.0, 0.6)]
+    return {
+        "message_id": f"vib-1:{seq}",
+        "machine": "vib-1",
+        "seq": seq,
+        "block_id": "B7-L12",
+        "start_s": t0 + 40 * seq,
+        "end_s": t0 + 40 * seq + dwell + 6,
+        "dwell_s": dwell,
+        "rods_xy_m": rods,
+        "depth_ok": [deep] * 6,
+        "max_depth_m": 0.62,
+        "rack_angle_deg": 3.0,
+        "angle_quality": 0.4,
+    }
+
+
+def telemetry(seq, rods, t0=1.7e9):
+    return {
+        "message_id": f"vib-1:{seq}",
+        "machine": "vib-1",
+        "seq": seq,
+        "t_s": t0 + seq,
+        "position_m": [0.0, 0.0, 0.0],
+        "gnss_fix": 4,
+        "heading_deg": 12.0,
+        "boom_deg": -18.0,
+        "stick_deg": 35.0,
+        "rack_angle_deg": 3.0,
+        "angle_quality": 0.4,
+        "rods_xy_m": rods,
+        "depth_m": 0.3,
+        "phase": "vibrate",
+        "simulated": True,
+    }
+
+
+def cab_camera_jpeg() -> bytes | None:
+    """One cab-camera frame of the simulator (None without MuJoCo)."""
+    try:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        import cv2
+
+        from vibrack.sim.episode import Episode
+        from vibrack.sim.scenario import Scenario
+    except ImportError:
+        return None
+    ep = Episode(Scenario(seed=3), index=0)
+    try:
+        f = next(ep.frames(1, start_s=30.0))
+    finally:
+        ep.close()
+    ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(f.image, cv2.COLOR_RGB2BGR))
+    return jpeg.tobytes() if ok else None
+
+
+@pytest.fixture
+def server(tmp_path):
+    import httpx
+    import uvicorn
+
+    from vibrack.server.app import create_app
+    from vibrack.server.store import Store
+
+    store = Store(f"sqlite:///{tmp_path / 'site.db'}")
+    store.add_block("B7-L12", "block 7 lift 12", [[0, 0], [16, 0], [16, 8], [0, 8]], cell_m=0.05)
+    token = store.add_vehicle("vib-1")
+    store.add_operator("ana", "correct horse")
+    port = free_port()
+    srv = uvicorn.Server(
+        uvicorn.Config(create_app(store), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=srv.run, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    client = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"})
+    deadline = time.time() + 20
+    while time.time() < deadline:
+        try:
+            if client.get("/api/health").status_code == 200:
+                break
+        except httpx.TransportError:
+            time.sleep(0.1)
+    # a morning's work on the block: two strips, one short dwell
+    seq = 0
+    for row, y in enumerate((0.6, 2.55)):
+        xs = [0.5 + 2.35 * k for k in range(6)]
+        for x in xs if row == 0 else xs[::-1]:
+            seq += 1
+            r = client.post(
+                "/api/v1/insertions", json=insertion(seq, x, y, 9.0 if seq == 4 else 20.0)
+            )
+            assert r.status_code == 200, r.text
+    yield url, client, store, seq
+    client.close()
+    srv.should_exit = True
+    thread.join(timeout=10)
+    store.close()
+
+
+def test_dashboard_shows_an_insertion_live_and_an_operator_acknowledges_an_alarm(server, tmp_path):
+    url, client, store, seq = server
+    shots = Path(os.environ.get("VIBRACK_SCREENSHOT_DIR") or tmp_path)
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(
+            executable_path=str(CHROMIUM), args=["--no-sandbox", "--disable-background-networking"]
+        )
+        page = browser.new_page(viewport={"width": 1400, "height": 1500})
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(url)
+        expect = sync_api.expect
+        expect(page.locator("#live")).to_have_text("live", timeout=15000)
+        expect(page.locator("#insertion-count")).to_have_text(str(seq))
+        assert page.locator("#plan-map .main-svg").count() > 0  # Plotly drew the plan
+
+        # a new insertion appears without a reload, with its status
+        r = client.post("/api/v1/insertions", json=insertion(seq + 1, 12.25, 4.5, dwell=42.0))
+        assert r.status_code == 200
+        expect(page.locator("#insertion-count")).to_have_text(str(seq + 1), timeout=10000)
+        expect(page.locator(f'#insertions tr[data-id="vib-1:{seq + 1}"] td').nth(4)).to_have_text(
+            "long"
+        )
+        # its dwell-too-long alarm arrives live; only a logged-in operator can acknowledge
+        alarm = page.locator("#alarms li", has_text="above 30 s")
+        expect(alarm).to_have_count(1, timeout=10000)
+        expect(alarm.locator("button")).to_have_count(0)
+        page.fill("#login-name", "ana")
+        page.fill("#login-password", "correct horse")
+        page.click("#login button")
+        expect(page.locator("#who-name")).to_have_text("operator ana")
+        page.locator("#alarms li", has_text="above 30 s").locator("button").click()
+        expect(page.locator("#alarms li.acked", has_text="above 30 s")).to_have_count(1)
+        assert any(a["ack_by"] == "ana" for a in store.alarms())
+
+        # the machine's telemetry brings up the operator panel of a simulated machine
+        rods = [[12.25 + dx, 4.5 + dy] for dx in (0, 0.8, 1.6) for dy in (0, 0.6)]
+        client.post("/api/v1/telemetry", json=telemetry(seq + 2, rods))
+        frame = cab_camera_jpeg()
+        if frame is not None:
+            assert client.put("/api/v1/machines/vib-1/camera", content=frame).status_code == 200
+            client.post("/api/v1/telemetry", json=telemetry(seq + 3, rods))
+        expect(page.locator("#operator-panel")).to_be_visible(timeout=10000)
+        page.fill("#goto-x", "9.5")
+        page.click("#goto button[type=submit]")
+        expect(page.locator("#cmd-status")).to_contain_text("sent")
+        assert store.commands("vib-1")[0]["body"]["x_m"] == 9.5
+        time.sleep(1.5)  # the plan redraw is throttled to 0.5 s
+        shots.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(shots / "dashboard.png"), full_page=True)
+        browser.close()
+    assert not errors, errors
+    assert (shots / "dashboard.png").stat().st_size > 20_000
