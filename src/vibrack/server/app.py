@@ -15,7 +15,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import Depends, FastAPI, Header, HTTPException, Request
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from pydantic import ValidationError
 
@@ -164,6 +164,26 @@ def create_app(
         for r in rows:
             r["status"] = insertion_status(as_insertion(r), g.rules)
         return rows
+
+    @app.get("/api/v1/blocks/{block_id}/report")
+    def get_report(block_id: str, day: str | None = None, format: str = "html"):
+        """The day's report (UTC day YYYY-MM-DD; all to date without it): plan map, KPIs,
+        alarm log, data quality, sign-off; ``format`` html, pdf or png (the map)."""
+        from vibrack.server.report import build_report, plan_map_png, report_html, report_pdf
+
+        if format not in ("html", "pdf", "png"):
+            raise HTTPException(422, f"format {format!r}: use html, pdf or png")
+        try:
+            rep = build_report(store, block_id, day)
+        except KeyError as err:
+            raise HTTPException(404, str(err.args[0])) from None
+        except ValueError as err:
+            raise HTTPException(422, str(err)) from None
+        if format == "html":
+            return Response(report_html(rep), media_type="text/html")
+        if format == "pdf":
+            return Response(report_pdf(rep), media_type="application/pdf")
+        return Response(plan_map_png(rep), media_type="image/png")
 
     @app.get("/", include_in_schema=False)
     def dashboard():

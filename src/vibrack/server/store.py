@@ -304,6 +304,16 @@ class Store(SiteRecords):
         with self.engine.connect() as conn:
             return [dict(r._mapping) for r in conn.execute(q)]
 
+    def telemetry(self, machine: str, t0_s: float = 0.0, t1_s: float = float("inf")) -> list[dict]:
+        """A machine's telemetry with t0 <= t_s < t1, in time order (rows: t_s, body)."""
+        q = select(telemetry.c.t_s, telemetry.c.body).where(
+            telemetry.c.machine == machine, telemetry.c.t_s >= t0_s
+        )
+        if t1_s != float("inf"):
+            q = q.where(telemetry.c.t_s < t1_s)
+        with self.engine.connect() as conn:
+            return [dict(r._mapping) for r in conn.execute(q.order_by(telemetry.c.t_s))]
+
     def counts(self) -> StoreCounts:
         with self.engine.connect() as conn:
             n_ins = conn.execute(select(func.count()).select_from(insertions)).scalar()
