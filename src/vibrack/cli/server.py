@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Annotated
 
@@ -103,10 +104,19 @@ def terminal(
     seconds: Annotated[float, typer.Option(help="simulated seconds to run")] = 120.0,
     seed: Annotated[int, typer.Option(help="simulator seed")] = 0,
     outbox: Annotated[Path, typer.Option(help="the durable outbox file")] = Path("outbox.db"),
+    operated: Annotated[
+        bool,
+        typer.Option(
+            "--operated",
+            help="run in real time under the dashboard's operator panel (needs --server)",
+        ),
+    ] = False,
 ) -> None:
     """The vehicle terminal on a simulated machine: camera + sensors -> insertions -> server."""
     if (server is None) == (mqtt is None):
         fail("give one transport: --mqtt HOST:PORT or --server URL")
+    if operated and server is None:
+        fail("--operated fetches the panel's commands over HTTP: give --server URL")
     if not oracle and (weights is None or not weights.is_file()):
         fail("give --weights MODEL.onnx for the camera (or --oracle on the simulator)")
     with user_errors(
@@ -141,13 +151,22 @@ def terminal(
 
             sender = HttpSender(box, token, server)
         loop = TerminalLoop(
-            TerminalConfig(machine, block, MachineGeometry(), sc.block.layer_m + 0.05),
+            TerminalConfig(
+                machine, block, MachineGeometry(), sc.block.layer_m + 0.05, simulated=True
+            ),
             AnglePipeline(keypoints, sequence=machine),
             box,
         )
+        if operated:
+            from vibrack.sim.episode import Episode
+            from vibrack.terminal.operated import OperatedTerminal
+
+            typer.echo(f"{machine}: operated from the dashboard at {server} (Ctrl-C stops)")
+            with contextlib.suppress(KeyboardInterrupt):
+                OperatedTerminal(Episode(sc, 0), loop, sender, sender.client, machine).run(seconds)
         last_flush = 0.0
-        for frame in SimulatorSource(sc):
-            loop.step(frame, frame.meta["sim"].sensors)
+        for frame in [] if operated else SimulatorSource(sc):
+            loop.step(frame, frame.meta["sim"].sensors, frame.meta["sim"].phase)
             if frame.t_s - last_flush >= 1.0:
                 sender.flush()
                 last_flush = frame.t_s

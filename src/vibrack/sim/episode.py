@@ -97,6 +97,7 @@ class Episode:
         points = plan_block(scenario, self.rng)
         start = int(self.rng.integers(len(points)))  # episodes start at different points
         points = points[start:] + points[:start]
+        self.planned_points = points
         arm = Arm(scenario.machine.boom_m, scenario.machine.stick_m)
         # start at travel height in the middle of the band, rack straight
         travel_tip = scenario.block.layer_m + scenario.vibration.travel_clearance_m

@@ -35,6 +35,8 @@ class TerminalConfig:
     geometry: MachineGeometry
     required_depth_m: float = 0.55
     telemetry_period_s: float = 1.0
+    #: a simulated machine (its telemetry says so: the dashboard offers the operator panel)
+    simulated: bool = False
 
 
 class TerminalLoop:
@@ -49,8 +51,9 @@ class TerminalLoop:
         self.last_rods: np.ndarray | None = None
         self.stats = {"frames": 0, "insertions": 0, "telemetry": 0, "no_angle": 0, "no_rtk": 0}
 
-    def step(self, frame: Frame, sensors) -> None:
-        """One camera frame with the sensor reading taken with it (``SensorReading``)."""
+    def step(self, frame: Frame, sensors, phase: str | None = None) -> None:
+        """One camera frame with the sensor reading taken with it (``SensorReading``);
+        ``phase``: what the machine is doing, where it knows (the simulator does)."""
         est = self.pipeline.process(frame)
         self.stats["frames"] += 1
         angle = est.filtered_deg if est.filtered_deg is not None else None
@@ -112,6 +115,8 @@ class TerminalLoop:
                     "angle_quality": quality,
                     "rods_xy_m": [] if rods_xy is None else np.round(rods_xy, 3).tolist(),
                     "depth_m": None if not math.isfinite(depth) else float(depth),
+                    "phase": phase,
+                    "simulated": self.cfg.simulated,
                 },
             )
             self.stats["telemetry"] += 1
