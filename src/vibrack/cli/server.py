@@ -101,9 +101,24 @@ def terminal(
     oracle: Annotated[
         bool, typer.Option("--oracle", help="simulator only: exact keypoints instead of a model")
     ] = False,
-    seconds: Annotated[float, typer.Option(help="simulated seconds to run")] = 120.0,
+    seconds: Annotated[
+        float, typer.Option(help="seconds to run (simulated, or wall on a real machine)")
+    ] = 120.0,
     seed: Annotated[int, typer.Option(help="simulator seed")] = 0,
     outbox: Annotated[Path, typer.Option(help="the durable outbox file")] = Path("outbox.db"),
+    camera: Annotated[
+        str | None,
+        typer.Option(help="a real machine: its camera (RTSP URL, device index, video file)"),
+    ] = None,
+    gnss_port: Annotated[
+        str | None, typer.Option(help="real machine: GNSS serial port (GGA + HDT), pyserial URL")
+    ] = None,
+    device_port: Annotated[
+        str | None, typer.Option(help="real machine: inclinometer / laser serial port")
+    ] = None,
+    origin: Annotated[
+        str | None, typer.Option(help="real machine: WGS-84 'lon,lat' of the plan's (0, 0)")
+    ] = None,
     operated: Annotated[
         bool,
         typer.Option(
@@ -112,13 +127,22 @@ def terminal(
         ),
     ] = False,
 ) -> None:
-    """The vehicle terminal on a simulated machine: camera + sensors -> insertions -> server."""
+    """The vehicle terminal: camera + sensors -> insertions -> server (simulated machine by
+    default; a real one with --camera and the serial ports)."""
     if (server is None) == (mqtt is None):
         fail("give one transport: --mqtt HOST:PORT or --server URL")
     if operated and server is None:
         fail("--operated fetches the panel's commands over HTTP: give --server URL")
     if not oracle and (weights is None or not weights.is_file()):
         fail("give --weights MODEL.onnx for the camera (or --oracle on the simulator)")
+    real = camera is not None
+    if real and (gnss_port is None or device_port is None or origin is None or oracle):
+        fail("a real machine needs --camera, --gnss-port, --device-port, --origin and --weights")
+    if real:
+        try:
+            lon, lat = (float(v) for v in origin.split(","))
+        except ValueError:
+            fail(f"--origin {origin!r}: give 'lon,lat' in degrees")
     with user_errors(
         "the terminal needs the sim, detect and server extras: pip install -e '.[test]'"
     ):
@@ -132,6 +156,7 @@ def terminal(
         from vibrack.terminal.run import TerminalConfig, TerminalLoop
 
         sc = Scenario(seed=seed, frames=int(seconds * 2.0))
+        layer_m = sc.block.layer_m
         if oracle:
             keypoints = oracle_keypoints
         else:
@@ -151,9 +176,7 @@ def terminal(
 
             sender = HttpSender(box, token, server)
         loop = TerminalLoop(
-            TerminalConfig(
-                machine, block, MachineGeometry(), sc.block.layer_m + 0.05, simulated=True
-            ),
+            TerminalConfig(machine, block, MachineGeometry(), layer_m + 0.05, simulated=not real),
             AnglePipeline(keypoints, sequence=machine),
             box,
         )
@@ -165,7 +188,22 @@ def terminal(
             with contextlib.suppress(KeyboardInterrupt):
                 OperatedTerminal(Episode(sc, 0), loop, sender, sender.client, machine).run(seconds)
         last_flush = 0.0
-        for frame in [] if operated else SimulatorSource(sc):
+        if real:
+            from vibrack.sources import open_source
+            from vibrack.terminal.serial_readers import open_hub
+
+            hub = open_hub(gnss_port, device_port, (lon, lat))
+            t_end = time.time() + seconds
+            with contextlib.suppress(KeyboardInterrupt):
+                for frame in open_source(camera):
+                    loop.step(frame, hub.reading())
+                    if time.time() - last_flush >= 1.0:
+                        sender.flush()
+                        last_flush = time.time()
+                    if time.time() > t_end:
+                        break
+            typer.echo(f"{machine}: sensor lines {hub.stats()}")
+        for frame in [] if operated or real else SimulatorSource(sc):
             loop.step(frame, frame.meta["sim"].sensors, frame.meta["sim"].phase)
             if frame.t_s - last_flush >= 1.0:
                 sender.flush()

@@ -37,11 +37,12 @@ class Telemetry(_Message):
     """A terminal's status of one second."""
 
     t_s: Seconds
-    position_m: tuple[Coordinate, Coordinate, Coordinate]
+    position_m: tuple[Coordinate, Coordinate, Coordinate] | None  # None: no GNSS fix
     gnss_fix: int = Field(ge=0, le=9)
-    heading_deg: float = Field(ge=-360, le=720, allow_inf_nan=False)
-    boom_deg: float = Field(ge=-180, le=180, allow_inf_nan=False)
-    stick_deg: float = Field(ge=-180, le=180, allow_inf_nan=False)
+    # None: the sensor's reading is missing or stale (the terminal places no rods then)
+    heading_deg: float | None = Field(ge=-360, le=720, allow_inf_nan=False)
+    boom_deg: float | None = Field(ge=-180, le=180, allow_inf_nan=False)
+    stick_deg: float | None = Field(ge=-180, le=180, allow_inf_nan=False)
     rack_angle_deg: float | None = Field(default=None, gt=-90, le=90, allow_inf_nan=False)
     angle_quality: float | None = Field(default=None, ge=0, allow_inf_nan=False)
     rods_xy_m: list[tuple[Coordinate, Coordinate]] = Field(

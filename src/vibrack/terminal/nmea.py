@@ -83,6 +83,19 @@ def parse_gga(line: str) -> GgaFix:
         raise SensorLineError("invalid_line", f"GGA fields do not parse: {line[:60]!r}") from None
 
 
+def parse_hdt(line: str) -> float:
+    """True heading (degrees) of a dual-antenna receiver's HDT sentence (``$GNHDT,h,T``)."""
+    f = _split(line)
+    if not f[0].endswith("HDT") or len(f) < 3 or not f[1]:
+        raise SensorLineError("invalid_line", f"not an HDT sentence with a heading: {line[:40]!r}")
+    try:
+        return float(f[1])
+    except ValueError:
+        raise SensorLineError(
+            "invalid_line", f"HDT heading does not parse: {line[:40]!r}"
+        ) from None
+
+
 @dataclass(frozen=True)
 class InclinometerReading:
     device: str

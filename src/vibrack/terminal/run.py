@@ -39,6 +39,11 @@ class TerminalConfig:
     simulated: bool = False
 
 
+def _finite(v: float, missing=None):
+    """A float for a message, or ``missing`` for a NaN (a missing or stale reading)."""
+    return float(v) if math.isfinite(v) else missing
+
+
 class TerminalLoop:
     """Turns (frame, sensor reading) pairs into outbox messages."""
 
@@ -49,7 +54,14 @@ class TerminalLoop:
         self.detector = InsertionDetector(required_depth_m=config.required_depth_m)
         self.next_telemetry_s = 0.0
         self.last_rods: np.ndarray | None = None
-        self.stats = {"frames": 0, "insertions": 0, "telemetry": 0, "no_angle": 0, "no_rtk": 0}
+        self.stats = {
+            "frames": 0,
+            "insertions": 0,
+            "telemetry": 0,
+            "no_angle": 0,
+            "no_rtk": 0,
+            "no_sensors": 0,
+        }
 
     def step(self, frame: Frame, sensors, phase: str | None = None) -> None:
         """One camera frame with the sensor reading taken with it (``SensorReading``);
@@ -64,7 +76,13 @@ class TerminalLoop:
         if not rtk:
             self.stats["no_rtk"] += 1
         rods_xy = None
-        if angle is not None and rtk:
+        chain = (sensors.heading_deg, sensors.inclinometer_boom_deg, sensors.inclinometer_stick_deg)
+        chain_ok = all(math.isfinite(v) for v in chain) and all(
+            math.isfinite(v) for v in sensors.gnss_m
+        )
+        if not chain_ok:
+            self.stats["no_sensors"] += 1
+        if angle is not None and rtk and chain_ok:
             rp = place_rods(
                 self.cfg.geometry,
                 sensors.gnss_m,
@@ -106,11 +124,15 @@ class TerminalLoop:
                 "telemetry",
                 {
                     "t_s": frame.t_s,
-                    "position_m": list(map(float, sensors.gnss_m)),
+                    "position_m": (
+                        [float(v) for v in sensors.gnss_m]
+                        if all(math.isfinite(v) for v in sensors.gnss_m)
+                        else None
+                    ),
                     "gnss_fix": int(sensors.gnss_fix),
-                    "heading_deg": float(sensors.heading_deg),
-                    "boom_deg": float(sensors.inclinometer_boom_deg),
-                    "stick_deg": float(sensors.inclinometer_stick_deg),
+                    "heading_deg": _finite(sensors.heading_deg),
+                    "boom_deg": _finite(sensors.inclinometer_boom_deg),
+                    "stick_deg": _finite(sensors.inclinometer_stick_deg),
                     "rack_angle_deg": angle,
                     "angle_quality": quality,
                     "rods_xy_m": [] if rods_xy is None else np.round(rods_xy, 3).tolist(),

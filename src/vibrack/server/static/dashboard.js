@@ -41,6 +41,7 @@ function el(tag, text, cls) {
   return e;
 }
 
+function deg(v) { return v === null || v === undefined ? "–" : `${v.toFixed(1)}°`; }
 function clock(t_s) { return new Date(t_s * 1000).toLocaleTimeString(); }
 
 // ------------------------------------------------------------------ plan map
@@ -176,8 +177,8 @@ function showSensors(t) {
   const dl = $("sensors");
   dl.replaceChildren();
   const rows = [["phase", t.phase || "–"], ["GNSS fix", String(t.gnss_fix)],
-    ["heading", `${t.heading_deg.toFixed(1)}°`], ["boom inclinometer", `${t.boom_deg.toFixed(1)}°`],
-    ["stick inclinometer", `${t.stick_deg.toFixed(1)}°`],
+    ["heading", deg(t.heading_deg)], ["boom inclinometer", deg(t.boom_deg)],
+    ["stick inclinometer", deg(t.stick_deg)],
     ["rack angle (camera)", t.rack_angle_deg === null ? "–" : `${t.rack_angle_deg.toFixed(1)}°`],
     ["rod depth (laser)", t.depth_m === null ? "–" : `${t.depth_m.toFixed(2)} m`]];
   for (const [k, v] of rows) dl.append(el("dt", k), el("dd", v));
