@@ -1,0 +1,228 @@
+"""Load on one monitoring server: N simulated vehicles x R messages/s for T seconds over
+MQTT (the site's transport), against SQLite and PostgreSQL.
+
+    python benchmarks/bench_ingest.py --vehicles 100 --rate 4 --seconds 300 --db both
+
+The server is a real ``vibrack serve --mqtt`` process (its CPU is measured with psutil);
+the vehicles are paho clients in this process, each with its own token, publishing at
+QoS 1 on ``vibrack/<m>/telemetry`` (every 60th message an insertion) and waiting for the
+server's ack on ``vibrack/<m>/acks`` as a terminal does; a message without an ack for
+15 s is resent (as the terminal's outbox does).  Latency = publish -> ack.  Lost = sent
+and never stored (counted in the database by message id after the run).  Needs
+Mosquitto on 127.0.0.1:1883 and, for PostgreSQL, the loopback server (trust auth).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import secrets
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+PG_ADMIN = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+RESEND_S = 15.0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def fresh_db(kind: str, tmp: Path) -> str:
+    if kind == "sqlite":
+        return f"sqlite:///{tmp / 'bench.db'}"
+    from sqlalchemy import create_engine, text
+
+    name = f"vibrack_bench_{secrets.token_hex(4)}"
+    with create_engine(PG_ADMIN, isolation_level="AUTOCOMMIT").connect() as conn:
+        conn.execute(text(f"CREATE DATABASE {name}"))
+    return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
+
+
+class Vehicle:
+    """One simulated terminal: a paho client, its token, its unacknowledged messages."""
+
+    def __init__(self, name: str, token: str, stats: dict):
+        import paho.mqtt.client as mqtt
+
+        self.name, self.token, self.seq = name, token, 0
+        self.sent_at: dict[str, float] = {}  # message id -> first publish (monotonic)
+        self.last_try: dict[str, tuple[float, str, str]] = {}
+        self.latency_ms: list[float] = []
+        self.lock = threading.Lock()
+        self.stats = stats
+        self.c = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=f"bench-{name}")
+        self.c.on_connect = lambda c, *_: c.subscribe(f"vibrack/{name}/acks", qos=1)
+        self.c.on_message = self._ack
+        self.c.connect("127.0.0.1", 1883, keepalive=30)
+        self.c.loop_start()
+
+    def _ack(self, _c, _u, msg) -> None:
+        now = time.monotonic()
+        for mid in json.loads(msg.payload)["ack"]:
+            with self.lock:
+                t0 = self.sent_at.pop(mid, None)
+                self.last_try.pop(mid, None)
+            if t0 is not None:
+                self.latency_ms.append(1000 * (now - t0))
+
+    def send(self, block_id: str) -> None:
+        self.seq += 1
+        mid = f"{self.name}:{self.seq}"
+        now = time.time()
+        if self.seq % 60 == 0:
+            topic = "insertions"
+            x = (self.seq // 60) % 40 * 2.35
+            body = {
+                "block_id": block_id,
+                "start_s": now - 26,
+                "end_s": now,
+                "dwell_s": 20.0,
+                "rods_xy_m": [[x, 1.0], [x + 0.8, 1.0], [x, 1.6], [x + 0.8, 1.6]],
+                "depth_ok": [True] * 4,
+                "max_depth_m": 0.6,
+                "rack_angle_deg": 2.0,
+                "angle_quality": 0.5,
+            }
+        else:
+            topic = "telemetry"
+            body = {
+                "t_s": now,
+                "position_m": [1.0, 2.0, 3.0],
+                "gnss_fix": 4,
+                "heading_deg": 10.0,
+                "boom_deg": -20.0,
+                "stick_deg": 30.0,
+                "rack_angle_deg": 2.0,
+                "angle_quality": 0.5,
+            }
+        payload = json.dumps(
+            {"message_id": mid, "machine": self.name, "seq": self.seq, "token": self.token, **body}
+        )
+        with self.lock:
+            self.sent_at[mid] = time.monotonic()
+            self.last_try[mid] = (time.monotonic(), topic, payload)
+        self.c.publish(f"vibrack/{self.name}/{topic}", payload, qos=1)
+        self.stats["sent"] += 1
+
+    def resend_due(self) -> None:
+        now = time.monotonic()
+        with self.lock:
+            due = [(m, t, p) for m, (t0, t, p) in self.last_try.items() if now - t0 >= RESEND_S]
+            for m, t, p in due:
+                self.last_try[m] = (now, t, p)
+        for _m, t, p in due:
+            self.c.publish(f"vibrack/{self.name}/{t}", p, qos=1)
+            self.stats["resent"] += 1
+
+    def close(self) -> None:
+        self.c.loop_stop()
+        self.c.disconnect()
+
+
+def run(kind: str, vehicles: int, rate_hz: float, seconds: float) -> dict:
+    import psutil
+
+    from vibrack.server.store import Store
+
+    tmp = Path(tempfile.mkdtemp(prefix="vibrack-bench-"))
+    url = fresh_db(kind, tmp)
+    store = Store(url)
+    store.add_block("LOAD", "load block", [[-1, -1], [100, -1], [100, 30], [-1, 30]])
+    tokens = {f"v{k:03d}": store.add_vehicle(f"v{k:03d}") for k in range(vehicles)}
+    port = free_port()
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    cmd = [sys.executable, "-m", "vibrack.cli", "serve", "--db", url, "--port", str(port)]
+    cmd += ["--mqtt", "127.0.0.1:1883", "--mqtt-group", f"bench{secrets.token_hex(3)}"]
+    server = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = psutil.Process(server.pid)
+    time.sleep(4.0)  # the app starts and subscribes
+    stats = {"sent": 0, "resent": 0}
+    fleet = [Vehicle(n, t, stats) for n, t in tokens.items()]
+    time.sleep(1.0)
+    cpu0, wall0 = proc.cpu_times(), time.monotonic()
+    psutil.cpu_percent(None)
+    period = 1.0 / rate_hz
+    t_next = time.monotonic()
+    end = t_next + seconds
+    while t_next < end:
+        for v in fleet:  # vehicles spread over the period, as independent terminals are
+            v.send("LOAD")
+        for v in fleet:
+            v.resend_due()
+        t_next += period
+        time.sleep(max(0.0, t_next - time.monotonic()))
+    # wait for the last acks (and resends)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and any(v.sent_at for v in fleet):
+        for v in fleet:
+            v.resend_due()
+        time.sleep(0.5)
+    wall = time.monotonic() - wall0
+    cpu1 = proc.cpu_times()
+    machine_cpu = psutil.cpu_percent(None)
+    server_cpu = 100 * ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
+    for v in fleet:
+        v.close()
+    server.terminate()
+    server.wait(timeout=20)
+    counts = store.counts()
+    stored = counts.insertions + counts.telemetry
+    lat = np.concatenate([np.asarray(v.latency_ms) for v in fleet])
+    store.close()
+    return {
+        "db": kind,
+        "vehicles": vehicles,
+        "rate_hz": rate_hz,
+        "seconds": seconds,
+        "sent": stats["sent"],
+        "stored": stored,
+        "lost": stats["sent"] - stored,
+        "resent": stats["resent"],
+        "rejected": sum(counts.rejected.values()),
+        "p50_ms": float(np.percentile(lat, 50)) if len(lat) else None,
+        "p99_ms": float(np.percentile(lat, 99)) if len(lat) else None,
+        "server_cpu_pct_of_one_core": server_cpu,
+        "machine_cpu_pct": machine_cpu,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicles", type=int, default=100)
+    ap.add_argument("--rate", type=float, default=4.0, help="messages per second per vehicle")
+    ap.add_argument("--seconds", type=float, default=300.0)
+    ap.add_argument("--db", choices=["sqlite", "postgresql", "both"], default="both")
+    ap.add_argument("--json", type=Path, help="also write the rows here")
+    a = ap.parse_args()
+    kinds = ["sqlite", "postgresql"] if a.db == "both" else [a.db]
+    rows = [run(k, a.vehicles, a.rate, a.seconds) for k in kinds]
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
+    print(
+        "| store | vehicles x msg/s | seconds | sent | stored | lost | resent | p50 ms | p99 ms "
+        "| server CPU (% of one core) | machine CPU % |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['db']} | {r['vehicles']} x {r['rate_hz']:g} | {r['seconds']:.0f} | {r['sent']} "
+            f"| {r['stored']} | {r['lost']} | {r['resent']} | {r['p50_ms']:.1f} | {r['p99_ms']:.1f} "
+            f"| {r['server_cpu_pct_of_one_core']:.0f} | {r['machine_cpu_pct']:.0f} |"
+        )
+    if a.json:
+        a.json.write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
