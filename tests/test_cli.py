@@ -95,12 +95,14 @@ def test_calibrate_one_line_per_file_and_failures_in_band(tmp_path, york_urban_d
     assert np.allclose(np.linalg.norm(out[0]["directions"], axis=1), 1.0)
 
 
-def test_demo_runs_and_writes_its_outputs(tmp_path):
-    res = runner.invoke(app, ["demo", "--out", str(tmp_path), "--frames", "60"])
+def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path):
+    res = runner.invoke(app, ["demo", "--out", str(tmp_path), "--seconds", "8"])
     assert res.exit_code == 0, res.output
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["methods"]["robust"]["frames"] == 60
-    assert (
-        summary["methods"]["robust"]["failure_rate"] < summary["methods"]["paper"]["failure_rate"]
-    )
-    assert len((tmp_path / "angles_robust.jsonl").read_text().splitlines()) == 60
+    assert summary["frames"] == 16 and summary["fps_end_to_end"] > 0
+    assert summary["angle_mean_abs_err_deg"] is not None  # the detector found the rack
+    assert "people from the cab" in res.output
+    assert (tmp_path / "demo.mp4").stat().st_size > 10_000
+    assert {"report.md", "errors.png", "fps.png"} <= {p.name for p in tmp_path.iterdir()}
+    bad = runner.invoke(app, ["demo", "--out", str(tmp_path), "--weights", "nope.onnx"])
+    assert bad.exit_code == 2 and "nope.onnx" in bad.output

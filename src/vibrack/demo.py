@@ -1,80 +1,130 @@
-"""``vibrack demo``: the main job on embedded defaults.
+"""``vibrack demo``: the main job on embedded defaults, no server, no network, no GPU.
 
-Today (geometry stage) it simulates a cab camera watching vibration cycles with
-exact keypoints plus pixel noise, estimates the rack angle of every frame with the
-paper's recipe and with the robust fused solver, averages per second as the paper
-does, and prints the error table.  Outputs in ``OUT``: ``keypoints.jsonl`` (the
-input, in the keypoints-file format), ``angles_{paper,robust}.jsonl`` and
-``summary.json``.  Later stages replace the synthetic keypoints with the MuJoCo
-simulator and the trained detector.
+Simulates a short vibration sequence of the paper's set-up (MuJoCo, the cab camera at
+2 fps), runs the full pipeline on the rendered frames with the shipped detector
+(``weights/rack_pose.onnx`` through ONNX Runtime, track-and-crop) and both geometry
+methods, prints the error table beside the paper's figures, and writes into ``OUT``:
+``report.md``, ``errors.png``, ``fps.png``, ``summary.json`` (as ``vibrack evaluate``) and
+``demo.mp4``, the annotated clip (keypoints, estimated and true angle).
 """
 
 from __future__ import annotations
 
-import json
+import os
 from pathlib import Path
 
+import cv2
 import numpy as np
 from rich.console import Console
+from rich.progress import Progress
 from rich.table import Table
 
-from vibrack.geometry.angles import rack_angle_error_deg
-from vibrack.geometry.evaluation import score_method
-from vibrack.geometry.synthetic import cab_sequence
-from vibrack.keypoints import observation_to_record
-from vibrack.track import per_second_mean
+from vibrack.errors import VibrackError
 
 PAPER_MEAN_ERROR_DEG = 6.97  # Ren et al. 2024, Table 1 (sum of three validation runs)
+PAPER_MAX_ERROR_DEG = 17.0
+PAPER_FAILURE_RATE = 0.003
+PAPER_HOLD_DEG = 2.51  # Table 2
 MANUAL_MEAN_ERROR_DEG = 8.32  # people guessing from the cab camera, Table 4
+DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "weights" / "rack_pose.onnx"
 
 
-def run_demo(out: Path, seed: int = 7, n_frames: int = 240, noise_px: float = 2.0) -> dict:
+def _clip_writer(path: Path, fps: float):
+    from vibrack.draw import RackAnnotator
+
+    state = {"writer": None}
+    annotator = RackAnnotator()
+
+    def on_frame(frame, kp, box, score) -> None:
+        img = frame.image.copy()
+        vis = (
+            np.zeros((10, 3))
+            if kp is None
+            else np.column_stack([kp[:, :2], np.where(kp[:, 2] >= 0.3, 2, 0)])
+        )
+        est = "no angle" if score.robust_deg is None else f"est {score.robust_deg:+.1f}"
+        text = f"t={frame.t_s:.1f}s {score.phase}  theta {est} / true {score.truth_deg:+.1f} deg"
+        img = annotator.annotate(img, vis, box, text)
+        if state["writer"] is None:
+            h, w = img.shape[:2]
+            state["writer"] = cv2.VideoWriter(
+                str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h)
+            )
+        state["writer"].write(img)
+
+    def close() -> None:
+        if state["writer"] is not None:
+            state["writer"].release()
+
+    return on_frame, close
+
+
+def run_demo(out: Path, seed: int = 7, seconds: float = 60.0, weights: Path | None = None) -> dict:
     """Run the demo, write its files into ``out`` and return the summary."""
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, before mujoco loads
+    from vibrack.detect.onnx_detector import OnnxRackDetector
+    from vibrack.detect.tracker import TrackedRackDetector
+    from vibrack.evaluate.report import write_report
+    from vibrack.evaluate.run import evaluate_runs
+    from vibrack.pipeline import detector_keypoints
+    from vibrack.sim.scenario import Scenario
+
+    weights = Path(weights or DEFAULT_WEIGHTS)
+    if not weights.is_file():
+        raise VibrackError(
+            "missing_weights", f"{weights}: no detector model; run from a clone of the repository"
+        )
     console = Console()
     out.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(seed)
-    frames = cab_sequence(rng, n_frames, noise_px, sequence="demo-cab")
-    with (out / "keypoints.jsonl").open("w") as fh:
-        for i, fr in enumerate(frames):
-            fr.obs.id = f"frame-{i:05d}"
-            fh.write(json.dumps(observation_to_record(fr.obs)) + "\n")
-
-    table = Table(
-        title=f"Rack angle error, {n_frames} frames at 2 fps, {noise_px:g} px keypoint noise"
-    )
-    for col in ("method", "mean °", "median °", "p95 °", "max °", "failures", "per-second mean °"):
+    sc = Scenario(seed=seed)
+    sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
+    kp = detector_keypoints(TrackedRackDetector(OnnxRackDetector(weights)))
+    on_frame, close = _clip_writer(out / "demo.mp4", sc.fps)
+    try:
+        with Progress(console=console) as progress:
+            task = progress.add_task("simulate -> detect -> solve", total=sc.frames)
+            result = evaluate_runs(
+                sc, 1, kp, progress=lambda: progress.advance(task), on_frame=on_frame
+            )
+    finally:
+        close()
+    summary = write_report(result, 1, out, f"vibrack demo: detector {weights.name}, seed {seed}")
+    paper = summary["paper_recipe"]
+    table = Table(title=f"Rack angle error, {summary['frames']} simulated frames at {sc.fps:g} fps")
+    for col in ("", "mean °", "max °", "min °", "failures", "hold ±°"):
         table.add_column(col, justify="right")
-    summary: dict = {"seed": seed, "frames": n_frames, "noise_px": noise_px, "methods": {}}
-    truth = np.array([fr.angle_deg for fr in frames])
-    times = np.array([fr.obs.t for fr in frames])
-    for method in ("paper", "robust"):
-        score = score_method([frames], method, keep_results=True)
-        with (out / f"angles_{method}.jsonl").open("w") as fh:
-            for res in score.results:
-                fh.write(json.dumps(res.to_record()) + "\n")
-        est = [r.angle_deg if r.ok else None for r in score.results]
-        sec_est = per_second_mean(times, est)
-        sec_true = {s.second: s.angle_deg for s in per_second_mean(times, truth)}
-        sec_err = [
-            abs(rack_angle_error_deg(s.angle_deg, sec_true[s.second])) for s in sec_est if s.frames
-        ]
-        s = score.summary()
-        s["per_second_mean_deg"] = float(np.mean(sec_err)) if sec_err else float("nan")
-        s["failures"] = dict(score.failures)
-        summary["methods"][method] = s
-        table.add_row(
-            method,
-            f"{s['mean_deg']:.2f}",
-            f"{s['median_deg']:.2f}",
-            f"{s['p95_deg']:.2f}",
-            f"{s['max_deg']:.2f}",
-            f"{100 * s['failure_rate']:.1f} %",
-            f"{s['per_second_mean_deg']:.2f}",
-        )
-    table.caption = f"paper's reported mean {PAPER_MEAN_ERROR_DEG}°, people from the cab {MANUAL_MEAN_ERROR_DEG}°"
+
+    def f(v, spec="{:.2f}"):
+        return "–" if v is None else spec.format(v)
+
+    table.add_row(
+        "robust (ours)",
+        f(summary["angle_mean_abs_err_deg"]),
+        f(summary["angle_max_abs_err_deg"]),
+        f(summary["angle_min_abs_err_deg"]),
+        f(summary["failure_rate"], "{:.1%}"),
+        f(summary["hold_precision_deg"]),
+    )
+    table.add_row(
+        "paper recipe, same frames",
+        f(paper["mean"]),
+        f(paper["max"]),
+        f(paper["min"]),
+        f(paper["failure_rate"], "{:.1%}"),
+        "",
+    )
+    table.add_row(
+        "paper (published)",
+        f(PAPER_MEAN_ERROR_DEG),
+        f(PAPER_MAX_ERROR_DEG),
+        "",
+        f(PAPER_FAILURE_RATE, "{:.1%}"),
+        f(PAPER_HOLD_DEG),
+    )
+    table.add_row("people from the cab (Table 4)", f(MANUAL_MEAN_ERROR_DEG), "23.50", "", "", "")
     console.print(table)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
     console.print(
-        f"wrote {out}/keypoints.jsonl, angles_paper.jsonl, angles_robust.jsonl, summary.json"
+        f"end to end {summary['fps_end_to_end']:.1f} frames/s including the simulator's "
+        f"rendering; wrote {out}/report.md, errors.png, fps.png, summary.json, demo.mp4"
     )
     return summary

@@ -153,11 +153,17 @@ def bench_cmd(
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="output folder")] = Path("out/demo"),
-    seed: Annotated[int, typer.Option(help="random seed")] = 7,
-    frames: Annotated[int, typer.Option(help="frames of the cab sequence (2 fps)")] = 240,
-    noise_px: Annotated[float, typer.Option(help="keypoint noise, pixels")] = 2.0,
+    seed: Annotated[int, typer.Option(help="simulator seed")] = 7,
+    seconds: Annotated[float, typer.Option(help="simulated seconds (2 frames each)")] = 60.0,
+    weights: Annotated[
+        Path | None, typer.Option(help="ONNX pose model (default: the shipped weights)")
+    ] = None,
 ) -> None:
-    """The main job on embedded defaults (see the README for what it does today)."""
+    """The main job: simulate a vibration sequence, detect, estimate, report (no server)."""
     from vibrack.demo import run_demo
+    from vibrack.errors import VibrackError
 
-    run_demo(out, seed=seed, n_frames=frames, noise_px=noise_px)
+    try:
+        run_demo(out, seed=seed, seconds=seconds, weights=weights)
+    except VibrackError as err:
+        fail(str(err))

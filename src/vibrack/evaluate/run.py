@@ -53,8 +53,11 @@ class RunResult:
     seconds: float = 0.0
 
 
-def evaluate_runs(scenario: Scenario, runs: int, keypoints_from=None, progress=None) -> RunResult:
-    """Score ``runs`` seeded episodes (episode index = run number)."""
+def evaluate_runs(
+    scenario: Scenario, runs: int, keypoints_from=None, progress=None, on_frame=None
+) -> RunResult:
+    """Score ``runs`` seeded episodes (episode index = run number); ``on_frame(frame,
+    keypoints (10, 3) | None, box | None, score)`` sees every frame (e.g. a video)."""
     out = RunResult()
     t0 = time.perf_counter()
     kp_fn = keypoints_from or oracle_keypoints
@@ -64,7 +67,7 @@ def evaluate_runs(scenario: Scenario, runs: int, keypoints_from=None, progress=N
         smooth = OneEuroAngleFilter()
         for frame in src:
             fr = frame.meta["sim"]
-            kp, _, _, _ = kp_fn(frame)
+            kp, box, _, _ = kp_fn(frame)
             r = p = None
             reason = "no_rack"
             if kp is not None:
@@ -88,6 +91,8 @@ def evaluate_runs(scenario: Scenario, runs: int, keypoints_from=None, progress=N
                     reason,
                 )
             )
+            if on_frame:
+                on_frame(frame, kp, box, out.frames[-1])
             if progress:
                 progress()
     out.seconds = time.perf_counter() - t0
