@@ -56,3 +56,12 @@ def test_missed_racks_lower_recall():
         images.append(ImageResult(kp[None], np.array([area]), pred, np.array([0.8] * len(pred))))
     s = score_keypoints(images)
     assert s.ar == pytest.approx(0.5) and s.ap50 == pytest.approx(0.5, abs=0.01)
+
+
+def test_fine_tuning_keeps_the_loaded_weights():
+    # train(pretrained=False) rebuilds the model from its YAML and drops load()ed weights
+    from vibrack.detect.train import train_args
+
+    assert train_args(False)["pretrained"] is False  # from YAML: nothing fetched
+    assert train_args(True)["pretrained"] is True
+    assert train_args(True, {"epochs": 3})["epochs"] == 3

@@ -41,6 +41,16 @@ DEFAULTS: dict[str, Any] = {
 }
 
 
+def train_args(fine_tuning: bool, overrides: dict | None = None) -> dict[str, Any]:
+    """Ultralytics' train() arguments.  ``pretrained=False`` keeps it from fetching
+    weights when training from YAML, but it also makes train() rebuild the model from
+    scratch and drop weights given with ``load()``: a fine-tuning run must not pass it."""
+    args = {**DEFAULTS, **(overrides or {})}
+    if fine_tuning:
+        args["pretrained"] = True  # seed from the loaded weights (nothing is downloaded)
+    return args
+
+
 def train_pose(
     data: str | Path,
     model: str = "yolov8n-pose-lska",
@@ -72,7 +82,7 @@ def train_pose(
     yolo = YOLO(str(cfg), task="pose")
     if weights is not None:
         yolo = yolo.load(str(weights))
-    args = {**DEFAULTS, **overrides}
+    args = train_args(weights is not None, overrides)
     yolo.train(
         data=str(data), project=str(Path(project).resolve()), name=name, exist_ok=True, **args
     )
