@@ -11,12 +11,20 @@ PUBACK only says the broker has it.  Every message must carry its vehicle's toke
 (``"token"`` field) because MQTT topics are not authenticated per vehicle here; a bad
 one is counted and dropped without an ack.  For several ingest workers behind one
 broker cluster, subscribe with a shared subscription (``$share/ingest/vibrack/+/...``).
+
+Throughput: the network thread only parses, authenticates and validates; a writer
+thread stores what has queued up in one transaction per batch (up to ``BATCH`` messages,
+one commit instead of hundreds: on PostgreSQL each commit waits for its WAL flush) and
+then acknowledges the batch, one ``acks`` message per machine.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import queue
+import threading
+from collections import defaultdict
 
 import paho.mqtt.client as mqtt
 from pydantic import ValidationError
@@ -26,6 +34,7 @@ from vibrack.server.store import Store
 
 log = logging.getLogger(__name__)
 KINDS = {"insertions": InsertionMessage, "telemetry": Telemetry}
+BATCH = 500
 
 
 class MqttIngest:
@@ -56,14 +65,47 @@ class MqttIngest:
         self.client.on_message = self._on_message
         self.client.reconnect_delay_set(min_delay=1, max_delay=16)
         self.stored = 0
+        self.queue: queue.Queue = queue.Queue()
+        self._writer = threading.Thread(target=self._write_loop, name="mqtt-ingest-writer")
+        self._writer.daemon = True
 
     def start(self) -> None:
+        self._writer.start()
         self.client.connect(self.host, self.port, keepalive=30)
         self.client.loop_start()
 
     def stop(self) -> None:
         self.client.loop_stop()
+        self.queue.put(None)  # the writer stores what is queued, then ends
+        self._writer.join(timeout=30)
         self.client.disconnect()
+
+    def _write_loop(self) -> None:
+        while True:
+            first = self.queue.get()
+            if first is None:
+                return
+            batch = [first]
+            while len(batch) < BATCH:
+                try:
+                    item = self.queue.get_nowait()
+                except queue.Empty:
+                    break
+                if item is None:
+                    self.queue.put(None)  # stop after this batch
+                    break
+                batch.append(item)
+            try:
+                new = self.store.add_batch(batch)
+            except Exception:  # noqa: BLE001 - database down: no ack, terminals resend
+                log.exception("storing a batch of %d failed; it will be resent", len(batch))
+                continue
+            self.stored += len(new)
+            acks = defaultdict(list)
+            for msg in batch:
+                acks[msg.machine].append(msg.message_id)
+            for machine, ids in acks.items():
+                self.client.publish(f"vibrack/{machine}/acks", json.dumps({"ack": ids}), qos=1)
 
     def _on_connect(self, client, _userdata, _flags, reason, _props=None):
         if reason.is_failure:
@@ -86,12 +128,6 @@ class MqttIngest:
             if kind == "insertions" and not self.store.has_block(msg.block_id):
                 self.store.count_rejection("unknown_block")
                 return
-            new = (
-                self.store.add_insertion(msg)
-                if kind == "insertions"
-                else self.store.add_telemetry(msg)
-            )
-            self.stored += int(new)
-            client.publish(f"vibrack/{machine}/acks", json.dumps({"ack": [msg.message_id]}), qos=1)
+            self.queue.put(msg)
         except (ValueError, KeyError, ValidationError, json.JSONDecodeError):
             self.store.count_rejection("invalid_body")

@@ -243,33 +243,71 @@ class Store(SiteRecords):
     # ------------------------------------------------------------------ messages
     def add_insertion(self, msg: InsertionMessage) -> bool:
         """Store an insertion; False if this message id was stored before (a resend)."""
-        values = msg.model_dump()
-        values.pop("message_id")
-        values["rods_xy_m"] = [list(p) for p in msg.rods_xy_m]
-        values["received_s"] = time.time()
-        try:
-            with self.engine.begin() as conn:
-                conn.execute(insert(insertions).values(message_id=msg.message_id, **values))
-        except IntegrityError:
-            return False
-        self._notify("insertion", {"message_id": msg.message_id, **values})
-        return True
+        return msg.message_id in self.add_batch([msg])
 
     def add_telemetry(self, msg: Telemetry) -> bool:
-        try:
-            with self.engine.begin() as conn:
-                conn.execute(
-                    insert(telemetry).values(
-                        message_id=msg.message_id,
-                        machine=msg.machine,
-                        t_s=msg.t_s,
-                        body=json.loads(msg.model_dump_json()),
-                    )
+        """Store a telemetry message; False if it was stored before."""
+        return msg.message_id in self.add_batch([msg])
+
+    def add_batch(self, msgs: list[InsertionMessage | Telemetry]) -> set[str]:
+        """Store many messages in one transaction (the MQTT ingest's batches: one commit
+        per batch, not per message); returns the ids that were new.  A resend, in this
+        batch or stored before, is skipped by ``ON CONFLICT DO NOTHING`` on message_id."""
+        now = time.time()
+        ins_rows, tel_rows, seen = [], [], set()
+        for msg in msgs:
+            if msg.message_id in seen:
+                continue
+            seen.add(msg.message_id)
+            if isinstance(msg, InsertionMessage):
+                values = msg.model_dump()
+                values["rods_xy_m"] = [list(p) for p in msg.rods_xy_m]
+                values["received_s"] = now
+                ins_rows.append(values)
+            else:
+                body = json.loads(msg.model_dump_json())
+                tel_rows.append(
+                    {
+                        "message_id": msg.message_id,
+                        "machine": msg.machine,
+                        "t_s": msg.t_s,
+                        "body": body,
+                    }
                 )
-        except IntegrityError:
-            return False
-        self._notify("telemetry", json.loads(msg.model_dump_json()))
-        return True
+        with self.engine.begin() as conn:
+            new_ins = self._insert_new(conn, insertions, ins_rows)
+            new_tel = self._insert_new(conn, telemetry, tel_rows)
+        for row in ins_rows:
+            if row["message_id"] in new_ins:
+                self._notify("insertion", row)
+        for row in tel_rows:
+            if row["message_id"] in new_tel:
+                self._notify("telemetry", row["body"])
+        return new_ins | new_tel
+
+    def _insert_new(self, conn, table: Table, rows: list[dict]) -> set[str]:
+        if not rows:
+            return set()
+        if self.engine.dialect.name == "postgresql":
+            from sqlalchemy.dialects.postgresql import insert as dialect_insert
+        elif self.engine.dialect.name == "sqlite":
+            from sqlalchemy.dialects.sqlite import insert as dialect_insert
+        else:  # another database: one statement per row, duplicates by their error
+            new = set()
+            for row in rows:
+                try:
+                    with conn.begin_nested():
+                        conn.execute(insert(table).values(**row))
+                    new.add(row["message_id"])
+                except IntegrityError:
+                    pass
+            return new
+        stmt = (
+            dialect_insert(table)
+            .on_conflict_do_nothing(index_elements=["message_id"])
+            .returning(table.c.message_id)
+        )
+        return {r[0] for r in conn.execute(stmt, rows)}
 
     def _notify(self, kind: str, row: dict) -> None:
         for fn in list(self.listeners):
