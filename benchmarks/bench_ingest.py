@@ -50,6 +50,22 @@ def fresh_db(kind: str, tmp: Path) -> str:
     return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
 
 
+def wait_subscribed(health_url: str, timeout_s: float = 60.0) -> None:
+    """Until the server says its MQTT ingest is subscribed (messages published before
+    that reach no subscriber and would only come back as resends)."""
+    import httpx
+
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        try:
+            if httpx.get(health_url, timeout=2).json().get("mqtt") == "subscribed":
+                return
+        except (httpx.HTTPError, ValueError):
+            pass
+        time.sleep(0.2)
+    raise SystemExit(f"the server did not subscribe within {timeout_s:.0f} s")
+
+
 class Vehicle:
     """One simulated terminal: a paho client, its token, its unacknowledged messages."""
 
@@ -63,7 +79,9 @@ class Vehicle:
         self.lock = threading.Lock()
         self.stats = stats
         self.c = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=f"bench-{name}")
+        self.ready = threading.Event()  # subscribed to its acks
         self.c.on_connect = lambda c, *_: c.subscribe(f"vibrack/{name}/acks", qos=1)
+        self.c.on_subscribe = lambda *_: self.ready.set()
         self.c.on_message = self._ack
         self.c.connect("127.0.0.1", 1883, keepalive=30)
         self.c.loop_start()
@@ -147,10 +165,12 @@ def run(kind: str, vehicles: int, rate_hz: float, seconds: float) -> dict:
     cmd += ["--mqtt", "127.0.0.1:1883", "--mqtt-group", f"bench{secrets.token_hex(3)}"]
     server = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     proc = psutil.Process(server.pid)
-    time.sleep(4.0)  # the app starts and subscribes
+    wait_subscribed(f"http://127.0.0.1:{port}/api/health")
     stats = {"sent": 0, "resent": 0}
     fleet = [Vehicle(n, t, stats) for n, t in tokens.items()]
-    time.sleep(1.0)
+    for v in fleet:
+        if not v.ready.wait(30):
+            raise SystemExit(f"{v.name} did not subscribe to its acks")
     cpu0, wall0 = proc.cpu_times(), time.monotonic()
     psutil.cpu_percent(None)
     period = 1.0 / rate_hz

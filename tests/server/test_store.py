@@ -96,3 +96,23 @@ def test_migrations_are_recorded_and_rerun_safely(store):
 def test_bad_messages_are_rejected_with_the_field_named(change, message):
     with pytest.raises(ValidationError, match=message):
         insertion(1, 1000.0, **change)
+
+
+def test_tokens_from_an_older_release_still_verify(store):
+    # releases before the keyed digest stored scrypt hashes: those tokens keep working
+    from sqlalchemy import update
+
+    from vibrack.server.site_records import secret_hash
+    from vibrack.server.store import vehicles
+
+    token = store.add_vehicle("old-1")
+    with store.engine.begin() as conn:
+        salt = conn.execute(vehicles.select().where(vehicles.c.name == "old-1")).first().token_salt
+        conn.execute(
+            update(vehicles)
+            .where(vehicles.c.name == "old-1")
+            .values(token_hash=secret_hash(token, salt))
+        )
+    store._verified.clear()
+    assert store.vehicle_for_token(token) == "old-1"
+    assert store.vehicle_for_token(token + "x") is None

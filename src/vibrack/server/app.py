@@ -109,8 +109,13 @@ def create_app(
     @app.get("/api/health")
     def health():
         c = store.counts()
+        ingest = app.state.mqtt
         return {
             "status": "ok",
+            # None: no broker configured; else whether the ingest is subscribed
+            "mqtt": None
+            if ingest is None
+            else ("subscribed" if ingest.subscribed else "connecting"),
             "version": __version__,
             "insertions": c.insertions,
             "telemetry": c.telemetry,

@@ -63,6 +63,9 @@ class MqttIngest:
         )
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
+        self.client.on_subscribe = self._on_subscribe
+        self.client.on_disconnect = self._on_disconnect
+        self.subscribed = False  # health: messages are only delivered once subscribed
         self.client.reconnect_delay_set(min_delay=1, max_delay=16)
         self.stored = 0
         self.queue: queue.Queue = queue.Queue()
@@ -106,6 +109,12 @@ class MqttIngest:
                 acks[msg.machine].append(msg.message_id)
             for machine, ids in acks.items():
                 self.client.publish(f"vibrack/{machine}/acks", json.dumps({"ack": ids}), qos=1)
+
+    def _on_subscribe(self, _client, _userdata, _mid, _reasons, _props=None):
+        self.subscribed = True
+
+    def _on_disconnect(self, *_args):
+        self.subscribed = False
 
     def _on_connect(self, client, _userdata, _flags, reason, _props=None):
         if reason.is_failure:

@@ -4,8 +4,8 @@ Tables: vehicles (token hashes), blocks (outline, layer, elevation), insertions 
 telemetry (unique ``message_id``: a resend is recognised and ignored), rejections
 (counted by reason).  Schema versions are applied in order by :func:`migrate`
 (``schema_version`` records the last), so a database made by an older release is
-brought up to date on start.  Tokens are stored as scrypt hashes with a salt and
-shown once, when made.
+brought up to date on start.  Tokens are shown once, when made, and stored as salted
+keyed hashes (:func:`token_digest`).
 """
 
 from __future__ import annotations
@@ -113,6 +113,18 @@ class StoreCounts:
     rejected: dict[str, int]
 
 
+def token_digest(token: str, salt: str, legacy: str = "") -> str:
+    """What is stored of a vehicle token: HMAC-SHA256 with a per-vehicle salt.
+
+    Tokens are 256-bit random secrets, so a fast keyed hash is as safe as a slow one
+    (slow hashes protect guessable passwords; operators' passwords keep scrypt) and a
+    fleet reconnecting at once does not stall ingest on 100 scrypt checks.  Hashes
+    stored by releases before this one are scrypt (``legacy`` without the prefix)."""
+    if legacy and not legacy.startswith("sha256$"):
+        return secret_hash(token, salt)
+    return "sha256$" + hmac.new(bytes.fromhex(salt), token.encode(), hashlib.sha256).hexdigest()
+
+
 class Store(SiteRecords):
     """The server's database.
 
@@ -154,8 +166,8 @@ class Store(SiteRecords):
 
     # ------------------------------------------------------------------ vehicles
     def add_vehicle(self, name: str) -> str:
-        """Register a vehicle; returns its token ``<name>.<secret>`` (shown once; only a
-        salted scrypt hash of it is kept)."""
+        """Register a vehicle; returns its token ``<name>.<secret>`` (shown once; only its
+        salted digest is kept)."""
         token = f"{name}.{secrets.token_urlsafe(32)}"
         salt = secrets.token_hex(16)
         with self.engine.begin() as conn:
@@ -163,7 +175,7 @@ class Store(SiteRecords):
                 insert(vehicles).values(
                     name=name,
                     token_salt=salt,
-                    token_hash=secret_hash(token, salt),
+                    token_hash=token_digest(token, salt),
                     revoked=False,
                     created_s=time.time(),
                 )
@@ -173,9 +185,8 @@ class Store(SiteRecords):
     def vehicle_for_token(self, token: str) -> str | None:
         """The vehicle a valid, unrevoked token belongs to.
 
-        The token names its vehicle (``<name>.<secret>``), so one scrypt check is made,
-        and a verified token is remembered (by its SHA-256) until it is revoked: scrypt
-        is slow on purpose and ingest must not pay it per message."""
+        The token names its vehicle (``<name>.<secret>``), so one digest is checked,
+        and a verified token is remembered (by its SHA-256) until it is revoked."""
         digest = hashlib.sha256(token.encode()).hexdigest()
         if digest in self._verified:
             return self._verified[digest]
@@ -185,7 +196,7 @@ class Store(SiteRecords):
                 select(vehicles).where(vehicles.c.name == name, vehicles.c.revoked.is_(False))
             ).first()
         if row is None or not hmac.compare_digest(
-            secret_hash(token, row.token_salt), row.token_hash
+            token_digest(token, row.token_salt, legacy=row.token_hash), row.token_hash
         ):
             return None
         self._verified[digest] = name
