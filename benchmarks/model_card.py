@@ -35,6 +35,11 @@ def main() -> None:
     )
     ap.add_argument("--out", type=Path, default=Path("weights"))
     ap.add_argument("--status", default="work in progress: below the issue's targets")
+    ap.add_argument(
+        "--start",
+        default="from YAML (no pretrained weights)",
+        help="where the run started, e.g. 'fine-tuned from the 16-epoch weights'",
+    )
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     args = yaml.safe_load((a.run / "args.yaml").read_text())
@@ -64,7 +69,7 @@ Status: **{a.status}**.
 | architecture | `{Path(args["model"]).name}` (vibrack/detect/models), {full["params_m"]:.2f} M parameters |
 | files | `rack_pose.pt` (Ultralytics, for fine-tuning), `rack_pose.onnx` ({full["size_mb"]:.1f} MB, input {full["imgsz"]} px) |
 | training data | `vibrack simulate` seed {train_scn.get("seed")}, {train_scn.get("sequences")} sequences x {train_scn.get("frames")} frames, then `datasets/crops.py` (crops around the rack + 30 % whole frames, {args["imgsz"]} px) |
-| training | from YAML (no pretrained weights), {len(rows)} epochs, batch {args["batch"]}, seed {args["seed"]}, {args["device"]}, {hours:.2f} h; flips left-right with flip_idx |
+| training | {a.start}, {len(rows)} epochs, batch {args["batch"]}, seed {args["seed"]}, {args["device"]}, {hours:.2f} h; flips left-right with flip_idx |
 | held-out set | `vibrack simulate` seed {held_scn.get("seed")} ({full["images"]} frames, 640 x 640, camera jitter and light never seen in training) |
 
 ## Metrics on the held-out set (`vibrack evaluate-detector --data HELDOUT --weights rack_pose.onnx [--track] --json`)
@@ -77,7 +82,7 @@ Status: **{a.status}**.
 OKS with `vibrack.rack.KPT_OKS_SIGMAS`; the keypoint error is over visible (v = 2) points of
 racks matched at OKS >= 0.5. Targets (issue "The keypoint detector"): AP50 >= 0.95 and <= 2 px.
 
-Made by `python benchmarks/model_card.py --run {a.run} --heldout {a.heldout} --train-data {a.train_data}`.
+Made by `python benchmarks/model_card.py --run {a.run} --heldout {a.heldout} --train-data {a.train_data} --start "{a.start}"`.
 """
     (a.out / "MODEL_CARD.md").write_text(card)
     print(card)

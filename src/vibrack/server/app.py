@@ -109,7 +109,7 @@ def create_app(
     @app.get("/api/health")
     def health():
         c = store.counts()
-        ingest = app.state.mqtt
+        ingest = getattr(app.state, "mqtt", None)  # set by the lifespan
         return {
             "status": "ok",
             # None: no broker configured; else whether the ingest is subscribed

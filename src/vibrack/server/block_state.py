@@ -12,6 +12,7 @@ an insertion touches ~2 000 cells, so holding it is short.
 from __future__ import annotations
 
 import threading
+import time
 
 from fastapi import HTTPException
 
@@ -35,6 +36,8 @@ class SiteState:
         self.alarms = AlarmMonitor(store)
         self.grids: dict[str, CoverageGrid] = {}
         self.seen: dict[str, set[str]] = {}
+        self.last_row_id: dict[str, int] = {}  # store rows up to this id are on the grid
+        self._kpis_published_s: dict[str, float] = {}
         self._lock = threading.RLock()
         store.listeners.append(self.on_stored)
 
@@ -51,16 +54,24 @@ class SiteState:
                 raise HTTPException(404, f"no block {block_id!r}; list them at /api/v1/blocks")
             self.grids[block_id] = CoverageGrid(block["outline_xy_m"], cell_m=block["cell_m"])
             self.seen[block_id] = set()
-        g, seen = self.grids[block_id], self.seen[block_id]
+            self.last_row_id[block_id] = 0
         added = []
-        for row in self.store.insertions(block_id):
-            if row["message_id"] not in seen:
-                seen.add(row["message_id"])
-                ins = as_insertion(row)
-                g.add(ins)
-                added.append((row, ins))
-                self.alarms.check(g, block_id, row, ins)
+        # only the rows stored since the last catch-up (by row id): O(new), not O(block)
+        rows = self.store.insertions(block_id, after_row_id=self.last_row_id[block_id])
+        for row in rows:
+            self.last_row_id[block_id] = max(self.last_row_id[block_id], row["id"])
+            added += self._add(block_id, row)
         return added
+
+    def _add(self, block_id: str, row: dict) -> list[tuple[dict, Insertion]]:
+        g, seen = self.grids[block_id], self.seen[block_id]
+        if row["message_id"] in seen:
+            return []
+        seen.add(row["message_id"])
+        ins = as_insertion(row)
+        g.add(ins)
+        self.alarms.check(g, block_id, row, ins)
+        return [(row, ins)]
 
     def on_stored(self, kind: str, row: dict) -> None:
         if kind != "insertion":
@@ -68,8 +79,18 @@ class SiteState:
             return
         block_id = row["block_id"]
         with self._lock:
-            for new_row, ins in self._catch_up(block_id):
+            # this process stored it: add it directly (other processes' rows are caught
+            # up by row id on the next grid() call)
+            new = self._catch_up(block_id) if block_id not in self.grids else []
+            new += self._add(block_id, row)
+            for new_row, ins in new:
                 g = self.grids[block_id]
+                # KPIs cost O(n log n) (spacing): at most once a second per block
+                now = time.monotonic()
+                kpis = None
+                if now - self._kpis_published_s.get(block_id, -1e9) >= 1.0:
+                    self._kpis_published_s[block_id] = now
+                    kpis = g.kpis()
                 self.feed.publish(
                     "insertion",
                     {
@@ -82,6 +103,6 @@ class SiteState:
                         "rods_xy_m": [list(map(float, p)) for p in new_row["rods_xy_m"]],
                         "rack_angle_deg": new_row.get("rack_angle_deg"),
                         "status": insertion_status(ins, g.rules),
-                        "kpis": g.kpis(),
+                        "kpis": kpis,  # None when throttled
                     },
                 )

@@ -345,11 +345,14 @@ class Store(SiteRecords):
                         .values(count=rejections.c.count + 1)
                     )
 
-    def insertions(self, block_id: str | None = None) -> list[dict]:
-        """Insertions in time order (out-of-order arrivals placed by their start)."""
+    def insertions(self, block_id: str | None = None, after_row_id: int = 0) -> list[dict]:
+        """Insertions in time order (out-of-order arrivals placed by their start); with
+        ``after_row_id`` only rows stored after that row (``id``: the store's order)."""
         q = select(insertions).order_by(insertions.c.start_s, insertions.c.message_id)
         if block_id is not None:
             q = q.where(insertions.c.block_id == block_id)
+        if after_row_id:
+            q = q.where(insertions.c.id > after_row_id)
         with self.engine.connect() as conn:
             return [dict(r._mapping) for r in conn.execute(q)]
 

@@ -212,7 +212,7 @@ function connect() {
     if (i.block_id !== state.block) return;
     state.insertions.push(i);
     addInsertionRow(i);
-    showKpis(i.kpis);
+    if (i.kpis) showKpis(i.kpis);  // throttled by the server; the plan redraw brings them
     schedulePlan();
   });
   es.addEventListener("telemetry", (ev) => {
