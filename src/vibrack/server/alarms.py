@@ -29,24 +29,15 @@ MIN_SPOT_M2 = 0.05
 def footprint_weak_cells(grid: CoverageGrid, ins: Insertion) -> tuple[float, np.ndarray | None]:
     """(area m², centroid (2,) m) of the missed / under cells within R of any rod of
     ``ins`` (deep enough or not: a shallow rod's disc is what it should have done)."""
-    R = grid.rules.radius_m
-    rods = ins.rods_xy_m
-    lo = np.floor((rods.min(axis=0) - R - [grid.x0, grid.y0]) / grid.cell_m).astype(int)
-    hi = np.ceil((rods.max(axis=0) + R - [grid.x0, grid.y0]) / grid.cell_m).astype(int)
-    c0, r0 = np.maximum(lo, 0)
-    c1, r1 = np.minimum(hi, [grid.shape[1], grid.shape[0]])
-    if c1 <= c0 or r1 <= r0:
+    fp = grid.footprint(ins.rods_xy_m)
+    if fp is None:
         return 0.0, None
-    yc = grid.y0 + (np.arange(r0, r1) + 0.5) * grid.cell_m
-    xc = grid.x0 + (np.arange(c0, c1) + 0.5) * grid.cell_m
-    d2 = (xc[None, :, None] - rods[:, 0]) ** 2 + (yc[:, None, None] - rods[:, 1]) ** 2
-    near = (d2 <= R * R).any(axis=2) & grid.inside[r0:r1, c0:c1]
-    status = grid.status(grid.seconds[r0:r1, c0:c1])
+    rows, cols, near = fp
+    status = grid.status(grid.seconds[rows, cols])
     weak = near & ((status == MISSED) | (status == UNDER))
     if not weak.any():
         return 0.0, None
-    ii, jj = np.nonzero(weak)
-    centre = np.array([xc[jj].mean(), yc[ii].mean()])
+    centre = grid.cell_centres(rows, cols, *np.nonzero(weak)).mean(axis=0)
     return float(weak.sum() * grid.cell_area_m2), centre
 
 

@@ -22,6 +22,7 @@ from pydantic import ValidationError
 from vibrack import __version__
 from vibrack.server.block_state import SiteState, as_insertion
 from vibrack.server.coverage import display_raster, insertion_status
+from vibrack.server.dashboard_api import bearer_vehicle
 from vibrack.server.dashboard_api import router as dashboard_router
 from vibrack.server.geojson import coverage_geojson
 from vibrack.server.messages import InsertionMessage, Telemetry
@@ -63,7 +64,6 @@ def create_app(
     app = FastAPI(title="vibrack monitoring server", version=__version__, lifespan=lifespan)
     app.state.store = store
     app.state.site = SiteState(store)
-    app.state.coverage = app.state.site  # grid(block_id), as before
     app.state.sessions = {}  # operator session token -> (name, expiry s)
     app.state.camera = {}  # machine -> (latest JPEG, received s)
     app.include_router(dashboard_router)
@@ -76,14 +76,7 @@ def create_app(
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
 
     def vehicle(authorization: str | None = Header(default=None)) -> str:
-        if not authorization or not authorization.lower().startswith("bearer "):
-            store.count_rejection("unauthenticated")
-            raise HTTPException(401, "send the vehicle's token as 'Authorization: Bearer <token>'")
-        name = store.vehicle_for_token(authorization.split(" ", 1)[1].strip())
-        if name is None:
-            store.count_rejection("unauthenticated")
-            raise HTTPException(401, "unknown or revoked vehicle token")
-        return name
+        return bearer_vehicle(store, authorization)
 
     async def parse(request: Request, model):
         body = await request.body()

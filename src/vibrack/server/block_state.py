@@ -2,11 +2,12 @@
 store, the alarms they raise, and the live feed they publish to.
 
 The store calls :meth:`SiteState.on_stored` after each new row (from an HTTP handler
-or the MQTT thread).  An insertion is put on its block's grid (incrementally, in the
-order stored; the grid reads any rows it has not seen from the store first, so a
-restart or another ingest worker's rows are caught up), checked for alarms, and
-published with its status and the block's new KPIs.  One lock serialises the grids:
-an insertion touches ~2 000 cells, so holding it is short.
+or the MQTT thread).  An insertion is put on its block's grid (incrementally), checked
+for alarms, and published with its status (and the block's KPIs, at most once a second:
+they cost O(n log n)).  :meth:`SiteState.grid` first reads the rows stored after the
+last one it read (by row id), so a restart or another ingest worker's rows are caught
+up.  One lock serialises the grids: an insertion touches ~2 000 cells, so holding it is
+short.
 """
 
 from __future__ import annotations

@@ -96,24 +96,40 @@ class CoverageGrid:
         s[seconds > r.cell_max_s] = OVER
         return s
 
+    def footprint(self, rods_xy_m: np.ndarray) -> tuple[slice, slice, np.ndarray] | None:
+        """The window (rows, cols) around the discs of radius R about ``rods_xy_m``
+        (n, 2) and the mask of its in-block cells within R of a rod; None when the discs
+        miss the block."""
+        R = self.rules.radius_m
+        lo = np.floor((rods_xy_m.min(axis=0) - R - [self.x0, self.y0]) / self.cell_m).astype(int)
+        hi = np.ceil((rods_xy_m.max(axis=0) + R - [self.x0, self.y0]) / self.cell_m).astype(int)
+        c0, r0 = np.maximum(lo, 0)
+        c1, r1 = np.minimum(hi, [self.shape[1], self.shape[0]])
+        if c1 <= c0 or r1 <= r0:
+            return None
+        rows, cols = slice(r0, r1), slice(c0, c1)
+        yc = self.y0 + (np.arange(r0, r1) + 0.5) * self.cell_m
+        xc = self.x0 + (np.arange(c0, c1) + 0.5) * self.cell_m
+        d2 = (xc[None, :, None] - rods_xy_m[:, 0]) ** 2 + (yc[:, None, None] - rods_xy_m[:, 1]) ** 2
+        return rows, cols, (d2 <= R * R).any(axis=2) & self.inside[rows, cols]
+
+    def cell_centres(self, rows: slice, cols: slice, ii: np.ndarray, jj: np.ndarray) -> np.ndarray:
+        """Plan metres (k, 2) of cells (ii, jj) of a window."""
+        return np.column_stack(
+            [
+                self.x0 + (cols.start + jj + 0.5) * self.cell_m,
+                self.y0 + (rows.start + ii + 0.5) * self.cell_m,
+            ]
+        )
+
     def add(self, ins: Insertion) -> tuple[slice, slice]:
         """Add one insertion; returns the window (rows, cols) it touched."""
         self.insertions.append(ins)
         rods = ins.rods_xy_m[ins.depth_ok]
-        if len(rods) == 0 or ins.dwell_s <= 0:
+        fp = self.footprint(rods) if len(rods) and ins.dwell_s > 0 else None
+        if fp is None:
             return slice(0, 0), slice(0, 0)
-        R = self.rules.radius_m
-        lo = np.floor((rods.min(axis=0) - R - [self.x0, self.y0]) / self.cell_m).astype(int)
-        hi = np.ceil((rods.max(axis=0) + R - [self.x0, self.y0]) / self.cell_m).astype(int)
-        c0, r0 = np.maximum(lo, 0)
-        c1, r1 = np.minimum(hi, [self.shape[1], self.shape[0]])
-        if c1 <= c0 or r1 <= r0:
-            return slice(0, 0), slice(0, 0)
-        rows, cols = slice(r0, r1), slice(c0, c1)
-        yc = self.y0 + (np.arange(r0, r1) + 0.5) * self.cell_m
-        xc = self.x0 + (np.arange(c0, c1) + 0.5) * self.cell_m
-        d2 = (xc[None, :, None] - rods[:, 0]) ** 2 + (yc[:, None, None] - rods[:, 1]) ** 2
-        touched = (d2 <= R * R).any(axis=2) & self.inside[rows, cols]
+        rows, cols, touched = fp
         window = self.seconds[rows, cols]
         before = self.status(window[touched])
         window[touched] += np.float32(ins.dwell_s)

@@ -52,12 +52,21 @@ def operator(request: Request, session: str | None = Cookie(default=None, alias=
     return entry[0]
 
 
-def vehicle_named(request: Request, machine: str, authorization: str | None = Header(None)) -> str:
-    store = request.app.state.store
-    token = (authorization or "").split(" ", 1)[-1].strip()
-    name = store.vehicle_for_token(token) if authorization else None
-    if name is None:
+def bearer_vehicle(store, authorization: str | None) -> str:
+    """The vehicle of an ``Authorization: Bearer <token>`` header, else 401 (counted)."""
+    if not authorization or not authorization.lower().startswith("bearer "):
+        store.count_rejection("unauthenticated")
         raise HTTPException(401, "send the vehicle's token as 'Authorization: Bearer <token>'")
+    name = store.vehicle_for_token(authorization.split(" ", 1)[1].strip())
+    if name is None:
+        store.count_rejection("unauthenticated")
+        raise HTTPException(401, "unknown or revoked vehicle token")
+    return name
+
+
+def vehicle_named(request: Request, machine: str, authorization: str | None = Header(None)) -> str:
+    """The vehicle's own token, for its own machine's commands and camera (else 401 / 403)."""
+    name = bearer_vehicle(request.app.state.store, authorization)
     if name != machine:
         raise HTTPException(403, f"token of {name!r} cannot act for {machine!r}")
     return name

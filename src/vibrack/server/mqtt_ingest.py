@@ -69,8 +69,9 @@ class MqttIngest:
         self.client.reconnect_delay_set(min_delay=1, max_delay=16)
         self.stored = 0
         self.queue: queue.Queue = queue.Queue()
-        self._writer = threading.Thread(target=self._write_loop, name="mqtt-ingest-writer")
-        self._writer.daemon = True
+        self._writer = threading.Thread(
+            target=self._write_loop, name="mqtt-ingest-writer", daemon=True
+        )
 
     def start(self) -> None:
         self._writer.start()
@@ -78,9 +79,9 @@ class MqttIngest:
         self.client.loop_start()
 
     def stop(self) -> None:
-        self.client.loop_stop()
-        self.queue.put(None)  # the writer stores what is queued, then ends
+        self.queue.put(None)  # the writer stores and acknowledges what is queued, then ends
         self._writer.join(timeout=30)
+        self.client.loop_stop()  # after the writer: its last acks still go out
         self.client.disconnect()
 
     def _write_loop(self) -> None:

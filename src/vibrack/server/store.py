@@ -34,6 +34,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.exc import IntegrityError
 
+from vibrack.errors import VibrackError
 from vibrack.server.messages import InsertionMessage, Telemetry
 from vibrack.server.site_records import (
     SiteRecords,
@@ -113,14 +114,15 @@ class StoreCounts:
     rejected: dict[str, int]
 
 
-def token_digest(token: str, salt: str, legacy: str = "") -> str:
+def token_digest(token: str, salt: str, stored: str = "") -> str:
     """What is stored of a vehicle token: HMAC-SHA256 with a per-vehicle salt.
 
     Tokens are 256-bit random secrets, so a fast keyed hash is as safe as a slow one
     (slow hashes protect guessable passwords; operators' passwords keep scrypt) and a
-    fleet reconnecting at once does not stall ingest on 100 scrypt checks.  Hashes
-    stored by releases before this one are scrypt (``legacy`` without the prefix)."""
-    if legacy and not legacy.startswith("sha256$"):
+    fleet reconnecting at once does not stall ingest on 100 scrypt checks.  Given the
+    ``stored`` hash it is checked against, one by an earlier release (scrypt, without
+    the prefix) is recomputed as scrypt."""
+    if stored and not stored.startswith("sha256$"):
         return secret_hash(token, salt)
     return "sha256$" + hmac.new(bytes.fromhex(salt), token.encode(), hashlib.sha256).hexdigest()
 
@@ -140,6 +142,12 @@ class Store(SiteRecords):
         self.listeners: list = []
         self._blocks_cache: list[dict] | None = None
         self.engine = create_engine(url, future=True, pool_pre_ping=True)
+        if self.engine.dialect.name not in ("sqlite", "postgresql"):
+            raise VibrackError(
+                "invalid_input",
+                f"{url.split(':', 1)[0]}: the store runs on SQLite or PostgreSQL "
+                "(sqlite:///FILE or postgresql+psycopg://USER@HOST/DB)",
+            )
         if self.engine.dialect.name == "sqlite":
 
             @event.listens_for(self.engine, "connect")
@@ -196,7 +204,7 @@ class Store(SiteRecords):
                 select(vehicles).where(vehicles.c.name == name, vehicles.c.revoked.is_(False))
             ).first()
         if row is None or not hmac.compare_digest(
-            token_digest(token, row.token_salt, legacy=row.token_hash), row.token_hash
+            token_digest(token, row.token_salt, stored=row.token_hash), row.token_hash
         ):
             return None
         self._verified[digest] = name
@@ -301,18 +309,8 @@ class Store(SiteRecords):
             return set()
         if self.engine.dialect.name == "postgresql":
             from sqlalchemy.dialects.postgresql import insert as dialect_insert
-        elif self.engine.dialect.name == "sqlite":
+        else:  # sqlite (the constructor refuses other databases)
             from sqlalchemy.dialects.sqlite import insert as dialect_insert
-        else:  # another database: one statement per row, duplicates by their error
-            new = set()
-            for row in rows:
-                try:
-                    with conn.begin_nested():
-                        conn.execute(insert(table).values(**row))
-                    new.add(row["message_id"])
-                except IntegrityError:
-                    pass
-            return new
         stmt = (
             dialect_insert(table)
             .on_conflict_do_nothing(index_elements=["message_id"])

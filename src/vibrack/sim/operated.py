@@ -37,9 +37,6 @@ class OperatedTrajectory:
         self.point = first
         self.goto(t_now_s, *first.centre_xy_m, first.rack_angle_deg)
 
-    def busy(self, t_s: float) -> bool:
-        return t_s < self.end_s
-
     def _append(self, t_s: float, point: InsertionPoint, phases: tuple[str, ...]) -> float:
         # commands queue: one given while the machine is busy starts when it is done
         t_s = max(t_s, self.end_s)

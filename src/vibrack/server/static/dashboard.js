@@ -45,10 +45,14 @@ function deg(v) { return v === null || v === undefined ? "–" : `${v.toFixed(1)
 function clock(t_s) { return new Date(t_s * 1000).toLocaleTimeString(); }
 
 // ------------------------------------------------------------------ plan map
-let rasterTimer = null;
-async function drawPlan() {
+let rasterTimer = null, refetchRaster = false;
+// refetch: the raster changed (an insertion); otherwise only the rods moved (telemetry)
+async function drawPlan(refetch = true) {
   if (!state.block) return;
-  const cov = await api(`/api/v1/blocks/${encodeURIComponent(state.block)}/coverage?raster=true&max_side=300`);
+  if (refetch || !state.cov || state.cov.block_id !== state.block) {
+    state.cov = await api(`/api/v1/blocks/${encodeURIComponent(state.block)}/coverage?raster=true&max_side=300`);
+  }
+  const cov = state.cov;
   const [x0, y0] = cov.origin_m, d = cov.raster_cell_m;
   const outline = cov.outline_xy_m.concat([cov.outline_xy_m[0]]);
   const traces = [
@@ -77,7 +81,12 @@ async function drawPlan() {
   }, { displaylogo: false, responsive: true });
   showKpis(cov.kpis);
 }
-function schedulePlan() { if (!rasterTimer) rasterTimer = setTimeout(() => { rasterTimer = null; drawPlan(); }, 500); }
+function schedulePlan(refetch = true) {
+  refetchRaster = refetchRaster || refetch;
+  if (!rasterTimer) {
+    rasterTimer = setTimeout(() => { rasterTimer = null; const r = refetchRaster; refetchRaster = false; drawPlan(r); }, 500);
+  }
+}
 function centre(rods) {
   const n = rods.length;
   return [rods.reduce((s, p) => s + p[0], 0) / n, rods.reduce((s, p) => s + p[1], 0) / n];
@@ -217,7 +226,7 @@ function connect() {
   });
   es.addEventListener("telemetry", (ev) => {
     showMachine(JSON.parse(ev.data));
-    if (!angleTimer) angleTimer = setTimeout(() => { angleTimer = null; drawAngles(); schedulePlan(); }, 1000);
+    if (!angleTimer) angleTimer = setTimeout(() => { angleTimer = null; drawAngles(); schedulePlan(false); }, 1000);
   });
   es.addEventListener("alarm", (ev) => { const a = JSON.parse(ev.data); if (a.block_id === state.block) addAlarm(a); });
   es.addEventListener("alarm_ack", () => state.block && loadBlock(state.block));
