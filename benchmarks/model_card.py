@@ -1,16 +1,20 @@
 """Write weights/MODEL_CARD.md from measurements (so every number in it has a command).
 
-    python benchmarks/model_card.py --run runs/pose/train --heldout data/sim_val \
-        --train-data data/sim_train --out weights
+    python benchmarks/model_card.py --pt runs/pose/train/weights/best.pt --imgsz 256 \
+        --refiner weights/rack_refine.onnx --refiner-report refine.json \
+        --heldout data/sim_val --train-data data/sim_train --out weights
 
-Copies the run's best.pt, exports it to ONNX (weights/rack_pose.onnx), evaluates it on the
-held-out simulated set whole-frame and track-and-crop, and writes the card.
+Copies the pose checkpoint to weights/rack_pose.pt (its training arguments and per-epoch
+results travel inside it), exports it to ONNX at ``--imgsz`` (weights/rack_pose.onnx),
+evaluates it on the held-out simulated set whole-frame and track-and-crop, each with and
+without the keypoint refiner, and writes the card.  ``--refiner-report`` is the JSON line
+``vibrack train-refiner`` printed.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -19,70 +23,107 @@ import yaml
 from vibrack.detect.evaluate import evaluate_detector, to_onnx
 
 
+def checkpoint_facts(pt: Path) -> tuple[dict, dict]:
+    """(train_args, last row of train_results) stored in an Ultralytics checkpoint."""
+    import torch
+
+    from vibrack.detect.register import offline_ultralytics, register
+
+    offline_ultralytics()
+    register()
+    ck = torch.load(str(pt), map_location="cpu", weights_only=False)
+    res = ck.get("train_results") or {}
+    return ck["train_args"], {k: (v[-1] if isinstance(v, list) else v) for k, v in res.items()}
+
+
+def scenario_of(root: Path) -> dict:
+    path = root / "scenario.yaml"
+    return yaml.safe_load(path.read_text()) if path.exists() else {}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pt", type=Path, required=True, help="the pose model's best.pt")
     ap.add_argument(
-        "--run",
+        "--imgsz", type=int, default=None, help="ONNX input size (default: training size)"
+    )
+    ap.add_argument("--refiner", type=Path, required=True, help="the keypoint refiner ONNX")
+    ap.add_argument("--refiner-report", type=Path, required=True, help="train-refiner's JSON line")
+    ap.add_argument(
+        "--refiner-command",
+        default="vibrack train-refiner --data TRAIN --epochs 24 --samples-per-point 4 --seed 0",
+    )
+    ap.add_argument(
+        "--heldout",
         type=Path,
+        nargs="+",
         required=True,
-        help="Ultralytics run folder (weights/best.pt, args.yaml)",
+        help="held-out sets (seeds training never saw)",
     )
     ap.add_argument(
-        "--heldout", type=Path, required=True, help="held-out data set (seeds training never saw)"
-    )
-    ap.add_argument(
-        "--train-data", type=Path, required=True, help="the training data set (for its scenario)"
+        "--train-data", type=Path, required=True, help="the training data set (its scenario)"
     )
     ap.add_argument("--out", type=Path, default=Path("weights"))
     ap.add_argument("--status", default="work in progress: below the issue's targets")
     ap.add_argument(
-        "--start",
-        default="from YAML (no pretrained weights)",
-        help="where the run started, e.g. 'fine-tuned from the 16-epoch weights'",
+        "--start", default="from YAML (no pretrained weights)", help="where the run started"
     )
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
-    args = yaml.safe_load((a.run / "args.yaml").read_text())
-    rows = list(csv.DictReader((a.run / "results.csv").open()))
+    args, last = checkpoint_facts(a.pt)
+    imgsz = a.imgsz or int(args["imgsz"])
     pt = a.out / "rack_pose.pt"
-    shutil.copyfile(a.run / "weights" / "best.pt", pt)
-    onnx = to_onnx(pt, int(args["imgsz"]))
-    full = evaluate_detector(a.heldout, onnx, quiet=True)
-    track = evaluate_detector(a.heldout, onnx, quiet=True, track=True)
-    train_scn = (
-        yaml.safe_load((a.train_data / "scenario.yaml").read_text())
-        if (a.train_data / "scenario.yaml").exists()
-        else {}
+    if a.pt.resolve() != pt.resolve():
+        shutil.copyfile(a.pt, pt)
+    onnx = to_onnx(pt, imgsz)
+    refiner = a.out / "rack_refine.onnx"
+    if a.refiner.resolve() != refiner.resolve():
+        shutil.copyfile(a.refiner, refiner)
+    ref_facts = json.loads(a.refiner_report.read_text().strip().splitlines()[-1])
+    rows = {}
+    for held in a.heldout:
+        for track in (False, True):
+            for ref in (None, refiner):
+                rows[(held, track, ref is not None)] = evaluate_detector(
+                    held, onnx, quiet=True, track=track, refiner=ref
+                )
+    full = rows[(a.heldout[0], False, False)]
+    train_scn = scenario_of(a.train_data)
+    held_desc = "; ".join(
+        f"seed {scenario_of(h).get('seed')} ({rows[(h, False, False)]['images']} frames)"
+        for h in a.heldout
     )
-    held_scn = (
-        yaml.safe_load((a.heldout / "scenario.yaml").read_text())
-        if (a.heldout / "scenario.yaml").exists()
-        else {}
+    hours = float(last.get("time", float("nan"))) / 3600
+    scale = Path(args["model"]).stem[6]
+    table = "\n".join(
+        f"| {scenario_of(h).get('seed')} | {'track and crop' if t else 'whole frame'} | "
+        f"{'yes' if r else 'no'} | {s['ap50']:.3f} | {s['ap50_95']:.3f} | {s['ar']:.3f} | "
+        f"{s['kpt_err_px']:.2f} | {s['latency_ms']:.1f} |"
+        for (h, t, r), s in rows.items()
     )
-    hours = float(rows[-1]["time"]) / 3600 if rows else float("nan")
-    card = f"""# Model card: rack_pose (LSKA-YOLOv8{Path(args["model"]).stem[6]}-Pose, 10 rack keypoints)
+    card = f"""# Model card: rack_pose (LSKA-YOLOv8{scale}-Pose, 10 rack keypoints) + rack_refine
 
 Status: **{a.status}**.
 
 | | |
 |---|---|
-| architecture | `{Path(args["model"]).name}` (vibrack/detect/models), {full["params_m"]:.2f} M parameters |
-| files | `rack_pose.pt` (Ultralytics, for fine-tuning), `rack_pose.onnx` ({full["size_mb"]:.1f} MB, input {full["imgsz"]} px) |
+| architecture | `{Path(args["model"]).name}` (vibrack/detect/models), {full["params_m"]:.2f} M parameters; refiner: a 5-layer CNN on 64-px patches (`detect/refine_train.py`) |
+| files | `rack_pose.pt` (Ultralytics, for fine-tuning), `rack_pose.onnx` ({full["size_mb"]:.1f} MB, input {full["imgsz"]} px), `rack_refine.onnx` ({refiner.stat().st_size / 1e6:.1f} MB) |
 | training data | `vibrack simulate` seed {train_scn.get("seed")}, {train_scn.get("sequences")} sequences x {train_scn.get("frames")} frames, then `datasets/crops.py` (crops around the rack + 30 % whole frames, {args["imgsz"]} px) |
-| training | {a.start}, {len(rows)} epochs, batch {args["batch"]}, seed {args["seed"]}, {args["device"]}, {hours:.2f} h; flips left-right with flip_idx |
-| held-out set | `vibrack simulate` seed {held_scn.get("seed")} ({full["images"]} frames, 640 x 640, camera jitter and light never seen in training) |
+| pose training | {a.start}, {last.get("epoch")} epochs, batch {args["batch"]}, seed {args["seed"]}, {args["device"]}, {hours:.2f} h; flips left-right with flip_idx; trained at {args["imgsz"]} px, exported at {imgsz} px |
+| refiner training | `{a.refiner_command}`: {ref_facts["epochs"]} epochs x {ref_facts["train_samples_per_epoch"]} patches, {ref_facts["hours"]:.2f} h on the CPU; its own val split: {ref_facts["val_err_px_start"]:.1f} px -> {ref_facts["val_err_px"]:.2f} px in one pass |
+| held-out sets | `vibrack simulate` {held_desc}: 640 x 640, camera jitter and light never seen in training |
 
-## Metrics on the held-out set (`vibrack evaluate-detector --data HELDOUT --weights rack_pose.onnx [--track] --json`)
+## Metrics on the held-out sets (`vibrack evaluate-detector --data HELDOUT [--track] [--refiner none] --json`)
 
-| mode | AP50 | AP50-95 | AR | keypoint error px (visible) | latency ms (ONNX Runtime, {full["threads"]} threads) |
-|---|---|---|---|---|---|
-| whole frame | {full["ap50"]:.3f} | {full["ap50_95"]:.3f} | {full["ar"]:.3f} | {full["kpt_err_px"]:.2f} | {full["latency_ms"]:.1f} |
-| track and crop | {track["ap50"]:.3f} | {track["ap50_95"]:.3f} | {track["ar"]:.3f} | {track["kpt_err_px"]:.2f} | {track["latency_ms"]:.1f} |
+| held-out seed | mode | refiner | AP50 | AP50-95 | AR | keypoint error px (visible) | latency ms (ONNX Runtime, {full["threads"]} threads) |
+|---|---|---|---|---|---|---|---|
+{table}
 
 OKS with `vibrack.rack.KPT_OKS_SIGMAS`; the keypoint error is over visible (v = 2) points of
 racks matched at OKS >= 0.5. Targets (issue "The keypoint detector"): AP50 >= 0.95 and <= 2 px.
 
-Made by `python benchmarks/model_card.py --run {a.run} --heldout {a.heldout} --train-data {a.train_data} --start "{a.start}"`.
+Made by `python benchmarks/model_card.py --pt {a.pt} --imgsz {imgsz} --refiner {a.refiner} --refiner-report {a.refiner_report} --heldout {" ".join(str(h) for h in a.heldout)} --train-data {a.train_data} --start "{a.start}"`.
 """
     (a.out / "MODEL_CARD.md").write_text(card)
     print(card)

@@ -2,7 +2,8 @@
 
 Simulates a short vibration sequence of the paper's set-up (MuJoCo, the cab camera at
 2 fps), runs the full pipeline on the rendered frames with the shipped detector
-(``weights/rack_pose.onnx`` through ONNX Runtime, track-and-crop) and both geometry
+(``weights/rack_pose.onnx`` through ONNX Runtime, track-and-crop, then the keypoint
+refiner ``weights/rack_refine.onnx``) and both geometry
 methods, prints the error table beside the paper's figures, and writes into ``OUT``:
 ``report.md``, ``errors.png``, ``fps.png``, ``summary.json`` (as ``vibrack evaluate``) and
 ``demo.mp4``, the annotated clip (keypoints, estimated and true angle).
@@ -27,6 +28,7 @@ PAPER_FAILURE_RATE = 0.003
 PAPER_HOLD_DEG = 2.51  # Table 2
 MANUAL_MEAN_ERROR_DEG = 8.32  # people guessing from the cab camera, Table 4
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "weights" / "rack_pose.onnx"
+DEFAULT_REFINER = DEFAULT_WEIGHTS.with_name("rack_refine.onnx")
 
 
 def _clip_writer(path: Path, fps: float):
@@ -59,11 +61,16 @@ def _clip_writer(path: Path, fps: float):
     return on_frame, close
 
 
-def run_demo(out: Path, seed: int = 7, seconds: float = 60.0, weights: Path | None = None) -> dict:
+def run_demo(
+    out: Path,
+    seed: int = 7,
+    seconds: float = 60.0,
+    weights: Path | None = None,
+    refiner: Path | None = DEFAULT_REFINER,
+) -> dict:
     """Run the demo, write its files into ``out`` and return the summary."""
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, before mujoco loads
-    from vibrack.detect.onnx_detector import OnnxRackDetector
-    from vibrack.detect.tracker import TrackedRackDetector
+    from vibrack.detect.runtime import rack_detector
     from vibrack.evaluate.report import write_report
     from vibrack.evaluate.run import evaluate_runs
     from vibrack.pipeline import detector_keypoints
@@ -78,7 +85,7 @@ def run_demo(out: Path, seed: int = 7, seconds: float = 60.0, weights: Path | No
     out.mkdir(parents=True, exist_ok=True)
     sc = Scenario(seed=seed)
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
-    kp = detector_keypoints(TrackedRackDetector(OnnxRackDetector(weights)))
+    kp = detector_keypoints(rack_detector(weights, refiner))
     on_frame, close = _clip_writer(out / "demo.mp4", sc.fps)
     try:
         with Progress(console=console) as progress:
@@ -88,7 +95,12 @@ def run_demo(out: Path, seed: int = 7, seconds: float = 60.0, weights: Path | No
             )
     finally:
         close()
-    summary = write_report(result, 1, out, f"vibrack demo: detector {weights.name}, seed {seed}")
+    summary = write_report(
+        result,
+        1,
+        out,
+        f"vibrack demo: detector {weights.name}, refiner {refiner.name if refiner else 'none'}, seed {seed}",
+    )
     paper = summary["paper_recipe"]
     table = Table(title=f"Rack angle error, {summary['frames']} simulated frames at {sc.fps:g} fps")
     for col in ("", "mean °", "max °", "min °", "failures", "hold ±°"):

@@ -20,8 +20,7 @@ import cv2
 import numpy as np
 from rich.progress import Progress
 
-from vibrack.detect.onnx_detector import OnnxRackDetector
-from vibrack.detect.tracker import TrackedRackDetector
+from vibrack.detect.runtime import rack_detector
 from vibrack.draw import RackAnnotator
 from vibrack.pipeline import (
     AnglePipeline,
@@ -84,10 +83,10 @@ def estimate_source(
     out: Path | None,
     annotate: Path | None,
     track: bool = True,
+    refiner: Path | None = None,
 ) -> dict:
     src = open_source(source, fps)
-    det = OnnxRackDetector(weights)
-    detector = TrackedRackDetector(det) if track else det
+    detector = rack_detector(weights, refiner, track=track)
     pipe = AnglePipeline(detector_keypoints(detector), method=method, sequence=str(source))
     fh = out.open("w") if out else sys.stdout
     writer = None

@@ -41,6 +41,23 @@ def user_errors(missing_extra: str):
         fail(f"{missing_extra} ({err})")
 
 
+#: help of every command's --refiner option
+REFINER_HELP = "keypoint refiner ONNX (second stage), or none to run the pose model alone"
+DEFAULT_REFINER = "weights/rack_refine.onnx"
+
+
+def refiner_path(value: str) -> Path | None:
+    """The --refiner option: a model file, or None for ``none``; a missing file is an error."""
+    if value.lower() == "none":
+        return None
+    path = Path(value)
+    if not path.is_file():
+        fail(
+            f"{path}: no such refiner model (train one with vibrack train-refiner, or --refiner none)"
+        )
+    return path
+
+
 def read_lines(path: Path):
     if str(path) == "-":
         yield from sys.stdin

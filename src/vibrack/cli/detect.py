@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from vibrack.cli.core import app, fail, user_errors
+from vibrack.cli.core import DEFAULT_REFINER, REFINER_HELP, app, fail, refiner_path, user_errors
 
 
 @app.command()
@@ -116,6 +116,7 @@ def evaluate_detector(
     track: Annotated[
         bool, typer.Option("--track", help="frames as sequences, through track-and-crop")
     ] = False,
+    refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
 ) -> None:
     """AP50, AP50-95, AR, keypoint pixel error, parameters, size and latency of a model."""
     if not weights.is_file():
@@ -123,7 +124,9 @@ def evaluate_detector(
     with user_errors("the detector needs its extra: pip install -e '.[detect]'"):
         from vibrack.detect.evaluate import evaluate_detector as run_eval
 
-        scores = run_eval(data, weights, imgsz, threads, quiet=as_json, track=track)
+        scores = run_eval(
+            data, weights, imgsz, threads, quiet=as_json, track=track, refiner=refiner_path(refiner)
+        )
     if as_json:
         typer.echo(json.dumps(scores))
         return
@@ -140,3 +143,32 @@ def evaluate_detector(
         )
     )
     Console().print(table)
+
+
+@app.command("train-refiner")
+def train_refiner_cmd(
+    data: Annotated[Path, typer.Option(help="a simulated data set folder (with data.yaml)")],
+    out: Annotated[Path, typer.Option(help="the refiner ONNX to write")] = Path(
+        "weights/rack_refine.onnx"
+    ),
+    epochs: Annotated[int, typer.Option(help="epochs (fresh random errors each)")] = 24,
+    samples_per_point: Annotated[int, typer.Option(help="patches per keypoint per epoch")] = 4,
+    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+    threads: Annotated[int, typer.Option(help="torch threads")] = 2,
+) -> None:
+    """Train the keypoint refiner (second stage) and export it to ONNX."""
+    if not (data / "data.yaml").is_file():
+        fail(f"{data}: no data.yaml (make a data set with vibrack simulate --out DIR)")
+    with user_errors("training needs torch: pip install torch==2.14.1 -e '.[test]'"):
+        from vibrack.detect.refine_train import train_refiner
+
+        res = train_refiner(
+            data,
+            out,
+            epochs=epochs,
+            seed=seed,
+            threads=threads,
+            samples_per_point=samples_per_point,
+        )
+    typer.echo(json.dumps(res))
+    typer.echo(f"wrote {out}")

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from vibrack.cli.core import app, fail, user_errors
+from vibrack.cli.core import DEFAULT_REFINER, REFINER_HELP, app, fail, refiner_path, user_errors
 
 
 @app.command()
@@ -30,6 +30,7 @@ def estimate(
     no_track: Annotated[
         bool, typer.Option("--no-track", help="run the model on whole frames only")
     ] = False,
+    refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
 ) -> None:
     """Video / images / stream -> per-frame and per-second rack angles (JSON lines)."""
     if method not in ("robust", "paper"):
@@ -39,7 +40,9 @@ def estimate(
     with user_errors("the detector needs its extra: pip install -e '.[detect]'"):
         from vibrack.estimate import estimate_source
 
-        summary = estimate_source(source, weights, fps, method, out, annotate, track=not no_track)
+        summary = estimate_source(
+            source, weights, fps, method, out, annotate, not no_track, refiner_path(refiner)
+        )
     typer.echo(
         f"{summary['frames']} frames ({summary['ok']} with an angle, {summary['corrupt']} corrupt skipped, "
         f"{summary['reopened']} reopenings), {summary['seconds']} seconds, {summary['fps']:.1f} frames/s",
@@ -62,6 +65,7 @@ def evaluate(
     oracle_keypoints: Annotated[
         bool, typer.Option("--oracle-keypoints", help="the ablation: exact keypoints, no detector")
     ] = False,
+    refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
 ) -> None:
     """The paper's Tables 1-2 and Figures 12, 17 on simulated runs, through the full pipeline."""
     weights = weights or Path("weights/rack_pose.onnx")
@@ -80,16 +84,17 @@ def evaluate(
         sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
         kp = None
         if not oracle_keypoints:
-            from vibrack.detect.onnx_detector import OnnxRackDetector
-            from vibrack.detect.tracker import TrackedRackDetector
+            from vibrack.detect.runtime import rack_detector
             from vibrack.pipeline import detector_keypoints
 
-            kp = detector_keypoints(TrackedRackDetector(OnnxRackDetector(weights)))
+            kp = detector_keypoints(rack_detector(weights, refiner_path(refiner)))
         with Progress() as progress:
             task = progress.add_task("evaluating", total=runs * sc.frames)
             result = evaluate_runs(sc, runs, kp, progress=lambda: progress.advance(task))
         title = "vibrack evaluation: " + (
-            "exact keypoints (ablation)" if oracle_keypoints else f"detector {weights}"
+            "exact keypoints (ablation)"
+            if oracle_keypoints
+            else f"detector {weights}, refiner {refiner}"
         )
         summary = write_report(result, runs, out, title)
     typer.echo(
@@ -122,6 +127,7 @@ def bench_cmd(
     ] = None,
     frames: Annotated[int, typer.Option(help="frames to time")] = 200,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
 ) -> None:
     """End-to-end frames/s (decode -> detect -> solve) vs Ultralytics' predict; solver cost."""
     if not weights.is_file():
@@ -130,7 +136,7 @@ def bench_cmd(
         from vibrack.bench import bench
 
         try:
-            out = bench(images, weights, pt, frames)
+            out = bench(images, weights, pt, frames, refiner=refiner_path(refiner))
         except FileNotFoundError as err:
             fail(str(err))
     if as_json:
@@ -138,14 +144,16 @@ def bench_cmd(
         return
     typer.echo("| pipeline | frames/s |\n|---|---|")
     typer.echo(
-        f"| vibrack (decode, track-and-crop ONNX, fused solver, filter) | {out['ours_fps']:.1f} |"
+        f"| vibrack (decode, track-and-crop ONNX{', refiner' if out['refiner'] else ''}, "
+        f"fused solver, filter) | {out['ours_fps']:.1f} |"
     )
     if "ultralytics_predict_fps" in out:
         typer.echo(
             f"| Ultralytics predict, same weights (decode, detect) | {out['ultralytics_predict_fps']:.1f} |"
         )
     typer.echo(
-        f"\nsolver alone: {out['solver_ms']:.2f} ms/frame; model input {out['model_input_px']} px, "
+        f"\n{out['frames']} frames, {out['cameras']} camera(s); "
+        f"solver alone: {out['solver_ms']:.2f} ms/frame; model input {out['model_input_px']} px, "
         f"{out['threads']} threads; {out['machine']}"
     )
 
@@ -158,12 +166,17 @@ def demo(
     weights: Annotated[
         Path | None, typer.Option(help="ONNX pose model (default: the shipped weights)")
     ] = None,
+    refiner: Annotated[
+        str | None, typer.Option(help=REFINER_HELP + " (default: the shipped refiner)")
+    ] = None,
 ) -> None:
     """The main job: simulate a vibration sequence, detect, estimate, report (no server)."""
     from vibrack.demo import run_demo
+    from vibrack.detect.runtime import DEFAULT_REFINER as SHIPPED_REFINER
     from vibrack.errors import VibrackError
 
+    refiner_file = SHIPPED_REFINER if refiner is None else refiner_path(refiner)
     try:
-        run_demo(out, seed=seed, seconds=seconds, weights=weights)
+        run_demo(out, seed=seed, seconds=seconds, weights=weights, refiner=refiner_file)
     except VibrackError as err:
         fail(str(err))

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from vibrack.cli.core import app, fail, user_errors
+from vibrack.cli.core import DEFAULT_REFINER, REFINER_HELP, app, fail, refiner_path, user_errors
 
 vehicles_app = typer.Typer(help="Vehicle tokens for the monitoring server.", no_args_is_help=True)
 app.add_typer(vehicles_app, name="vehicles")
@@ -98,6 +98,7 @@ def terminal(
         str | None, typer.Option(help="MQTT broker HOST:PORT (preferred over --server)")
     ] = None,
     weights: Annotated[Path | None, typer.Option(help="ONNX pose model for the camera")] = None,
+    refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
     oracle: Annotated[
         bool, typer.Option("--oracle", help="simulator only: exact keypoints instead of a model")
     ] = False,
@@ -160,10 +161,9 @@ def terminal(
         if oracle:
             keypoints = oracle_keypoints
         else:
-            from vibrack.detect.onnx_detector import OnnxRackDetector
-            from vibrack.detect.tracker import TrackedRackDetector
+            from vibrack.detect.runtime import rack_detector
 
-            keypoints = detector_keypoints(TrackedRackDetector(OnnxRackDetector(weights)))
+            keypoints = detector_keypoints(rack_detector(weights, refiner_path(refiner)))
         box = Outbox(outbox, machine)
         if mqtt:
             from vibrack.terminal.transport import MqttSender

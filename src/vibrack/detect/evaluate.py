@@ -3,7 +3,10 @@ on a data set's validation split (YOLO-pose labels), through the ONNX Runtime de
 
 Weights: an ``.onnx`` file is used as it is; a ``.pt`` is exported to ONNX first (needs
 Ultralytics).  Latency is the mean wall time of one ``detect`` call (letterbox,
-inference, decoding) with the detector's thread count, after two warm-up frames.
+inference, decoding, refinement) with the detector's thread count, after two warm-up
+frames.  With a refiner, whole-frame scoring refines the detections scoring at least
+``REFINE_MIN_SCORE`` (at most ``REFINE_MAX``; the rest, which barely move the AP, keep
+the pose model's points: refining hundreds of near-zero candidates would only cost time).
 """
 
 from __future__ import annotations
@@ -19,7 +22,11 @@ from rich.progress import Progress
 from vibrack.datasets.yolo import parse_label_line
 from vibrack.detect.metrics import ImageResult, score_keypoints
 from vibrack.detect.onnx_detector import DetectorError, OnnxRackDetector
+from vibrack.detect.refine import KeypointRefiner, RefinedRackDetector
 from vibrack.detect.tracker import TrackedRackDetector
+
+REFINE_MIN_SCORE = 0.1
+REFINE_MAX = 5
 
 
 def to_onnx(weights: Path, imgsz: int) -> Path:
@@ -55,11 +62,13 @@ def evaluate_detector(
     threads: int = 2,
     quiet: bool = False,
     track: bool = False,
+    refiner: Path | None = None,
 ) -> dict:
     """Scores of ``weights`` on the validation split of the data set at ``data_root``.
 
     With ``track`` the images are taken as sequences (file names ``<sequence>_<frame>``
     in order) and run through the track-and-crop detector, which keeps one rack a frame.
+    ``refiner``: a keypoint refiner ONNX run after the pose model.
     """
     data_root = Path(data_root)
     spec_path = data_root / "data.yaml" if data_root.is_dir() else data_root
@@ -74,7 +83,10 @@ def evaluate_detector(
         raise DetectorError("invalid_input", f"{root / spec['val']}: no validation images")
     onnx_path = to_onnx(weights, imgsz)
     det = OnnxRackDetector(onnx_path, conf=0.001 if not track else 0.25, threads=threads)
+    refine = KeypointRefiner(refiner) if refiner is not None else None
     tracker = TrackedRackDetector(det) if track else None
+    if tracker is not None and refine is not None:
+        tracker = RefinedRackDetector(tracker, refine)
     sequence = None
     results, latencies = [], []
     with Progress(disable=quiet) as progress:
@@ -93,6 +105,11 @@ def evaluate_detector(
             t0 = time.perf_counter()
             if tracker is None:
                 raw = det.raw(image)
+                if refine is not None:
+                    top = np.argsort(-raw[:, 4])[:REFINE_MAX]
+                    for i in top[raw[top, 4] >= REFINE_MIN_SCORE]:
+                        kp = raw[i, 5:].reshape(10, 3)
+                        raw[i, 5:] = refine.refine(image, kp, raw[i, :4]).ravel()
             else:
                 seq = img_path.stem.rsplit("_", 1)[0]
                 if seq != sequence:
@@ -125,4 +142,5 @@ def evaluate_detector(
         "threads": threads,
         "mode": "track-and-crop" if track else "whole frame",
         "weights": str(weights),
+        "refiner": None if refiner is None else str(refiner),
     }

@@ -25,6 +25,11 @@ class TrackedRackDetector:
         self.misses = 0
         self.last_mode = "full"
 
+    @property
+    def size(self) -> int:
+        """The pose model's input side (pixels)."""
+        return self.detector.size
+
     def reset(self) -> None:
         self.box, self.misses = None, 0
 

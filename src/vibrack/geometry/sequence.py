@@ -56,11 +56,21 @@ LOG_FOCAL_PRIOR_SIGMA = 0.5
 ROTATION_PRIOR_SIGMA_RAD = 0.3
 ARM_PLANE_PRIOR_SIGMA_M = 2.0
 HUBER_PX = 3.0
-#: buffer sizes at which all buffered frames are relinearised (doubling schedule)
-RELINEARISE_AT = frozenset({2, 4, 8, 16, 32, 64, 128})
+#: buffer sizes at which all buffered frames are relinearised: every frame up to 8
+#: (the first frames decide f, and one frame alone can leave it ±15 % off: see
+#: tests/geometry/test_sequence_gates.py), then on a doubling schedule
+RELINEARISE_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
 #: buffer sizes at which relinearisation also tries restarting from the
 #: best-conditioned frames' own fits (single-frame fits are kept until the last one)
-RESTART_AT = frozenset({4, 8, 16, 32, 64, 128})
+RESTART_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
+#: keypoints that no rigid rack explains: when even the free single-frame fit (own
+#: camera) leaves an RMS above this share of the keypoints' extent in the image, the
+#: frame is refused (``inconsistent_keypoints``), not fused.  A rack hidden behind the
+#: machine's body with its points guessed onto the visible part is the case: measured
+#: 0.10-0.12 there, p99 0.041 over ordinary detected frames.
+MAX_FREE_RMS_FRACTION = 0.06
+#: a fused fit with an RMS above this (pixels) is checked against MAX_FREE_RMS_FRACTION
+CHECK_RMS_PX = 4.0
 #: frames whose own single-frame fits are kept as restart candidates
 RESTART_WINDOW = 32
 RESTART_CANDIDATES = 3
@@ -153,12 +163,32 @@ class SequenceSolver:
         if self.R_b0 is None:
             self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
         fit = self._solve_local(obs)
+        if fit.rms_px > CHECK_RMS_PX:  # the free fit costs ~12 ms: only when in doubt
+            self._refuse_inconsistent(obs)
         if not self.settled and self._buffer(obs, fit):
             fit = self._solve_local(obs, fit)  # the state was just re-solved
         elif fit.rms_px <= self._gate_px([fit.rms_px for _, fit, _ in self.buffer]):
             fit = self._fuse(obs, fit)
         self.last = fit
         return fit
+
+    def _refuse_inconsistent(self, obs: RackObservation) -> None:
+        """Raise ``inconsistent_keypoints`` if no rigid rack, on any camera, explains the
+        frame (see MAX_FREE_RMS_FRACTION); a refused first frame leaves no state."""
+        extent = float(np.ptp(obs.xy[obs.visible], axis=0).max())
+        try:
+            free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
+            rms = free.rms_px
+        except GeometryDegenerate:
+            rms = float("inf")
+        if rms > MAX_FREE_RMS_FRACTION * extent:
+            if self.frames_fused == 0 and not self.buffer:
+                self.R_b0 = None  # the state came from this frame: forget it
+            raise GeometryDegenerate(
+                "inconsistent_keypoints",
+                f"no rigid rack fits these keypoints (RMS {rms:.1f} px over a {extent:.0f} px "
+                "rack): a hidden or misdetected rack",
+            )
 
     def _solve_local(self, obs: RackObservation, warm: RackPoseFit | None = None) -> RackPoseFit:
         """Best (theta, a, b) fit for this frame at the current shared state."""

@@ -1,0 +1,157 @@
+"""Keypoint refinement: a second stage that moves each keypoint onto its junction.
+
+The pose model places the 10 keypoints from a 320-px view of the whole rack, and its
+regression is coarse (a median of ~6.5 px on 640-px frames after our CPU training
+budget).  The refiner looks again, at full resolution, at a small square patch around
+each predicted point and regresses where in the patch the junction is:
+
+    patch side S = PATCH_FRACTION x the rack box's larger side (image pixels),
+    centred on the current estimate, resampled to PATCH_PX x PATCH_PX;
+    output (10, 2) offsets in half-patch units (one per keypoint type; the row of the
+    patch's own keypoint is used), so the new point = centre + offset x S / 2.
+
+It runs ``iterations`` times (each pass re-centres the patch), batched over the 10
+points, in ONNX Runtime (no torch at run time).  Training: ``vibrack.detect.refine_train``.
+
+Conventions: pixel coordinates as in RACK_GEOMETRY.md (origin at the centre of the
+top-left pixel); keypoints (10, 3) x, y, confidence; the confidence is kept as the pose
+model gave it (the refiner moves points, it does not vouch for them).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vibrack.detect.onnx_detector import DetectorError, RackDetection
+from vibrack.rack import NUM_KEYPOINTS
+
+#: side of the refiner's input (pixels)
+PATCH_PX = 64
+#: patch side in the image as a fraction of the rack box's larger side
+PATCH_FRACTION = 0.32
+#: passes at run time (each re-centres the patches on the last estimate)
+ITERATIONS = 1
+#: points with a lower pose-model confidence are left where they are
+MIN_CONFIDENCE = 0.05
+
+
+def patch_side_px(box_xyxy: np.ndarray) -> float:
+    """Patch side in image pixels for a rack box (4,) xyxy."""
+    x0, y0, x1, y1 = box_xyxy
+    return max(PATCH_FRACTION * max(x1 - x0, y1 - y0), 16.0)
+
+
+def cut_patches(image: np.ndarray, centres_xy: np.ndarray, side_px: float) -> np.ndarray:
+    """Square patches (n, PATCH_PX, PATCH_PX, 3) uint8 centred on ``centres_xy`` (n, 2).
+
+    One affine warp per patch mapping pixel centres onto pixel centres, so that patch
+    pixel (PATCH_PX - 1) / 2 is exactly the centre; outside the image is grey (114).
+    """
+    s = PATCH_PX / side_px
+    out = np.empty((len(centres_xy), PATCH_PX, PATCH_PX, 3), np.uint8)
+    for i, (cx, cy) in enumerate(centres_xy):
+        # u = (x - cx) * s + (PATCH_PX - 1) / 2
+        M = np.array([[s, 0, (PATCH_PX - 1) / 2 - cx * s], [0, s, (PATCH_PX - 1) / 2 - cy * s]])
+        out[i] = cv2.warpAffine(
+            image, M, (PATCH_PX, PATCH_PX), flags=cv2.INTER_LINEAR, borderValue=(114, 114, 114)
+        )
+    return out
+
+
+def to_blob(patches_bgr: np.ndarray) -> np.ndarray:
+    """(n, P, P, 3) uint8 BGR -> (n, 3, P, P) float32 RGB in [0, 1] (the model's input)."""
+    return (
+        np.ascontiguousarray(patches_bgr[..., ::-1].transpose(0, 3, 1, 2), dtype=np.float32) / 255.0
+    )
+
+
+class KeypointRefiner:
+    """The refiner at run time (ONNX Runtime).
+
+    Args:
+        path: ``rack_refine.onnx`` (``vibrack train-refiner`` writes one).
+        iterations: passes per frame.
+        threads: ONNX Runtime intra-op threads (1: ten 64-px patches are ~1 ms of work,
+            and a second thread pool beside the pose model's costs more than it saves).
+    """
+
+    def __init__(self, path: str | Path, iterations: int = ITERATIONS, threads: int = 1):
+        import onnxruntime as ort
+
+        path = Path(path)
+        if not path.is_file():
+            raise DetectorError(
+                "invalid_input",
+                f"{path}: no such refiner model (train one with vibrack train-refiner)",
+            )
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        # the pose model's threads spin-wait after each run (that keeps it fast); a
+        # refiner with its own pool would fight them for the cores: measured 29 ms a
+        # frame with 2 threads, 15 ms with one (320-px pose model, this 2-core machine)
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        try:
+            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as err:  # noqa: BLE001 - ORT raises its own exception types
+            raise DetectorError(
+                "invalid_input", f"{path}: not a usable ONNX model ({err})"
+            ) from None
+        inp, out = self.session.get_inputs()[0], self.session.get_outputs()[0]
+        if inp.shape[1:] != [3, PATCH_PX, PATCH_PX] or out.shape[-1] != 2 * NUM_KEYPOINTS:
+            raise DetectorError(
+                "invalid_input",
+                f"{path}: input {inp.shape} / output {out.shape} is not a keypoint refiner's "
+                f"(n, 3, {PATCH_PX}, {PATCH_PX}) -> (n, {2 * NUM_KEYPOINTS})",
+            )
+        self.input_name = inp.name
+        self.iterations = iterations
+
+    def offsets(self, patches_bgr: np.ndarray, kp_index: np.ndarray) -> np.ndarray:
+        """(n, 2) offsets in half-patch units for patches of keypoints ``kp_index`` (n,)."""
+        (pred,) = self.session.run(None, {self.input_name: to_blob(patches_bgr)})
+        pred = pred.reshape(len(patches_bgr), NUM_KEYPOINTS, 2)
+        return pred[np.arange(len(kp_index)), kp_index]
+
+    def refine(
+        self, image_bgr: np.ndarray, keypoints: np.ndarray, box_xyxy: np.ndarray
+    ) -> np.ndarray:
+        """Refined keypoints (10, 3) (a copy; confidences unchanged) of one rack."""
+        kp = keypoints.copy()
+        idx = np.flatnonzero(kp[:, 2] >= MIN_CONFIDENCE)
+        if len(idx) == 0:
+            return kp
+        side = patch_side_px(box_xyxy)
+        for _ in range(self.iterations):
+            patches = cut_patches(image_bgr, kp[idx, :2], side)
+            kp[idx, :2] += self.offsets(patches, idx) * side / 2
+        return kp
+
+
+class RefinedRackDetector:
+    """A detector (plain or tracked) followed by the refiner; same ``detect`` interface."""
+
+    def __init__(self, detector, refiner: KeypointRefiner):
+        self.detector, self.refiner = detector, refiner
+
+    @property
+    def size(self) -> int:
+        """The pose model's input side (pixels)."""
+        return self.detector.size
+
+    @property
+    def last_mode(self) -> str:
+        return getattr(self.detector, "last_mode", "full") + "+refine"
+
+    def reset(self) -> None:
+        if hasattr(self.detector, "reset"):
+            self.detector.reset()
+
+    def detect(self, image_bgr: np.ndarray) -> RackDetection | None:
+        det = self.detector.detect(image_bgr)
+        if det is not None:
+            det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy)
+        return det

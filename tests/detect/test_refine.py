@@ -1,0 +1,144 @@
+"""The keypoint refiner: patch geometry, training samples, the tiny CI train -> export ->
+run path, and the shipped refiner's gain on fixed seeded frames."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from vibrack.detect.onnx_detector import DetectorError
+from vibrack.detect.refine import (
+    MIN_CONFIDENCE,
+    PATCH_PX,
+    KeypointRefiner,
+    cut_patches,
+    patch_side_px,
+)
+
+REPO = Path(__file__).resolve().parents[2]
+SHIPPED_POSE = REPO / "weights" / "rack_pose.onnx"
+SHIPPED_REFINER = REPO / "weights" / "rack_refine.onnx"
+
+
+@pytest.mark.parametrize("side", [PATCH_PX, 2 * PATCH_PX, 0.5 * PATCH_PX])
+def test_patch_centre_is_the_requested_point(side):
+    """A bright pixel at the requested centre lands on the patch centre (P - 1) / 2,
+    at any scale: the warp maps pixel centres onto pixel centres."""
+    img = np.zeros((200, 200, 3), np.uint8)
+    cv2.circle(img, (90, 110), 6, (255, 255, 255), -1, lineType=cv2.LINE_8)
+    (patch,) = cut_patches(img, np.array([[90.0, 110.0]]), side)
+    g = patch[..., 0].astype(float)
+    ys, xs = np.mgrid[:PATCH_PX, :PATCH_PX]
+    centroid = np.array([(g * xs).sum(), (g * ys).sum()]) / g.sum()
+    assert np.allclose(centroid, (PATCH_PX - 1) / 2, atol=0.05)
+
+
+def test_patch_side_follows_the_box():
+    assert patch_side_px(np.array([0, 0, 300, 100])) == pytest.approx(0.32 * 300)
+    assert patch_side_px(np.array([0, 0, 10, 10])) == 16.0  # floor for tiny boxes
+
+
+def test_training_targets_point_at_the_true_keypoint():
+    """Every sample's target offset points at its keypoint's dot in the patch, mirrored
+    samples included (their index is the flip_idx partner)."""
+    from vibrack.detect.refine_train import make_samples
+
+    img = np.zeros((400, 400, 3), np.uint8)
+    kp = np.zeros((10, 3))
+    for k in range(10):
+        kp[k] = (60 + 30 * k, 120 + 17 * k, 2)
+        cv2.circle(img, (int(kp[k, 0]), int(kp[k, 1])), 2, (10 * (k + 1),) * 3, -1)
+    box = np.array([40.0, 100.0, 360.0, 300.0])
+    flip_idx = np.array([1, 0, 3, 2, 5, 4, 7, 6, 9, 8])
+    P, K, T, half = make_samples(
+        [(img, [(box, kp)])], np.random.default_rng(0), 6, flip_idx, augment=True
+    )
+    assert len(P) > 40 and np.all(np.abs(T) < 1)
+    flipped = 0
+    for patch, k, t, h in zip(P, K, T, half, strict=True):
+        assert 0.9 <= h / (patch_side_px(box) / 2) <= 1.1  # the box-side jitter
+        u, v = (PATCH_PX - 1) / 2 + t * PATCH_PX / 2  # where the true point is
+        level = int(patch[int(round(v)), int(round(u)), 0])
+        owner = level // 10 - 1  # the keypoint whose dot this is
+        assert k in (owner, flip_idx[owner])
+        flipped += k != owner
+    assert 0.2 < flipped / len(P) < 0.8
+
+
+def test_missing_or_wrong_refiner_file_is_one_clear_error(tmp_path):
+    with pytest.raises(DetectorError, match="train-refiner"):
+        KeypointRefiner(tmp_path / "nope.onnx")
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(DetectorError, match="not a usable ONNX model"):
+        KeypointRefiner(bad)
+    if SHIPPED_POSE.is_file():
+        with pytest.raises(DetectorError, match="not a keypoint refiner"):
+            KeypointRefiner(SHIPPED_POSE)
+
+
+@pytest.fixture(scope="module")
+def tiny_refiner(tiny_dataset, tmp_path_factory):
+    """One epoch of ``vibrack train-refiner`` on the tiny data set, in its own process
+    (as a user runs it; see tiny_run in conftest on torch beside MuJoCo's EGL)."""
+    out = tmp_path_factory.mktemp("refiner") / "tiny_refine.onnx"
+    cmd = [sys.executable, "-m", "vibrack.cli", "train-refiner", "--data", str(tiny_dataset.parent)]
+    cmd += ["--out", str(out), "--epochs", "1", "--samples-per-point", "2"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert '"val_err_px"' in proc.stdout
+    return out
+
+
+def test_tiny_refiner_trains_exports_and_runs(tiny_refiner, tiny_dataset):
+    ref = KeypointRefiner(tiny_refiner)
+    img = cv2.imread(str(next((tiny_dataset.parent / "images").rglob("*.jpg"))))
+    kp = np.column_stack([np.linspace(50, 250, 10), np.linspace(80, 200, 10), np.ones(10)])
+    kp[3, 2] = MIN_CONFIDENCE / 2  # too unsure to move
+    out = ref.refine(img, kp, np.array([40.0, 60.0, 260.0, 220.0]))
+    assert out.shape == (10, 3) and np.isfinite(out).all()
+    assert np.array_equal(out[:, 2], kp[:, 2])  # confidences are the pose model's
+    assert np.array_equal(out[3], kp[3])
+    # a move is bounded by the patch: at most ~half a patch side per pass
+    side = patch_side_px(np.array([40.0, 60.0, 260.0, 220.0]))
+    assert np.all(np.linalg.norm(out[:, :2] - kp[:, :2], axis=1) <= side * 0.75)
+
+
+def test_evaluate_detector_with_the_tiny_refiner(tiny_refiner, tiny_dataset):
+    if not SHIPPED_POSE.is_file():
+        pytest.skip("no shipped pose weights")
+    from vibrack.detect.evaluate import evaluate_detector
+
+    s = evaluate_detector(tiny_dataset.parent, SHIPPED_POSE, quiet=True, refiner=tiny_refiner)
+    assert s["refiner"] == str(tiny_refiner) and np.isfinite(s["latency_ms"])
+
+
+@pytest.mark.skipif(not SHIPPED_REFINER.is_file(), reason="no shipped refiner")
+def test_shipped_refiner_brings_keypoints_closer_on_fixed_frames():
+    """Accuracy regression on seeded frames the training never saw: the shipped pose
+    model's keypoints, refined, are at least 30 % closer to the truth (measured: about
+    half the error) and within 5 px on average."""
+    from vibrack.detect.runtime import rack_detector
+    from vibrack.sim.scenario import Scenario
+    from vibrack.sources import SimulatorSource
+
+    sc = Scenario(seed=4242, frames=16)
+    plain, refined = rack_detector(refiner=None), rack_detector()
+    err_plain, err_refined = [], []
+    for frame in SimulatorSource(sc):
+        lab = frame.meta["sim"].labels
+        if lab.box_xyxy is None:
+            continue
+        gt = lab.keypoints_2d
+        vis = gt[:, 2] == 2
+        for det, errs in ((plain, err_plain), (refined, err_refined)):
+            d = det.detect(frame.image)
+            if d is not None:
+                errs.extend(np.linalg.norm(d.keypoints[vis, :2] - gt[vis, :2], axis=1))
+    assert len(err_refined) >= 100
+    e0, e1 = float(np.mean(err_plain)), float(np.mean(err_refined))
+    assert e1 < 0.7 * e0, (e0, e1)
+    assert e1 < 5.0, (e0, e1)

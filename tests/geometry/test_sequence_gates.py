@@ -1,0 +1,75 @@
+"""The fused solver's guards: keypoints no rigid rack explains are refused (not fused,
+not answered with a wrong angle), a refused first frame leaves no state, and the
+start-up frames (f still unknown) are re-solved frame by frame."""
+
+from dataclasses import replace
+
+import numpy as np
+
+from vibrack.geometry import AngleEstimator
+from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry.synthetic import CabRig, cab_sequence
+
+
+def squashed(obs, rng):
+    """The detector's failure on a rack hidden behind the machine: all points guessed
+    into a small visible corner, in no rigid arrangement."""
+    xy = obs.xy.copy()
+    centre = xy[2:].mean(axis=0)
+    xy = centre + rng.uniform(-20, 20, xy.shape)
+    return replace(obs, xy=xy)
+
+
+def test_keypoints_no_rack_explains_are_refused_and_not_fused():
+    rng = np.random.default_rng(41)
+    frames = cab_sequence(rng, 40, 1.0, sequence="c")
+    est = AngleEstimator()
+    for fr in frames[:30]:
+        assert est.solve(fr.obs).ok
+    fused = est.solve(frames[30].obs).fused_frames
+    bad = est.solve(squashed(frames[31].obs, rng))
+    assert not bad.ok and bad.reason == "inconsistent_keypoints"
+    assert "no rigid rack" in bad.message
+    after = est.solve(frames[32].obs)
+    assert after.ok and after.fused_frames == fused + 1  # the refused frame was not fused
+    assert abs(rack_angle_error_deg(after.angle_deg, frames[32].angle_deg)) < 2.0
+
+
+def test_a_refused_first_frame_leaves_no_state():
+    rng = np.random.default_rng(42)
+    frames = cab_sequence(rng, 30, 1.0, sequence="c")
+    est = AngleEstimator()
+    first = est.solve(squashed(frames[0].obs, rng))
+    assert first.reason == "inconsistent_keypoints"
+    errs = [
+        abs(rack_angle_error_deg(est.solve(fr.obs).angle_deg, fr.angle_deg)) for fr in frames[1:]
+    ]
+    assert np.mean(errs[-10:]) < 1.0
+
+
+def test_ordinary_noisy_frames_are_not_refused():
+    """The gate must not cost answers on ordinary frames: 2 px noise, 4 sequences."""
+    rng = np.random.default_rng(43)
+    refused = 0
+    for i in range(4):
+        est = AngleEstimator()
+        for fr in cab_sequence(rng, 80, 2.0, sequence=f"c{i}"):
+            refused += est.solve(fr.obs).reason == "inconsistent_keypoints"
+    assert refused == 0
+
+
+def test_start_up_frames_at_the_ill_conditioned_home_pose():
+    """Sequences that start at theta = 0 (rows across the view, f and theta coupled):
+    the first 8 frames, re-solved as each arrives, average under 3 deg at 2 px (measured
+    2.2; the doubling schedule alone gave 3.7, one frame alone is off by up to ~15)."""
+    rng = np.random.default_rng(44)
+    errs = []
+    for i in range(6):
+        rig = CabRig.random(rng)
+        est = AngleEstimator()
+        for fr in cab_sequence(rng, 8, 2.0, rig=rig, sequence=f"s{i}"):
+            r = est.solve(fr.obs)
+            if r.ok:
+                errs.append(abs(rack_angle_error_deg(r.angle_deg, fr.angle_deg)))
+    assert len(errs) >= 40
+    assert np.mean(errs) < 3.0, np.round(errs, 1)
