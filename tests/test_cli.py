@@ -106,3 +106,7 @@ def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path):
     assert {"report.md", "errors.png", "fps.png"} <= {p.name for p in tmp_path.iterdir()}
     bad = runner.invoke(app, ["demo", "--out", str(tmp_path), "--weights", "nope.onnx"])
     assert bad.exit_code == 2 and "nope.onnx" in bad.output
+    assert "rack_refine.onnx" in (tmp_path / "report.md").read_text()  # the refiner ran
+    for args in (["demo", "--out", str(tmp_path)], ["estimate", str(tmp_path / "demo.mp4")]):
+        bad = runner.invoke(app, [*args, "--refiner", "nope_refine.onnx"])
+        assert bad.exit_code == 2 and "no such refiner model" in bad.output

@@ -138,6 +138,7 @@ def test_shipped_refiner_brings_keypoints_closer_on_fixed_frames():
             d = det.detect(frame.image)
             if d is not None:
                 errs.extend(np.linalg.norm(d.keypoints[vis, :2] - gt[vis, :2], axis=1))
+    assert refined.last_mode == "crop+refine"  # tracked after the first frame, then refined
     assert len(err_refined) >= 100
     e0, e1 = float(np.mean(err_plain)), float(np.mean(err_refined))
     assert e1 < 0.7 * e0, (e0, e1)
