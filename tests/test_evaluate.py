@@ -53,3 +53,19 @@ def test_evaluate_without_a_model_says_what_to_do(tmp_path):
         app, ["evaluate", "--out", str(tmp_path), "--weights", str(tmp_path / "none.onnx")]
     )
     assert res.exit_code == 2 and "--oracle-keypoints" in res.output
+
+
+def test_hold_precision_from_the_frames_and_after_the_filter():
+    """Table 2's hold figure: the worst per-second deviation during the vibrate phase,
+    from the frames' own angles (the paper's) and from the filtered ones (ours)."""
+    from vibrack.evaluate.run import FrameScore, RunResult, table2
+
+    res = RunResult()
+    for k in range(12):  # 6 s of hold at 2 fps, then a pull-out frame closing the cycle
+        noisy = 30.0 + (3.0 if k == 4 else 0.4 * (-1) ** k)  # one bad second at t = 2 s
+        res.frames.append(FrameScore(0, k / 2, "vibrate", 1, 30.0, noisy, None, 30.2, None, None))
+    res.frames.append(FrameScore(0, 6.0, "pull_out", 1, 30.0, 30.0, None, 30.0, None, None))
+    t2 = table2(res)
+    # second 2 holds frames 4 (33.0) and 5 (29.6): mean 31.3, 1.3 off
+    assert t2["hold_precision_deg"] == pytest.approx(1.3, abs=1e-6)
+    assert t2["hold_precision_filtered_deg"] == pytest.approx(0.2, abs=1e-6)

@@ -65,6 +65,8 @@ def write_report(result: RunResult, runs: int, out: Path, title: str) -> dict:
     lines += [
         "",
         f"Hold precision (max per-second deviation while vibrating): {_f(t2['hold_precision_deg'])}° "
+        f"from the per-second mean of the frames as in the paper, "
+        f"{_f(t2['hold_precision_filtered_deg'])}° after our 1-euro filter "
         f"(paper: ±{PAPER_HOLD_PRECISION_DEG}°).",
         "",
         "![error distributions](errors.png)",
@@ -133,6 +135,7 @@ def write_report(result: RunResult, runs: int, out: Path, title: str) -> dict:
         "paper_recipe": total["paper"],
         "aob_err_mean_deg": total["aob_err"]["mean"],
         "hold_precision_deg": t2["hold_precision_deg"],
+        "hold_precision_filtered_deg": t2["hold_precision_filtered_deg"],
         "table1": t1,
         "table2": t2,
     }

@@ -155,15 +155,19 @@ def table2(result: RunResult) -> dict:
     hold = [f for f in cyc if f.phase == "vibrate"]
     t = [f.t_s for f in hold]
     true_s = {s.second: s.angle_deg for s in per_second_mean(t, [f.truth_deg for f in hold])}
-    dev = [
-        _err(s.angle_deg, true_s[s.second])
-        for s in per_second_mean(t, [f.robust_deg for f in hold])
-        if s.frames
-    ]
+
+    def worst(values) -> float | None:
+        """Max |per-second mean - truth| over the hold's seconds (None if none)."""
+        dev = [_err(s.angle_deg, true_s[s.second]) for s in per_second_mean(t, values) if s.frames]
+        return float(max(dev)) if dev else None
+
     return {
         "insertion": target,
         "phases": rows,
-        "hold_precision_deg": float(max(dev)) if dev else None,
+        # the paper's figure: per-second means of the frames' own angles
+        "hold_precision_deg": worst([f.robust_deg for f in hold]),
+        # ours: per-second means of the 1-euro-filtered angles (the pipeline's output)
+        "hold_precision_filtered_deg": worst([f.filtered_deg for f in hold]),
     }
 
 
