@@ -4,9 +4,10 @@ Samples: for every labelled rack and every keypoint with v > 0, patches centred 
 ground-truth point moved by a random error drawn like the pose model's own (a Gaussian
 of 5 % of the box side mixed with a uniform disc of 12 %), with the box side jittered
 ±10 % (at run time it is the detector's box).  The target is the true point's offset in
-half-patch units.  Fresh errors every epoch, so 2 400 frames give an endless supply.
+half-patch units.  Fresh errors every epoch, so a few thousand frames give an endless
+supply.
 
-Augmentation: brightness, contrast and colour gains, sensor noise and blur (the
+Augmentation: brightness, contrast and colour gains and sensor noise (the
 held-out scenes have light the training never saw); left-right mirror with the data
 set's ``flip_idx`` (the mirror of keypoint k looks like keypoint flip_idx[k], as in the
 pose model's training).  No rotations: the image's vertical carries the angle's sign.
@@ -110,8 +111,9 @@ def photometric(blob: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def build_net(width: int = 16):
-    """The refiner network: four stride-2 steps (64 -> 8 px, ~8 M multiply-adds a patch),
-    then a dense head with one (dx, dy) per keypoint type."""
+    """The refiner network: five 3x3 conv layers, three of stride 2 (64 -> 8 px, ~8 M
+    multiply-adds a patch), then a dense head with one (dx, dy) per keypoint type.
+    Input (n, 3, 64, 64) RGB in [0, 1]; output (n, 20) = (n, 10, 2) half-patch units."""
     import torch.nn as nn
 
     def cbr(c_in, c_out, stride=1):
