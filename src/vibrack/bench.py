@@ -16,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from vibrack.datasets.yolo import sequence_of
 from vibrack.detect.runtime import rack_detector
 from vibrack.pipeline import AnglePipeline, detector_keypoints
 from vibrack.sources import Frame
@@ -39,7 +40,7 @@ def bench(
     t0 = time.perf_counter()
     for i, f in enumerate(files):
         image = cv2.imread(str(f))
-        name = f.stem.rsplit("_", 1)[0] if "_" in f.stem else "camera"
+        name = sequence_of(f.stem)
         if name != camera:  # another camera: its own solver and track
             camera = name
             if hasattr(detector, "reset"):

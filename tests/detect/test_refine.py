@@ -68,6 +68,17 @@ def test_training_targets_point_at_the_true_keypoint():
     assert 0.2 < flipped / len(P) < 0.8
 
 
+def test_cli_defaults_are_the_shipped_recipe():
+    import inspect
+
+    from vibrack.cli.detect import train_refiner_cmd
+    from vibrack.detect.refine_train import EPOCHS, SAMPLES_PER_POINT
+
+    params = inspect.signature(train_refiner_cmd).parameters
+    assert params["epochs"].default == EPOCHS
+    assert params["samples_per_point"].default == SAMPLES_PER_POINT
+
+
 def test_missing_or_wrong_refiner_file_is_one_clear_error(tmp_path):
     with pytest.raises(DetectorError, match="train-refiner"):
         KeypointRefiner(tmp_path / "nope.onnx")

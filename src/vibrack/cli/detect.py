@@ -117,6 +117,7 @@ def evaluate_detector(
         bool, typer.Option("--track", help="frames as sequences, through track-and-crop")
     ] = False,
     refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
+    refine_passes: Annotated[int, typer.Option(help="refiner passes (the shipped setting: 1)")] = 1,
 ) -> None:
     """AP50, AP50-95, AR, keypoint pixel error, parameters, size and latency of a model."""
     if not weights.is_file():
@@ -125,7 +126,14 @@ def evaluate_detector(
         from vibrack.detect.evaluate import evaluate_detector as run_eval
 
         scores = run_eval(
-            data, weights, imgsz, threads, quiet=as_json, track=track, refiner=refiner_path(refiner)
+            data,
+            weights,
+            imgsz,
+            threads,
+            quiet=as_json,
+            track=track,
+            refiner=refiner_path(refiner),
+            refine_passes=refine_passes,
         )
     if as_json:
         typer.echo(json.dumps(scores))
@@ -151,6 +159,8 @@ def train_refiner_cmd(
     out: Annotated[Path, typer.Option(help="the refiner ONNX to write")] = Path(
         "weights/rack_refine.onnx"
     ),
+    # literals (refine_train.EPOCHS, SAMPLES_PER_POINT: the shipped recipe, test_refine checks)
+    # so that the CLI does not load OpenCV at start-up
     epochs: Annotated[int, typer.Option(help="epochs (fresh random errors each)")] = 24,
     samples_per_point: Annotated[int, typer.Option(help="patches per keypoint per epoch")] = 4,
     seed: Annotated[int, typer.Option(help="random seed")] = 0,

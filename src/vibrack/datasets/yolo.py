@@ -18,6 +18,12 @@ from vibrack.rack import FLIP_IDX, KEYPOINT_NAMES, KPT_OKS_SIGMAS, NUM_KEYPOINTS
 SPLITS = ("train", "val")
 
 
+def sequence_of(image_stem: str) -> str:
+    """The camera sequence of an image named ``<sequence>_<frame>`` (as ``vibrack
+    simulate`` names them); a name without ``_`` is one camera of its own, "camera"."""
+    return image_stem.rsplit("_", 1)[0] if "_" in image_stem else "camera"
+
+
 def write_data_yaml(root: Path) -> Path:
     """``data.yaml`` for a data set rooted at ``root`` (absolute path: Ultralytics
     resolves a relative one against its own data-sets folder)."""

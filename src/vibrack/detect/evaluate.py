@@ -19,10 +19,10 @@ import numpy as np
 import yaml
 from rich.progress import Progress
 
-from vibrack.datasets.yolo import parse_label_line
+from vibrack.datasets.yolo import parse_label_line, sequence_of
 from vibrack.detect.metrics import ImageResult, score_keypoints
 from vibrack.detect.onnx_detector import DetectorError, OnnxRackDetector
-from vibrack.detect.refine import KeypointRefiner, RefinedRackDetector
+from vibrack.detect.refine import ITERATIONS, KeypointRefiner, RefinedRackDetector
 from vibrack.detect.tracker import TrackedRackDetector
 
 REFINE_MIN_SCORE = 0.1
@@ -63,12 +63,13 @@ def evaluate_detector(
     quiet: bool = False,
     track: bool = False,
     refiner: Path | None = None,
+    refine_passes: int = ITERATIONS,
 ) -> dict:
     """Scores of ``weights`` on the validation split of the data set at ``data_root``.
 
     With ``track`` the images are taken as sequences (file names ``<sequence>_<frame>``
     in order) and run through the track-and-crop detector, which keeps one rack a frame.
-    ``refiner``: a keypoint refiner ONNX run after the pose model.
+    ``refiner``: a keypoint refiner ONNX run after the pose model, ``refine_passes`` times.
     """
     data_root = Path(data_root)
     spec_path = data_root / "data.yaml" if data_root.is_dir() else data_root
@@ -83,7 +84,7 @@ def evaluate_detector(
         raise DetectorError("invalid_input", f"{root / spec['val']}: no validation images")
     onnx_path = to_onnx(weights, imgsz)
     det = OnnxRackDetector(onnx_path, conf=0.001 if not track else 0.25, threads=threads)
-    refine = KeypointRefiner(refiner) if refiner is not None else None
+    refine = KeypointRefiner(refiner, refine_passes) if refiner is not None else None
     tracker = TrackedRackDetector(det) if track else None
     if tracker is not None and refine is not None:
         tracker = RefinedRackDetector(tracker, refine)
@@ -111,7 +112,7 @@ def evaluate_detector(
                         kp = raw[i, 5:].reshape(10, 3)
                         raw[i, 5:] = refine.refine(image, kp, raw[i, :4]).ravel()
             else:
-                seq = img_path.stem.rsplit("_", 1)[0]
+                seq = sequence_of(img_path.stem)
                 if seq != sequence:
                     tracker.reset()
                     sequence = seq
@@ -143,4 +144,5 @@ def evaluate_detector(
         "mode": "track-and-crop" if track else "whole frame",
         "weights": str(weights),
         "refiner": None if refiner is None else str(refiner),
+        "refine_passes": refine_passes if refiner is not None else 0,
     }

@@ -63,6 +63,28 @@ def letterbox(image: np.ndarray, size: int) -> tuple[np.ndarray, float, tuple[in
     return out, r, (left, top)
 
 
+def open_session(path: Path, threads: int, spinning: bool = True):
+    """An ONNX Runtime CPU session of ``path`` (checked to exist by the caller).
+
+    ``spinning=False`` stops its threads spin-waiting after a run (for a second model
+    that takes turns with the pose model on the same cores).
+
+    Raises:
+        DetectorError: the file is not a model ONNX Runtime can load.
+    """
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    if not spinning:
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    try:
+        return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    except Exception as err:  # noqa: BLE001 - ORT raises its own exception types
+        raise DetectorError("invalid_input", f"{path}: not a usable ONNX model ({err})") from None
+
+
 def nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
     """Greedy non-maximum suppression; indices kept, best first."""
     order = np.argsort(-scores)
@@ -92,22 +114,12 @@ class OnnxRackDetector:
     """
 
     def __init__(self, path: str | Path, conf: float = 0.25, iou: float = 0.7, threads: int = 2):
-        import onnxruntime as ort
-
         path = Path(path)
         if not path.is_file():
             raise DetectorError(
                 "invalid_input", f"{path}: no such model file (export one with vibrack export)"
             )
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
-        try:
-            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-        except Exception as err:  # noqa: BLE001 - ORT raises its own exception types
-            raise DetectorError(
-                "invalid_input", f"{path}: not a usable ONNX model ({err})"
-            ) from None
+        self.session = open_session(path, threads)
         inp = self.session.get_inputs()[0]
         self.input_name = inp.name
         self.size = int(inp.shape[2]) if isinstance(inp.shape[2], int) else 640

@@ -25,7 +25,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vibrack.detect.onnx_detector import DetectorError, RackDetection
+from vibrack.detect.onnx_detector import DetectorError, RackDetection, open_session
 from vibrack.rack import NUM_KEYPOINTS
 
 #: side of the refiner's input (pixels)
@@ -79,27 +79,16 @@ class KeypointRefiner:
     """
 
     def __init__(self, path: str | Path, iterations: int = ITERATIONS, threads: int = 1):
-        import onnxruntime as ort
-
         path = Path(path)
         if not path.is_file():
             raise DetectorError(
                 "invalid_input",
                 f"{path}: no such refiner model (train one with vibrack train-refiner)",
             )
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
         # the pose model's threads spin-wait after each run (that keeps it fast); a
-        # refiner with its own pool would fight them for the cores: measured 29 ms a
-        # frame with 2 threads, 15 ms with one (320-px pose model, this 2-core machine)
-        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        try:
-            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-        except Exception as err:  # noqa: BLE001 - ORT raises its own exception types
-            raise DetectorError(
-                "invalid_input", f"{path}: not a usable ONNX model ({err})"
-            ) from None
+        # refiner with its own spinning pool fights them for the cores (a frame took
+        # about twice as long with 2 refiner threads as with one, 2-core machine)
+        self.session = open_session(path, threads, spinning=False)
         inp, out = self.session.get_inputs()[0], self.session.get_outputs()[0]
         if inp.shape[1:] != [3, PATCH_PX, PATCH_PX] or out.shape[-1] != 2 * NUM_KEYPOINTS:
             raise DetectorError(

@@ -34,7 +34,9 @@ from vibrack.rack import NUM_KEYPOINTS
 ERROR_SIGMA = 0.05  # of the box side
 ERROR_DISC = 0.12
 GAUSSIAN_SHARE = 0.7
-SAMPLES_PER_POINT = 2
+SAMPLES_PER_POINT = 4
+#: epochs of the shipped refiner
+EPOCHS = 24
 
 
 def load_split(data_root: Path, split: str) -> list[tuple[np.ndarray, list]]:
@@ -69,7 +71,6 @@ def make_samples(
     half-patch sides (n,) image pixels)."""
     patches, idx, targets, halves = [], [], [], []
     for image, racks in frames:
-        H, W = image.shape[:2]
         for box, kp in racks:
             ks = np.repeat(np.flatnonzero(kp[:, 2] > 0), per_point)
             if len(ks) == 0:
@@ -144,7 +145,7 @@ def build_net(width: int = 16):
 def train_refiner(
     data: Path,
     out: Path,
-    epochs: int = 12,
+    epochs: int = EPOCHS,
     batch: int = 256,
     lr: float = 2e-3,
     seed: int = 0,
@@ -155,18 +156,18 @@ def train_refiner(
 ) -> dict:
     """Train on ``data``'s train split, score on its val split each epoch, export ``out`` (.onnx).
 
-    Returns {"epochs", "train_samples", "val_err_px_start", "val_err_px", "hours"}: the val
-    errors are the mean distance (patch pixels x side / P, i.e. image pixels) between the
-    true point and the patch centre before and after one refinement pass.
+    Returns {"epochs", "train_samples_per_epoch", "val_err_px_start", "val_err_px",
+    "hours"}: the val errors are the mean distance in image pixels between the true point
+    and the patch centre before, and the refined point after, one refinement pass.
     """
     import torch
 
     torch.manual_seed(seed)
     torch.set_num_threads(threads)
     rng = np.random.default_rng(seed)
+    train, val = load_split(data, "train"), load_split(data, "val")  # checks data.yaml
     spec = yaml.safe_load((Path(data) / "data.yaml").read_text())
     flip_idx = np.array(spec.get("flip_idx", list(range(NUM_KEYPOINTS))))
-    train, val = load_split(data, "train"), load_split(data, "val")
     if not train:
         raise DetectorError("invalid_input", f"{data}: no labelled training images")
     val = val or train[: max(1, len(train) // 10)]

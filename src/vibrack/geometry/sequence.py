@@ -57,8 +57,8 @@ ROTATION_PRIOR_SIGMA_RAD = 0.3
 ARM_PLANE_PRIOR_SIGMA_M = 2.0
 HUBER_PX = 3.0
 #: buffer sizes at which all buffered frames are relinearised: every frame up to 8
-#: (the first frames decide f, and one frame alone can leave it ±15 % off: see
-#: tests/geometry/test_sequence_gates.py), then on a doubling schedule
+#: (the first frames decide f; at the home pose f and theta are coupled and one frame
+#: alone can be far off: tests/geometry/test_sequence_gates.py), then doubling
 RELINEARISE_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
 #: buffer sizes at which relinearisation also tries restarting from the
 #: best-conditioned frames' own fits (single-frame fits are kept until the last one)
