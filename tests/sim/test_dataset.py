@@ -108,6 +108,29 @@ def test_a_missing_gl_backend_is_one_clear_line(tmp_path, backend):
     assert last.startswith("error: ") and "MUJOCO_GL=egl" in last and "Traceback" not in proc.stderr
 
 
+def test_crop_dataset_oversamples_end_on_views_of_the_training_split(dataset, tmp_path):
+    import shutil
+
+    from vibrack.datasets.crops import angles_by_stem, make_crop_dataset
+
+    out, _ = dataset
+    angles = angles_by_stem(out)
+    train = sorted(p.stem for p in (out / "images" / "train").glob("*.jpg"))
+    cut_deg = sorted(abs(angles[s]) for s in train)[2]  # the 3 largest |theta| qualify
+    make_crop_dataset(out, tmp_path / "c", size=128, seed=1, end_on_deg=cut_deg, end_on_copies=2)
+    crops = sorted(p.stem for p in (tmp_path / "c" / "images" / "train").glob("*.jpg"))
+    extra = [s for s in train if abs(angles[s]) >= cut_deg]
+    assert len(extra) == 3 and len(crops) == 5 + 2 * 3
+    assert {f"{s}_x{k}" for s in extra for k in (1, 2)} <= set(crops)
+    assert len(list((tmp_path / "c" / "images" / "val").glob("*.jpg"))) == 5  # val untouched
+    assert len(list((tmp_path / "c" / "labels" / "train").glob("*.txt"))) == len(crops)
+    # without the simulator's ground truth there are no angles: an error, not a silent no-op
+    bare = tmp_path / "bare"
+    shutil.copytree(out, bare, ignore=shutil.ignore_patterns("ground_truth.jsonl"))
+    with pytest.raises(ValueError, match="ground_truth.jsonl"):
+        make_crop_dataset(bare, tmp_path / "d", end_on_deg=60, end_on_copies=1)
+
+
 def test_crop_dataset_keeps_the_labels(dataset, tmp_path):
     from vibrack.datasets.crops import make_crop_dataset
 

@@ -11,6 +11,7 @@ when there is no track yet.
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -59,14 +60,46 @@ def from_crop(points_xy: np.ndarray, region: np.ndarray, size: int) -> np.ndarra
     return (points_xy - (s - 1) / 2) / s + [x0, y0]
 
 
+def angles_by_stem(src: Path) -> dict[str, float]:
+    """Image stem -> ground-truth rotation angle (degrees) from ``src/ground_truth.jsonl``
+    (written by ``vibrack simulate``); empty when the data set has none (real images)."""
+    path = Path(src) / "ground_truth.jsonl"
+    if not path.is_file():
+        return {}
+    out = {}
+    for line in path.read_text().splitlines():
+        if line.strip():
+            g = json.loads(line)
+            out[Path(g["image"]).stem] = float(g["angle_deg"])
+    return out
+
+
 def make_crop_dataset(
-    src: Path, out: Path, size: int = 320, whole_fraction: float = 0.3, seed: int = 0
+    src: Path,
+    out: Path,
+    size: int = 320,
+    whole_fraction: float = 0.3,
+    seed: int = 0,
+    end_on_deg: float | None = None,
+    end_on_copies: int = 0,
 ) -> Path:
-    """Write the crop data set of ``src`` (a data set root) into ``out``; returns its data.yaml."""
+    """Write the crop data set of ``src`` (a data set root) into ``out``; returns its data.yaml.
+
+    ``end_on_deg`` / ``end_on_copies``: training images whose |rotation angle| is at least
+    ``end_on_deg`` get ``end_on_copies`` more crops each (other scale and centre jitter,
+    named ``<stem>_x<k>``).  Seen end-on (|theta| near 90 degrees) the near and far rods
+    overlap and the pose model confuses them; those views are a minority of a vibration
+    run, so they are oversampled.  Needs the simulator's ground_truth.jsonl.
+    """
     rng = np.random.default_rng(seed)
     src, out = Path(src), Path(out)
     spec = yaml.safe_load((src / "data.yaml").read_text())
     root = Path(spec.get("path") or src)
+    angles = angles_by_stem(src) if end_on_deg is not None and end_on_copies > 0 else {}
+    if end_on_deg is not None and end_on_copies > 0 and not angles:
+        raise ValueError(
+            f"{src}: no ground_truth.jsonl, so no angles to oversample end-on views by"
+        )
     if out.exists():
         shutil.rmtree(out)
     for split in SPLITS:
@@ -74,38 +107,51 @@ def make_crop_dataset(
         (out / "labels" / split).mkdir(parents=True)
         for img_path in sorted((root / spec[split]).glob("*.jpg")):
             image = cv2.imread(str(img_path))
-            H, W = image.shape[:2]
             label = Path(str(img_path).replace("/images/", "/labels/")).with_suffix(".txt")
             lines = [ln for ln in label.read_text().splitlines() if ln.strip()]
             stem = img_path.stem
-            if not lines or (split == "train" and rng.random() < whole_fraction):
-                region = (
-                    np.array([0.0, -(W - H) / 2, W]) if W >= H else np.array([-(H - W) / 2, 0.0, H])
-                )
-            else:
-                box, _ = parse_label_line(lines[0], W, H)
-                shift = (
-                    rng.uniform(-CENTRE_JITTER, CENTRE_JITTER, 2)
-                    if split == "train"
-                    else np.zeros(2)
-                )
-                scale = rng.uniform(*CROP_SCALE) if split == "train" else float(np.mean(CROP_SCALE))
-                region = square_crop(box, scale, shift)
-            cv2.imwrite(
-                str(out / "images" / split / f"{stem}.jpg"),
-                cut(image, region, size),
-                [cv2.IMWRITE_JPEG_QUALITY, 92],
-            )
-            with (out / "labels" / split / f"{stem}.txt").open("w") as fh:
-                for ln in lines:
-                    box, kp = parse_label_line(ln, W, H)
-                    corners = to_crop(box.reshape(2, 2), region, size)
-                    new_box = np.clip(corners.reshape(-1), 0, size - 1)
-                    if np.any(new_box[2:] - new_box[:2] <= 1):
-                        continue
-                    kp = kp.copy()
-                    kp[:, :2] = to_crop(kp[:, :2], region, size)
-                    outside = np.any((kp[:, :2] < -0.5) | (kp[:, :2] > size - 0.5), axis=1)
-                    kp[outside | (kp[:, 2] == 0)] = 0.0
-                    fh.write(label_line(new_box, kp, size, size) + "\n")
+            copies = 1
+            if split == "train" and abs(angles.get(stem, 0.0)) >= (end_on_deg or np.inf):
+                copies += end_on_copies
+            for k in range(copies):
+                name = stem if k == 0 else f"{stem}_x{k}"
+                _write_crop(image, lines, out, split, name, size, whole_fraction, rng)
     return write_data_yaml(out)
+
+
+def _write_crop(
+    image: np.ndarray,
+    lines: list[str],
+    out: Path,
+    split: str,
+    name: str,
+    size: int,
+    whole_fraction: float,
+    rng: np.random.Generator,
+) -> None:
+    """One crop of ``image`` (its label ``lines``) written as ``out/{images,labels}/split/name``."""
+    H, W = image.shape[:2]
+    if not lines or (split == "train" and rng.random() < whole_fraction):
+        region = np.array([0.0, -(W - H) / 2, W]) if W >= H else np.array([-(H - W) / 2, 0.0, H])
+    else:
+        box, _ = parse_label_line(lines[0], W, H)
+        shift = rng.uniform(-CENTRE_JITTER, CENTRE_JITTER, 2) if split == "train" else np.zeros(2)
+        scale = rng.uniform(*CROP_SCALE) if split == "train" else float(np.mean(CROP_SCALE))
+        region = square_crop(box, scale, shift)
+    cv2.imwrite(
+        str(out / "images" / split / f"{name}.jpg"),
+        cut(image, region, size),
+        [cv2.IMWRITE_JPEG_QUALITY, 92],
+    )
+    with (out / "labels" / split / f"{name}.txt").open("w") as fh:
+        for ln in lines:
+            box, kp = parse_label_line(ln, W, H)
+            corners = to_crop(box.reshape(2, 2), region, size)
+            new_box = np.clip(corners.reshape(-1), 0, size - 1)
+            if np.any(new_box[2:] - new_box[:2] <= 1):
+                continue
+            kp = kp.copy()
+            kp[:, :2] = to_crop(kp[:, :2], region, size)
+            outside = np.any((kp[:, :2] < -0.5) | (kp[:, :2] > size - 0.5), axis=1)
+            kp[outside | (kp[:, 2] == 0)] = 0.0
+            fh.write(label_line(new_box, kp, size, size) + "\n")

@@ -43,6 +43,8 @@ class RackPoseFit:
         angle_std_deg: 1-sigma of theta at 1 px keypoint noise (from J^T J).
         focal_std_px: 1-sigma of f at 1 px noise (free model only, else 0).
         lsq: the underlying solver result.
+        outliers: 0-based keypoints left out of the fit as ones no rigid rack explains
+            (``vibrack.geometry.outliers``); empty for an ordinary fit.
     """
 
     R: np.ndarray
@@ -53,6 +55,7 @@ class RackPoseFit:
     angle_std_deg: float
     focal_std_px: float
     lsq: LeastSquaresResult
+    outliers: tuple[int, ...] = ()
 
 
 def _rz(a: float) -> np.ndarray:

@@ -25,6 +25,8 @@ class AngleResult:
         vanishing_points: {"A", "B", "C", "F": [x, y, w]} homogeneous, where computed.
         aob_deg: angle between the rays to A and B (90 for orthogonal directions).
         fused_frames: frames fused into this frame's camera (sequences), else 1.
+        outlier_keypoints: paper numbers (1-10) of keypoints left out of the fit as
+            ones no rigid rack explains (a misdetected point); absent when none.
     """
 
     status: str
@@ -42,6 +44,7 @@ class AngleResult:
     vanishing_points: dict[str, list[float]] | None = None
     aob_deg: float | None = None
     fused_frames: int | None = None
+    outlier_keypoints: list[int] | None = None
     extra: dict = field(default_factory=dict)
 
     @property
@@ -73,6 +76,7 @@ class AngleResult:
             "rms_px": _f(self.rms_px),
             "aob_deg": _f(self.aob_deg),
             "fused_frames": self.fused_frames,
+            "outlier_keypoints": self.outlier_keypoints,
             "vanishing_points": self.vanishing_points,
         }
         rec.update({k: v for k, v in optional.items() if v is not None})

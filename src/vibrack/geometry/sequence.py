@@ -37,6 +37,7 @@ import numpy as np
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import Intrinsics, image_centre
 from vibrack.geometry.least_squares import huber_weights, rodrigues_batch
+from vibrack.geometry.outliers import fit_level_without_outliers
 from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level, rot_z_batch
 from vibrack.geometry.robust_method import (
     fit_rack_vanishing_points,
@@ -71,6 +72,10 @@ RESTART_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
 MAX_FREE_RMS_FRACTION = 0.06
 #: a fused fit with an RMS above this (pixels) is checked against MAX_FREE_RMS_FRACTION
 CHECK_RMS_PX = 4.0
+#: buffered frames after which a doubtful frame (fused RMS > CHECK_RMS_PX) is first
+#: refitted without its outlying keypoints (``geometry.outliers``): by then the camera
+#: is good enough to tell which points are wrong
+OUTLIER_CHECK_AFTER = 8
 #: frames whose own single-frame fits are kept as restart candidates
 RESTART_WINDOW = 32
 RESTART_CANDIDATES = 3
@@ -163,7 +168,17 @@ class SequenceSolver:
         if self.R_b0 is None:
             self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
         fit = self._solve_local(obs)
-        if fit.rms_px > CHECK_RMS_PX:  # the free fit costs ~12 ms: only when in doubt
+        if fit.rms_px > CHECK_RMS_PX:  # the checks cost 10-40 ms: only when in doubt
+            if self.settled or len(self.buffer) >= OUTLIER_CHECK_AFTER:
+                trimmed, dropped = fit_level_without_outliers(
+                    obs, self.dims, self.camera, self.mount_rotation,
+                    self.arm_plane_offset_m, fit, HUBER_PX,
+                )  # fmt: skip
+                if dropped and trimmed.rms_px <= CHECK_RMS_PX:
+                    # answered without the bad points, and not fused: a frame the
+                    # detector got partly wrong must not move the camera
+                    self.last = replace(trimmed, outliers=dropped)
+                    return self.last
             self._refuse_inconsistent(obs)
         if not self.settled and self._buffer(obs, fit):
             fit = self._solve_local(obs, fit)  # the state was just re-solved

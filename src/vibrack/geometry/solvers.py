@@ -115,4 +115,5 @@ def _result(
         vanishing_points={k: v.point.tolist() for k, v in vps.items()},
         aob_deg=aob,
         fused_frames=fused_frames,
+        outlier_keypoints=[i + 1 for i in fit.outliers] or None,
     )

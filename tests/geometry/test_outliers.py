@@ -1,0 +1,83 @@
+"""Keypoints no rigid rack explains are left out once the camera is known: a frame with
+two or three misdetected points is answered from the rest (and says which it left out),
+is not fused into the camera, and clean frames lose no points."""
+
+from dataclasses import replace
+
+import numpy as np
+
+from vibrack.geometry import AngleEstimator
+from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry.outliers import MAX_OUTLIERS, fit_level_without_outliers
+from vibrack.geometry.synthetic import cab_sequence
+
+
+def moved(obs, points, shift_px):
+    """The detector's end-on failure: some junctions put on the neighbouring rod."""
+    xy = obs.xy.copy()
+    xy[list(points)] += shift_px
+    return replace(obs, xy=xy)
+
+
+def settled(seed, frames=40, noise_px=1.0):
+    rng = np.random.default_rng(seed)
+    seq = cab_sequence(rng, frames, noise_px, sequence="c")
+    est = AngleEstimator()
+    for fr in seq[:30]:
+        assert est.solve(fr.obs).ok
+    return est, seq
+
+
+def test_misdetected_points_are_left_out_and_named():
+    est, seq = settled(51)
+    fr = seq[30]
+    clean = est.solve(fr.obs)
+    fused = clean.fused_frames
+    bad = est.solve(moved(seq[31].obs, (2, 6, 8), np.array([45.0, 10.0])))
+    assert bad.ok, bad.message
+    assert sorted(bad.outlier_keypoints) == [3, 7, 9]  # paper numbers
+    assert abs(rack_angle_error_deg(bad.angle_deg, seq[31].angle_deg)) < 1.5
+    assert bad.to_record()["outlier_keypoints"] == bad.outlier_keypoints
+    after = est.solve(seq[32].obs)
+    assert after.fused_frames == fused + 1  # frame 31 was answered, not fused
+    assert "outlier_keypoints" not in after.to_record()
+
+
+def test_too_many_bad_points_are_refused_not_trimmed():
+    est, seq = settled(52)
+    rng = np.random.default_rng(0)
+    obs = seq[31].obs
+    xy = obs.xy.copy()
+    xy[2:] = xy[2:].mean(axis=0) + rng.uniform(-25, 25, (8, 2))  # no rack at all
+    r = est.solve(replace(obs, xy=xy))
+    assert not r.ok and r.reason == "inconsistent_keypoints"
+
+
+def test_clean_frames_lose_no_points():
+    rng = np.random.default_rng(53)
+    est = AngleEstimator()
+    trimmed = 0
+    for fr in cab_sequence(rng, 80, 1.5, sequence="c"):
+        r = est.solve(fr.obs)
+        trimmed += bool(r.outlier_keypoints)
+    assert trimmed == 0
+
+
+def test_the_search_starts_away_from_a_wrong_first_fit():
+    """The first fit sits in the wrong basin (theta 50 degrees off): the elimination from
+    the start angles across the half-turn still finds the rack and the bad points."""
+    est, seq = settled(54)
+    solver = next(iter(est._sequences.values()))
+    obs = moved(seq[31].obs, (3, 7), np.array([-40.0, 25.0]))
+    from vibrack.geometry.rack_pose import RackProjector, fit_level
+    from vibrack.geometry.robust_method import translation_given_rotation
+    from vibrack.rack import rot_z
+
+    cam, Rb, d = solver.camera, solver.mount_rotation, solver.arm_plane_offset_m
+    wrong = seq[31].angle_deg + 50.0
+    proj = RackProjector(solver.dims, obs.xy, obs.confidence, cam.principal_point)
+    t0 = translation_given_rotation(obs, Rb @ rot_z(np.deg2rad(wrong)), cam, solver.dims)
+    first = fit_level(proj, Rb, t0, cam.focal_px, wrong, d)
+    fit, dropped = fit_level_without_outliers(obs, solver.dims, cam, Rb, d, first)
+    assert sorted(dropped) == [3, 7] and len(dropped) <= MAX_OUTLIERS
+    assert abs(rack_angle_error_deg(fit.rack_angle_deg, seq[31].angle_deg)) < 1.5
