@@ -42,6 +42,15 @@ def test_evaluate_writes_the_paper_tables(tmp_path):
     assert (tmp_path / "errors.png").stat().st_size > 1000 and (
         tmp_path / "fps.png"
     ).stat().st_size > 1000
+    # every frame in frames.csv, and its errors are the ones Table 1 summarises
+    import csv
+
+    rows = list(csv.DictReader((tmp_path / "frames.csv").open()))
+    assert len(rows) == 80 and {r["run"] for r in rows} == {"0", "1"}
+    errs = [float(r["robust_err_deg"]) for r in rows if r["robust_err_deg"]]
+    assert len(errs) == round(80 * (1 - s["failure_rate"]))
+    assert max(errs) == pytest.approx(s["angle_max_abs_err_deg"])
+    assert sum(errs) / len(errs) == pytest.approx(s["angle_mean_abs_err_deg"])
 
 
 def test_evaluate_without_a_model_says_what_to_do(tmp_path):

@@ -52,7 +52,9 @@ def estimate(
 
 @app.command()
 def evaluate(
-    out: Annotated[Path, typer.Option(help="output folder: report.md, PNG plots, summary.json")],
+    out: Annotated[
+        Path, typer.Option(help="output folder: report.md, PNG plots, summary.json, frames.csv")
+    ],
     scenario: Annotated[
         Path | None, typer.Option(help="scenario YAML (default: the paper's set-up)")
     ] = None,
@@ -112,7 +114,7 @@ def evaluate(
             }
         )
     )
-    typer.echo(f"wrote {out}/report.md, errors.png, fps.png, summary.json")
+    typer.echo(f"wrote {out}/report.md, errors.png, fps.png, summary.json, frames.csv")
 
 
 @app.command("bench")

@@ -1,8 +1,11 @@
-"""Writing the evaluation: report.md side by side with the paper, PNG plots, summary.json."""
+"""Writing the evaluation: report.md side by side with the paper, PNG plots, summary.json,
+and frames.csv (every frame: run, time, phase, true and estimated angles, error, reason)."""
 
 from __future__ import annotations
 
+import csv
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +14,9 @@ from vibrack.evaluate.run import (
     MANUAL_MEAN_DEG,
     PAPER_HOLD_PRECISION_DEG,
     PAPER_TABLE1,
+    FrameScore,
     RunResult,
+    abs_err_deg,
     fps_study,
     table1,
     table2,
@@ -140,4 +145,19 @@ def write_report(result: RunResult, runs: int, out: Path, title: str) -> dict:
         "table2": t2,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_frames_csv(result.frames, out / "frames.csv")
     return summary
+
+
+def write_frames_csv(frames: list[FrameScore], path: Path) -> None:
+    """One row per frame: FrameScore's fields (angles in degrees, empty where there is
+    none) and ``robust_err_deg``, the wrapped |error| of the robust angle."""
+    names = [*FrameScore.__dataclass_fields__, "robust_err_deg"]
+    with Path(path).open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=names)
+        writer.writeheader()
+        for f in frames:
+            row = asdict(f)
+            err = None if f.robust_deg is None else abs_err_deg(f.robust_deg, f.truth_deg)
+            row["robust_err_deg"] = err
+            writer.writerow({k: "" if v is None else v for k, v in row.items()})

@@ -99,7 +99,7 @@ def evaluate_runs(
     return out
 
 
-def _err(est, truth):
+def abs_err_deg(est, truth):
     return abs(float(rack_angle_error_deg(est, truth)))
 
 
@@ -110,7 +110,7 @@ def table1(result: RunResult, runs: int) -> list[dict]:
         row = {"run": "sum" if run is None else run + 1, "frames": len(fs)}
         for method in ("robust", "paper"):
             errs = [
-                _err(getattr(f, f"{method}_deg"), f.truth_deg)
+                abs_err_deg(getattr(f, f"{method}_deg"), f.truth_deg)
                 for f in fs
                 if getattr(f, f"{method}_deg") is not None
             ]
@@ -158,7 +158,11 @@ def table2(result: RunResult) -> dict:
 
     def worst(values) -> float | None:
         """Max |per-second mean - truth| over the hold's seconds (None if none)."""
-        dev = [_err(s.angle_deg, true_s[s.second]) for s in per_second_mean(t, values) if s.frames]
+        dev = [
+            abs_err_deg(s.angle_deg, true_s[s.second])
+            for s in per_second_mean(t, values)
+            if s.frames
+        ]
         return float(max(dev)) if dev else None
 
     return {
