@@ -1,6 +1,6 @@
 """Keypoints no rigid rack explains are left out once the camera is known: a frame with
 two or three misdetected points is answered from the rest (and says which it left out),
-is not fused into the camera, and clean frames lose no points."""
+is fused into the camera without them, and clean frames lose no points."""
 
 from dataclasses import replace
 
@@ -38,9 +38,14 @@ def test_misdetected_points_are_left_out_and_named():
     assert sorted(bad.outlier_keypoints) == [3, 7, 9]  # paper numbers
     assert abs(rack_angle_error_deg(bad.angle_deg, seq[31].angle_deg)) < 1.5
     assert bad.to_record()["outlier_keypoints"] == bad.outlier_keypoints
+    assert bad.fused_frames == fused + 1  # fused, without its three bad points
     after = est.solve(seq[32].obs)
-    assert after.fused_frames == fused + 1  # frame 31 was answered, not fused
     assert "outlier_keypoints" not in after.to_record()
+    # the camera it left is the one the clean frame would have left
+    ref, _ = settled(51)
+    for fr in seq[30:32]:
+        ref.solve(fr.obs)
+    assert abs(rack_angle_error_deg(after.angle_deg, ref.solve(seq[32].obs).angle_deg)) < 0.2
 
 
 def test_too_many_bad_points_are_refused_not_trimmed():

@@ -1,14 +1,15 @@
 """A rack fit that leaves out the keypoints no rigid rack explains.
 
 Seen end-on (|theta| near 90 degrees) the near and far rods of the rack overlap in the
-image, and the detector sometimes puts a near junction on the far rod: two or three of
-the ten points land 30-60 px off while the rest are good to a few pixels.  A Huber
-fit still lets such points pull theta by tens of degrees.  Once the camera of a
-sequence is known, theta and the rack's two in-plane coordinates are only 3 unknowns
-against up to 20 residuals, so the frame can afford to lose a few points: this module
-removes them one at a time (the worst first, while it is far worse than the rest) and
-refits, from several starting angles, so a wrong basin of the first fit does not decide
-which points look wrong.
+image, and the detector sometimes puts a near junction on the far rod; a person or a
+machine in front of the rack hides some junctions, which the detector then guesses:
+two to four of the ten points land 15-60 px off while the rest are good to a few
+pixels.  A Huber fit spreads that error over every point and lets them pull theta by
+10 degrees and more.  Once the camera of a sequence is known, theta and the rack's two
+in-plane coordinates are only 3 unknowns against up to 20 residuals, so the frame can
+afford to lose a few points.  This module tries the fit without each face of the
+cuboid and from several starting angles, keeps the hypothesis that explains most of
+the points well, drops the points still far off at it and refits the rest.
 
 Conventions: keypoint indices 0-based (RACK_GEOMETRY.md); pixels; theta in degrees,
 not wrapped.
@@ -27,16 +28,31 @@ from vibrack.keypoints import RackObservation
 from vibrack.rack import RackDimensions, rot_z
 
 #: at most this many keypoints are left out of one frame
-MAX_OUTLIERS = 3
+MAX_OUTLIERS = 4
 #: at least this many cuboid points (of 8) must remain
-MIN_CUBOID_INLIERS = 5
+MIN_CUBOID_INLIERS = 4
 #: a point is an outlier when its residual exceeds both this (pixels) ...
 OUTLIER_MIN_PX = 6.0
-#: ... and this multiple of the median residual of the frame's points
+#: ... and this multiple of the median residual of the frame's points (after the
+#: reweighting, where the good points fit to a pixel or two)
 OUTLIER_MEDIAN_FACTOR = 4.0
+#: the six faces of the cuboid as 0-based keypoint indices (RACK_GEOMETRY.md: points
+#: 3-6 top, 7-10 bottom; 3, 6, 7, 10 at x = -L/2; 3, 4, 7, 8 at y = -W/2)
+FACES = (
+    (2, 3, 4, 5),
+    (6, 7, 8, 9),
+    (2, 5, 6, 9),
+    (3, 4, 7, 8),
+    (2, 3, 6, 7),
+    (4, 5, 8, 9),
+)
 #: residual cap of the score that compares fits over different point sets (pixels):
 #: a truncated quadratic over every point, so leaving a point out is not free
 SCORE_CAP_PX = 12.0
+#: leaving points out must cut the score to this share of the all-points fit's
+MAX_SCORE_RATIO = 0.8
+#: ... or leave points that fit to this RMS (pixels) at no higher score
+CLEAN_RMS_PX = 4.0
 #: starting angles tried besides the caller's (degrees): across the half-turn
 START_ANGLES_DEG = tuple(range(-75, 90, 30))
 
@@ -64,22 +80,31 @@ def _fit(obs, dims, cam, mount_R, arm_plane_offset_m, theta0_deg, t0, huber_px) 
     )
 
 
-def _eliminate(obs, dims, cam, mount_R, d, fit, huber_px) -> tuple[RackPoseFit, list[int]]:
-    """Backward elimination from one fit: drop the worst point while it is an outlier."""
+def _drop_outliers(obs, dims, cam, mount_R, d, fit, huber_px) -> tuple[RackPoseFit, list[int]]:
+    """From a fit: drop the worst point while it is far off, refitting after each (at
+    most MAX_OUTLIERS, keeping MIN_CUBOID_INLIERS).  "Far off": above OUTLIER_MIN_PX and
+    OUTLIER_MEDIAN_FACTOR x the median residual of the best-fitting points."""
+    proj = RackProjector(dims, obs.xy, obs.confidence, cam.principal_point)
+    visible = np.flatnonzero(obs.visible)
     drop: list[int] = []
-    while True:
-        current = _masked(obs, drop)
-        proj = RackProjector(dims, current.xy, current.confidence, cam.principal_point)
+    while len(drop) < MAX_OUTLIERS:
         err = point_residuals_px(proj, fit, mount_R)
-        worst = int(np.argmax(err))
-        limit = max(OUTLIER_MIN_PX, OUTLIER_MEDIAN_FACTOR * float(np.median(err)))
-        if err[worst] <= limit or len(drop) == MAX_OUTLIERS:
-            return fit, drop
-        index = int(np.flatnonzero(current.visible)[worst])
-        if index >= 2 and current.visible[2:].sum() <= MIN_CUBOID_INLIERS:
-            return fit, drop  # dropping it would leave too few cuboid points
-        drop.append(index)
+        kept = np.array([i not in drop for i in visible])
+        good = np.sort(err[kept])[: max(kept.sum() - MAX_OUTLIERS + len(drop), 1)]
+        limit = max(OUTLIER_MIN_PX, OUTLIER_MEDIAN_FACTOR * float(np.median(good)))
+        cuboid_left = obs.visible[2:].sum() - sum(i >= 2 for i in drop)
+        worst = None
+        for k in np.argsort(-np.where(kept, err, -1.0)):
+            if not kept[k] or err[k] <= limit:
+                break
+            if visible[k] < 2 or cuboid_left > MIN_CUBOID_INLIERS:
+                worst = int(visible[k])
+                break
+        if worst is None:
+            break
+        drop.append(worst)
         fit = _fit(_masked(obs, drop), dims, cam, mount_R, d, fit.rack_angle_deg, fit.t, huber_px)
+    return fit, drop
 
 
 def fit_level_without_outliers(
@@ -94,28 +119,44 @@ def fit_level_without_outliers(
     """The level fit (theta, in-plane origin) of ``obs`` at a known camera, with up to
     MAX_OUTLIERS keypoints left out.
 
+    Hypotheses: every point (from the caller's fit and from START_ANGLES_DEG), and every
+    point but one face of the cuboid (FACES: an occluder or the end-on confusion takes
+    out points that lie together).  The hypothesis whose fit has the lowest truncated
+    quadratic score over *all* the frame's points (sum of min(e, SCORE_CAP_PX)^2) wins;
+    then the points still far off at it are dropped and the rest refitted.
+
     Args:
         obs: the frame's keypoints.
         cam, mount_R, arm_plane_offset_m: the sequence's camera state (see
             :class:`~vibrack.geometry.sequence.SequenceSolver`).
-        first: the frame's ordinary fit with every point (one of the starts).
+        first: the frame's ordinary fit with every point.
     Returns:
         (fit, dropped): the fit over the remaining points (its ``rms_px`` over them) and
-        the 0-based indices left out, in the order they were removed (empty when no
-        point stands out).  Of the starts, the result with the lowest truncated
-        quadratic score over *all* the frame's points wins (sum of min(e, SCORE_CAP_PX)^2).
+        the 0-based indices left out, worst first; ``(first, ())`` when no point stands
+        out, or when leaving them out neither cuts the score to MAX_SCORE_RATIO of the
+        first fit's nor leaves points that fit to CLEAN_RMS_PX (a frame that is merely
+        noisy keeps every point).
     """
+    d = arm_plane_offset_m
     proj_all = RackProjector(dims, obs.xy, obs.confidence, cam.principal_point)
 
-    def score(candidate: tuple[RackPoseFit, list[int]]) -> float:
-        err = point_residuals_px(proj_all, candidate[0], mount_R)
+    def score(fit: RackPoseFit) -> float:
+        err = point_residuals_px(proj_all, fit, mount_R)
         return float(np.sum(np.minimum(err, SCORE_CAP_PX) ** 2))
 
-    candidates = [_eliminate(obs, dims, cam, mount_R, arm_plane_offset_m, first, huber_px)]
+    fits = [first]
     for theta0 in START_ANGLES_DEG:
-        if abs(((theta0 - first.rack_angle_deg + 90) % 180) - 90) < 10:
-            continue  # the first fit already started there
-        fit = _fit(obs, dims, cam, mount_R, arm_plane_offset_m, theta0, None, huber_px)
-        candidates.append(_eliminate(obs, dims, cam, mount_R, arm_plane_offset_m, fit, huber_px))
-    fit, dropped = min(candidates, key=score)
+        if abs(((theta0 - first.rack_angle_deg + 90) % 180) - 90) >= 10:
+            fits.append(_fit(obs, dims, cam, mount_R, d, theta0, None, huber_px))
+    for face in FACES:
+        rest = _masked(obs, list(face))
+        if rest.visible[2:].sum() >= MIN_CUBOID_INLIERS:
+            fits.append(_fit(rest, dims, cam, mount_R, d, first.rack_angle_deg, first.t, huber_px))
+    best = min(fits, key=score)
+    fit, dropped = _drop_outliers(obs, dims, cam, mount_R, d, best, huber_px)
+    if dropped:
+        ratio = score(fit) / max(score(first), 1e-9)
+        clean = fit.rms_px <= CLEAN_RMS_PX and ratio <= 1.0
+        if ratio > MAX_SCORE_RATIO and not clean:
+            return first, ()  # not clearly better than every point: keep them all
     return fit, tuple(dropped)

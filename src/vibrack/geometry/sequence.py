@@ -168,24 +168,28 @@ class SequenceSolver:
         if self.R_b0 is None:
             self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
         fit = self._solve_local(obs)
+        dropped: tuple[int, ...] = ()
         if fit.rms_px > CHECK_RMS_PX:  # the checks cost 10-40 ms: only when in doubt
             if self.settled or len(self.buffer) >= OUTLIER_CHECK_AFTER:
                 trimmed, dropped = fit_level_without_outliers(
                     obs, self.dims, self.camera, self.mount_rotation,
                     self.arm_plane_offset_m, fit, HUBER_PX,
                 )  # fmt: skip
-                if dropped and trimmed.rms_px <= CHECK_RMS_PX:
-                    # answered without the bad points, and not fused: a frame the
-                    # detector got partly wrong must not move the camera
-                    self.last = replace(trimmed, outliers=dropped)
-                    return self.last
-            self._refuse_inconsistent(obs)
+                if trimmed.rms_px > MAX_FUSE_RMS_PX:
+                    dropped = ()
+                if dropped:
+                    # the rest of the frame is fitted and fused without the bad points
+                    conf = obs.confidence.copy()
+                    conf[list(dropped)] = 0.0
+                    obs, fit = replace(obs, confidence=conf), trimmed
+            if not dropped:
+                self._refuse_inconsistent(obs)
         if not self.settled and self._buffer(obs, fit):
             fit = self._solve_local(obs, fit)  # the state was just re-solved
         elif fit.rms_px <= self._gate_px([fit.rms_px for _, fit, _ in self.buffer]):
             fit = self._fuse(obs, fit)
-        self.last = fit
-        return fit
+        self.last = replace(fit, outliers=dropped)
+        return self.last
 
     def _refuse_inconsistent(self, obs: RackObservation) -> None:
         """Raise ``inconsistent_keypoints`` if no rigid rack, on any camera, explains the
