@@ -73,3 +73,22 @@ def test_start_up_frames_at_the_ill_conditioned_home_pose():
                 errs.append(abs(rack_angle_error_deg(r.angle_deg, fr.angle_deg)))
     assert len(errs) >= 40
     assert np.mean(errs) < 3.0, np.round(errs, 1)
+
+
+def test_the_angle_uncertainty_includes_the_camera_and_falls_as_frames_fuse():
+    """A camera's first frame barely fixes the mount's heading: its reported 1-sigma
+    must say so (several degrees at 1 px), fall as frames are fused, and be of the size
+    of the actual errors later on."""
+    first, later, z = [], [], []
+    for seed in range(8):
+        rng = np.random.default_rng(300 + seed)
+        est = AngleEstimator()
+        for k, fr in enumerate(cab_sequence(rng, 30, 1.0, sequence="c")):
+            r = est.solve(fr.obs)
+            if k == 0:
+                first.append(r.angle_std_deg)
+            elif k >= 20:
+                later.append(r.angle_std_deg)
+                z.append(abs(rack_angle_error_deg(r.angle_deg, fr.angle_deg)) / r.angle_std_deg)
+    assert np.median(first) > 3.0 and np.median(first) > 4 * np.median(later)
+    assert 0.2 < np.median(z) < 2.0  # the errors are of the size the sigma says

@@ -20,7 +20,10 @@ class AngleResult:
         message: a human sentence about the failure.
         focal_px, principal_point: the camera used for this frame.
         method: "paper" or "robust".
-        angle_std_deg: 1-sigma of the angle at 1 px keypoint noise, where known.
+        angle_std_deg: 1-sigma of the angle at 1 px keypoint noise, where known; for
+            a sequence it includes the fused camera's own uncertainty (large on a
+            camera's first frames, when one frame alone barely fixes the mount's
+            heading, then falling as frames are fused).
         rms_px: RMS keypoint reprojection error of the fitted rack, where fitted.
         vanishing_points: {"A", "B", "C", "F": [x, y, w]} homogeneous, where computed.
         aob_deg: angle between the rays to A and B (90 for orthogonal directions).

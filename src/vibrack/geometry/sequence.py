@@ -188,8 +188,20 @@ class SequenceSolver:
             fit = self._solve_local(obs, fit)  # the state was just re-solved
         elif fit.rms_px <= self._gate_px([fit.rms_px for _, fit, _ in self.buffer]):
             fit = self._fuse(obs, fit)
-        self.last = replace(fit, outliers=dropped)
+        std = self.angle_std_with_camera_deg(obs, fit)
+        self.last = replace(fit, outliers=dropped, angle_std_deg=std)
         return self.last
+
+    def angle_std_with_camera_deg(self, obs: RackObservation, fit: RackPoseFit) -> float:
+        """1-sigma of theta at 1 px keypoint noise including the camera's own
+        uncertainty: var = var(theta | camera) + G_theta Sigma_s G_theta^T, with Sigma_s
+        the inverse of the fused information (priors included) and G_theta how theta
+        follows the shared state (degrees)."""
+        _, _, gain = self._marginal(obs, fit, with_gain=True)
+        sigma_s = np.linalg.inv(self.info)
+        g = gain[0]
+        var = np.deg2rad(fit.angle_std_deg) ** 2 + float(g @ sigma_s @ g)
+        return float(np.rad2deg(np.sqrt(max(var, 0.0))))
 
     def _refuse_inconsistent(self, obs: RackObservation) -> None:
         """Raise ``inconsistent_keypoints`` if no rigid rack, on any camera, explains the
