@@ -39,6 +39,7 @@ from vibrack.geometry.camera import Intrinsics, image_centre
 from vibrack.geometry.least_squares import huber_weights, rodrigues_batch
 from vibrack.geometry.outliers import fit_level_without_outliers
 from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level, rot_z_batch
+from vibrack.geometry.restart import RESTART_WINDOW, RestartCandidates
 from vibrack.geometry.robust_method import (
     fit_rack_vanishing_points,
     oriented_axes,
@@ -76,19 +77,12 @@ CHECK_RMS_PX = 4.0
 #: refitted without its outlying keypoints (``geometry.outliers``): by then the camera
 #: is good enough to tell which points are wrong
 OUTLIER_CHECK_AFTER = 8
-#: frames whose own single-frame fits are kept as restart candidates
-RESTART_WINDOW = 32
-RESTART_CANDIDATES = 3
-#: turns of the mount-axis heading tried as restart candidates (deg)
-HEADING_TURNS_DEG = (-45.0, -20.0, -8.0, 8.0, 20.0, 45.0)
-#: buffered frames used to score a restart candidate
-SCORE_FRAMES = 8
 #: a warm start from the previous frame with an RMS below this is not second-guessed
 GOOD_RMS_PX = 4.0
 N_SHARED = 7
 
 
-class SequenceSolver:
+class SequenceSolver(RestartCandidates):
     """Causal per-camera solver: feed one camera's frames in time order.
 
     Args:
@@ -318,87 +312,6 @@ class SequenceSolver:
         Rb = self.mount_rotation
         t = self.arm_plane_offset_m * Rb[:, 0] + a * Rb[:, 1] + b * Rb[:, 2]
         return replace(fit, R=Rb @ rot_z(np.deg2rad(theta)), t=t, rack_angle_deg=float(theta))
-
-    def _restart_from_best(self) -> None:
-        """Pick the best starting state among the current one, the current one turned
-        about ``u`` (the mount-axis heading is the least determined part early on),
-        and the best frames' own fits; relinearise from it.
-
-        Candidates are scored by the cost of a few buffered frames fitted at each (no
-        relinearisation), so a wrong local minimum found from one early frame does
-        not steer the camera for the rest of the sequence.
-        """
-        frees = sorted((b[2] for b in self.buffer if b[2] is not None), key=lambda f: f.rms_px)[
-            :RESTART_CANDIDATES
-        ]
-        probe = self.buffer[:: max(1, len(self.buffer) // SCORE_FRAMES)][:SCORE_FRAMES]
-        saved = self._snapshot()
-        candidates = []
-        for turn in (0.0, *HEADING_TURNS_DEG):
-            self._restore(saved)
-            if turn:
-                self._turn_mount(turn)
-            candidates.append((self._score(probe, -turn), self._snapshot()))
-        for free in frees:
-            self._restore(saved)
-            self._set_state(free)
-            candidates.append((self._score(probe), self._snapshot()))
-        best = min(candidates, key=lambda c: c[0])[1]
-        self._restore(best)
-        self._relinearise()
-
-    def _turn_mount(self, turn_deg: float) -> None:
-        """Turn the shared mount rotation about its own up axis (a candidate state)."""
-        Rb = self.mount_rotation @ rot_z(np.deg2rad(turn_deg))
-        # the arm plane turns with the axis: re-place it through the racks seen so far
-        d = float(np.mean([Rb[:, 0] @ fit.t for _, fit, _ in self.buffer]))
-        self.R_b0 = Rb
-        self.s = self.s.copy()
-        self.s[3:6] = 0.0
-        self.s[6] = d
-        self.prior_mean = self.s.copy()
-        self.info = self.prior_info.copy()
-        self.lin = -self.info @ self.s
-
-    def _score(self, frames, theta_shift_deg: float | None = None) -> float:
-        """Robust cost (px^2) of the given buffered frames fitted at the current state.
-
-        With ``theta_shift_deg`` each frame starts from its buffered fit turned by that
-        much (the state's mount axis was turned the other way); else from its own VPs.
-        """
-        cost, last = 0.0, self.last
-        self.last = None  # not from a neighbour's answer
-        for obs, fit, _ in frames:
-            if theta_shift_deg is None:
-                cost += self._solve_local(obs).lsq.cost
-            else:
-                warm = replace(fit, rack_angle_deg=fit.rack_angle_deg + theta_shift_deg)
-                cost += self._solve_local(obs, warm).lsq.cost
-        self.last = last
-        return cost
-
-    def _snapshot(self):
-        return (
-            self.R_b0.copy(),
-            self.s.copy(),
-            self.info.copy(),
-            self.lin.copy(),
-            self.prior_info.copy(),
-            self.prior_mean.copy(),
-            list(self.buffer),
-        )
-
-    def _restore(self, snap) -> None:
-        (self.R_b0, self.s, self.info, self.lin, self.prior_info, self.prior_mean, buf) = (
-            snap[0].copy(),
-            snap[1].copy(),
-            snap[2].copy(),
-            snap[3].copy(),
-            snap[4].copy(),
-            snap[5].copy(),
-            list(snap[6]),
-        )
-        self.buffer = buf
 
     def _relinearise(self, iterations: int = 2, score: bool = False) -> float:
         """Gauss-Newton on s over every buffered frame, each re-fitted at the current s.

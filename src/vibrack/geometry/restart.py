@@ -1,0 +1,111 @@
+"""Restarting a sequence's camera estimate from the best of several candidate states.
+
+Early in a sequence the fused camera may sit in a wrong local minimum found from one
+frame.  On the restart schedule (``sequence.RESTART_AT``) the solver compares the
+current state, that state with the mount axis turned about the vertical (the heading
+is the least determined part early on), and the best frames' own single-frame fits,
+scoring each by the robust cost of a few buffered frames, and relinearises from the
+winner.  A mixin of :class:`~vibrack.geometry.sequence.SequenceSolver` (it uses its
+state: ``R_b0``, ``s``, ``info``, ``lin``, the priors and the frame buffer).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from vibrack.rack import rot_z
+
+#: frames whose own single-frame fits are kept as restart candidates
+RESTART_WINDOW = 32
+RESTART_CANDIDATES = 3
+#: turns of the mount-axis heading tried as restart candidates (deg)
+HEADING_TURNS_DEG = (-45.0, -20.0, -8.0, 8.0, 20.0, 45.0)
+#: buffered frames used to score a restart candidate
+SCORE_FRAMES = 8
+
+
+class RestartCandidates:
+    """Candidate states for a restart, and saving / restoring the solver's state."""
+
+    def _restart_from_best(self) -> None:
+        """Pick the best starting state among the current one, the current one turned
+        about ``u`` (the mount-axis heading is the least determined part early on),
+        and the best frames' own fits; relinearise from it.
+
+        Candidates are scored by the cost of a few buffered frames fitted at each (no
+        relinearisation), so a wrong local minimum found from one early frame does
+        not steer the camera for the rest of the sequence.
+        """
+        frees = sorted((b[2] for b in self.buffer if b[2] is not None), key=lambda f: f.rms_px)[
+            :RESTART_CANDIDATES
+        ]
+        probe = self.buffer[:: max(1, len(self.buffer) // SCORE_FRAMES)][:SCORE_FRAMES]
+        saved = self._snapshot()
+        candidates = []
+        for turn in (0.0, *HEADING_TURNS_DEG):
+            self._restore(saved)
+            if turn:
+                self._turn_mount(turn)
+            candidates.append((self._score(probe, -turn), self._snapshot()))
+        for free in frees:
+            self._restore(saved)
+            self._set_state(free)
+            candidates.append((self._score(probe), self._snapshot()))
+        best = min(candidates, key=lambda c: c[0])[1]
+        self._restore(best)
+        self._relinearise()
+
+    def _turn_mount(self, turn_deg: float) -> None:
+        """Turn the shared mount rotation about its own up axis (a candidate state)."""
+        Rb = self.mount_rotation @ rot_z(np.deg2rad(turn_deg))
+        # the arm plane turns with the axis: re-place it through the racks seen so far
+        d = float(np.mean([Rb[:, 0] @ fit.t for _, fit, _ in self.buffer]))
+        self.R_b0 = Rb
+        self.s = self.s.copy()
+        self.s[3:6] = 0.0
+        self.s[6] = d
+        self.prior_mean = self.s.copy()
+        self.info = self.prior_info.copy()
+        self.lin = -self.info @ self.s
+
+    def _score(self, frames, theta_shift_deg: float | None = None) -> float:
+        """Robust cost (px^2) of the given buffered frames fitted at the current state.
+
+        With ``theta_shift_deg`` each frame starts from its buffered fit turned by that
+        much (the state's mount axis was turned the other way); else from its own VPs.
+        """
+        cost, last = 0.0, self.last
+        self.last = None  # not from a neighbour's answer
+        for obs, fit, _ in frames:
+            if theta_shift_deg is None:
+                cost += self._solve_local(obs).lsq.cost
+            else:
+                warm = replace(fit, rack_angle_deg=fit.rack_angle_deg + theta_shift_deg)
+                cost += self._solve_local(obs, warm).lsq.cost
+        self.last = last
+        return cost
+
+    def _snapshot(self):
+        return (
+            self.R_b0.copy(),
+            self.s.copy(),
+            self.info.copy(),
+            self.lin.copy(),
+            self.prior_info.copy(),
+            self.prior_mean.copy(),
+            list(self.buffer),
+        )
+
+    def _restore(self, snap) -> None:
+        (self.R_b0, self.s, self.info, self.lin, self.prior_info, self.prior_mean, buf) = (
+            snap[0].copy(),
+            snap[1].copy(),
+            snap[2].copy(),
+            snap[3].copy(),
+            snap[4].copy(),
+            snap[5].copy(),
+            list(snap[6]),
+        )
+        self.buffer = buf
