@@ -1,6 +1,7 @@
 """The keypoint refiner: patch geometry, training samples, the tiny CI train -> export ->
 run path, and the shipped refiner's gain on fixed seeded frames."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -101,6 +102,8 @@ def tiny_refiner(tiny_dataset, tmp_path_factory):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert '"val_err_px"' in proc.stdout
+    report = json.loads(out.with_suffix(".json").read_text())  # the model card reads it
+    assert report["epochs"] == 1 and report["samples_per_point"] == 2 and report["hours"] > 0
     return out
 
 

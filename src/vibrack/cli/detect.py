@@ -180,5 +180,8 @@ def train_refiner_cmd(
             threads=threads,
             samples_per_point=samples_per_point,
         )
+    # the training report beside the model: the model card reads it
+    report = {**res, "data": str(data), "seed": seed, "samples_per_point": samples_per_point}
+    out.with_suffix(".json").write_text(json.dumps(report) + "\n")
     typer.echo(json.dumps(res))
-    typer.echo(f"wrote {out}")
+    typer.echo(f"wrote {out} and {out.with_suffix('.json')}")
