@@ -86,3 +86,21 @@ def test_the_search_starts_away_from_a_wrong_first_fit():
     fit, dropped = fit_level_without_outliers(obs, solver.dims, cam, Rb, d, first)
     assert sorted(dropped) == [3, 7] and len(dropped) <= MAX_OUTLIERS
     assert abs(rack_angle_error_deg(fit.rack_angle_deg, seq[31].angle_deg)) < 1.5
+
+
+def test_a_rigid_rack_this_camera_cannot_see_is_refused():
+    """A misdetection can look like a rack yet not one this camera sees: the frame's
+    points mirrored left-right (relabelled with FLIP_IDX, so a rigid rack for a mirrored
+    camera).  The free single-frame fit explains them; the settled camera does not, and
+    the frame is refused instead of answered tens of degrees off."""
+    from vibrack.rack import FLIP_IDX
+
+    est, seq = settled(55)
+    obs = seq[31].obs
+    W = obs.image_size[0]
+    xy = obs.xy[list(FLIP_IDX)].copy()
+    xy[:, 0] = W - 1 - xy[:, 0]
+    r = est.solve(replace(obs, xy=xy, confidence=obs.confidence[list(FLIP_IDX)]))
+    assert not r.ok and r.reason == "inconsistent_keypoints" and "this camera" in r.message
+    after = est.solve(seq[32].obs)
+    assert abs(rack_angle_error_deg(after.angle_deg, seq[32].angle_deg)) < 1.5

@@ -73,6 +73,11 @@ RESTART_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
 MAX_FREE_RMS_FRACTION = 0.06
 #: a fused fit with an RMS above this (pixels) is checked against MAX_FREE_RMS_FRACTION
 CHECK_RMS_PX = 4.0
+#: once the camera is known (OUTLIER_CHECK_AFTER), a frame whose best fit still leaves
+#: an RMS above this share of the keypoints' extent is refused: measured p99 0.050,
+#: max 0.078 over 957 answered held-out frames (seeds 5000-7000, shipped detector);
+#: 0.15-0.2 on a reacquired rack whose points were half on the wrong rods (47 deg off)
+MAX_ANSWER_RMS_FRACTION = 0.1
 #: buffered frames after which a doubtful frame (fused RMS > CHECK_RMS_PX) is first
 #: refitted without its outlying keypoints (``geometry.outliers``): by then the camera
 #: is good enough to tell which points are wrong
@@ -178,6 +183,8 @@ class SequenceSolver(RestartCandidates):
                     obs, fit = replace(obs, confidence=conf), trimmed
             if not dropped:
                 self._refuse_inconsistent(obs)
+            if self.settled or len(self.buffer) >= OUTLIER_CHECK_AFTER:
+                self._refuse_unexplained(obs, fit)
         if not self.settled and self._buffer(obs, fit):
             fit = self._solve_local(obs, fit)  # the state was just re-solved
         elif fit.rms_px <= self._gate_px([fit.rms_px for _, fit, _ in self.buffer]):
@@ -196,6 +203,18 @@ class SequenceSolver(RestartCandidates):
         g = gain[0]
         var = np.deg2rad(fit.angle_std_deg) ** 2 + float(g @ sigma_s @ g)
         return float(np.rad2deg(np.sqrt(max(var, 0.0))))
+
+    def _refuse_unexplained(self, obs: RackObservation, fit: RackPoseFit) -> None:
+        """Raise ``inconsistent_keypoints`` if the known camera's best fit leaves an RMS
+        above MAX_ANSWER_RMS_FRACTION of the keypoints' extent (a rigid rack, but not
+        one this camera sees: a misdetection that happens to look like a rack)."""
+        extent = float(np.ptp(obs.xy[obs.visible], axis=0).max())
+        if fit.rms_px > MAX_ANSWER_RMS_FRACTION * extent:
+            raise GeometryDegenerate(
+                "inconsistent_keypoints",
+                f"the keypoints do not fit the rack at this camera (RMS {fit.rms_px:.1f} px "
+                f"over a {extent:.0f} px rack): a misdetected rack",
+            )
 
     def _refuse_inconsistent(self, obs: RackObservation) -> None:
         """Raise ``inconsistent_keypoints`` if no rigid rack, on any camera, explains the
