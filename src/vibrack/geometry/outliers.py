@@ -33,8 +33,8 @@ MAX_OUTLIERS = 4
 MIN_CUBOID_INLIERS = 4
 #: a point is an outlier when its residual exceeds both this (pixels) ...
 OUTLIER_MIN_PX = 6.0
-#: ... and this multiple of the median residual of the frame's points (after the
-#: reweighting, where the good points fit to a pixel or two)
+#: ... and this multiple of the median residual of the best-fitting points (all but
+#: MAX_OUTLIERS of them: the good points fit to a pixel or two)
 OUTLIER_MEDIAN_FACTOR = 4.0
 #: the six faces of the cuboid as 0-based keypoint indices (RACK_GEOMETRY.md: points
 #: 3-6 top, 7-10 bottom; 3, 6, 7, 10 at x = -L/2; 3, 4, 7, 8 at y = -W/2)
