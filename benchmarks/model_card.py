@@ -1,14 +1,14 @@
 """Write weights/MODEL_CARD.md from measurements (so every number in it has a command).
 
     python benchmarks/model_card.py --pt runs/pose/train/weights/best.pt --imgsz 256 \
-        --refiner weights/rack_refine.onnx --refiner-report refine.json \
+        --refiner weights/rack_refine.onnx --refiner-report weights/rack_refine.json \
         --heldout data/sim_val --train-data data/sim_train --out weights
 
 Copies the pose checkpoint to weights/rack_pose.pt (its training arguments and per-epoch
 results travel inside it), exports it to ONNX at ``--imgsz`` (weights/rack_pose.onnx),
 evaluates it on the held-out simulated set whole-frame and track-and-crop, each with and
-without the keypoint refiner, and writes the card.  ``--refiner-report`` is the JSON line
-``vibrack train-refiner`` printed.
+without the keypoint refiner, and writes the card.  ``--refiner-report`` is the report
+``vibrack train-refiner`` writes beside its model (``rack_refine.json``).
 """
 
 from __future__ import annotations
@@ -48,7 +48,12 @@ def main() -> None:
         "--imgsz", type=int, default=None, help="ONNX input size (default: training size)"
     )
     ap.add_argument("--refiner", type=Path, required=True, help="the keypoint refiner ONNX")
-    ap.add_argument("--refiner-report", type=Path, required=True, help="train-refiner's JSON line")
+    ap.add_argument(
+        "--refiner-report",
+        type=Path,
+        required=True,
+        help="the report train-refiner wrote beside the model",
+    )
     ap.add_argument(
         "--refiner-command",
         default="vibrack train-refiner --data TRAIN --epochs 24 --samples-per-point 4 --seed 0",

@@ -20,6 +20,7 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
+from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS
 from vibrack.errors import VibrackError
 
 PAPER_MEAN_ERROR_DEG = 6.97  # Ren et al. 2024, Table 1 (sum of three validation runs)
@@ -27,8 +28,6 @@ PAPER_MAX_ERROR_DEG = 17.0
 PAPER_FAILURE_RATE = 0.003
 PAPER_HOLD_DEG = 2.51  # Table 2
 MANUAL_MEAN_ERROR_DEG = 8.32  # people guessing from the cab camera, Table 4
-DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "weights" / "rack_pose.onnx"
-DEFAULT_REFINER = DEFAULT_WEIGHTS.with_name("rack_refine.onnx")
 
 
 def _clip_writer(path: Path, fps: float):

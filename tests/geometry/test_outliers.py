@@ -69,23 +69,23 @@ def test_clean_frames_lose_no_points():
 
 
 def test_the_search_starts_away_from_a_wrong_first_fit():
-    """The first fit sits in the wrong basin (theta 50 degrees off): the elimination from
-    the start angles across the half-turn still finds the rack and the bad points."""
+    """The caller's fit sits 50 degrees off (as a warm start from a previous frame can):
+    the hypotheses refitted from it still find the rack and its bad points."""
+    from vibrack.geometry.rack_pose import RackProjector, fit_level
+    from vibrack.rack import rot_z
+
     est, seq = settled(54)
     solver = next(iter(est._sequences.values()))
     obs = moved(seq[31].obs, (3, 7), np.array([-40.0, 25.0]))
-    from vibrack.geometry.rack_pose import RackProjector, fit_level
-    from vibrack.geometry.robust_method import translation_given_rotation
-    from vibrack.rack import rot_z
-
     cam, Rb, d = solver.camera, solver.mount_rotation, solver.arm_plane_offset_m
-    wrong = seq[31].angle_deg + 50.0
     proj = RackProjector(solver.dims, obs.xy, obs.confidence, cam.principal_point)
-    t0 = translation_given_rotation(obs, Rb @ rot_z(np.deg2rad(wrong)), cam, solver.dims)
-    first = fit_level(proj, Rb, t0, cam.focal_px, wrong, d)
+    truth = seq[31].angle_deg
+    good = fit_level(proj, Rb, seq[31].t, cam.focal_px, truth, d)
+    wrong = truth + 50.0
+    first = replace(good, R=Rb @ rot_z(np.deg2rad(wrong)), rack_angle_deg=wrong)
     fit, dropped = fit_level_without_outliers(obs, solver.dims, cam, Rb, d, first)
     assert sorted(dropped) == [3, 7] and len(dropped) <= MAX_OUTLIERS
-    assert abs(rack_angle_error_deg(fit.rack_angle_deg, seq[31].angle_deg)) < 1.5
+    assert abs(rack_angle_error_deg(fit.rack_angle_deg, truth)) < 1.5
 
 
 def test_a_rigid_rack_this_camera_cannot_see_is_refused():

@@ -142,14 +142,10 @@ def evaluate_detector(
     from rich.table import Table
 
     table = Table(title=f"{weights} on {data} ({scores['images']} images)")
-    for key in ("ap50", "ap50_95", "ar", "kpt_err_px", "params_m", "size_mb", "latency_ms"):
+    keys = ("ap50", "ap50_95", "ar", "kpt_err_px", "params_m", "size_mb", "latency_ms")
+    for key in keys:
         table.add_column(key, justify="right")
-    table.add_row(
-        *(
-            f"{scores[k]:.3f}"
-            for k in ("ap50", "ap50_95", "ar", "kpt_err_px", "params_m", "size_mb", "latency_ms")
-        )
-    )
+    table.add_row(*(f"{scores[k]:.3f}" for k in keys))
     Console().print(table)
 
 

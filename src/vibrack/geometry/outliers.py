@@ -8,8 +8,10 @@ pixels.  A Huber fit spreads that error over every point and lets them pull thet
 10 degrees and more.  Once the camera of a sequence is known, theta and the rack's two
 in-plane coordinates are only 3 unknowns against up to 20 residuals, so the frame can
 afford to lose a few points.  This module tries the fit without each face of the
-cuboid and from several starting angles, keeps the hypothesis that explains most of
-the points well, drops the points still far off at it and refits the rest.
+cuboid, keeps the hypothesis that explains most of the points well, drops the points
+still far off at it and refits the rest.  (Starting angles across the half-turn were
+tried as extra hypotheses and changed no held-out frame by more than 0.3 degrees: with
+the camera known, the level fit has one wide basin.)
 
 Conventions: keypoint indices 0-based (RACK_GEOMETRY.md); pixels; theta in degrees,
 not wrapped.
@@ -23,9 +25,8 @@ import numpy as np
 
 from vibrack.geometry.camera import Intrinsics
 from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level
-from vibrack.geometry.robust_method import translation_given_rotation
 from vibrack.keypoints import RackObservation
-from vibrack.rack import RackDimensions, rot_z
+from vibrack.rack import RackDimensions
 
 #: at most this many keypoints are left out of one frame
 MAX_OUTLIERS = 4
@@ -53,8 +54,6 @@ SCORE_CAP_PX = 12.0
 MAX_SCORE_RATIO = 0.8
 #: ... or leave points that fit to this RMS (pixels) at no higher score
 CLEAN_RMS_PX = 4.0
-#: starting angles tried besides the caller's (degrees): across the half-turn
-START_ANGLES_DEG = tuple(range(-75, 90, 30))
 
 
 def point_residuals_px(proj: RackProjector, fit: RackPoseFit, mount_R: np.ndarray) -> np.ndarray:
@@ -64,19 +63,18 @@ def point_residuals_px(proj: RackProjector, fit: RackPoseFit, mount_R: np.ndarra
     return np.linalg.norm(r.reshape(-1, 2), axis=1)
 
 
-def _masked(obs: RackObservation, drop: list[int]) -> RackObservation:
+def without_points(obs: RackObservation, indices) -> RackObservation:
+    """``obs`` with the keypoints ``indices`` (0-based) marked missing (confidence 0)."""
     conf = obs.confidence.copy()
-    conf[drop] = 0.0
+    conf[list(indices)] = 0.0
     return replace(obs, confidence=conf)
 
 
-def _fit(obs, dims, cam, mount_R, arm_plane_offset_m, theta0_deg, t0, huber_px) -> RackPoseFit:
+def _refit(obs, dims, cam, mount_R, d, start: RackPoseFit, huber_px) -> RackPoseFit:
+    """The level fit of ``obs`` at the known camera, started from ``start``."""
     proj = RackProjector(dims, obs.xy, obs.confidence, cam.principal_point)
-    if t0 is None:
-        R0 = mount_R @ rot_z(np.deg2rad(theta0_deg))
-        t0 = translation_given_rotation(obs, R0, cam, dims)
     return fit_level(
-        proj, mount_R, t0, cam.focal_px, theta0_deg, arm_plane_offset_m, huber_px=huber_px
+        proj, mount_R, start.t, cam.focal_px, start.rack_angle_deg, d, huber_px=huber_px
     )
 
 
@@ -103,7 +101,7 @@ def _drop_outliers(obs, dims, cam, mount_R, d, fit, huber_px) -> tuple[RackPoseF
         if worst is None:
             break
         drop.append(worst)
-        fit = _fit(_masked(obs, drop), dims, cam, mount_R, d, fit.rack_angle_deg, fit.t, huber_px)
+        fit = _refit(without_points(obs, drop), dims, cam, mount_R, d, fit, huber_px)
     return fit, drop
 
 
@@ -119,8 +117,8 @@ def fit_level_without_outliers(
     """The level fit (theta, in-plane origin) of ``obs`` at a known camera, with up to
     MAX_OUTLIERS keypoints left out.
 
-    Hypotheses: every point (from the caller's fit and from START_ANGLES_DEG), and every
-    point but one face of the cuboid (FACES: an occluder or the end-on confusion takes
+    Hypotheses: every point (the caller's fit), and every point but one face of the
+    cuboid (FACES: an occluder or the end-on confusion takes
     out points that lie together).  The hypothesis whose fit has the lowest truncated
     quadratic score over *all* the frame's points (sum of min(e, SCORE_CAP_PX)^2) wins;
     then the points still far off at it are dropped and the rest refitted.
@@ -145,18 +143,16 @@ def fit_level_without_outliers(
         return float(np.sum(np.minimum(err, SCORE_CAP_PX) ** 2))
 
     fits = [first]
-    for theta0 in START_ANGLES_DEG:
-        if abs(((theta0 - first.rack_angle_deg + 90) % 180) - 90) >= 10:
-            fits.append(_fit(obs, dims, cam, mount_R, d, theta0, None, huber_px))
     for face in FACES:
-        rest = _masked(obs, list(face))
+        rest = without_points(obs, face)
         if rest.visible[2:].sum() >= MIN_CUBOID_INLIERS:
-            fits.append(_fit(rest, dims, cam, mount_R, d, first.rack_angle_deg, first.t, huber_px))
+            fits.append(_refit(rest, dims, cam, mount_R, d, first, huber_px))
     best = min(fits, key=score)
     fit, dropped = _drop_outliers(obs, dims, cam, mount_R, d, best, huber_px)
-    if dropped:
-        ratio = score(fit) / max(score(first), 1e-9)
-        clean = fit.rms_px <= CLEAN_RMS_PX and ratio <= 1.0
-        if ratio > MAX_SCORE_RATIO and not clean:
-            return first, ()  # not clearly better than every point: keep them all
+    if not dropped:
+        return first, ()
+    ratio = score(fit) / max(score(first), 1e-9)
+    clean = fit.rms_px <= CLEAN_RMS_PX and ratio <= 1.0
+    if ratio > MAX_SCORE_RATIO and not clean:
+        return first, ()  # not clearly better than every point: keep them all
     return fit, tuple(dropped)

@@ -37,7 +37,7 @@ import numpy as np
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import Intrinsics, image_centre
 from vibrack.geometry.least_squares import huber_weights, rodrigues_batch
-from vibrack.geometry.outliers import fit_level_without_outliers
+from vibrack.geometry.outliers import fit_level_without_outliers, without_points
 from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level, rot_z_batch
 from vibrack.geometry.restart import RESTART_WINDOW, RestartCandidates
 from vibrack.geometry.robust_method import (
@@ -123,6 +123,12 @@ class SequenceSolver(RestartCandidates):
         return self.R_b0 @ rodrigues_batch(self.s[None, 3:6])[0]
 
     @property
+    def camera_known(self) -> bool:
+        """True once OUTLIER_CHECK_AFTER frames have shaped the camera (or it settled):
+        from then on a bad frame is told apart from a poor camera."""
+        return self.settled or len(self.buffer) >= OUTLIER_CHECK_AFTER
+
+    @property
     def arm_plane_offset_m(self) -> float:
         return float(self.s[6])
 
@@ -169,7 +175,7 @@ class SequenceSolver(RestartCandidates):
         fit = self._solve_local(obs)
         dropped: tuple[int, ...] = ()
         if fit.rms_px > CHECK_RMS_PX:  # the checks cost 10-40 ms: only when in doubt
-            if self.settled or len(self.buffer) >= OUTLIER_CHECK_AFTER:
+            if self.camera_known:
                 trimmed, dropped = fit_level_without_outliers(
                     obs, self.dims, self.camera, self.mount_rotation,
                     self.arm_plane_offset_m, fit, HUBER_PX,
@@ -178,12 +184,10 @@ class SequenceSolver(RestartCandidates):
                     dropped = ()
                 if dropped:
                     # the rest of the frame is fitted and fused without the bad points
-                    conf = obs.confidence.copy()
-                    conf[list(dropped)] = 0.0
-                    obs, fit = replace(obs, confidence=conf), trimmed
+                    obs, fit = without_points(obs, dropped), trimmed
             if not dropped:
                 self._refuse_inconsistent(obs)
-            if self.settled or len(self.buffer) >= OUTLIER_CHECK_AFTER:
+            if self.camera_known:
                 self._refuse_unexplained(obs, fit)
         if not self.settled and self._buffer(obs, fit):
             fit = self._solve_local(obs, fit)  # the state was just re-solved
@@ -208,7 +212,7 @@ class SequenceSolver(RestartCandidates):
         """Raise ``inconsistent_keypoints`` if the known camera's best fit leaves an RMS
         above MAX_ANSWER_RMS_FRACTION of the keypoints' extent (a rigid rack, but not
         one this camera sees: a misdetection that happens to look like a rack)."""
-        extent = float(np.ptp(obs.xy[obs.visible], axis=0).max())
+        extent = _extent_px(obs)
         if fit.rms_px > MAX_ANSWER_RMS_FRACTION * extent:
             raise GeometryDegenerate(
                 "inconsistent_keypoints",
@@ -219,7 +223,7 @@ class SequenceSolver(RestartCandidates):
     def _refuse_inconsistent(self, obs: RackObservation) -> None:
         """Raise ``inconsistent_keypoints`` if no rigid rack, on any camera, explains the
         frame (see MAX_FREE_RMS_FRACTION); a refused first frame leaves no state."""
-        extent = float(np.ptp(obs.xy[obs.visible], axis=0).max())
+        extent = _extent_px(obs)
         try:
             free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
             rms = free.rms_px
@@ -393,3 +397,8 @@ class SequenceSolver(RestartCandidates):
         if with_gain:
             return H, g, Hll_inv @ Hls
         return H, g
+
+
+def _extent_px(obs: RackObservation) -> float:
+    """The larger side of the visible keypoints' bounding box (pixels)."""
+    return float(np.ptp(obs.xy[obs.visible], axis=0).max())
