@@ -110,3 +110,8 @@ def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path):
     for args in (["demo", "--out", str(tmp_path)], ["estimate", str(tmp_path / "demo.mp4")]):
         bad = runner.invoke(app, [*args, "--refiner", "nope_refine.onnx"])
         assert bad.exit_code == 2 and "no such refiner model" in bad.output
+    video = str(tmp_path / "demo.mp4")
+    bad = runner.invoke(
+        app, ["estimate", video, "--camera-left-of-arm-m", "0.75", "--placement-tolerance-m", "0"]
+    )
+    assert bad.exit_code == 2 and "positive 1-sigma" in bad.output

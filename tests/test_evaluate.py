@@ -36,9 +36,14 @@ def test_evaluate_writes_the_paper_tables(tmp_path):
         "fps_end_to_end",
     ):
         assert key in s
-    assert s["frames"] == 80 and s["angle_mean_abs_err_deg"] < 0.1 and len(s["table1"]) == 3
+    # exact keypoints, but the installed placement is off by the episode's camera jitter
+    # (a few cm): that costs a few tenths of a degree here (measured 0.29)
+    assert s["frames"] == 80 and s["angle_mean_abs_err_deg"] < 0.5 and len(s["table1"]) == 3
     report = (tmp_path / "report.md").read_text()
     assert "Table 1" in report and "Table 2" in report and "6.97" in report
+    # the solver was given the scenario's installed camera placement, and says so
+    assert s["camera_placement"] == {"left_of_arm_m": pytest.approx(0.75), "tolerance_m": 0.05}
+    assert "+0.75 m left of the arm plane" in report
     assert (tmp_path / "errors.png").stat().st_size > 1000 and (
         tmp_path / "fps.png"
     ).stat().st_size > 1000
@@ -51,6 +56,22 @@ def test_evaluate_writes_the_paper_tables(tmp_path):
     assert len(errs) == round(80 * (1 - s["failure_rate"]))
     assert max(errs) == pytest.approx(s["angle_max_abs_err_deg"])
     assert sum(errs) / len(errs) == pytest.approx(s["angle_mean_abs_err_deg"])
+
+
+def test_evaluate_without_the_placement_is_the_ablation(tmp_path):
+    from typer.testing import CliRunner
+
+    from vibrack.cli import app
+
+    args = ["evaluate", "--out", str(tmp_path), "--oracle-keypoints", "--runs", "1"]
+    res = CliRunner().invoke(app, [*args, "--seconds", "5", "--no-placement"])
+    assert res.exit_code == 0, res.output
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["camera_placement"] is None
+    assert s["angle_mean_abs_err_deg"] < 0.1  # exact keypoints alone: exact angles
+    assert (
+        "none (the arm-plane offset from the images alone)" in (tmp_path / "report.md").read_text()
+    )
 
 
 def test_evaluate_without_a_model_says_what_to_do(tmp_path):

@@ -73,6 +73,7 @@ def run_demo(
     from vibrack.evaluate.report import write_report
     from vibrack.evaluate.run import evaluate_runs
     from vibrack.pipeline import detector_keypoints
+    from vibrack.sim.model import installed_camera_placement
     from vibrack.sim.scenario import Scenario
 
     weights = Path(weights or DEFAULT_WEIGHTS)
@@ -84,13 +85,19 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     sc = Scenario(seed=seed)
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
+    placement = installed_camera_placement(sc)  # as measured when the camera was fitted
     kp = detector_keypoints(rack_detector(weights, refiner))
     on_frame, close = _clip_writer(out / "demo.mp4", sc.fps)
     try:
         with Progress(console=console) as progress:
             task = progress.add_task("simulate -> detect -> solve", total=sc.frames)
             result = evaluate_runs(
-                sc, 1, kp, progress=lambda: progress.advance(task), on_frame=on_frame
+                sc,
+                1,
+                kp,
+                progress=lambda: progress.advance(task),
+                on_frame=on_frame,
+                placement=placement,
             )
     finally:
         close()
@@ -99,6 +106,7 @@ def run_demo(
         1,
         out,
         f"vibrack demo: detector {weights.name}, refiner {refiner.name if refiner else 'none'}, seed {seed}",
+        placement,
     )
     paper = summary["paper_recipe"]
     table = Table(title=f"Rack angle error, {summary['frames']} simulated frames at {sc.fps:g} fps")

@@ -22,6 +22,7 @@ from rich.progress import Progress
 
 from vibrack.detect.runtime import rack_detector
 from vibrack.draw import RackAnnotator
+from vibrack.geometry.camera import CameraPlacement
 from vibrack.pipeline import (
     AnglePipeline,
     FrameEstimate,
@@ -84,10 +85,13 @@ def estimate_source(
     annotate: Path | None,
     track: bool = True,
     refiner: Path | None = None,
+    placement: CameraPlacement | None = None,
 ) -> dict:
     src = open_source(source, fps)
     detector = rack_detector(weights, refiner, track=track)
-    pipe = AnglePipeline(detector_keypoints(detector), method=method, sequence=str(source))
+    pipe = AnglePipeline(
+        detector_keypoints(detector), method=method, sequence=str(source), placement=placement
+    )
     fh = out.open("w") if out else sys.stdout
     writer = None
     estimates: list[FrameEstimate] = []

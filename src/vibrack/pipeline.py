@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vibrack.geometry import AngleEstimator, AngleResult
+from vibrack.geometry import AngleEstimator, AngleResult, CameraPlacement
 from vibrack.keypoints import RackObservation
 from vibrack.sources import Frame
 from vibrack.track import FILTERS, per_second_mean, subsample_to_fps
@@ -109,6 +109,8 @@ class AnglePipeline:
         sequence: the camera's sequence key (the robust solver fuses over it).
         smoothing: a name in ``vibrack.track.FILTERS``.
         min_keypoint_conf: keypoints below this confidence count as missing.
+        placement: the camera's measured offset from the arm plane
+            (``vibrack.geometry.CameraPlacement``); None: from the images alone.
     """
 
     def __init__(
@@ -118,9 +120,10 @@ class AnglePipeline:
         sequence: str = "camera",
         smoothing: str = "one_euro",
         min_keypoint_conf: float = 0.3,
+        placement: CameraPlacement | None = None,
     ):
         self.keypoints_from = keypoints_from
-        self.estimator = AngleEstimator(method)
+        self.estimator = AngleEstimator(method, placement=placement)
         self.sequence = sequence
         self.filter = FILTERS[smoothing]()
         self.min_conf = min_keypoint_conf

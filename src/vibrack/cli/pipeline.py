@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from vibrack.cli.core import DEFAULT_REFINER, REFINER_HELP, app, fail, refiner_path, user_errors
+from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
 
 
 @app.command()
@@ -31,17 +32,41 @@ def estimate(
         bool, typer.Option("--no-track", help="run the model on whole frames only")
     ] = False,
     refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
+    camera_left_of_arm_m: Annotated[
+        float | None,
+        typer.Option(
+            help="the camera's measured distance left of the boom/stick plane, metres "
+            "(negative: right); fixes the first frames' angle"
+        ),
+    ] = None,
+    placement_tolerance_m: Annotated[
+        float, typer.Option(help="1-sigma of that measurement, metres")
+    ] = PLACEMENT_TOLERANCE_M,
 ) -> None:
     """Video / images / stream -> per-frame and per-second rack angles (JSON lines)."""
     if method not in ("robust", "paper"):
         fail(f"unknown method {method!r}: choose robust or paper")
+    placement = None
+    if camera_left_of_arm_m is not None:
+        try:
+            placement = CameraPlacement(camera_left_of_arm_m, placement_tolerance_m)
+        except ValueError as err:
+            fail(f"--camera-left-of-arm-m / --placement-tolerance-m: {err}")
     if not weights.is_file():
         fail(f"{weights}: no such model (export one with vibrack export, or give --weights)")
     with user_errors("the detector needs its extra: pip install -e '.[detect]'"):
         from vibrack.estimate import estimate_source
 
         summary = estimate_source(
-            source, weights, fps, method, out, annotate, not no_track, refiner_path(refiner)
+            source,
+            weights,
+            fps,
+            method,
+            out,
+            annotate,
+            not no_track,
+            refiner_path(refiner),
+            placement,
         )
     typer.echo(
         f"{summary['frames']} frames ({summary['ok']} with an angle, {summary['corrupt']} corrupt skipped, "
@@ -68,6 +93,13 @@ def evaluate(
         bool, typer.Option("--oracle-keypoints", help="the ablation: exact keypoints, no detector")
     ] = False,
     refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
+    no_placement: Annotated[
+        bool,
+        typer.Option(
+            "--no-placement",
+            help="the ablation: do not give the solver the camera's installed offset from the arm",
+        ),
+    ] = False,
 ) -> None:
     """The paper's Tables 1-2 and Figures 12, 17 on simulated runs, through the full pipeline."""
     weights = weights or Path("weights/rack_pose.onnx")
@@ -80,10 +112,12 @@ def evaluate(
 
         from vibrack.evaluate.report import write_report
         from vibrack.evaluate.run import evaluate_runs
+        from vibrack.sim.model import installed_camera_placement
         from vibrack.sim.scenario import load_scenario
 
         sc = load_scenario(scenario, seed=seed)
         sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
+        placement = None if no_placement else installed_camera_placement(sc)
         kp = None
         if not oracle_keypoints:
             from vibrack.detect.runtime import rack_detector
@@ -92,13 +126,15 @@ def evaluate(
             kp = detector_keypoints(rack_detector(weights, refiner_path(refiner)))
         with Progress() as progress:
             task = progress.add_task("evaluating", total=runs * sc.frames)
-            result = evaluate_runs(sc, runs, kp, progress=lambda: progress.advance(task))
+            result = evaluate_runs(
+                sc, runs, kp, progress=lambda: progress.advance(task), placement=placement
+            )
         title = "vibrack evaluation: " + (
             "exact keypoints (ablation)"
             if oracle_keypoints
             else f"detector {weights}, refiner {refiner}"
         )
-        summary = write_report(result, runs, out, title)
+        summary = write_report(result, runs, out, title, placement)
     typer.echo(
         json.dumps(
             {

@@ -127,6 +127,13 @@ def terminal(
             help="run in real time under the dashboard's operator panel (needs --server)",
         ),
     ] = False,
+    camera_left_of_arm_m: Annotated[
+        float | None,
+        typer.Option(
+            help="real machine: the camera's measured distance left of the boom/stick "
+            "plane, metres (negative: right); the simulator's is known"
+        ),
+    ] = None,
 ) -> None:
     """The vehicle terminal: camera + sensors -> insertions -> server (simulated machine by
     default; a real one with --camera and the serial ports)."""
@@ -137,6 +144,8 @@ def terminal(
     if not oracle and (weights is None or not weights.is_file()):
         fail("give --weights MODEL.onnx for the camera (or --oracle on the simulator)")
     real = camera is not None
+    if camera_left_of_arm_m is not None and not abs(camera_left_of_arm_m) < 20.0:
+        fail(f"--camera-left-of-arm-m {camera_left_of_arm_m}: give metres, |d| < 20")
     if real and (gnss_port is None or device_port is None or origin is None or oracle):
         fail("a real machine needs --camera, --gnss-port, --device-port, --origin and --weights")
     if real:
@@ -149,7 +158,9 @@ def terminal(
     ):
         import time
 
+        from vibrack.geometry import CameraPlacement
         from vibrack.pipeline import AnglePipeline, detector_keypoints, oracle_keypoints
+        from vibrack.sim.model import installed_camera_placement
         from vibrack.sim.scenario import Scenario
         from vibrack.sources import SimulatorSource
         from vibrack.terminal.outbox import Outbox
@@ -158,6 +169,11 @@ def terminal(
 
         sc = Scenario(seed=seed, frames=int(seconds * 2.0))
         layer_m = sc.block.layer_m
+        placement = installed_camera_placement(sc)
+        if camera_left_of_arm_m is not None:
+            placement = CameraPlacement(camera_left_of_arm_m)
+        elif real:
+            placement = None  # not measured: the solver finds it from the images
         if oracle:
             keypoints = oracle_keypoints
         else:
@@ -177,7 +193,7 @@ def terminal(
             sender = HttpSender(box, token, server)
         loop = TerminalLoop(
             TerminalConfig(machine, block, MachineGeometry(), layer_m + 0.05, simulated=not real),
-            AnglePipeline(keypoints, sequence=machine),
+            AnglePipeline(keypoints, sequence=machine, placement=placement),
             box,
         )
         if operated:

@@ -21,13 +21,18 @@ from vibrack.evaluate.run import (
     table1,
     table2,
 )
+from vibrack.geometry.camera import CameraPlacement
 
 
 def _f(v, fmt="{:.2f}"):
     return "–" if v is None else fmt.format(v)
 
 
-def write_report(result: RunResult, runs: int, out: Path, title: str) -> dict:
+def write_report(
+    result: RunResult, runs: int, out: Path, title: str, placement: CameraPlacement | None = None
+) -> dict:
+    """Write report.md, errors.png, fps.png, summary.json and frames.csv into ``out``;
+    ``placement`` is what the robust solver was given (stated in the report)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -39,6 +44,13 @@ def write_report(result: RunResult, runs: int, out: Path, title: str) -> dict:
     total = t1[-1]
     lines = [
         f"# {title}",
+        "",
+        "Camera placement given to the robust solver: "
+        + (
+            f"{placement.left_of_arm_m:+.2f} m left of the arm plane (1-sigma {placement.tolerance_m:.2f} m)."
+            if placement
+            else "none (the arm-plane offset from the images alone)."
+        ),
         "",
         "## Table 1: rotation-angle error per validation run (degrees)",
         "",
@@ -141,6 +153,7 @@ def write_report(result: RunResult, runs: int, out: Path, title: str) -> dict:
         "aob_err_mean_deg": total["aob_err"]["mean"],
         "hold_precision_deg": t2["hold_precision_deg"],
         "hold_precision_filtered_deg": t2["hold_precision_filtered_deg"],
+        "camera_placement": None if placement is None else asdict(placement),
         "table1": t1,
         "table2": t2,
     }

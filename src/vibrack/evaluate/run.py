@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vibrack.geometry import AngleEstimator
+from vibrack.geometry import AngleEstimator, CameraPlacement
 from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.keypoints import RackObservation
 from vibrack.pipeline import oracle_keypoints
@@ -54,16 +54,24 @@ class RunResult:
 
 
 def evaluate_runs(
-    scenario: Scenario, runs: int, keypoints_from=None, progress=None, on_frame=None
+    scenario: Scenario,
+    runs: int,
+    keypoints_from=None,
+    progress=None,
+    on_frame=None,
+    placement: CameraPlacement | None = None,
 ) -> RunResult:
     """Score ``runs`` seeded episodes (episode index = run number); ``on_frame(frame,
-    keypoints (10, 3) | None, box | None, score)`` sees every frame (e.g. a video)."""
+    keypoints (10, 3) | None, box | None, score)`` sees every frame (e.g. a video);
+    ``placement`` is the camera's installed offset given to the robust solver
+    (``vibrack.sim.model.installed_camera_placement``), None for the images alone."""
     out = RunResult()
     t0 = time.perf_counter()
     kp_fn = keypoints_from or oracle_keypoints
     for run in range(runs):
         src = SimulatorSource(scenario, episode=run)
-        robust, paper = AngleEstimator("robust"), AngleEstimator("paper")
+        robust = AngleEstimator("robust", placement=placement)
+        paper = AngleEstimator("paper")
         smooth = OneEuroAngleFilter()
         for frame in src:
             fr = frame.meta["sim"]

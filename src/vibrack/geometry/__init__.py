@@ -11,7 +11,7 @@ from vibrack.geometry.angles import (
     wrap_rack_angle_deg,
 )
 from vibrack.geometry.calibration import Calibration, SegmentGroups, calibrate
-from vibrack.geometry.camera import Intrinsics
+from vibrack.geometry.camera import CameraPlacement, Intrinsics
 from vibrack.geometry.result import AngleResult
 from vibrack.geometry.solvers import METHODS, AngleEstimator, estimate_angles
 
@@ -20,6 +20,7 @@ __all__ = [
     "AngleEstimator",
     "AngleResult",
     "Calibration",
+    "CameraPlacement",
     "Intrinsics",
     "SegmentGroups",
     "calibrate",

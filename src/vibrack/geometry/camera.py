@@ -14,6 +14,37 @@ import numpy as np
 
 from vibrack.geometry.homogeneous import to_homogeneous
 
+#: 1-sigma of a tape measurement of the camera's offset from the arm plane (m)
+PLACEMENT_TOLERANCE_M = 0.05
+
+
+@dataclass(frozen=True)
+class CameraPlacement:
+    """Where a cab camera sits relative to the machine's arm, as measured at installation.
+
+    ``left_of_arm_m``: the camera's horizontal distance to the left of the arm plane (the
+    vertical plane of boom and stick, which the rack's rotation axis lies in), measured
+    along the mount axis (keypoint 1 -> 2, RACK_GEOMETRY.md); negative when the camera
+    is right of the arm.  Left and right as seen by the operator facing the rack.  In
+    the solver's terms it is the arm-plane offset d = m . t (m the mount axis, t the
+    rack origin in the camera frame).  ``tolerance_m``: 1-sigma of that measurement.
+
+    Why it matters: one frame fixes the mount axis's heading only weakly (a turn of
+    line 1-2 moves its points mostly in depth), and an error of 0.1 m in this offset
+    is ~1 deg of heading at 6 m; with it the first frames are as good as later ones.
+    """
+
+    left_of_arm_m: float
+    tolerance_m: float = PLACEMENT_TOLERANCE_M
+
+    def __post_init__(self):
+        if not np.isfinite(self.left_of_arm_m) or not abs(self.left_of_arm_m) < 20.0:
+            raise ValueError(
+                f"camera offset {self.left_of_arm_m} m from the arm: give metres, |d| < 20"
+            )
+        if not self.tolerance_m > 0:
+            raise ValueError(f"tolerance {self.tolerance_m} m: give a positive 1-sigma in metres")
+
 
 @dataclass(frozen=True)
 class Intrinsics:

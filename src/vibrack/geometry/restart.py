@@ -4,8 +4,9 @@ Early in a sequence the fused camera may sit in a wrong local minimum found from
 frame.  On the restart schedule (``sequence.RESTART_AT``) the solver compares the
 current state, that state with the mount axis turned about the vertical (the heading
 is the least determined part early on), and the best frames' own single-frame fits,
-scoring each by the robust cost of a few buffered frames, and relinearises from the
-winner.  A mixin of :class:`~vibrack.geometry.sequence.SequenceSolver` (it uses its
+scoring each by the robust cost of a few buffered frames (plus the installed camera
+placement's prior on the arm-plane offset, when there is one), and relinearises from
+the winner.  A mixin of :class:`~vibrack.geometry.sequence.SequenceSolver` (it uses its
 state: ``R_b0``, ``s``, ``info``, ``lin``, the priors and the frame buffer).
 """
 
@@ -67,8 +68,10 @@ class RestartCandidates:
         self.s[3:6] = 0.0
         self.s[6] = d
         self.prior_mean = self.s.copy()
+        if self.placement is not None:
+            self.prior_mean[6] = self.placement.left_of_arm_m
         self.info = self.prior_info.copy()
-        self.lin = -self.info @ self.s
+        self.lin = -self.info @ self.prior_mean
 
     def _score(self, frames, theta_shift_deg: float | None = None) -> float:
         """Robust cost (px^2) of the given buffered frames fitted at the current state.
@@ -85,6 +88,9 @@ class RestartCandidates:
                 warm = replace(fit, rack_angle_deg=fit.rack_angle_deg + theta_shift_deg)
                 cost += self._solve_local(obs, warm).lsq.cost
         self.last = last
+        if self.placement is not None:  # the installed offset's prior, in the same units
+            p = self.placement
+            cost += ((self.s[6] - p.left_of_arm_m) / p.tolerance_m) ** 2
         return cost
 
     def _snapshot(self):

@@ -35,7 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from vibrack.errors import GeometryDegenerate
-from vibrack.geometry.camera import Intrinsics, image_centre
+from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
 from vibrack.geometry.least_squares import huber_weights, rodrigues_batch
 from vibrack.geometry.outliers import fit_level_without_outliers, without_points
 from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level, rot_z_batch
@@ -93,11 +93,20 @@ class SequenceSolver(RestartCandidates):
     Args:
         dims: rack dimensions.
         principal_point: prior principal point; default the image centre.
+        placement: the camera's measured offset from the arm plane, a prior on d
+            (``CameraPlacement``); without it d comes from the images alone and a
+            camera's first frames can be several degrees off.
     """
 
-    def __init__(self, dims: RackDimensions = DEFAULT_RACK, principal_point=None):
+    def __init__(
+        self,
+        dims: RackDimensions = DEFAULT_RACK,
+        principal_point=None,
+        placement: CameraPlacement | None = None,
+    ):
         self.dims = dims
         self.principal_point_prior = principal_point
+        self.placement = placement  # a prior on d = s[6]; None: d from the images alone
         self.R_b0: np.ndarray | None = None
         # s = log f, cx, cy, omega (R_b = R_b0 @ exp(omega)), d
         self.s = np.zeros(N_SHARED)
@@ -152,10 +161,14 @@ class SequenceSolver(RestartCandidates):
             + [ROTATION_PRIOR_SIGMA_RAD] * 3
             + [ARM_PLANE_PRIOR_SIGMA_M]
         )
+        prior_mean = s0.copy()
+        if self.placement is not None:
+            sig[6] = self.placement.tolerance_m
+            prior_mean[6] = self.placement.left_of_arm_m
         self.prior_info = np.diag(1.0 / sig**2)
-        self.prior_mean = s0
+        self.prior_mean = prior_mean
         self.info = self.prior_info.copy()
-        self.lin = -self.info @ s0
+        self.lin = -self.info @ prior_mean
         self.s = s0
 
     # ------------------------------------------------------------------ step
@@ -302,9 +315,12 @@ class SequenceSolver(RestartCandidates):
                 free = None
         self.buffer.append((obs, fit, free))
         n = len(self.buffer)
-        if n not in RELINEARISE_AT:
+        # with an installed arm-plane offset the first frame alone fixes the heading:
+        # solve it jointly with that prior at once
+        first_with_prior = n == 1 and self.placement is not None
+        if n not in RELINEARISE_AT and not first_with_prior:
             return False
-        if n in RESTART_AT:
+        if n in RESTART_AT or first_with_prior:
             self._restart_from_best()
         else:
             self._relinearise(iterations=2 if n <= RESTART_WINDOW else 1)

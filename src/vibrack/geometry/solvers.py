@@ -21,7 +21,7 @@ import numpy as np
 
 from vibrack.errors import GeometryDegenerate, VibrackError
 from vibrack.geometry.angles import wrap_rack_angle_deg
-from vibrack.geometry.camera import Intrinsics
+from vibrack.geometry.camera import CameraPlacement, Intrinsics
 from vibrack.geometry.homogeneous import VanishingPointFit
 from vibrack.geometry.paper_method import solve_paper
 from vibrack.geometry.rack_pose import RackPoseFit
@@ -40,13 +40,21 @@ class AngleEstimator:
     Args:
         method: "robust" or "paper".
         dims: rack dimensions (the robust method fits them).
+        placement: the cab camera's measured offset from the arm plane (robust method,
+            sequences only; the paper's recipe has no use for it).
     """
 
-    def __init__(self, method: str = "robust", dims: RackDimensions = DEFAULT_RACK):
+    def __init__(
+        self,
+        method: str = "robust",
+        dims: RackDimensions = DEFAULT_RACK,
+        placement: CameraPlacement | None = None,
+    ):
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
         self.method = method
         self.dims = dims
+        self.placement = placement
         self._sequences: dict[tuple[str, tuple[int, int]], SequenceSolver] = {}
 
     def solve(self, obs: RackObservation) -> AngleResult:
@@ -68,7 +76,9 @@ class AngleEstimator:
             return _result(fit, vps, cam, fused_frames=1)
         # A sequence is one camera: a change of image size is another camera.
         key = (obs.sequence, tuple(obs.image_size))
-        solver = self._sequences.setdefault(key, SequenceSolver(self.dims))
+        solver = self._sequences.get(key)
+        if solver is None:
+            solver = self._sequences[key] = SequenceSolver(self.dims, placement=self.placement)
         fit = solver.step(obs)
         vps = fit_rack_vanishing_points(obs)
         return _result(fit, vps, solver.camera, fused_frames=solver.frames_fused)

@@ -15,6 +15,7 @@ from string import Template
 
 import numpy as np
 
+from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
 from vibrack.rack import EDGES_A, EDGES_B, EDGES_C, RackDimensions
 from vibrack.sim.scenario import Scenario
 
@@ -28,6 +29,16 @@ CAB_OFFSET_M = (0.2, 1.25)  # cab body origin in the upper frame (left of the bo
 RACK_DROP_M = 0.65  # mount pin to the rack's top face
 FRAME_TUBE_RADIUS_M = 0.04
 PERSON_HEIGHT_M = 1.75
+
+
+def installed_camera_placement(scenario: Scenario) -> CameraPlacement:
+    """The cab camera's offset from the arm plane as an integrator would measure it on
+    this machine: the scenario's nominal mount (the boom lies in the upper frame's
+    y = 0 plane, y left), its tolerance the episodes' position jitter (at least the
+    5 cm of a tape measurement).  Each episode's camera is off by that jitter."""
+    left_m = CAB_OFFSET_M[1] + scenario.camera.position_m[1]
+    tolerance_m = max(PLACEMENT_TOLERANCE_M, scenario.camera.jitter_position_m)
+    return CameraPlacement(float(left_m), float(tolerance_m))
 
 
 @dataclass
