@@ -18,10 +18,11 @@ import time
 import numpy as np
 
 from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
 from vibrack.geometry.evaluation import score_method
 from vibrack.geometry.robust_method import solve_single_frame
 from vibrack.geometry.sequence import SequenceSolver
-from vibrack.geometry.synthetic import cab_sequence, random_view
+from vibrack.geometry.synthetic import CabRig, cab_sequence, random_view
 from vibrack.track import FILTERS, per_second_mean
 
 NOISE_LEVELS_PX = (0.0, 0.5, 1.0, 2.0, 3.0)
@@ -36,16 +37,28 @@ def accuracy_table(n_views: int, n_seq: int, seq_len: int, seed: int) -> str:
         rng = np.random.default_rng([seed, int(noise * 10), 1])
         views = [[random_view(rng, noise)] for _ in range(n_views)]
         rng = np.random.default_rng([seed, int(noise * 10), 2])
-        seqs = [cab_sequence(rng, seq_len, noise, sequence=f"cab{i}") for i in range(n_seq)]
-        for regime, data in (("single frame", views), ("cab sequence", seqs)):
-            for method in ("paper", "robust"):
-                s = score_method(data, method).summary()
-                stats = " | ".join(
-                    f"{s[k]:.2f}" for k in ("mean_deg", "median_deg", "p95_deg", "max_deg")
-                )
-                rows.append(
-                    f"| {regime} | {noise:g} | {method} | {stats} | {100 * s['failure_rate']:.1f} % |"
-                )
+        rigs = []
+        seqs = []
+        for i in range(n_seq):
+            rigs.append(CabRig.random(rng))  # the same draws cab_sequence would make
+            seqs.append(cab_sequence(rng, seq_len, noise, rig=rigs[-1], sequence=f"cab{i}"))
+        # the camera's offset from the arm as taped at installation: true + 5 cm 1-sigma
+        tape = np.random.default_rng([seed, int(noise * 10), 3])
+        placed = [
+            CameraPlacement(float(r.position[1] + tape.normal(0.0, PLACEMENT_TOLERANCE_M)))
+            for r in rigs
+        ]
+        runs = [("single frame", views, m, None) for m in ("paper", "robust")]
+        runs += [("cab sequence", seqs, m, None) for m in ("paper", "robust")]
+        runs.append(("cab sequence", seqs, "robust + placement", placed))
+        for regime, data, method, placements in runs:
+            s = score_method(data, method.split()[0], placements=placements).summary()
+            stats = " | ".join(
+                f"{s[k]:.2f}" for k in ("mean_deg", "median_deg", "p95_deg", "max_deg")
+            )
+            rows.append(
+                f"| {regime} | {noise:g} | {method} | {stats} | {100 * s['failure_rate']:.1f} % |"
+            )
     return "\n".join(rows)
 
 

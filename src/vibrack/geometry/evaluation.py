@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry.camera import CameraPlacement
 from vibrack.geometry.result import AngleResult
 from vibrack.geometry.solvers import AngleEstimator
 from vibrack.geometry.synthetic import SyntheticFrame
@@ -51,19 +52,23 @@ class MethodScore:
 
 
 def score_method(
-    sequences: Sequence[Sequence[SyntheticFrame]], method: str, keep_results: bool = False
+    sequences: Sequence[Sequence[SyntheticFrame]],
+    method: str,
+    keep_results: bool = False,
+    placements: Sequence[CameraPlacement | None] | None = None,
 ) -> MethodScore:
     """Run ``method`` over each sequence with a fresh estimator and score every frame.
 
     Frames keep their ``sequence`` key (a cab sequence is fused; an isolated frame,
-    key None, is solved alone).
+    key None, is solved alone).  ``placements``: one measured camera placement per
+    sequence (or None), given to the robust solver.
     """
     errors: list[float] = []
     failures: Counter = Counter()
     results: list[AngleResult] = []
     elapsed = 0.0
-    for frames in sequences:
-        est = AngleEstimator(method)
+    for i, frames in enumerate(sequences):
+        est = AngleEstimator(method, placement=placements[i] if placements else None)
         for fr in frames:
             t0 = time.perf_counter()
             res = est.solve(fr.obs)

@@ -57,7 +57,12 @@ PRINCIPAL_POINT_PRIOR_SIGMA = 0.03
 LOG_FOCAL_PRIOR_SIGMA = 0.5
 ROTATION_PRIOR_SIGMA_RAD = 0.3
 ARM_PLANE_PRIOR_SIGMA_M = 2.0
-HUBER_PX = 3.0
+#: Huber threshold of the fused fits (pixels).  The shipped detector's errors are
+#: heavy-tailed: median 0.8-1.0 px on visible keypoints, 3-4 px (p90 9-15) on the ~18 %
+#: hidden behind the rack's own rods or a passer-by, with no lower confidence to tell
+#: them apart (seeds 2024, 4242, 5151, 9001).  1.5 px keeps those from dragging the fit:
+#: against 3 px, mean error 0.57 -> 0.50 deg, hold 1.88 -> 1.41 deg on seed 2024.
+HUBER_PX = 1.5
 #: buffer sizes at which all buffered frames are relinearised: every frame up to 8
 #: (the first frames decide f; at the home pose f and theta are coupled and one frame
 #: alone can be far off: tests/geometry/test_sequence_gates.py), then doubling
