@@ -33,7 +33,9 @@ def cache(seed: int, out: Path, runs: int, seconds: float, scenario: Path | None
     sc = load_scenario(scenario, seed=seed)
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
     detect = detector_keypoints(rack_detector(Path(DEFAULT_WEIGHTS), refiner_path(DEFAULT_REFINER)))
-    rec: dict[str, list] = {k: [] for k in ["run", "t", "phase", "insertion", "truth", "kp", "kp2d", "kp3d", "size"]}
+    rec: dict[str, list] = {
+        k: [] for k in ["run", "t", "phase", "insertion", "truth", "kp", "kp2d", "kp3d", "size"]
+    }
     for run in range(runs):
         for frame in SimulatorSource(sc, episode=run):
             sim = frame.meta["sim"]
