@@ -23,12 +23,13 @@ import numpy as np
 
 
 def cache(seed: int, out: Path, runs: int, seconds: float, scenario: Path | None) -> None:
+    """Run ``vibrack evaluate``'s loop (``evaluate_runs``) and keep every frame's keypoints."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     from vibrack.cli.core import DEFAULT_REFINER, refiner_path
     from vibrack.detect.runtime import DEFAULT_WEIGHTS, rack_detector
+    from vibrack.evaluate.run import evaluate_runs
     from vibrack.pipeline import detector_keypoints
     from vibrack.sim.scenario import load_scenario
-    from vibrack.sources import SimulatorSource
 
     sc = load_scenario(scenario, seed=seed)
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
@@ -36,22 +37,21 @@ def cache(seed: int, out: Path, runs: int, seconds: float, scenario: Path | None
     rec: dict[str, list] = {
         k: [] for k in ["run", "t", "phase", "insertion", "truth", "kp", "kp2d", "kp3d", "size"]
     }
-    for run in range(runs):
-        for frame in SimulatorSource(sc, episode=run):
-            sim = frame.meta["sim"]
-            kp = detect(frame)[0]
-            rec["run"].append(run)
-            rec["t"].append(frame.t_s)
-            rec["phase"].append(sim.phase)
-            rec["insertion"].append(sim.insertion)
-            rec["truth"].append(sim.angle_deg)
-            rec["kp"].append(np.full((10, 3), np.nan) if kp is None else kp)
-            rec["kp2d"].append(sim.labels.keypoints_2d)
-            rec["kp3d"].append(sim.labels.keypoints_3d_cam)
-            rec["size"].append(frame.image.shape[1::-1])
-        print(f"run {run + 1}/{runs} cached", flush=True)
+
+    def keep(frame, kp, _box, score) -> None:
+        labels = frame.meta["sim"].labels
+        for key, value in (
+            ("run", score.run), ("t", score.t_s), ("phase", score.phase),
+            ("insertion", score.insertion), ("truth", score.truth_deg),
+            ("kp", np.full((10, 3), np.nan) if kp is None else kp),
+            ("kp2d", labels.keypoints_2d), ("kp3d", labels.keypoints_3d_cam),
+            ("size", frame.image.shape[1::-1]),
+        ):  # fmt: skip
+            rec[key].append(value)
+
+    evaluate_runs(sc, runs, detect, on_frame=keep)
     np.savez(out, seed=seed, **{k: np.array(v) for k, v in rec.items()})
-    print(f"wrote {out}")
+    print(f"wrote {out} ({len(rec['run'])} frames)")
 
 
 def replay(path: Path, placement: bool, worst: int, scenario: Path | None) -> dict:
@@ -59,6 +59,7 @@ def replay(path: Path, placement: bool, worst: int, scenario: Path | None) -> di
     from vibrack.evaluate.run import FrameScore, RunResult, abs_err_deg, table1, table2
     from vibrack.geometry import AngleEstimator
     from vibrack.keypoints import RackObservation
+    from vibrack.pipeline import keypoint_weights
     from vibrack.sim.model import installed_camera_placement
     from vibrack.sim.scenario import load_scenario
     from vibrack.track import OneEuroAngleFilter
@@ -75,7 +76,7 @@ def replay(path: Path, placement: bool, worst: int, scenario: Path | None) -> di
         kp, (W, H), t = z["kp"][i], z["size"][i], float(z["t"][i])
         angle, reason = None, "no_rack"
         if not np.isnan(kp).all():
-            conf = np.where(kp[:, 2] >= 0.3, np.clip(kp[:, 2], 0, 1), 0.0)
+            conf = keypoint_weights(kp)
             obs = RackObservation(kp[:, :2], conf, (int(W), int(H)), sequence=f"run{run}", t=t)
             r = est.solve(obs)
             angle, reason = (r.angle_deg, None) if r.ok else (None, r.reason)

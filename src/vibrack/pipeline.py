@@ -92,6 +92,16 @@ def detector_keypoints(detector) -> KeypointsFn:
     return fn
 
 
+#: keypoints the detector is less sure of than this count as missing
+MIN_KEYPOINT_CONF = 0.3
+
+
+def keypoint_weights(kp: np.ndarray, min_conf: float = MIN_KEYPOINT_CONF) -> np.ndarray:
+    """(10,) solver weights of detected keypoints (10, 3): the confidence, clipped to
+    [0, 1], and 0 below ``min_conf`` (the point is left out)."""
+    return np.where(kp[:, 2] >= min_conf, np.clip(kp[:, 2], 0, 1), 0.0)
+
+
 def oracle_keypoints(frame: Frame):
     """Exact keypoints of a simulated frame (visibility > 0 as confidence 1)."""
     lab = frame.meta["sim"].labels
@@ -119,7 +129,7 @@ class AnglePipeline:
         method: str = "robust",
         sequence: str = "camera",
         smoothing: str = "one_euro",
-        min_keypoint_conf: float = 0.3,
+        min_keypoint_conf: float = MIN_KEYPOINT_CONF,
         placement: CameraPlacement | None = None,
     ):
         self.keypoints_from = keypoints_from
@@ -136,7 +146,7 @@ class AnglePipeline:
                 "no_rack", "no rack detected in this frame", method=self.estimator.method
             )
         else:
-            conf = np.where(kp[:, 2] >= self.min_conf, np.clip(kp[:, 2], 0, 1), 0.0)
+            conf = keypoint_weights(kp, self.min_conf)
             obs = RackObservation(
                 kp[:, :2], conf, (W, H), id=frame.index, sequence=self.sequence, t=frame.t_s
             )
@@ -183,6 +193,7 @@ __all__ = [
     "FrameEstimate",
     "SecondEstimate",
     "detector_keypoints",
+    "keypoint_weights",
     "oracle_keypoints",
     "per_second",
     "run_pipeline",

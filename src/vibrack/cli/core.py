@@ -41,6 +41,20 @@ def user_errors(missing_extra: str):
         fail(f"{missing_extra} ({err})")
 
 
+def placement_option(left_of_arm_m: float | None, tolerance_m: float | None = None):
+    """The --camera-left-of-arm-m option as a ``CameraPlacement`` (None when not given);
+    a value that is not metres is a one-line error."""
+    from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
+
+    if left_of_arm_m is None:
+        return None
+    try:
+        tol = PLACEMENT_TOLERANCE_M if tolerance_m is None else tolerance_m
+        return CameraPlacement(left_of_arm_m, tol)
+    except ValueError as err:
+        fail(f"--camera-left-of-arm-m / --placement-tolerance-m: {err}")
+
+
 #: help of every command's --refiner option
 REFINER_HELP = "keypoint refiner ONNX (second stage), or none to run the pose model alone"
 DEFAULT_REFINER = "weights/rack_refine.onnx"

@@ -8,8 +8,16 @@ from typing import Annotated
 
 import typer
 
-from vibrack.cli.core import DEFAULT_REFINER, REFINER_HELP, app, fail, refiner_path, user_errors
-from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
+from vibrack.cli.core import (
+    DEFAULT_REFINER,
+    REFINER_HELP,
+    app,
+    fail,
+    placement_option,
+    refiner_path,
+    user_errors,
+)
+from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M
 
 
 @app.command()
@@ -46,12 +54,7 @@ def estimate(
     """Video / images / stream -> per-frame and per-second rack angles (JSON lines)."""
     if method not in ("robust", "paper"):
         fail(f"unknown method {method!r}: choose robust or paper")
-    placement = None
-    if camera_left_of_arm_m is not None:
-        try:
-            placement = CameraPlacement(camera_left_of_arm_m, placement_tolerance_m)
-        except ValueError as err:
-            fail(f"--camera-left-of-arm-m / --placement-tolerance-m: {err}")
+    placement = placement_option(camera_left_of_arm_m, placement_tolerance_m)
     if not weights.is_file():
         fail(f"{weights}: no such model (export one with vibrack export, or give --weights)")
     with user_errors("the detector needs its extra: pip install -e '.[detect]'"):

@@ -8,7 +8,15 @@ from typing import Annotated
 
 import typer
 
-from vibrack.cli.core import DEFAULT_REFINER, REFINER_HELP, app, fail, refiner_path, user_errors
+from vibrack.cli.core import (
+    DEFAULT_REFINER,
+    REFINER_HELP,
+    app,
+    fail,
+    placement_option,
+    refiner_path,
+    user_errors,
+)
 
 vehicles_app = typer.Typer(help="Vehicle tokens for the monitoring server.", no_args_is_help=True)
 app.add_typer(vehicles_app, name="vehicles")
@@ -144,8 +152,7 @@ def terminal(
     if not oracle and (weights is None or not weights.is_file()):
         fail("give --weights MODEL.onnx for the camera (or --oracle on the simulator)")
     real = camera is not None
-    if camera_left_of_arm_m is not None and not abs(camera_left_of_arm_m) < 20.0:
-        fail(f"--camera-left-of-arm-m {camera_left_of_arm_m}: give metres, |d| < 20")
+    measured = placement_option(camera_left_of_arm_m)
     if real and (gnss_port is None or device_port is None or origin is None or oracle):
         fail("a real machine needs --camera, --gnss-port, --device-port, --origin and --weights")
     if real:
@@ -158,7 +165,6 @@ def terminal(
     ):
         import time
 
-        from vibrack.geometry import CameraPlacement
         from vibrack.pipeline import AnglePipeline, detector_keypoints, oracle_keypoints
         from vibrack.sim.model import installed_camera_placement
         from vibrack.sim.scenario import Scenario
@@ -169,11 +175,8 @@ def terminal(
 
         sc = Scenario(seed=seed, frames=int(seconds * 2.0))
         layer_m = sc.block.layer_m
-        placement = installed_camera_placement(sc)
-        if camera_left_of_arm_m is not None:
-            placement = CameraPlacement(camera_left_of_arm_m)
-        elif real:
-            placement = None  # not measured: the solver finds it from the images
+        # the simulated machine's camera placement is known; a real one's only if taped
+        placement = measured or (None if real else installed_camera_placement(sc))
         if oracle:
             keypoints = oracle_keypoints
         else:

@@ -23,7 +23,7 @@ import numpy as np
 from vibrack.geometry import AngleEstimator, CameraPlacement
 from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.keypoints import RackObservation
-from vibrack.pipeline import oracle_keypoints
+from vibrack.pipeline import keypoint_weights, oracle_keypoints
 from vibrack.sim.scenario import Scenario
 from vibrack.sources import SimulatorSource
 from vibrack.track import OneEuroAngleFilter, per_second_mean
@@ -80,7 +80,7 @@ def evaluate_runs(
             reason = "no_rack"
             if kp is not None:
                 H, W = frame.image.shape[:2]
-                conf = np.where(kp[:, 2] >= 0.3, np.clip(kp[:, 2], 0, 1), 0.0)
+                conf = keypoint_weights(kp)
                 obs = RackObservation(kp[:, :2], conf, (W, H), sequence=f"run{run}", t=frame.t_s)
                 r, p = robust.solve(obs), paper.solve(RackObservation(kp[:, :2], conf, (W, H)))
                 reason = None if r.ok else r.reason
