@@ -157,3 +157,35 @@ def test_shipped_refiner_brings_keypoints_closer_on_fixed_frames():
     e0, e1 = float(np.mean(err_plain)), float(np.mean(err_refined))
     assert e1 < 0.7 * e0, (e0, e1)
     assert e1 < 5.0, (e0, e1)
+
+
+@pytest.mark.skipif(not SHIPPED_REFINER.is_file(), reason="no shipped refiner")
+def test_mirror_averaging_makes_the_refiner_left_right_equivariant():
+    """Refining a mirrored frame (keypoints mirrored and relabelled with FLIP_IDX) gives
+    the mirror of the refined frame, to float precision: the network's own left-right
+    bias cancels.  Without the averaging it does not (the measured bias, over 0.1 px)."""
+    from vibrack.rack import FLIP_IDX
+    from vibrack.sim.scenario import Scenario
+    from vibrack.sources import SimulatorSource
+
+    frame = next(iter(SimulatorSource(Scenario(seed=4242, frames=1))))
+    lab = frame.meta["sim"].labels
+    img, W = frame.image, frame.image.shape[1]
+    rng = np.random.default_rng(0)
+    kp = np.column_stack([lab.keypoints_2d[:, :2] + rng.normal(0, 3, (10, 2)), np.ones(10)])
+    box = np.asarray(lab.box_xyxy, float)
+
+    def mirrored(points):  # pixel centres: x -> W - 1 - x, keypoint k shows FLIP_IDX[k]
+        out = points[list(FLIP_IDX)].copy()
+        out[:, 0] = W - 1 - out[:, 0]
+        return out
+
+    box_m = np.array([W - 1 - box[2], box[1], W - 1 - box[0], box[3]])
+    gaps = {}
+    for mirror in (True, False):
+        ref = KeypointRefiner(SHIPPED_REFINER, mirror=mirror)
+        a = ref.refine(img, kp, box)
+        b = ref.refine(np.ascontiguousarray(img[:, ::-1]), mirrored(kp), box_m)
+        gaps[mirror] = float(np.abs(mirrored(a)[:, :2] - b[:, :2]).max())
+    assert gaps[True] < 1e-3, gaps
+    assert gaps[False] > 0.1, gaps

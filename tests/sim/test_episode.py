@@ -88,3 +88,18 @@ def test_visibility_on_a_staged_occlusion():
     far = kp.copy()
     far[target] += fr.camera.R_wc[:, 0] * 50.0
     assert label_rack(fr.camera, far, tips, depth).keypoints_2d[target, 2] == 0
+
+
+def test_insertion_angles_stay_in_a_given_range():
+    """random_angle_range_deg (end-on training data) bounds every drawn insertion angle."""
+    import pytest
+
+    from vibrack.sim.controller import plan_block
+
+    sc = Scenario(vibration={"random_angle_range_deg": (60.0, 85.0)})
+    angles = [p.rack_angle_deg for p in plan_block(sc, np.random.default_rng(0))]
+    assert len(angles) >= 6 and min(angles) >= 60.0 and max(angles) <= 85.0
+    default = [p.rack_angle_deg for p in plan_block(Scenario(), np.random.default_rng(0))]
+    assert min(default) < 0 < max(default)  # the whole rotator range otherwise
+    with pytest.raises(ValueError, match="random_angle_range_deg"):
+        Scenario(vibration={"random_angle_range_deg": (85.0, 60.0)})

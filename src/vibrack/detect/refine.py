@@ -13,6 +13,15 @@ each predicted point and regresses where in the patch the junction is:
 It runs ``iterations`` times (each pass re-centres the patch), batched over the 10
 points, in ONNX Runtime (no torch at run time).  Training: ``vibrack.detect.refine_train``.
 
+Mirror averaging (on by default): each patch is also refined mirrored left-right, as
+the keypoint its mirror image shows (``rack.FLIP_IDX``, the pairing the training's
+flips use), and the two offsets are averaged, the mirrored one with its x negated.
+The network's own left-right bias cancels; a pose held still had the same junction
+~1 px off in every frame, which no temporal filter removes.  Measured on cached
+detections of seeds 2024 / 5151 / 9001 (``benchmarks/cached_detections.py``): mean
+angle error 0.50 / 0.47 / 0.81 -> 0.41 / 0.42 / 0.76 deg, filtered hold 1.22 / 1.53 /
+1.98 -> 1.01 / 1.12 / 1.62 deg, for one more batch of ten 64-px patches (~1 ms).
+
 Conventions: pixel coordinates as in RACK_GEOMETRY.md (origin at the centre of the
 top-left pixel); keypoints (10, 3) x, y, confidence; the confidence is kept as the pose
 model gave it (the refiner moves points, it does not vouch for them).
@@ -26,7 +35,7 @@ import cv2
 import numpy as np
 
 from vibrack.detect.onnx_detector import DetectorError, RackDetection, open_session
-from vibrack.rack import NUM_KEYPOINTS
+from vibrack.rack import FLIP_IDX, NUM_KEYPOINTS
 
 #: side of the refiner's input (pixels)
 PATCH_PX = 64
@@ -74,11 +83,18 @@ class KeypointRefiner:
     Args:
         path: ``rack_refine.onnx`` (``vibrack train-refiner`` writes one).
         iterations: passes per frame.
+        mirror: also refine each patch mirrored and average (see the module text).
         threads: ONNX Runtime intra-op threads (1: ten 64-px patches are ~1 ms of work,
             and a second thread pool beside the pose model's costs more than it saves).
     """
 
-    def __init__(self, path: str | Path, iterations: int = ITERATIONS, threads: int = 1):
+    def __init__(
+        self,
+        path: str | Path,
+        iterations: int = ITERATIONS,
+        threads: int = 1,
+        mirror: bool = True,
+    ):
         path = Path(path)
         if not path.is_file():
             raise DetectorError(
@@ -98,12 +114,22 @@ class KeypointRefiner:
             )
         self.input_name = inp.name
         self.iterations = iterations
+        self.mirror = mirror
 
     def offsets(self, patches_bgr: np.ndarray, kp_index: np.ndarray) -> np.ndarray:
         """(n, 2) offsets in half-patch units for patches of keypoints ``kp_index`` (n,)."""
+        n = len(patches_bgr)
+        kp_index = np.asarray(kp_index)
+        if self.mirror:
+            # one run over the patches and their mirror images (2n rows)
+            patches_bgr = np.concatenate([patches_bgr, patches_bgr[:, :, ::-1]])
+            kp_index = np.concatenate([kp_index, np.asarray(FLIP_IDX)[kp_index]])
         (pred,) = self.session.run(None, {self.input_name: to_blob(patches_bgr)})
-        pred = pred.reshape(len(patches_bgr), NUM_KEYPOINTS, 2)
-        return pred[np.arange(len(kp_index)), kp_index]
+        pred = pred.reshape(len(patches_bgr), NUM_KEYPOINTS, 2)[np.arange(len(kp_index)), kp_index]
+        if not self.mirror:
+            return pred
+        mirrored = pred[n:] * np.array([-1.0, 1.0])  # back into the unmirrored patch
+        return (pred[:n] + mirrored) / 2
 
     def refine(
         self, image_bgr: np.ndarray, keypoints: np.ndarray, box_xyxy: np.ndarray

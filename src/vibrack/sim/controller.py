@@ -45,8 +45,9 @@ def plan_block(scenario: Scenario, rng: np.random.Generator) -> list[InsertionPo
     With the rows across the arm (theta near 0) the six rods of a 2 x 3 rack cover
     L x W; neighbouring insertions are spaced so that the gap between the nearest rods
     of two insertions is at most spacing_factor * R.  With ``random_angles`` the angle
-    of each point is drawn in the rotator range (training data); otherwise it keeps the
-    rows parallel to the block's long side.
+    of each point is drawn in the rotator range, 5 degrees off its end stops, or in
+    ``random_angle_range_deg`` (training data); otherwise it keeps the rows parallel to
+    the block's long side.
     """
     b, v = scenario.block, scenario.vibration
     dims = scenario.rack.dims()
@@ -56,11 +57,18 @@ def plan_block(scenario: Scenario, rng: np.random.Generator) -> list[InsertionPo
     xs = np.arange(b.near_m, b.far_m + 1e-9, step_across)
     ys = np.arange(-b.half_width_m, b.half_width_m + 1e-9, step_along)
     lo, hi = scenario.machine.rotator_range_deg
+    margin = 5.0  # keep insertions off the rotator's end stops
+    if v.random_angle_range_deg is not None:
+        lo, hi = (
+            max(lo + margin, v.random_angle_range_deg[0]),
+            min(hi - margin, v.random_angle_range_deg[1]),
+        )
+        margin = 0.0
     points = []
     for i, x in enumerate(xs):
         for y in ys if i % 2 == 0 else ys[::-1]:
             if v.random_angles:
-                angle = float(rng.uniform(lo + 5, hi - 5))
+                angle = float(rng.uniform(lo + margin, hi - margin))
             else:
                 angle = float(np.rad2deg(-np.arctan2(y, x)))  # rows stay along the block's y
             dwell = float(rng.uniform(*v.dwell_s))

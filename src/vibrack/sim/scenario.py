@@ -92,6 +92,18 @@ class VibrationConfig(_Strict):
     depth_into_previous_m: float = Field(0.1, ge=0)
     travel_clearance_m: float = Field(0.6, gt=0)
     random_angles: bool = True
+    #: with random_angles, insertion angles are drawn in this range (degrees) instead of
+    #: the rotator's; training data for a part of the half-turn (e.g. end-on views)
+    random_angle_range_deg: tuple[float, float] | None = None
+
+    @model_validator(mode="after")
+    def _angle_range(self) -> VibrationConfig:
+        r = self.random_angle_range_deg
+        if r is not None and not -90.0 <= r[0] < r[1] <= 90.0:
+            raise ValueError(
+                "vibration random_angle_range_deg must be [lo, hi] with -90 <= lo < hi <= 90"
+            )
+        return self
 
 
 class SensorNoise(_Strict):
