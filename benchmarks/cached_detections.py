@@ -5,7 +5,7 @@ to the geometry only needs the keypoints again.  This caches them once per seed 
 replays the robust solver over the cache in a few seconds, scoring exactly as
 ``vibrack evaluate`` does (same runs, same confidence threshold, Table 1 / Table 2)::
 
-    python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz
+    python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz [--weights X.onnx]
     python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--worst 6]
 
 The cache holds, per frame: run, t (s), phase, insertion, true angle (deg), detected
@@ -22,7 +22,14 @@ from pathlib import Path
 import numpy as np
 
 
-def cache(seed: int, out: Path, runs: int, seconds: float, scenario: Path | None) -> None:
+def cache(
+    seed: int,
+    out: Path,
+    runs: int,
+    seconds: float,
+    scenario: Path | None,
+    weights: Path | None = None,
+) -> None:
     """Run ``vibrack evaluate``'s loop (``evaluate_runs``) and keep every frame's keypoints."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     from vibrack.cli.core import DEFAULT_REFINER, refiner_path
@@ -33,7 +40,9 @@ def cache(seed: int, out: Path, runs: int, seconds: float, scenario: Path | None
 
     sc = load_scenario(scenario, seed=seed)
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
-    detect = detector_keypoints(rack_detector(Path(DEFAULT_WEIGHTS), refiner_path(DEFAULT_REFINER)))
+    detect = detector_keypoints(
+        rack_detector(Path(weights or DEFAULT_WEIGHTS), refiner_path(DEFAULT_REFINER))
+    )
     rec: dict[str, list] = {
         k: [] for k in ["run", "t", "phase", "insertion", "truth", "kp", "kp2d", "kp3d", "size"]
     }
@@ -115,7 +124,7 @@ def replay(path: Path, placement: bool, worst: int, scenario: Path | None) -> di
             print(
                 f"  failed     run {f.run} t {f.t_s:5.1f} s  truth {f.truth_deg:6.1f}  {f.reason}"
             )
-    return {"table1": total, "hold": hold}
+    return {"table1": total, "hold": hold, "result": result}
 
 
 def main() -> None:
@@ -127,6 +136,7 @@ def main() -> None:
     c.add_argument("--runs", type=int, default=3)
     c.add_argument("--seconds", type=float, default=60.0)
     c.add_argument("--scenario", type=Path, default=None)
+    c.add_argument("--weights", type=Path, default=None, help="a pose ONNX (default: shipped)")
     r = sub.add_parser("replay", help="the robust solver over a cache, scored as vibrack evaluate")
     r.add_argument("cache", type=Path)
     r.add_argument("--no-placement", action="store_true", help="the ablation")
@@ -134,7 +144,7 @@ def main() -> None:
     r.add_argument("--scenario", type=Path, default=None, help="the scenario the cache came from")
     a = ap.parse_args()
     if a.cmd == "cache":
-        cache(a.seed, a.out, a.runs, a.seconds, a.scenario)
+        cache(a.seed, a.out, a.runs, a.seconds, a.scenario, a.weights)
     else:
         if not a.cache.is_file():
             ap.error(f"{a.cache}: no such cache (make one with the cache command)")

@@ -92,3 +92,28 @@ def test_the_angle_uncertainty_includes_the_camera_and_falls_as_frames_fuse():
                 z.append(abs(rack_angle_error_deg(r.angle_deg, fr.angle_deg)) / r.angle_std_deg)
     assert np.median(first) > 3.0 and np.median(first) > 4 * np.median(later)
     assert 0.2 < np.median(z) < 2.0  # the errors are of the size the sigma says
+
+
+def test_a_doubtful_frame_that_jumps_is_refused_and_not_fused():
+    """A poor fit (RMS > 4 px) whose theta is > 8 deg from the answer half a second
+    earlier is refused as ``implausible_jump`` (the rotator cannot turn that fast);
+    the same frame with a time outside the 1-s window is answered."""
+    rng = np.random.default_rng(44)
+    frames = cab_sequence(rng, 160, 1.0, sequence="c")
+    est = AngleEstimator()
+    for fr in frames[:30]:
+        assert est.solve(fr.obs).ok
+    last = frames[29]
+    far = next(
+        f
+        for f in frames[30:] + frames[:29]
+        if abs(rack_angle_error_deg(f.angle_deg, last.angle_deg)) > 15
+    )
+    noisy = replace(far.obs, xy=far.obs.xy + rng.normal(0, 6.0, far.obs.xy.shape))
+    fused = est.solve(last.obs).fused_frames
+    bad = est.solve(replace(noisy, t=last.obs.t + 0.5))
+    assert not bad.ok and bad.reason == "implausible_jump", (bad.reason, bad.rms_px)
+    again = est.solve(last.obs)
+    assert again.ok and again.fused_frames == fused + 1  # the refused frame was not fused
+    late = est.solve(replace(noisy, t=last.obs.t + 5.0))
+    assert late.ok and abs(rack_angle_error_deg(late.angle_deg, far.angle_deg)) < 5.0

@@ -16,7 +16,8 @@ class AngleResult:
         status: "ok" or "failed".
         angle_deg: rack angle theta in (-90, 90], None when failed.
         reason: failure code (``vp_at_infinity``, ``obtuse_triangle``,
-            ``missing_keypoints``, ``coincident_keypoints``, ``invalid_input``, ...).
+            ``missing_keypoints``, ``coincident_keypoints``, ``inconsistent_keypoints``,
+            ``implausible_jump``, ``invalid_input``, ...).
         message: a human sentence about the failure.
         focal_px, principal_point: the camera used for this frame.
         method: "paper" or "robust".

@@ -35,6 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from vibrack.errors import GeometryDegenerate
+from vibrack.geometry.angles import wrap_rack_angle_deg
 from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
 from vibrack.geometry.least_squares import huber_weights, rodrigues_batch
 from vibrack.geometry.outliers import fit_level_without_outliers, without_points
@@ -89,6 +90,14 @@ MAX_ANSWER_RMS_FRACTION = 0.1
 OUTLIER_CHECK_AFTER = 8
 #: a warm start from the previous frame with an RMS below this is not second-guessed
 GOOD_RMS_PX = 4.0
+#: a doubtful frame (fused RMS > CHECK_RMS_PX) whose theta is more than this (deg) from
+#: the previous answer, less than JUMP_WINDOW_S earlier, is refused (``implausible_jump``)
+#: and not fused: the rotator turns at most ~12 deg/s, and what jumps is a rack hidden on
+#: both sides whose points were guessed onto the occluders (seed 3131: 19.9 and 8.6 deg
+#: off at RMS 18 and 7 px).  Over cached detections of seeds 2024, 4242, 5151, 8181, 9001
+#: and 3131 it refused those two frames and no other.
+MAX_DOUBTFUL_JUMP_DEG = 8.0
+JUMP_WINDOW_S = 1.0
 N_SHARED = 7
 
 
@@ -121,6 +130,7 @@ class SequenceSolver(RestartCandidates):
         self.prior_mean = np.zeros(N_SHARED)
         self.frames_fused = 0
         self.last: RackPoseFit | None = None
+        self.last_t: float | None = None  # the last answer's time (s), if frames have times
         self.buffer: list[tuple[RackObservation, RackPoseFit, RackPoseFit | None]] = []
         self._pp_prior: tuple[float, float] = (0.0, 0.0)
         self.settled = False  # True once the last relinearisation is done
@@ -207,13 +217,30 @@ class SequenceSolver(RestartCandidates):
                 self._refuse_inconsistent(obs)
             if self.camera_known:
                 self._refuse_unexplained(obs, fit)
+            self._refuse_jump(obs, fit)
         if not self.settled and self._buffer(obs, fit):
             fit = self._solve_local(obs, fit)  # the state was just re-solved
         elif fit.rms_px <= self._gate_px([fit.rms_px for _, fit, _ in self.buffer]):
             fit = self._fuse(obs, fit)
         std = self.angle_std_with_camera_deg(obs, fit)
         self.last = replace(fit, outliers=dropped, angle_std_deg=std)
+        self.last_t = obs.t
         return self.last
+
+    def _refuse_jump(self, obs: RackObservation, fit: RackPoseFit) -> None:
+        """Raise ``implausible_jump`` for a doubtful frame far from the last answer
+        (MAX_DOUBTFUL_JUMP_DEG within JUMP_WINDOW_S; frames without times are not checked)."""
+        if self.last is None or obs.t is None or self.last_t is None:
+            return
+        if not 0.0 <= obs.t - self.last_t <= JUMP_WINDOW_S:
+            return
+        jump = abs(float(wrap_rack_angle_deg(fit.rack_angle_deg - self.last.rack_angle_deg)))
+        if jump > MAX_DOUBTFUL_JUMP_DEG:
+            raise GeometryDegenerate(
+                "implausible_jump",
+                f"theta moved {jump:.0f} deg in {obs.t - self.last_t:.1f} s on a poor fit "
+                f"(RMS {fit.rms_px:.1f} px): a rack hidden by something in front",
+            )
 
     def angle_std_with_camera_deg(self, obs: RackObservation, fit: RackPoseFit) -> float:
         """1-sigma of theta at 1 px keypoint noise including the camera's own
