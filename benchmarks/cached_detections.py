@@ -5,7 +5,7 @@ to the geometry only needs the keypoints again.  This caches them once per seed 
 replays the robust solver over the cache in a few seconds, scoring exactly as
 ``vibrack evaluate`` does (same runs, same confidence threshold, Table 1 / Table 2)::
 
-    python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz [--weights X.onnx]
+    python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz [--weights X.onnx] [--no-mirror]
     python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--worst 6]
 
 The cache holds, per frame: run, t (s), phase, insertion, true angle (deg), detected
@@ -29,6 +29,7 @@ def cache(
     seconds: float,
     scenario: Path | None,
     weights: Path | None = None,
+    mirror: bool = True,
 ) -> None:
     """Run ``vibrack evaluate``'s loop (``evaluate_runs``) and keep every frame's keypoints."""
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -41,7 +42,9 @@ def cache(
     sc = load_scenario(scenario, seed=seed)
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
     detect = detector_keypoints(
-        rack_detector(Path(weights or DEFAULT_WEIGHTS), refiner_path(DEFAULT_REFINER))
+        rack_detector(
+            Path(weights or DEFAULT_WEIGHTS), refiner_path(DEFAULT_REFINER), mirror=mirror
+        )
     )
     rec: dict[str, list] = {
         k: [] for k in ["run", "t", "phase", "insertion", "truth", "kp", "kp2d", "kp3d", "size"]
@@ -137,6 +140,7 @@ def main() -> None:
     c.add_argument("--seconds", type=float, default=60.0)
     c.add_argument("--scenario", type=Path, default=None)
     c.add_argument("--weights", type=Path, default=None, help="a pose ONNX (default: shipped)")
+    c.add_argument("--no-mirror", action="store_true", help="the refiner without mirror averaging")
     r = sub.add_parser("replay", help="the robust solver over a cache, scored as vibrack evaluate")
     r.add_argument("cache", type=Path)
     r.add_argument("--no-placement", action="store_true", help="the ablation")
@@ -144,7 +148,7 @@ def main() -> None:
     r.add_argument("--scenario", type=Path, default=None, help="the scenario the cache came from")
     a = ap.parse_args()
     if a.cmd == "cache":
-        cache(a.seed, a.out, a.runs, a.seconds, a.scenario, a.weights)
+        cache(a.seed, a.out, a.runs, a.seconds, a.scenario, a.weights, not a.no_mirror)
     else:
         if not a.cache.is_file():
             ap.error(f"{a.cache}: no such cache (make one with the cache command)")

@@ -16,11 +16,13 @@ points, in ONNX Runtime (no torch at run time).  Training: ``vibrack.detect.refi
 Mirror averaging (on by default): each patch is also refined mirrored left-right, as
 the keypoint its mirror image shows (``rack.FLIP_IDX``, the pairing the training's
 flips use), and the two offsets are averaged, the mirrored one with its x negated.
-The network's own left-right bias cancels; a pose held still had the same junction
-~1 px off in every frame, which no temporal filter removes.  Measured on cached
-detections of seeds 2024 / 5151 / 9001 (``benchmarks/cached_detections.py``): mean
-angle error 0.50 / 0.47 / 0.81 -> 0.41 / 0.42 / 0.76 deg, filtered hold 1.22 / 1.53 /
-1.98 -> 1.01 / 1.12 / 1.62 deg, for one more batch of ten 64-px patches (~1 ms).
+The part of the network's error that is not mirror symmetric cancels; a pose held
+still had the same junction ~1 px off in every frame, which no temporal filter removes.
+Measured with the previous pose model on cached detections of seeds 2024 / 5151 / 9001
+(``benchmarks/cached_detections.py``, README): mean angle error 0.50 / 0.47 / 0.81 ->
+0.41 / 0.42 / 0.76 deg, filtered hold 1.22 / 1.53 / 1.98 -> 1.01 / 1.12 / 1.62 deg
+(the worst frame rose, 3.4 / 4.5 / 3.7 -> 4.4 / 6.0 / 6.7 deg), for one more batch
+of ten 64-px patches (~1 ms).
 
 Conventions: pixel coordinates as in RACK_GEOMETRY.md (origin at the centre of the
 top-left pixel); keypoints (10, 3) x, y, confidence; the confidence is kept as the pose

@@ -26,14 +26,17 @@ def rack_detector(
     track: bool = True,
     threads: int = 2,
     conf: float = 0.25,
+    mirror: bool = True,
 ):
     """A detector with ``detect(image_bgr) -> RackDetection | None`` and ``last_mode``.
 
     Raises:
         DetectorError: a model file that is missing or unusable (one line saying which).
+
+    ``mirror``: the refiner's mirror averaging (``KeypointRefiner``); off is the ablation.
     """
     det = OnnxRackDetector(weights, conf=conf, threads=threads)
     out = TrackedRackDetector(det) if track else det
     if refiner is not None:
-        out = RefinedRackDetector(out, KeypointRefiner(refiner))
+        out = RefinedRackDetector(out, KeypointRefiner(refiner, mirror=mirror))
     return out
