@@ -217,7 +217,8 @@ class SequenceSolver(RestartCandidates):
                 self._refuse_inconsistent(obs)
             if self.camera_known:
                 self._refuse_unexplained(obs, fit)
-            self._refuse_jump(obs, fit)
+                # not while the camera is still being found: then theta itself moves
+                self._refuse_jump(obs, fit)
         if not self.settled and self._buffer(obs, fit):
             fit = self._solve_local(obs, fit)  # the state was just re-solved
         elif fit.rms_px <= self._gate_px([fit.rms_px for _, fit, _ in self.buffer]):
