@@ -6,6 +6,8 @@ scale, data and budget) and CPU latency of the ONNX Runtime detector.
         --scale n --epochs 16 --imgsz 320
     # latency of one model: full frame vs track-and-crop, 2 threads
     python benchmarks/bench_detector.py latency --weights weights/rack_pose.onnx --images data/sim_val
+    # keypoint error on fixed frames of the rack end-on (tests/detect/test_end_on.py's)
+    python benchmarks/bench_detector.py end-on --weights weights/rack_pose.onnx OTHER.onnx
 
 Prints markdown tables (the README carries the latest, with the machine).
 """
@@ -106,6 +108,24 @@ def latency(args) -> None:
     print(f"| track and crop | {1e3 * crop:.1f} | {1 / crop:.1f} |")
 
 
+def end_on(args) -> None:
+    """Keypoint error on the fixed end-on frames (``detect.evaluate.END_ON_SETS``)."""
+    from vibrack.detect.evaluate import FAR_OFF_PX, end_on_keypoint_errors
+    from vibrack.detect.runtime import DEFAULT_REFINER, rack_detector
+
+    print(
+        f"| weights | refiner | frames | mean keypoint error px | frames > {FAR_OFF_PX:g} px off |"
+    )
+    print("|---|---|---|---|---|")
+    refiner = None if args.refiner == "none" else Path(args.refiner or DEFAULT_REFINER)
+    for w in args.weights:
+        s = end_on_keypoint_errors(rack_detector(w, refiner))
+        print(
+            f"| {w} | {refiner.name if refiner else 'none'} | {s['frames']} | "
+            f"{s['mean_err_px']:.2f} | {s['far_off_frames']} |"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -125,6 +145,10 @@ def main() -> None:
     lat.add_argument("--threads", type=int, default=2)
     lat.add_argument("--n", type=int, default=200)
     lat.set_defaults(fn=latency)
+    eo = sub.add_parser("end-on", help="keypoint error on fixed frames of the rack end-on")
+    eo.add_argument("--weights", type=Path, nargs="+", default=[Path("weights/rack_pose.onnx")])
+    eo.add_argument("--refiner", default=None, help="a refiner ONNX, or none (default: shipped)")
+    eo.set_defaults(fn=end_on)
     args = ap.parse_args()
     np.random.seed(0)
     args.fn(args)

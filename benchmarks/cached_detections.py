@@ -33,8 +33,7 @@ def cache(
 ) -> None:
     """Run ``vibrack evaluate``'s loop (``evaluate_runs``) and keep every frame's keypoints."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from vibrack.cli.core import DEFAULT_REFINER, refiner_path
-    from vibrack.detect.runtime import DEFAULT_WEIGHTS, rack_detector
+    from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS, rack_detector
     from vibrack.evaluate.run import evaluate_runs
     from vibrack.pipeline import detector_keypoints
     from vibrack.sim.scenario import load_scenario
@@ -42,9 +41,7 @@ def cache(
     sc = load_scenario(scenario, seed=seed)
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
     detect = detector_keypoints(
-        rack_detector(
-            Path(weights or DEFAULT_WEIGHTS), refiner_path(DEFAULT_REFINER), mirror=mirror
-        )
+        rack_detector(Path(weights or DEFAULT_WEIGHTS), DEFAULT_REFINER, mirror=mirror)
     )
     rec: dict[str, list] = {
         k: [] for k in ["run", "t", "phase", "insertion", "truth", "kp", "kp2d", "kp3d", "size"]
@@ -104,14 +101,18 @@ def replay(path: Path, placement: bool, worst: int, scenario: Path | None) -> di
                 smooth.update(t, angle),
                 None,
                 reason,
-            )  # fmt: skip
+            )
         )
     total = table1(result, int(z["run"].max()) + 1)[-1]["robust"]
     hold = table2(result)
+
+    def deg(v, fmt: str = ".2f") -> str:  # None: no answered frame / no hold in the runs
+        return "-" if v is None else format(v, fmt)
+
     print(
-        f"{path}: mean {total['mean']:.3f} deg, max {total['max']:.2f} deg, failures "
-        f"{100 * total['failure_rate']:.2f} %, hold {hold['hold_precision_deg']:.2f} / "
-        f"{hold['hold_precision_filtered_deg']:.2f} deg (frames / filtered)"
+        f"{path}: mean {deg(total['mean'], '.3f')} deg, max {deg(total['max'])} deg, failures "
+        f"{100 * total['failure_rate']:.2f} %, hold {deg(hold['hold_precision_deg'])} / "
+        f"{deg(hold['hold_precision_filtered_deg'])} deg (frames / filtered)"
     )
     scored = [
         (abs_err_deg(f.robust_deg, f.truth_deg), f)

@@ -103,3 +103,9 @@ def test_insertion_angles_stay_in_a_given_range():
     assert min(default) < 0 < max(default)  # the whole rotator range otherwise
     with pytest.raises(ValueError, match="random_angle_range_deg"):
         Scenario(vibration={"random_angle_range_deg": (85.0, 60.0)})
+    narrow = Scenario(
+        machine={"rotator_range_deg": (-45.0, 45.0)},
+        vibration={"random_angle_range_deg": (60.0, 85.0)},
+    )
+    with pytest.raises(ValueError, match="leaves no angle"):
+        plan_block(narrow, np.random.default_rng(0))

@@ -146,3 +146,47 @@ def evaluate_detector(
         "refiner": None if refiner is None else str(refiner),
         "refine_passes": refine_passes if refiner is not None else 0,
     }
+
+
+#: the fixed end-on frames: (insertion angle range, degrees; scenario seed), at 0.5 fps
+#: so most frames are holds (training used seeds 1000, 1300 and 1400-1402)
+END_ON_SETS = (((75.0, 85.0), 4343), ((-85.0, -75.0), 4344))
+#: a frame with a visible point farther off than this (pixels) counts as misplaced
+FAR_OFF_PX = 15.0
+
+
+def end_on_keypoint_errors(detector, frames_per_set: int = 30) -> dict:
+    """A detector (``detect(image) -> RackDetection | None``) on simulated frames of the
+    rack held end-on (|theta| 75-85 deg, where the near and far rods overlap).
+
+    Returns {"frames", "mean_err_px" (mean over frames of the mean error of the visible,
+    v = 2, points), "far_off_frames" (frames with no rack found or a visible point more
+    than FAR_OFF_PX off)}.  Renders with MuJoCo (``vibrack.sim``).
+    """
+    from vibrack.sim.scenario import Scenario
+    from vibrack.sources import SimulatorSource
+
+    per_frame, far_off, frames = [], 0, 0
+    for angle_range, seed in END_ON_SETS:
+        sc = Scenario(
+            seed=seed,
+            frames=frames_per_set,
+            fps=0.5,
+            vibration={"random_angle_range_deg": angle_range},
+        )
+        for frame in SimulatorSource(sc):
+            labels = frame.meta["sim"].labels
+            if labels.box_xyxy is None:
+                continue
+            frames += 1
+            det = detector.detect(frame.image)
+            if det is None:
+                far_off += 1
+                continue
+            gt = labels.keypoints_2d
+            vis = gt[:, 2] == 2
+            err = np.linalg.norm(det.keypoints[vis, :2] - gt[vis, :2], axis=1)
+            per_frame.append(float(err.mean()))
+            far_off += int(err.max() > FAR_OFF_PX)
+    mean = float(np.mean(per_frame)) if per_frame else float("nan")
+    return {"frames": frames, "mean_err_px": mean, "far_off_frames": far_off}

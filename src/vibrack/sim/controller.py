@@ -57,18 +57,19 @@ def plan_block(scenario: Scenario, rng: np.random.Generator) -> list[InsertionPo
     xs = np.arange(b.near_m, b.far_m + 1e-9, step_across)
     ys = np.arange(-b.half_width_m, b.half_width_m + 1e-9, step_along)
     lo, hi = scenario.machine.rotator_range_deg
-    margin = 5.0  # keep insertions off the rotator's end stops
+    lo, hi = lo + 5.0, hi - 5.0  # insertions stay off the rotator's end stops
     if v.random_angle_range_deg is not None:
-        lo, hi = (
-            max(lo + margin, v.random_angle_range_deg[0]),
-            min(hi - margin, v.random_angle_range_deg[1]),
+        lo, hi = max(lo, v.random_angle_range_deg[0]), min(hi, v.random_angle_range_deg[1])
+    if v.random_angles and not lo < hi:
+        raise ValueError(
+            f"vibration random_angle_range_deg {v.random_angle_range_deg} leaves no angle "
+            f"inside the rotator range {scenario.machine.rotator_range_deg} (5 deg off its stops)"
         )
-        margin = 0.0
     points = []
     for i, x in enumerate(xs):
         for y in ys if i % 2 == 0 else ys[::-1]:
             if v.random_angles:
-                angle = float(rng.uniform(lo + margin, hi - margin))
+                angle = float(rng.uniform(lo, hi))
             else:
                 angle = float(np.rad2deg(-np.arctan2(y, x)))  # rows stay along the block's y
             dwell = float(rng.uniform(*v.dwell_s))
