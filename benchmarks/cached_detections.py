@@ -6,10 +6,11 @@ replays the robust solver over the cache in a few seconds, scoring exactly as
 ``vibrack evaluate`` does (same runs, same confidence threshold, Table 1 / Table 2)::
 
     python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz [--weights X.onnx] [--no-mirror]
-    python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--worst 6]
+    python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--no-second-look] [--worst 6]
 
 The cache holds, per frame: run, t (s), phase, insertion, true angle (deg), detected
-keypoints (10, 3; NaN when no rack), the true 2-D keypoints with visibility (10, 3) and
+keypoints (10, 3; NaN when no rack), the detector's mirrored second look at the same
+input (10, 3; ``DetectorKeypoints.second_look``), the true 2-D keypoints with visibility (10, 3) and
 3-D keypoints in the camera frame (10, 3, metres), and the image size (W, H).
 """
 
@@ -40,38 +41,78 @@ def cache(
 
     sc = load_scenario(scenario, seed=seed)
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
-    detect = detector_keypoints(
+    detector = detector_keypoints(
         rack_detector(Path(weights or DEFAULT_WEIGHTS), DEFAULT_REFINER, mirror=mirror)
     )
+    first: dict = {}
+
+    class Recorded:
+        """The detector, keeping each frame's first look (the loop may show the second)."""
+
+        def __call__(self, frame):
+            out = detector(frame)
+            first["kp"] = out[0]
+            return out
+
+        def second_look(self, frame):
+            return detector.second_look(frame)
+
     rec: dict[str, list] = {
-        k: [] for k in ["run", "t", "phase", "insertion", "truth", "kp", "kp2d", "kp3d", "size"]
+        k: []
+        for k in [
+            "run",
+            "t",
+            "phase",
+            "insertion",
+            "truth",
+            "kp",
+            "kp_mirror",
+            "kp2d",
+            "kp3d",
+            "size",
+        ]
     }
 
-    def keep(frame, kp, _box, score) -> None:
+    def keep(frame, _kp, _box, score) -> None:
         labels = frame.meta["sim"].labels
+        kp = first["kp"]
+        looked = detector.second_look(frame) if kp is not None else None
+        nan = np.full((10, 3), np.nan)
         for key, value in (
             ("run", score.run), ("t", score.t_s), ("phase", score.phase),
             ("insertion", score.insertion), ("truth", score.truth_deg),
-            ("kp", np.full((10, 3), np.nan) if kp is None else kp),
+            ("kp", nan if kp is None else kp),
+            ("kp_mirror", nan if looked is None else looked[0]),
             ("kp2d", labels.keypoints_2d), ("kp3d", labels.keypoints_3d_cam),
             ("size", frame.image.shape[1::-1]),
         ):  # fmt: skip
             rec[key].append(value)
 
-    evaluate_runs(sc, runs, detect, on_frame=keep)
+    evaluate_runs(sc, runs, Recorded(), on_frame=keep)
     np.savez(out, seed=seed, **{k: np.array(v) for k, v in rec.items()})
     print(f"wrote {out} ({len(rec['run'])} frames)")
 
 
-def replay(path: Path, placement: bool, worst: int, scenario: Path | None) -> dict:
+def replay(
+    path: Path, placement: bool, worst: int, scenario: Path | None, second_look: bool = True
+) -> dict:
     """Run the robust solver over a cache; print and return Table 1's sum row and the hold."""
     from vibrack.evaluate.run import FrameScore, RunResult, abs_err_deg, table1, table2
     from vibrack.geometry import AngleEstimator
-    from vibrack.keypoints import RackObservation
-    from vibrack.pipeline import keypoint_weights
+    from vibrack.pipeline import solve_with_second_look
     from vibrack.sim.model import installed_camera_placement
     from vibrack.sim.scenario import load_scenario
+    from vibrack.sources import Frame
     from vibrack.track import OneEuroAngleFilter
+
+    class Cached:
+        """A cached frame's second look, as ``DetectorKeypoints.second_look`` gives it."""
+
+        def __init__(self, kp):
+            self.kp = kp
+
+        def second_look(self, _frame):
+            return None if self.kp is None else (self.kp, None, 1, "cached+mirrored")
 
     z = np.load(path)
     placed = installed_camera_placement(load_scenario(scenario, seed=int(z["seed"])))
@@ -83,12 +124,16 @@ def replay(path: Path, placement: bool, worst: int, scenario: Path | None) -> di
             est = AngleEstimator("robust", placement=placed if placement else None)
             smooth = OneEuroAngleFilter()
         kp, (W, H), t = z["kp"][i], z["size"][i], float(z["t"][i])
-        angle, reason = None, "no_rack"
+        angle, reason, look = None, "no_rack", None
         if not np.isnan(kp).all():
-            conf = keypoint_weights(kp)
-            obs = RackObservation(kp[:, :2], conf, (int(W), int(H)), sequence=f"run{run}", t=t)
-            r = est.solve(obs)
+            # the frame as the pipeline sees it: an image of the right size, and the
+            # cached mirrored look as its second look (none with --no-second-look)
+            frame = Frame(i, t, np.zeros((int(H), int(W), 1), np.uint8))
+            mirror = z["kp_mirror"][i] if second_look and "kp_mirror" in z else None
+            looks = Cached(None if mirror is None or np.isnan(mirror).all() else mirror)
+            r, looked = solve_with_second_look(est, kp, frame, looks, f"run{run}")
             angle, reason = (r.angle_deg, None) if r.ok else (None, r.reason)
+            look = r.extra.get("second_look")
         result.frames.append(
             FrameScore(
                 run,
@@ -101,8 +146,11 @@ def replay(path: Path, placement: bool, worst: int, scenario: Path | None) -> di
                 smooth.update(t, angle),
                 None,
                 reason,
+                look,
+                int((z["kp2d"][i][:, 2] < 2).sum()),
             )
         )
+    second_looks = sum(f.second_look == "answered" for f in result.frames)
     total = table1(result, int(z["run"].max()) + 1)[-1]["robust"]
     hold = table2(result)
 
@@ -111,8 +159,10 @@ def replay(path: Path, placement: bool, worst: int, scenario: Path | None) -> di
 
     print(
         f"{path}: mean {deg(total['mean'], '.3f')} deg, max {deg(total['max'])} deg, failures "
-        f"{100 * total['failure_rate']:.2f} %, hold {deg(hold['hold_precision_deg'])} / "
-        f"{deg(hold['hold_precision_filtered_deg'])} deg (frames / filtered)"
+        f"{100 * total['failure_rate']:.2f} % ({100 * total['failure_rate_in_sight']:.2f} % with "
+        f"the rack in sight), hold {deg(hold['hold_precision_deg'])} / "
+        f"{deg(hold['hold_precision_filtered_deg'])} deg (frames / filtered), "
+        f"{second_looks} answered from the second look"
     )
     scored = [
         (abs_err_deg(f.robust_deg, f.truth_deg), f)
@@ -127,8 +177,9 @@ def replay(path: Path, placement: bool, worst: int, scenario: Path | None) -> di
         if f.reason:
             print(
                 f"  failed     run {f.run} t {f.t_s:5.1f} s  truth {f.truth_deg:6.1f}  {f.reason}"
+                f"  ({f.hidden_keypoints} of 10 keypoints out of sight)"
             )
-    return {"table1": total, "hold": hold, "result": result}
+    return {"table1": total, "hold": hold, "result": result, "second_looks": second_looks}
 
 
 def main() -> None:
@@ -147,13 +198,14 @@ def main() -> None:
     r.add_argument("--no-placement", action="store_true", help="the ablation")
     r.add_argument("--worst", type=int, default=6, help="list this many worst frames")
     r.add_argument("--scenario", type=Path, default=None, help="the scenario the cache came from")
+    r.add_argument("--no-second-look", action="store_true", help="refused frames stay refused")
     a = ap.parse_args()
     if a.cmd == "cache":
         cache(a.seed, a.out, a.runs, a.seconds, a.scenario, a.weights, not a.no_mirror)
     else:
         if not a.cache.is_file():
             ap.error(f"{a.cache}: no such cache (make one with the cache command)")
-        replay(a.cache, not a.no_placement, a.worst, a.scenario)
+        replay(a.cache, not a.no_placement, a.worst, a.scenario, not a.no_second_look)
 
 
 if __name__ == "__main__":

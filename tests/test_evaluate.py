@@ -99,3 +99,20 @@ def test_hold_precision_from_the_frames_and_after_the_filter():
     # second 2 holds frames 4 (33.0) and 5 (29.6): mean 31.3, 1.3 off
     assert t2["hold_precision_deg"] == pytest.approx(1.3, abs=1e-6)
     assert t2["hold_precision_filtered_deg"] == pytest.approx(0.2, abs=1e-6)
+
+
+def test_failures_with_the_rack_in_sight_leave_out_the_mostly_hidden_frames():
+    """Table 1's second failure rate counts only frames whose rack could be seen (fewer
+    than RACK_HIDDEN_AT of its keypoints out of sight in the simulator)."""
+    from vibrack.evaluate.run import RACK_HIDDEN_AT, FrameScore, RunResult, table1
+
+    res = RunResult()
+    # 8 frames: 6 answered in sight, one refused in sight, one lost behind a passer-by
+    for k, (angle, hidden) in enumerate([(10.0, 2)] * 6 + [(None, 3), (None, RACK_HIDDEN_AT)]):
+        reason = None if angle is not None else "inconsistent_keypoints"
+        res.frames.append(
+            FrameScore(0, k / 2, "move", 1, 10.0, angle, None, angle, None, reason, None, hidden)
+        )
+    r = table1(res, 1)[-1]["robust"]
+    assert r["failure_rate"] == pytest.approx(2 / 8)
+    assert r["failure_rate_in_sight"] == pytest.approx(1 / 7)

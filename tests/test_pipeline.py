@@ -60,3 +60,86 @@ def test_per_second_mean_across_the_wrap():
     )
     assert abs(out[0].angle_deg) == pytest.approx(90.0, abs=0.1)
     assert out[1].angle_deg == pytest.approx(10.0) and out[0].frames == 4
+
+
+class _Looks:
+    """Oracle keypoints whose first look can be spoilt the way the pose model spoils an
+    end-on rack (cuboid points pulled together), with a second look that counts calls."""
+
+    def __init__(self, spoil_first: bool = False, spoil_second: bool = False, rack=True):
+        self.spoil_first, self.spoil_second, self.rack = spoil_first, spoil_second, rack
+        self.second_looks = 0
+
+    @staticmethod
+    def _collapse(kp):
+        kp = kp.copy()
+        c = kp[2:10, :2].mean(axis=0)
+        kp[2:10, :2] = c + 0.4 * (kp[2:10, :2] - c)
+        return kp
+
+    def __call__(self, frame):
+        if not self.rack:
+            return None, None, 0, "full"
+        kp, box, n, _ = oracle_keypoints(frame)
+        return (self._collapse(kp) if self.spoil_first else kp), box, n, "crop"
+
+    def second_look(self, frame):
+        self.second_looks += 1
+        kp, box, n, _ = oracle_keypoints(frame)
+        return (self._collapse(kp) if self.spoil_second else kp), box, n, "crop+mirrored"
+
+
+@pytest.fixture(scope="module")
+def sim_sequence():
+    pytest.importorskip("mujoco")
+    from vibrack.sim.scenario import Scenario
+    from vibrack.sources import SimulatorSource
+
+    sc = Scenario(seed=31, frames=14, distractors={"people": 0, "machines": 0, "buckets": 0})
+    return list(SimulatorSource(sc))
+
+
+def _pipeline_with_known_camera(frames):
+    pipe = AnglePipeline(_Looks(), sequence="sim")
+    for f in frames[:12]:  # the fused solver knows the camera after 8 frames
+        assert pipe.process(f).result.ok
+    return pipe
+
+
+def test_a_refused_frame_is_answered_from_the_second_look(sim_sequence):
+    pipe = _pipeline_with_known_camera(sim_sequence)
+    f = sim_sequence[12]
+    pipe.keypoints_from = looks = _Looks(spoil_first=True)
+    e = pipe.process(f)
+    assert looks.second_looks == 1
+    assert e.result.ok, e.result.message
+    assert abs(rack_angle_error_deg(e.result.angle_deg, f.meta["sim"].angle_deg)) < 0.5
+    rec = e.to_record()
+    assert rec["second_look"] == "answered" and rec["detector_mode"] == "crop+mirrored"
+    # the keypoints reported are the ones answered from (the second look's)
+    np.testing.assert_allclose(e.keypoints, oracle_keypoints(f)[0])
+
+
+def test_a_second_look_refused_too_keeps_the_first_refusal(sim_sequence):
+    pipe = _pipeline_with_known_camera(sim_sequence)
+    pipe.keypoints_from = looks = _Looks(spoil_first=True, spoil_second=True)
+    e = pipe.process(sim_sequence[12])
+    assert looks.second_looks == 1
+    assert not e.result.ok and e.result.reason == "inconsistent_keypoints"
+    assert e.to_record()["second_look"] == "refused" and e.detector_mode == "crop"
+    # the refusals left the camera as it was: the next good frame is answered
+    pipe.keypoints_from = _Looks()
+    f = sim_sequence[13]
+    e = pipe.process(f)
+    assert (
+        e.result.ok and abs(rack_angle_error_deg(e.result.angle_deg, f.meta["sim"].angle_deg)) < 0.5
+    )
+
+
+def test_no_second_look_for_a_good_frame_or_a_missing_rack(sim_sequence):
+    pipe = _pipeline_with_known_camera(sim_sequence)
+    pipe.keypoints_from = looks = _Looks()
+    assert pipe.process(sim_sequence[12]).result.ok
+    pipe.keypoints_from = looks_none = _Looks(rack=False)
+    assert pipe.process(sim_sequence[13]).result.reason == "no_rack"
+    assert looks.second_looks == 0 and looks_none.second_looks == 0

@@ -98,3 +98,30 @@ def test_no_rack_in_a_frame_of_the_empty_site(sim_frames):
     empty = np.full_like(frames[0].image, 114)
     est = AnglePipeline(detector_keypoints(detector())).process(Frame(0, 0.0, empty))
     assert not est.result.ok and est.result.reason == "no_rack" and est.racks_in_view == 0
+
+
+def test_the_mirrored_look_maps_back_onto_the_rack(sim_frames):
+    """detect_mirrored reads the mirror image and maps it back: each keypoint where the
+    simulator has it, about as well as the plain look (a wrong mirror or FLIP_IDX would
+    put points tens of pixels off, on the other side of the rack)."""
+    from vibrack.detect.runtime import rack_detector
+
+    frames, _ = sim_frames
+    plain, tracked = detector(), rack_detector(WEIGHTS)
+    err = {"whole": [], "whole mirrored": [], "tracked": [], "tracked mirrored": []}
+    for f in frames[:6]:
+        gt = f.meta["sim"].labels.keypoints_2d[:, :2]
+        d, m = plain.detect(f.image), plain.detect_mirrored(f.image)
+        assert d is not None and m is not None
+        assert iou(m.box_xyxy, f.meta["sim"].labels.box_xyxy) > 0.8
+        # the same look through the tracked, refined detector (on the last crop)
+        t = tracked.detect(f.image)
+        box = tracked.detector.box.copy()
+        tm = tracked.detect_mirrored(f.image)
+        assert t is not None and tm is not None
+        np.testing.assert_array_equal(tracked.detector.box, box)  # the track is not moved
+        for key, det in zip(err, (d, m, t, tm), strict=True):
+            err[key].append(np.linalg.norm(det.keypoints[:, :2] - gt, axis=1))
+    med = {k: float(np.median(v)) for k, v in err.items()}
+    assert med["whole mirrored"] < 1.5 * med["whole"] + 1.0, med
+    assert med["tracked mirrored"] < 2.0 and med["tracked"] < 2.0, med

@@ -79,17 +79,35 @@ class PipelineRun:
 KeypointsFn = Callable[[Frame], tuple[np.ndarray | None, np.ndarray | None, int, str | None]]
 
 
-def detector_keypoints(detector) -> KeypointsFn:
-    """Keypoints from a (tracked) ONNX detector: (kp (10, 3), box, racks in view, mode)."""
+class DetectorKeypoints:
+    """Keypoints from a (tracked) ONNX detector: ``fn(frame)`` -> (kp (10, 3), box, racks
+    in view, mode), and :meth:`second_look` for a frame the geometry refused."""
 
-    def fn(frame: Frame):
-        det = detector.detect(frame.image)
-        mode = getattr(detector, "last_mode", "full")
+    def __init__(self, detector):
+        self.detector = detector
+
+    def __call__(self, frame: Frame):
+        det = self.detector.detect(frame.image)
+        mode = getattr(self.detector, "last_mode", "full")
         if det is None:
             return None, None, 0, mode
         return det.keypoints, det.box_xyxy, det.racks_in_view, mode
 
-    return fn
+    def second_look(self, frame: Frame):
+        """The frame just seen, looked at again mirrored (``detect_mirrored``: the same
+        crop, the track left as it is); None when the detector has no second look or
+        finds no rack in the mirror image."""
+        look = getattr(self.detector, "detect_mirrored", None)
+        det = None if look is None else look(frame.image)
+        if det is None:
+            return None
+        mode = getattr(self.detector, "last_mode", "full") + "+mirrored"
+        return det.keypoints, det.box_xyxy, det.racks_in_view, mode
+
+
+def detector_keypoints(detector) -> DetectorKeypoints:
+    """Keypoints from a (tracked) ONNX detector (see :class:`DetectorKeypoints`)."""
+    return DetectorKeypoints(detector)
 
 
 #: keypoints the detector is less sure of than this count as missing
@@ -146,13 +164,69 @@ class AnglePipeline:
                 "no_rack", "no rack detected in this frame", method=self.estimator.method
             )
         else:
-            conf = keypoint_weights(kp, self.min_conf)
-            obs = RackObservation(
-                kp[:, :2], conf, (W, H), id=frame.index, sequence=self.sequence, t=frame.t_s
+            result, looked = solve_with_second_look(
+                self.estimator,
+                kp,
+                frame,
+                self.keypoints_from,
+                self.sequence,
+                self.min_conf,
             )
-            result = self.estimator.solve(obs)
+            if looked is not None:
+                kp, box, n, mode = looked
         filtered = self.filter.update(frame.t_s, result.angle_deg if result.ok else None)
         return FrameEstimate(frame.index, frame.t_s, result, filtered, kp, box, n, mode)
+
+
+#: refusals a second look at the frame may undo: keypoints no rigid rack explains, or
+#: that jump (the pose model pulled cuboid points onto the wrong rods), not a missing
+#: rack or too few points.  Measured in the README (Estimation).
+SECOND_LOOK_REASONS = frozenset({"inconsistent_keypoints", "implausible_jump"})
+
+
+def solve_with_second_look(
+    estimator: AngleEstimator,
+    kp: np.ndarray,
+    frame: Frame,
+    keypoints_from: KeypointsFn | None = None,
+    sequence: str = "camera",
+    min_conf: float = MIN_KEYPOINT_CONF,
+) -> tuple[AngleResult, tuple | None]:
+    """Solve a frame's keypoints (10, 3); if the geometry refuses them for a reason in
+    SECOND_LOOK_REASONS and ``keypoints_from`` has a ``second_look`` (the detector on the
+    mirror image), solve those instead.
+
+    A refused frame leaves the fused solver's state as it was, so the second solve sees
+    the same camera.  Returns (result, the second look's (kp, box, n, mode) when its
+    answer is the one returned, else None); a second look that is refused too returns
+    the first refusal, with ``second_look: "refused"`` in its record.
+    """
+    H, W = frame.image.shape[:2]
+
+    def solve(points: np.ndarray) -> AngleResult:
+        obs = RackObservation(
+            points[:, :2],
+            keypoint_weights(points, min_conf),
+            (W, H),
+            id=frame.index,
+            sequence=sequence,
+            t=frame.t_s,
+        )
+        return estimator.solve(obs)
+
+    result = solve(kp)
+    look = getattr(keypoints_from, "second_look", None)
+    if result.ok or result.reason not in SECOND_LOOK_REASONS or look is None:
+        return result, None
+    looked = look(frame)
+    if looked is None or looked[0] is None:
+        return result, None
+    second = solve(looked[0])
+    if not second.ok:
+        result.extra["second_look"] = "refused"
+        return result, None
+    second.extra["second_look"] = "answered"
+    return second, looked
 
 
 def run_pipeline(
@@ -190,12 +264,15 @@ def per_second(estimates: list[FrameEstimate]) -> list[SecondEstimate]:
 
 __all__ = [
     "AnglePipeline",
+    "DetectorKeypoints",
     "FrameEstimate",
+    "SECOND_LOOK_REASONS",
     "SecondEstimate",
     "detector_keypoints",
     "keypoint_weights",
     "oracle_keypoints",
     "per_second",
     "run_pipeline",
+    "solve_with_second_look",
     "subsample_to_fps",
 ]

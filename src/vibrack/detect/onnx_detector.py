@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from vibrack.errors import VibrackError
-from vibrack.rack import NUM_KEYPOINTS
+from vibrack.rack import FLIP_IDX, NUM_KEYPOINTS
 
 LETTERBOX_FILL = 114
 
@@ -171,3 +171,22 @@ class OnnxRackDetector:
             keypoints=best[5:].reshape(NUM_KEYPOINTS, 3).copy(),
             racks_in_view=len(dets),
         )
+
+    def detect_mirrored(self, image_bgr: np.ndarray) -> RackDetection | None:
+        """:meth:`detect` on the left-right mirror image, mapped back: x -> W - 1 - x
+        (pixel centres at integers) and each keypoint read from its mirror partner
+        (``FLIP_IDX``: mirrored, the near-left junction is the near-right one).
+
+        A second look for a frame the geometry refused: seen end-on, the pose model
+        sometimes pulls most cuboid points onto the wrong rods, and the mirror image
+        is a different input that often does not (see ``vibrack.pipeline``)."""
+        det = self.detect(np.ascontiguousarray(image_bgr[:, ::-1]))
+        if det is None:
+            return None
+        last = image_bgr.shape[1] - 1
+        x0, y0, x1, y1 = det.box_xyxy
+        det.box_xyxy = np.array([last - x1, y0, last - x0, y1])
+        kp = det.keypoints[list(FLIP_IDX)]
+        kp[:, 0] = last - kp[:, 0]
+        det.keypoints = kp
+        return det

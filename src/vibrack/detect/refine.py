@@ -172,3 +172,11 @@ class RefinedRackDetector:
         if det is not None:
             det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy)
         return det
+
+    def detect_mirrored(self, image_bgr: np.ndarray) -> RackDetection | None:
+        """The inner detector's mirrored second look, refined (see
+        :meth:`OnnxRackDetector.detect_mirrored`)."""
+        det = self.detector.detect_mirrored(image_bgr)
+        if det is not None:
+            det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy)
+        return det

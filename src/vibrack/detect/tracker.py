@@ -24,6 +24,7 @@ class TrackedRackDetector:
         self.box: np.ndarray | None = None
         self.misses = 0
         self.last_mode = "full"
+        self.last_region: np.ndarray | None = None  # the crop the last rack came from
 
     @property
     def size(self) -> int:
@@ -44,14 +45,26 @@ class TrackedRackDetector:
             if det is not None:
                 det.box_xyxy = from_crop(det.box_xyxy.reshape(2, 2), region, size).reshape(-1)
                 det.keypoints[:, :2] = from_crop(det.keypoints[:, :2], region, size)
-                self.last_mode = "crop"
+                self.last_mode, self.last_region = "crop", region
         if det is None:
             det = self.detector.detect(image_bgr)
-            self.last_mode = "full"
+            self.last_mode, self.last_region = "full", None
         if det is None:
             self.misses += 1
             if self.misses > MAX_MISSES:
                 self.reset()
             return None
         self.box, self.misses = det.box_xyxy.copy(), 0
+        return det
+
+    def detect_mirrored(self, image_bgr: np.ndarray) -> RackDetection | None:
+        """The last :meth:`detect`'s input looked at again mirrored (the same crop, or
+        the whole frame); the track is left as it is."""
+        if self.last_region is None:
+            return self.detector.detect_mirrored(image_bgr)
+        region, size = self.last_region, self.detector.size
+        det = self.detector.detect_mirrored(cut(image_bgr, region, size))
+        if det is not None:
+            det.box_xyxy = from_crop(det.box_xyxy.reshape(2, 2), region, size).reshape(-1)
+            det.keypoints[:, :2] = from_crop(det.keypoints[:, :2], region, size)
         return det

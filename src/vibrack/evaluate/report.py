@@ -14,6 +14,7 @@ from vibrack.evaluate.run import (
     MANUAL_MEAN_DEG,
     PAPER_HOLD_PRECISION_DEG,
     PAPER_TABLE1,
+    RACK_HIDDEN_AT,
     FrameScore,
     RunResult,
     abs_err_deg,
@@ -69,6 +70,12 @@ def write_report(
         f"Paper (its Table 1, sum of three runs): mean {PAPER_TABLE1['mean']}°, max {PAPER_TABLE1['max']}°, "
         f"{100 * PAPER_TABLE1['failure_rate']:.1f} % failures. People estimating from the cab camera (its Table 4): "
         f"{MANUAL_MEAN_DEG}° mean.",
+        "",
+        f"Robust failures with the rack in sight (frames with {RACK_HIDDEN_AT} or more of its 10 "
+        f"keypoints hidden left out): {100 * total['robust']['failure_rate_in_sight']:.1f} %. "
+        "Refused frames looked at again mirrored (the detector's second look): "
+        f"{sum(f.second_look == 'answered' for f in result.frames)} answered, "
+        f"{sum(f.second_look == 'refused' for f in result.frames)} refused again.",
         "",
         f"## Table 2: one vibration cycle (insertion {t2['insertion']}, run 1)",
         "",
@@ -147,7 +154,12 @@ def write_report(
         "angle_max_abs_err_deg": r["max"],
         "angle_min_abs_err_deg": r["min"],
         "failure_rate": r["failure_rate"],
+        "failure_rate_in_sight": r["failure_rate_in_sight"],
         "frames": total["frames"],
+        # refused frames looked at again mirrored: answered from it / refused again
+        "second_looks": {
+            k: sum(f.second_look == k for f in result.frames) for k in ("answered", "refused")
+        },
         "fps_end_to_end": len(fs) / result.seconds if result.seconds > 0 else None,
         "paper_recipe": total["paper"],
         "aob_err_mean_deg": total["aob_err"]["mean"],

@@ -23,7 +23,7 @@ import numpy as np
 from vibrack.geometry import AngleEstimator, CameraPlacement
 from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.keypoints import RackObservation
-from vibrack.pipeline import keypoint_weights, oracle_keypoints
+from vibrack.pipeline import keypoint_weights, oracle_keypoints, solve_with_second_look
 from vibrack.sim.scenario import Scenario
 from vibrack.sources import SimulatorSource
 from vibrack.track import OneEuroAngleFilter, per_second_mean
@@ -45,6 +45,11 @@ class FrameScore:
     filtered_deg: float | None
     aob_deg: float | None
     reason: str | None
+    #: "answered" / "refused" when the robust solver refused the first look and the
+    #: detector's mirrored second look was tried (``vibrack.pipeline``), else None
+    second_look: str | None = None
+    #: the simulator's count of the 10 keypoints not in sight (hidden or outside)
+    hidden_keypoints: int | None = None
 
 
 @dataclass
@@ -81,8 +86,11 @@ def evaluate_runs(
             if kp is not None:
                 H, W = frame.image.shape[:2]
                 conf = keypoint_weights(kp)
-                obs = RackObservation(kp[:, :2], conf, (W, H), sequence=f"run{run}", t=frame.t_s)
-                r, p = robust.solve(obs), paper.solve(RackObservation(kp[:, :2], conf, (W, H)))
+                # the paper's recipe has no second look: it answers or fails on the first
+                p = paper.solve(RackObservation(kp[:, :2], conf, (W, H)))
+                r, looked = solve_with_second_look(robust, kp, frame, kp_fn, f"run{run}")
+                if looked is not None:  # the answer came from these: show them
+                    kp, box = looked[0], looked[1]
                 reason = None if r.ok else r.reason
             rob = r.angle_deg if r is not None and r.ok else None
             out.frames.append(
@@ -97,6 +105,8 @@ def evaluate_runs(
                     smooth.update(frame.t_s, rob),
                     r.aob_deg if r is not None and r.ok else None,
                     reason,
+                    None if r is None else r.extra.get("second_look"),
+                    int((fr.labels.keypoints_2d[:, 2] < 2).sum()),
                 )
             )
             if on_frame:
@@ -105,6 +115,16 @@ def evaluate_runs(
                 progress()
     out.seconds = time.perf_counter() - t0
     return out
+
+
+#: a frame whose rack has this many of its 10 keypoints out of sight (the simulator's
+#: visibility: behind a person, a machine, or out of the picture) is "mostly hidden".
+#: Behind its own rods a rack hides 2 (median) to 4 (p90) of them (seed 4242).
+RACK_HIDDEN_AT = 6
+
+
+def rack_mostly_hidden(f: FrameScore) -> bool:
+    return f.hidden_keypoints is not None and f.hidden_keypoints >= RACK_HIDDEN_AT
 
 
 def abs_err_deg(est, truth):
@@ -122,11 +142,15 @@ def table1(result: RunResult, runs: int) -> list[dict]:
                 for f in fs
                 if getattr(f, f"{method}_deg") is not None
             ]
+            in_sight = [f for f in fs if not rack_mostly_hidden(f)]
+            answered = [f for f in in_sight if getattr(f, f"{method}_deg") is not None]
             row[method] = {
                 "mean": float(np.mean(errs)) if errs else None,
                 "max": float(np.max(errs)) if errs else None,
                 "min": float(np.min(errs)) if errs else None,
                 "failure_rate": 1 - len(errs) / max(len(fs), 1),
+                # the same over frames where the rack could be seen (RACK_HIDDEN_AT)
+                "failure_rate_in_sight": 1 - len(answered) / max(len(in_sight), 1),
             }
         aob = [abs(f.aob_deg - 90.0) for f in fs if f.aob_deg is not None]
         row["aob_err"] = {

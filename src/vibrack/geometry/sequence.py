@@ -77,13 +77,21 @@ RESTART_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
 #: machine's body with its points guessed onto the visible part is the case: measured
 #: 0.10-0.12 there, p99 0.041 over ordinary detected frames.
 MAX_FREE_RMS_FRACTION = 0.06
+#: the same once the camera is known (OUTLIER_CHECK_AFTER), when MAX_ANSWER_RMS_FRACTION
+#: and the jump gate also guard: the rack seen end-on (theta ~ 80 deg) came out at
+#: 0.062-0.064 with answers 0.04-4 deg off.  Chosen with MAX_ANSWER_RMS_FRACTION on
+#: cached detections of ten seeds (2024 ... 9001; README, Pipeline): refused frames
+#: with the rack in sight 6 -> 2 of 3 600 after the second look, worst answer unchanged.
+#: Not on a camera's first frames: there 0.07 answered one home-pose frame 47 deg off.
+MAX_FREE_RMS_FRACTION_KNOWN_CAMERA = 0.07
 #: a fused fit with an RMS above this (pixels) is checked against MAX_FREE_RMS_FRACTION
 CHECK_RMS_PX = 4.0
 #: once the camera is known (OUTLIER_CHECK_AFTER), a frame whose best fit still leaves
 #: an RMS above this share of the keypoints' extent is refused: measured p99 0.050,
 #: max 0.078 over 957 answered held-out frames (seeds 5000-7000, shipped detector);
-#: 0.15-0.2 on a reacquired rack whose points were half on the wrong rods (47 deg off)
-MAX_ANSWER_RMS_FRACTION = 0.1
+#: 0.15-0.2 on a reacquired rack whose points were half on the wrong rods (47 deg off);
+#: end-on frames answered 0.04 deg off reached 0.1004 (seed 8181)
+MAX_ANSWER_RMS_FRACTION = 0.11
 #: buffered frames after which a doubtful frame (fused RMS > CHECK_RMS_PX) is first
 #: refitted without its outlying keypoints (``geometry.outliers``): by then the camera
 #: is good enough to tell which points are wrong
@@ -268,14 +276,16 @@ class SequenceSolver(RestartCandidates):
 
     def _refuse_inconsistent(self, obs: RackObservation) -> None:
         """Raise ``inconsistent_keypoints`` if no rigid rack, on any camera, explains the
-        frame (see MAX_FREE_RMS_FRACTION); a refused first frame leaves no state."""
+        frame (see MAX_FREE_RMS_FRACTION, and MAX_FREE_RMS_FRACTION_KNOWN_CAMERA once the
+        camera is known); a refused first frame leaves no state."""
         extent = _extent_px(obs)
         try:
             free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
             rms = free.rms_px
         except GeometryDegenerate:
             rms = float("inf")
-        if rms > MAX_FREE_RMS_FRACTION * extent:
+        limit = MAX_FREE_RMS_FRACTION_KNOWN_CAMERA if self.camera_known else MAX_FREE_RMS_FRACTION
+        if rms > limit * extent:
             if self.frames_fused == 0 and not self.buffer:
                 self.R_b0 = None  # the state came from this frame: forget it
             raise GeometryDegenerate(
