@@ -7,7 +7,7 @@ scale, data and budget) and CPU latency of the ONNX Runtime detector.
     # latency of one model: full frame vs track-and-crop, 2 threads
     python benchmarks/bench_detector.py latency --weights weights/rack_pose.onnx --images data/sim_val
     # keypoint error on fixed frames of the rack end-on (tests/detect/test_end_on.py's)
-    python benchmarks/bench_detector.py end-on --weights weights/rack_pose.onnx OTHER.onnx
+    python benchmarks/bench_detector.py end-on --weights weights/rack_pose.onnx OTHER.onnx [--mirrored]
 
 Prints markdown tables (the README carries the latest, with the machine).
 """
@@ -109,21 +109,25 @@ def latency(args) -> None:
 
 
 def end_on(args) -> None:
-    """Keypoint error on the fixed end-on frames (``detect.evaluate.END_ON_SETS``)."""
+    """Keypoint error on the fixed end-on frames (``detect.evaluate.END_ON_SETS``); with
+    ``--mirrored`` also of the detector's mirrored second look at the same frames."""
     from vibrack.detect.evaluate import FAR_OFF_PX, end_on_keypoint_errors
     from vibrack.detect.runtime import DEFAULT_REFINER, rack_detector
 
     print(
-        f"| weights | refiner | frames | mean keypoint error px | frames > {FAR_OFF_PX:g} px off |"
+        f"| weights | refiner | look | frames | mean keypoint error px | frames > {FAR_OFF_PX:g} px off |"
     )
-    print("|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
     refiner = None if args.refiner == "none" else Path(args.refiner or DEFAULT_REFINER)
     for w in args.weights:
-        s = end_on_keypoint_errors(rack_detector(w, refiner))
-        print(
-            f"| {w} | {refiner.name if refiner else 'none'} | {s['frames']} | "
-            f"{s['mean_err_px']:.2f} | {s['far_off_frames']} |"
-        )
+        s = end_on_keypoint_errors(rack_detector(w, refiner), mirrored=args.mirrored)
+        for look in ("", "mirrored_") if args.mirrored else ("",):
+            print(
+                f"| {w} | {refiner.name if refiner else 'none'} | {look.rstrip('_') or 'first'} | "
+                f"{s['frames']} | {s[look + 'mean_err_px']:.2f} | {s[look + 'far_off_frames']} |"
+            )
+        if args.mirrored:
+            print(f"\n{s['rescued_frames']} frames far off at the first look but not the second")
 
 
 def main() -> None:
@@ -148,6 +152,7 @@ def main() -> None:
     eo = sub.add_parser("end-on", help="keypoint error on fixed frames of the rack end-on")
     eo.add_argument("--weights", type=Path, nargs="+", default=[Path("weights/rack_pose.onnx")])
     eo.add_argument("--refiner", default=None, help="a refiner ONNX, or none (default: shipped)")
+    eo.add_argument("--mirrored", action="store_true", help="also score the mirrored second look")
     eo.set_defaults(fn=end_on)
     args = ap.parse_args()
     np.random.seed(0)

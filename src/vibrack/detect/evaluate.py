@@ -155,18 +155,24 @@ END_ON_SETS = (((75.0, 85.0), 4343), ((-85.0, -75.0), 4344))
 FAR_OFF_PX = 15.0
 
 
-def end_on_keypoint_errors(detector, frames_per_set: int = 30) -> dict:
+def end_on_keypoint_errors(detector, frames_per_set: int = 30, mirrored: bool = False) -> dict:
     """A detector (``detect(image) -> RackDetection | None``) on simulated frames of the
     rack held end-on (|theta| 75-85 deg, where the near and far rods overlap).
 
     Returns {"frames", "mean_err_px" (mean over frames of the mean error of the visible,
     v = 2, points), "far_off_frames" (frames with no rack found or a visible point more
-    than FAR_OFF_PX off)}.  Renders with MuJoCo (``vibrack.sim``).
+    than FAR_OFF_PX off)}.  With ``mirrored`` the detector's ``detect_mirrored`` second
+    look at each frame is scored too ("mirrored_mean_err_px", "mirrored_far_off_frames")
+    and "rescued_frames" counts the frames far off at the first look but not the second.
+    Renders with MuJoCo (``vibrack.sim``).
     """
     from vibrack.sim.scenario import Scenario
     from vibrack.sources import SimulatorSource
 
-    per_frame, far_off, frames = [], 0, 0
+    looks = ("", "mirrored_") if mirrored else ("",)
+    per_frame: dict[str, list[float]] = {k: [] for k in looks}
+    far: dict[str, list[bool]] = {k: [] for k in looks}
+    frames = 0
     for angle_range, seed in END_ON_SETS:
         sc = Scenario(
             seed=seed,
@@ -179,14 +185,20 @@ def end_on_keypoint_errors(detector, frames_per_set: int = 30) -> dict:
             if labels.box_xyxy is None:
                 continue
             frames += 1
-            det = detector.detect(frame.image)
-            if det is None:
-                far_off += 1
-                continue
             gt = labels.keypoints_2d
             vis = gt[:, 2] == 2
-            err = np.linalg.norm(det.keypoints[vis, :2] - gt[vis, :2], axis=1)
-            per_frame.append(float(err.mean()))
-            far_off += int(err.max() > FAR_OFF_PX)
-    mean = float(np.mean(per_frame)) if per_frame else float("nan")
-    return {"frames": frames, "mean_err_px": mean, "far_off_frames": far_off}
+            for look in looks:  # the first look before the second: it sets the crop
+                det = (detector.detect_mirrored if look else detector.detect)(frame.image)
+                if det is None:
+                    far[look].append(True)
+                    continue
+                err = np.linalg.norm(det.keypoints[vis, :2] - gt[vis, :2], axis=1)
+                per_frame[look].append(float(err.mean()))
+                far[look].append(bool(err.max() > FAR_OFF_PX))
+    out: dict = {"frames": frames}
+    for look in looks:
+        mean = float(np.mean(per_frame[look])) if per_frame[look] else float("nan")
+        out[f"{look}mean_err_px"], out[f"{look}far_off_frames"] = mean, sum(far[look])
+    if mirrored:
+        out["rescued_frames"] = sum(a and not b for a, b in zip(*far.values(), strict=True))
+    return out
