@@ -172,7 +172,14 @@ def replay(
     for err, f in sorted(scored, key=lambda e: -e[0])[:worst]:
         print(
             f"  {err:6.2f} deg  run {f.run} t {f.t_s:5.1f} s  truth {f.truth_deg:6.1f}  {f.phase}"
+            f"  ({f.hidden_keypoints} of 10 keypoints out of sight)"
         )
+    for err, f in scored:
+        if f.second_look == "answered":
+            print(
+                f"  {err:6.2f} deg  run {f.run} t {f.t_s:5.1f} s  truth {f.truth_deg:6.1f}  "
+                "answered from the second look"
+            )
     for f in result.frames:
         if f.reason:
             print(

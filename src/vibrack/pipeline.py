@@ -158,7 +158,6 @@ class AnglePipeline:
 
     def process(self, frame: Frame) -> FrameEstimate:
         kp, box, n, mode = self.keypoints_from(frame)
-        H, W = frame.image.shape[:2]
         if kp is None:
             result = AngleResult.failed(
                 "no_rack", "no rack detected in this frame", method=self.estimator.method
@@ -180,7 +179,7 @@ class AnglePipeline:
 
 #: refusals a second look at the frame may undo: keypoints no rigid rack explains, or
 #: that jump (the pose model pulled cuboid points onto the wrong rods), not a missing
-#: rack or too few points.  Measured in the README (Estimation).
+#: rack or too few points.  Measured in the README (Pipeline, Second look).
 SECOND_LOOK_REASONS = frozenset({"inconsistent_keypoints", "implausible_jump"})
 
 

@@ -179,7 +179,7 @@ class OnnxRackDetector:
 
         A second look for a frame the geometry refused: seen end-on, the pose model
         sometimes pulls most cuboid points onto the wrong rods, and the mirror image
-        is a different input that often does not (see ``vibrack.pipeline``)."""
+        is a different input that sometimes does not (see ``vibrack.pipeline``)."""
         det = self.detect(np.ascontiguousarray(image_bgr[:, ::-1]))
         if det is None:
             return None

@@ -42,6 +42,8 @@ def write_report(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t1, t2, fps = table1(result, runs), table2(result), fps_study(result)
+    # refused frames looked at again mirrored: answered from it / refused again
+    looks = {k: sum(f.second_look == k for f in result.frames) for k in ("answered", "refused")}
     total = t1[-1]
     lines = [
         f"# {title}",
@@ -74,8 +76,7 @@ def write_report(
         f"Robust failures with the rack in sight (frames with {RACK_HIDDEN_AT} or more of its 10 "
         f"keypoints hidden left out): {100 * total['robust']['failure_rate_in_sight']:.1f} %. "
         "Refused frames looked at again mirrored (the detector's second look): "
-        f"{sum(f.second_look == 'answered' for f in result.frames)} answered, "
-        f"{sum(f.second_look == 'refused' for f in result.frames)} refused again.",
+        f"{looks['answered']} answered, {looks['refused']} refused again.",
         "",
         f"## Table 2: one vibration cycle (insertion {t2['insertion']}, run 1)",
         "",
@@ -156,10 +157,7 @@ def write_report(
         "failure_rate": r["failure_rate"],
         "failure_rate_in_sight": r["failure_rate_in_sight"],
         "frames": total["frames"],
-        # refused frames looked at again mirrored: answered from it / refused again
-        "second_looks": {
-            k: sum(f.second_look == k for f in result.frames) for k in ("answered", "refused")
-        },
+        "second_looks": looks,
         "fps_end_to_end": len(fs) / result.seconds if result.seconds > 0 else None,
         "paper_recipe": total["paper"],
         "aob_err_mean_deg": total["aob_err"]["mean"],

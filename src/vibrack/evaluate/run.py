@@ -124,6 +124,8 @@ RACK_HIDDEN_AT = 6
 
 
 def rack_mostly_hidden(f: FrameScore) -> bool:
+    """True when the simulator had RACK_HIDDEN_AT or more of the frame's keypoints out of
+    sight (False when the count is unknown, e.g. a scored frame built by hand)."""
     return f.hidden_keypoints is not None and f.hidden_keypoints >= RACK_HIDDEN_AT
 
 

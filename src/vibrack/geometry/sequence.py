@@ -79,7 +79,7 @@ RESTART_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
 MAX_FREE_RMS_FRACTION = 0.06
 #: the same once the camera is known (OUTLIER_CHECK_AFTER), when MAX_ANSWER_RMS_FRACTION
 #: and the jump gate also guard: the rack seen end-on (theta ~ 80 deg) came out at
-#: 0.062-0.064 with answers 0.04-4 deg off.  Chosen with MAX_ANSWER_RMS_FRACTION on
+#: 0.062-0.064 (seeds 9001, 6262), answered then 2.7-3.9 deg off.  Chosen with MAX_ANSWER_RMS_FRACTION on
 #: cached detections of ten seeds (2024 ... 9001; README, Pipeline): refused frames
 #: with the rack in sight 6 -> 2 of 3 600 after the second look, worst answer unchanged.
 #: Not on a camera's first frames: there 0.07 answered one home-pose frame 47 deg off.
