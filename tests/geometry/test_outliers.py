@@ -104,3 +104,25 @@ def test_a_rigid_rack_this_camera_cannot_see_is_refused():
     assert not r.ok and r.reason == "inconsistent_keypoints" and "this camera" in r.message
     after = est.solve(seq[32].obs)
     assert abs(rack_angle_error_deg(after.angle_deg, seq[32].angle_deg)) < 1.5
+
+
+def test_a_hidden_face_guessed_a_few_pixels_off_is_left_out():
+    """Seed 2718 at 29 s: the four junctions of one side face hidden and guessed 4-14 px
+    off.  The fit without that face explains the other six to a pixel or two, and the
+    score over every point (capped at SCORE_CAP_PX) prefers it to a fit that spreads the
+    error over all ten (with a cap of 12 px no frame here lost its points)."""
+    left_out, errors = 0, []
+    for k in range(6):
+        est, seq = settled(60 + k)
+        fr = seq[31]
+        shift = 1.5 * np.array([[11.0, -8.0], [6.0, -5.5], [3.0, 3.0], [8.0, 4.5]])
+        bad = replace(fr.obs, xy=fr.obs.xy.copy())
+        bad.xy[[3, 4, 7, 8]] += shift
+        r = est.solve(bad)
+        assert r.ok, r.message
+        if r.outlier_keypoints:
+            assert set(r.outlier_keypoints) <= {4, 5, 8, 9}  # paper numbers of that face
+            left_out += 1
+        errors.append(abs(rack_angle_error_deg(r.angle_deg, fr.angle_deg)))
+    assert left_out >= 3, left_out
+    assert max(errors) < 3.0, errors

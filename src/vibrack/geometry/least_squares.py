@@ -4,8 +4,10 @@ The problems here are tiny (3-8 parameters, <= 20 residuals), where SciPy's
 ``least_squares`` spends most of its time in Python overhead.  This solver takes an
 analytic Jacobian and a ``plus`` (retraction) so rotations are updated on the
 manifold, R <- R exp([dw]x) (Madsen, Nielsen & Tingleff, *Methods for Non-Linear
-Least Squares Problems*, 2004, sec. 3.2, for the damping strategy).  A Huber loss is
-applied by iterative re-weighting so a few gross keypoint errors do not drag the fit.
+Least Squares Problems*, 2004, sec. 3.2, for the damping strategy).  A robust loss is
+applied by iterative re-weighting so a few gross keypoint errors do not drag the fit:
+Huber on each residual, or Cauchy on each keypoint's 2-D residual (:class:`CauchyLoss`;
+Hartley & Zisserman, *Multiple View Geometry*, 2nd ed., sec. A6.8).
 """
 
 from __future__ import annotations
@@ -19,14 +21,58 @@ import numpy as np
 
 
 @dataclass(frozen=True)
+class CauchyLoss:
+    """Cauchy loss on each point's 2-D residual e (pixels): rho(e) = c^2 log(1 + e^2/c^2).
+
+    Unlike Huber's, its influence falls off beyond ``scale_px``: a keypoint the detector
+    guessed 4-10 px off behind an occluder pulls the fit less the further off it is.
+    Residual vectors are read as (x, y) pairs, point by point.
+    """
+
+    scale_px: float
+
+    def _sq_norms(self, r: np.ndarray) -> np.ndarray:
+        if r.size % 2:
+            raise ValueError(f"CauchyLoss needs (x, y) residual pairs, got {r.size} residuals")
+        return r[0::2] ** 2 + r[1::2] ** 2
+
+    def weights(self, r: np.ndarray) -> np.ndarray:
+        """(M,) IRLS weights rho'(e^2): 1 / (1 + e^2/c^2), the same for x and y."""
+        return np.repeat(1.0 / (1.0 + self._sq_norms(r) / self.scale_px**2), 2)
+
+    def cost(self, r: np.ndarray) -> float:
+        c2 = self.scale_px**2
+        return float(c2 * np.sum(np.log1p(self._sq_norms(r) / c2)))
+
+
+#: a robust loss: a Huber threshold (residual units), a CauchyLoss, or None (squares)
+Loss = float | CauchyLoss | None
+
+
+def robust_weights(r: np.ndarray, loss: Loss) -> np.ndarray:
+    """(M,) IRLS weights of the residuals r (M,) under ``loss``."""
+    if isinstance(loss, CauchyLoss):
+        return loss.weights(r)
+    return huber_weights(r, loss)
+
+
+def robust_cost(r: np.ndarray, loss: Loss) -> float:
+    """The robust cost of r under ``loss`` (for Huber the re-weighted squares w r^2)."""
+    if isinstance(loss, CauchyLoss):
+        return loss.cost(r)
+    return float(huber_weights(r, loss) @ r**2)
+
+
+@dataclass(frozen=True)
 class LeastSquaresResult:
     """Solution of a least-squares fit.
 
     Attributes:
         state: the solution (whatever the problem's state type is).
-        cost: sum of Huber-weighted squared residuals at the solution.
+        cost: the robust cost at the solution (:func:`robust_cost`).
         residuals: (M,) residuals.
-        jtj: (P, P) Gauss-Newton information J^T W J (unit residual variance).
+        jtj: (P, P) Gauss-Newton information J^T W J (unit residual variance,
+            W the loss's IRLS weights).
         iterations: iterations run.
     """
 
@@ -43,18 +89,18 @@ def levenberg_marquardt(
     plus: Callable[[Any, np.ndarray], Any],
     state0: Any,
     max_iter: int = 30,
-    huber: float | None = None,
+    loss: Loss = None,
     rel_tol: float = 1e-4,
     step_tol: float = 1e-8,
 ) -> LeastSquaresResult:
-    """Minimise sum rho(r(state)^2).
+    """Minimise the robust cost of r(state) (``loss``; plain squares when None).
 
     Args:
         evaluate: state -> (r (M,), J (M, P)).
         residual: state -> r (M,), the cheap call used to test a step.
         plus: (state, dx (P,)) -> new state.
         state0: the start.
-        huber: Huber threshold in residual units (None = plain squares).
+        loss: a Huber threshold in residual units, a CauchyLoss, or None.
         rel_tol: stop when the relative cost decrease falls below this.
         step_tol: stop when max |dx| falls below this.
     """
@@ -63,11 +109,11 @@ def levenberg_marquardt(
     lam = 1e-4
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007 - `it` is reported
-        w = huber_weights(r, huber)
+        w = robust_weights(r, loss)
         Jw = J * w[:, None]
         jtj = Jw.T @ J
         g = Jw.T @ r
-        cost = float(w @ r**2)
+        cost = robust_cost(r, loss)
         diag = np.diag(jtj) + 1e-12
         accepted = converged = False
         for _ in range(10):
@@ -84,7 +130,7 @@ def levenberg_marquardt(
                 break
             cand = plus(state, dx)
             rn = residual(cand)
-            cost_new = float(huber_weights(rn, huber) @ rn**2)
+            cost_new = robust_cost(rn, loss)
             if np.isfinite(cost_new) and cost_new <= cost:
                 state, accepted = cand, True
                 lam = max(lam * 0.3, 1e-10)
@@ -95,9 +141,13 @@ def levenberg_marquardt(
         r, J = evaluate(state)
         if cost - cost_new <= rel_tol * max(cost, 1e-300):
             break
-    w = huber_weights(r, huber)
+    w = robust_weights(r, loss)
     return LeastSquaresResult(
-        state=state, cost=float(w @ r**2), residuals=r, jtj=(J * w[:, None]).T @ J, iterations=it
+        state=state,
+        cost=robust_cost(r, loss),
+        residuals=r,
+        jtj=(J * w[:, None]).T @ J,
+        iterations=it,
     )
 
 

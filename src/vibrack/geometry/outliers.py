@@ -24,6 +24,7 @@ from dataclasses import replace
 import numpy as np
 
 from vibrack.geometry.camera import Intrinsics
+from vibrack.geometry.least_squares import Loss
 from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level
 from vibrack.keypoints import RackObservation
 from vibrack.rack import RackDimensions
@@ -48,8 +49,12 @@ FACES = (
     (4, 5, 8, 9),
 )
 #: residual cap of the score that compares fits over different point sets (pixels):
-#: a truncated quadratic over every point, so leaving a point out is not free
-SCORE_CAP_PX = 12.0
+#: a truncated quadratic over every point, so leaving a point out is not free, but a
+#: point costs no more than this however far off it is.  Twice the fit's Cauchy scale:
+#: at 12 px four hidden junctions 4-14 px off scored better spread over all ten points
+#: (3.5-4.3 deg off) than left out (the other six at 0.7 px, 0.4 deg off; seed 2718,
+#: 29 s); over six cached seeds 3-4 px gave the same answers elsewhere, 2 px lost that frame again
+SCORE_CAP_PX = 3.0
 #: leaving points out must cut the score to this share of the all-points fit's
 MAX_SCORE_RATIO = 0.8
 #: ... or leave points that fit to this RMS (pixels) at no higher score
@@ -70,15 +75,13 @@ def without_points(obs: RackObservation, indices) -> RackObservation:
     return replace(obs, confidence=conf)
 
 
-def _refit(obs, dims, cam, mount_R, d, start: RackPoseFit, huber_px) -> RackPoseFit:
+def _refit(obs, dims, cam, mount_R, d, start: RackPoseFit, loss) -> RackPoseFit:
     """The level fit of ``obs`` at the known camera, started from ``start``."""
     proj = RackProjector(dims, obs.xy, obs.confidence, cam.principal_point)
-    return fit_level(
-        proj, mount_R, start.t, cam.focal_px, start.rack_angle_deg, d, huber_px=huber_px
-    )
+    return fit_level(proj, mount_R, start.t, cam.focal_px, start.rack_angle_deg, d, loss=loss)
 
 
-def _drop_outliers(obs, dims, cam, mount_R, d, fit, huber_px) -> tuple[RackPoseFit, list[int]]:
+def _drop_outliers(obs, dims, cam, mount_R, d, fit, loss) -> tuple[RackPoseFit, list[int]]:
     """From a fit: drop the worst point while it is far off, refitting after each (at
     most MAX_OUTLIERS, keeping MIN_CUBOID_INLIERS).  "Far off": above OUTLIER_MIN_PX and
     OUTLIER_MEDIAN_FACTOR x the median residual of the best-fitting points."""
@@ -101,7 +104,7 @@ def _drop_outliers(obs, dims, cam, mount_R, d, fit, huber_px) -> tuple[RackPoseF
         if worst is None:
             break
         drop.append(worst)
-        fit = _refit(without_points(obs, drop), dims, cam, mount_R, d, fit, huber_px)
+        fit = _refit(without_points(obs, drop), dims, cam, mount_R, d, fit, loss)
     return fit, drop
 
 
@@ -112,7 +115,7 @@ def fit_level_without_outliers(
     mount_R: np.ndarray,
     arm_plane_offset_m: float,
     first: RackPoseFit,
-    huber_px: float = 3.0,
+    loss: Loss = 3.0,
 ) -> tuple[RackPoseFit, tuple[int, ...]]:
     """The level fit (theta, in-plane origin) of ``obs`` at a known camera, with up to
     MAX_OUTLIERS keypoints left out.
@@ -146,9 +149,9 @@ def fit_level_without_outliers(
     for face in FACES:
         rest = without_points(obs, face)
         if rest.visible[2:].sum() >= MIN_CUBOID_INLIERS:
-            fits.append(_refit(rest, dims, cam, mount_R, d, first, huber_px))
+            fits.append(_refit(rest, dims, cam, mount_R, d, first, loss))
     best = min(fits, key=score)
-    fit, dropped = _drop_outliers(obs, dims, cam, mount_R, d, best, huber_px)
+    fit, dropped = _drop_outliers(obs, dims, cam, mount_R, d, best, loss)
     if not dropped:
         return first, ()
     ratio = score(fit) / max(score(first), 1e-9)

@@ -22,7 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vibrack.geometry.least_squares import LeastSquaresResult, levenberg_marquardt, rodrigues, skew
+from vibrack.geometry.least_squares import (
+    LeastSquaresResult,
+    Loss,
+    levenberg_marquardt,
+    rodrigues,
+    skew,
+)
 from vibrack.rack import RackDimensions
 
 #: residual assigned to a point that projects behind the camera (pixels)
@@ -149,7 +155,7 @@ def fit_free(
     t0: np.ndarray,
     f0: float,
     theta0_deg: float,
-    huber_px: float | None = 3.0,
+    loss: Loss = 3.0,
 ) -> RackPoseFit:
     """Fit R, t, f and theta from an initial guess (see module docstring)."""
     nr = proj.n_ref
@@ -186,7 +192,7 @@ def fit_free(
         float(np.log(f0)),
         np.deg2rad(theta0_deg),
     )
-    lsq = levenberg_marquardt(evaluate, residual, plus, state0, max_iter=15, huber=huber_px)
+    lsq = levenberg_marquardt(evaluate, residual, plus, state0, max_iter=15, loss=loss)
     R, t, logf, th = lsq.state
     cov = _covariance(lsq.jtj)
     f = float(np.exp(logf))
@@ -209,7 +215,7 @@ def fit_level(
     f: float,
     theta0_deg: float,
     arm_plane_offset_m: float | None = None,
-    huber_px: float | None = 3.0,
+    loss: Loss = 3.0,
 ) -> RackPoseFit:
     """Fit theta and t with a known mount rotation (camera frame).
 
@@ -248,7 +254,7 @@ def fit_level(
         dX[:, :, 1:] = T
         return r, np.einsum("nij,njk->nik", dr, dX).reshape(-1, P)
 
-    lsq = levenberg_marquardt(evaluate, residual, lambda x, dx: x + dx, x0, huber=huber_px)
+    lsq = levenberg_marquardt(evaluate, residual, lambda x, dx: x + dx, x0, loss=loss)
     x = lsq.state
     cov = _covariance(lsq.jtj)
     return RackPoseFit(

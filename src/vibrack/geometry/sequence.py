@@ -37,7 +37,7 @@ import numpy as np
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.angles import wrap_rack_angle_deg
 from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
-from vibrack.geometry.least_squares import huber_weights, rodrigues_batch
+from vibrack.geometry.least_squares import CauchyLoss, robust_weights, rodrigues_batch
 from vibrack.geometry.outliers import fit_level_without_outliers, without_points
 from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level, rot_z_batch
 from vibrack.geometry.restart import RESTART_WINDOW, RestartCandidates
@@ -58,12 +58,14 @@ PRINCIPAL_POINT_PRIOR_SIGMA = 0.03
 LOG_FOCAL_PRIOR_SIGMA = 0.5
 ROTATION_PRIOR_SIGMA_RAD = 0.3
 ARM_PLANE_PRIOR_SIGMA_M = 2.0
-#: Huber threshold of the fused fits (pixels).  The shipped detector's errors are
+#: robust loss of the fused fits, per keypoint.  The shipped detector's errors are
 #: heavy-tailed: median 0.8-1.0 px on visible keypoints, 3-4 px (p90 9-15) on the ~18 %
 #: hidden behind the rack's own rods or a passer-by, with no lower confidence to tell
-#: them apart (seeds 2024, 4242, 5151, 9001).  1.5 px keeps those from dragging the fit:
-#: against 3 px, mean error 0.57 -> 0.50 deg, hold 1.88 -> 1.41 deg on seed 2024.
-HUBER_PX = 1.5
+#: them apart (seeds 2024, 4242, 5151, 9001).  Huber at 1.5 px (against 3 px: mean
+#: error 0.57 -> 0.50 deg on seed 2024) still lets four hidden points 4-6 px off pull a
+#: held rack 3.5 deg (seed 2718, 29 s); Cauchy at the same scale gives them less say the
+#: further off they are (README, Pipeline: Cauchy loss).
+FIT_LOSS = CauchyLoss(1.5)
 #: buffer sizes at which all buffered frames are relinearised: every frame up to 8
 #: (the first frames decide f; at the home pose f and theta are coupled and one frame
 #: alone can be far off: tests/geometry/test_sequence_gates.py), then doubling
@@ -214,7 +216,7 @@ class SequenceSolver(RestartCandidates):
             if self.camera_known:
                 trimmed, dropped = fit_level_without_outliers(
                     obs, self.dims, self.camera, self.mount_rotation,
-                    self.arm_plane_offset_m, fit, HUBER_PX,
+                    self.arm_plane_offset_m, fit, FIT_LOSS,
                 )  # fmt: skip
                 if trimmed.rms_px > MAX_FUSE_RMS_PX:
                     dropped = ()
@@ -318,7 +320,7 @@ class SequenceSolver(RestartCandidates):
             if t0 is None:
                 t0 = translation_given_rotation(obs, Rb @ rot_z(np.deg2rad(theta0)), cam, self.dims)
             fit = fit_level(
-                proj, Rb, t0, cam.focal_px, theta0, self.arm_plane_offset_m, huber_px=HUBER_PX
+                proj, Rb, t0, cam.focal_px, theta0, self.arm_plane_offset_m, loss=FIT_LOSS
             )
             if best is None or fit.lsq.cost < best.lsq.cost:
                 best = fit
@@ -447,7 +449,7 @@ class SequenceSolver(RestartCandidates):
         r_all = proj.residuals(R, t, np.exp(probes[:, 0]), R_b, probes[:, 1:3])
         r = r_all[0]
         J = (r_all[1:] - r[None]).T / steps[None]
-        sw = np.sqrt(huber_weights(r, HUBER_PX))
+        sw = np.sqrt(robust_weights(r, FIT_LOSS))
         Js, Jl, rw = J[:, :N_SHARED] * sw[:, None], J[:, N_SHARED:] * sw[:, None], r * sw
         Hll_inv = np.linalg.inv(Jl.T @ Jl + 1e-12 * np.eye(Jl.shape[1]))
         Hls = Jl.T @ Js
