@@ -8,6 +8,12 @@ import numpy as np
 
 from vibrack.geometry import AngleEstimator
 from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry.sequence import (
+    JUMP_MEMORY_S,
+    JUMP_WINDOW_S,
+    MAX_DOUBTFUL_JUMP_DEG,
+    MAX_TURN_RATE_DEG_S,
+)
 from vibrack.geometry.synthetic import CabRig, cab_sequence
 
 
@@ -97,7 +103,7 @@ def test_the_angle_uncertainty_includes_the_camera_and_falls_as_frames_fuse():
 def test_a_doubtful_frame_that_jumps_is_refused_and_not_fused():
     """A poor fit (RMS > 4 px) whose theta is > 8 deg from the answer half a second
     earlier is refused as ``implausible_jump`` (the rotator cannot turn that fast);
-    the same frame with a time outside the 1-s window is answered."""
+    the same frame more than JUMP_MEMORY_S after the last answer is answered."""
     rng = np.random.default_rng(44)
     frames = cab_sequence(rng, 160, 1.0, sequence="c")
     est = AngleEstimator()
@@ -115,5 +121,32 @@ def test_a_doubtful_frame_that_jumps_is_refused_and_not_fused():
     assert not bad.ok and bad.reason == "implausible_jump", (bad.reason, bad.rms_px)
     again = est.solve(last.obs)
     assert again.ok and again.fused_frames == fused + 1  # the refused frame was not fused
-    late = est.solve(replace(noisy, t=last.obs.t + 5.0))
+    late = est.solve(replace(noisy, t=last.obs.t + JUMP_MEMORY_S + 1.0))
     assert late.ok and abs(rack_angle_error_deg(late.angle_deg, far.angle_deg)) < 5.0
+
+
+def test_after_a_gap_the_jump_allowance_grows_at_the_rotator_speed():
+    """Seed 9753: a rack hidden for 2 s came back answered 54 deg off.  After a gap a
+    doubtful frame may have moved MAX_DOUBTFUL_JUMP_DEG plus MAX_TURN_RATE_DEG_S per
+    second beyond JUMP_WINDOW_S: 40 deg in 2 s is refused, 40 deg in 3 s is not."""
+    rng = np.random.default_rng(45)
+    frames = cab_sequence(rng, 160, 1.0, sequence="c")
+    est = AngleEstimator()
+    for fr in frames[:30]:
+        assert est.solve(fr.obs).ok
+    last = frames[29]
+    far = next(
+        f
+        for f in frames[30:] + frames[:29]
+        if 38 < abs(rack_angle_error_deg(f.angle_deg, last.angle_deg)) < 45
+    )
+    jump = abs(rack_angle_error_deg(far.angle_deg, last.angle_deg))
+    assert jump > MAX_DOUBTFUL_JUMP_DEG + MAX_TURN_RATE_DEG_S * (2.0 - JUMP_WINDOW_S)
+    assert jump < MAX_DOUBTFUL_JUMP_DEG + MAX_TURN_RATE_DEG_S * (3.0 - JUMP_WINDOW_S)
+    noisy = replace(far.obs, xy=far.obs.xy + rng.normal(0, 6.0, far.obs.xy.shape))
+    est.solve(last.obs)
+    early = est.solve(replace(noisy, t=last.obs.t + 2.0))
+    assert not early.ok and early.reason == "implausible_jump", (early.reason, early.rms_px)
+    est.solve(last.obs)
+    later = est.solve(replace(noisy, t=last.obs.t + 3.0))
+    assert later.ok, later.message

@@ -107,7 +107,14 @@ GOOD_RMS_PX = 4.0
 #: off at RMS 18 and 7 px).  Over cached detections of seeds 2024, 4242, 5151, 8181, 9001
 #: and 3131 it refused those two frames and no other.
 MAX_DOUBTFUL_JUMP_DEG = 8.0
-JUMP_WINDOW_S = 1.0
+JUMP_WINDOW_S = 0.5
+#: after a gap (frames refused or without a rack) the allowance grows at the rotator's
+#: top speed with margin, up to JUMP_MEMORY_S after the last answer: 8 deg + 15 deg/s
+#: beyond JUMP_WINDOW_S (the sim's rotator turns up to 12.5 deg/s).  Before, frames more
+#: than 1 s after the last answer were not checked, and a rack hidden for 2 s came back
+#: answered 54 deg off from its second look at RMS 18 px (fresh seed 9753, run 2, 10 s)
+MAX_TURN_RATE_DEG_S = 15.0
+JUMP_MEMORY_S = 5.0
 N_SHARED = 7
 
 
@@ -240,13 +247,16 @@ class SequenceSolver(RestartCandidates):
 
     def _refuse_jump(self, obs: RackObservation, fit: RackPoseFit) -> None:
         """Raise ``implausible_jump`` for a doubtful frame far from the last answer
-        (MAX_DOUBTFUL_JUMP_DEG within JUMP_WINDOW_S; frames without times are not checked)."""
+        (MAX_DOUBTFUL_JUMP_DEG within JUMP_WINDOW_S, then MAX_TURN_RATE_DEG_S more per
+        second up to JUMP_MEMORY_S; frames without times are not checked)."""
         if self.last is None or obs.t is None or self.last_t is None:
             return
-        if not 0.0 <= obs.t - self.last_t <= JUMP_WINDOW_S:
+        dt = obs.t - self.last_t
+        if not 0.0 <= dt <= JUMP_MEMORY_S:
             return
+        allowed = MAX_DOUBTFUL_JUMP_DEG + MAX_TURN_RATE_DEG_S * max(dt - JUMP_WINDOW_S, 0.0)
         jump = abs(float(wrap_rack_angle_deg(fit.rack_angle_deg - self.last.rack_angle_deg)))
-        if jump > MAX_DOUBTFUL_JUMP_DEG:
+        if jump > allowed:
             raise GeometryDegenerate(
                 "implausible_jump",
                 f"theta moved {jump:.0f} deg in {obs.t - self.last_t:.1f} s on a poor fit "
