@@ -4,7 +4,7 @@ Seen end-on (|theta| near 90 degrees) the near and far rods of the rack overlap 
 image, and the detector sometimes puts a near junction on the far rod; a person or a
 machine in front of the rack hides some junctions, which the detector then guesses:
 two to four of the ten points land 15-60 px off while the rest are good to a few
-pixels.  A Huber fit spreads that error over every point and lets them pull theta by
+pixels.  A fit over every point (even with a robust loss) spreads that error and lets them pull theta by
 10 degrees and more.  Once the camera of a sequence is known, theta and the rack's two
 in-plane coordinates are only 3 unknowns against up to 20 residuals, so the frame can
 afford to lose a few points.  This module tries the fit without each face of the
