@@ -100,11 +100,11 @@ def test_the_angle_uncertainty_includes_the_camera_and_falls_as_frames_fuse():
     assert 0.2 < np.median(z) < 2.0  # the errors are of the size the sigma says
 
 
-def test_a_doubtful_frame_that_jumps_is_refused_and_not_fused():
-    """A poor fit (RMS > 4 px) whose theta is > 8 deg from the answer half a second
-    earlier is refused as ``implausible_jump`` (the rotator cannot turn that fast);
-    the same frame more than JUMP_MEMORY_S after the last answer is answered."""
-    rng = np.random.default_rng(44)
+def settled_with_a_far_frame(seed, min_jump_deg, max_jump_deg=90.0):
+    """An estimator settled on 30 frames of a cab sequence, its last frame, a frame of
+    the same sequence whose theta is min-max deg from it, and that frame with 6 px of
+    noise (a poor fit: RMS above CHECK_RMS_PX, so the jump gate looks at it)."""
+    rng = np.random.default_rng(seed)
     frames = cab_sequence(rng, 160, 1.0, sequence="c")
     est = AngleEstimator()
     for fr in frames[:30]:
@@ -113,9 +113,17 @@ def test_a_doubtful_frame_that_jumps_is_refused_and_not_fused():
     far = next(
         f
         for f in frames[30:] + frames[:29]
-        if abs(rack_angle_error_deg(f.angle_deg, last.angle_deg)) > 15
+        if min_jump_deg < abs(rack_angle_error_deg(f.angle_deg, last.angle_deg)) < max_jump_deg
     )
     noisy = replace(far.obs, xy=far.obs.xy + rng.normal(0, 6.0, far.obs.xy.shape))
+    return est, last, far, noisy
+
+
+def test_a_doubtful_frame_that_jumps_is_refused_and_not_fused():
+    """A poor fit (RMS > 4 px) whose theta is > 8 deg from the answer half a second
+    earlier is refused as ``implausible_jump`` (the rotator cannot turn that fast);
+    the same frame more than JUMP_MEMORY_S after the last answer is answered."""
+    est, last, far, noisy = settled_with_a_far_frame(44, 15)
     fused = est.solve(last.obs).fused_frames
     bad = est.solve(replace(noisy, t=last.obs.t + 0.5))
     assert not bad.ok and bad.reason == "implausible_jump", (bad.reason, bad.rms_px)
@@ -129,21 +137,10 @@ def test_after_a_gap_the_jump_allowance_grows_at_the_rotator_speed():
     """Seed 9753: a rack hidden for 2 s came back answered 54 deg off.  After a gap a
     doubtful frame may have moved MAX_DOUBTFUL_JUMP_DEG plus MAX_TURN_RATE_DEG_S per
     second beyond JUMP_WINDOW_S: 40 deg in 2 s is refused, 40 deg in 3 s is not."""
-    rng = np.random.default_rng(45)
-    frames = cab_sequence(rng, 160, 1.0, sequence="c")
-    est = AngleEstimator()
-    for fr in frames[:30]:
-        assert est.solve(fr.obs).ok
-    last = frames[29]
-    far = next(
-        f
-        for f in frames[30:] + frames[:29]
-        if 38 < abs(rack_angle_error_deg(f.angle_deg, last.angle_deg)) < 45
-    )
+    est, last, far, noisy = settled_with_a_far_frame(45, 38, 45)
     jump = abs(rack_angle_error_deg(far.angle_deg, last.angle_deg))
     assert jump > MAX_DOUBTFUL_JUMP_DEG + MAX_TURN_RATE_DEG_S * (2.0 - JUMP_WINDOW_S)
     assert jump < MAX_DOUBTFUL_JUMP_DEG + MAX_TURN_RATE_DEG_S * (3.0 - JUMP_WINDOW_S)
-    noisy = replace(far.obs, xy=far.obs.xy + rng.normal(0, 6.0, far.obs.xy.shape))
     est.solve(last.obs)
     early = est.solve(replace(noisy, t=last.obs.t + 2.0))
     assert not early.ok and early.reason == "implausible_jump", (early.reason, early.rms_px)

@@ -4,8 +4,8 @@ Seen end-on (|theta| near 90 degrees) the near and far rods of the rack overlap 
 image, and the detector sometimes puts a near junction on the far rod; a person or a
 machine in front of the rack hides some junctions, which the detector then guesses:
 two to four of the ten points land 15-60 px off while the rest are good to a few
-pixels.  A fit over every point (even with a robust loss) spreads that error and lets them pull theta by
-10 degrees and more.  Once the camera of a sequence is known, theta and the rack's two
+pixels.  A fit over every point (even with a robust loss) spreads that error and
+lets them pull theta by 10 degrees and more.  Once the camera of a sequence is known, theta and the rack's two
 in-plane coordinates are only 3 unknowns against up to 20 residuals, so the frame can
 afford to lose a few points.  This module tries the fit without each face of the
 cuboid, keeps the hypothesis that explains most of the points well, drops the points
@@ -53,7 +53,8 @@ FACES = (
 #: point costs no more than this however far off it is.  Twice the fit's Cauchy scale:
 #: at 12 px four hidden junctions 4-14 px off scored better spread over all ten points
 #: (3.5-4.3 deg off) than left out (the other six at 0.7 px, 0.4 deg off; seed 2718,
-#: 29 s); over six cached seeds 3-4 px gave the same answers elsewhere, 2 px lost that frame again
+#: 29 s); over six cached seeds 3-4 px gave the same answers elsewhere, and 2 px lost
+#: that frame again
 SCORE_CAP_PX = 3.0
 #: leaving points out must cut the score to this share of the all-points fit's
 MAX_SCORE_RATIO = 0.8

@@ -81,8 +81,9 @@ RESTART_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
 MAX_FREE_RMS_FRACTION = 0.06
 #: the same once the camera is known (OUTLIER_CHECK_AFTER), when MAX_ANSWER_RMS_FRACTION
 #: and the jump gate also guard: the rack seen end-on (theta ~ 80 deg) came out at
-#: 0.062-0.064 (seeds 9001, 6262), answered then 2.7-3.9 deg off.  Chosen with MAX_ANSWER_RMS_FRACTION on
-#: cached detections of ten seeds (2024 ... 9001; README, Pipeline): refused frames
+#: 0.062-0.064 (seeds 9001, 6262), answered then 2.7-3.9 deg off.  Chosen with
+#: MAX_ANSWER_RMS_FRACTION on cached detections of ten seeds (2024 ... 9001; README,
+#: Pipeline): refused frames
 #: with the rack in sight 6 -> 2 of 3 600 after the second look, worst answer unchanged.
 #: Not on a camera's first frames: there 0.07 answered one home-pose frame 47 deg off.
 MAX_FREE_RMS_FRACTION_KNOWN_CAMERA = 0.07
@@ -259,7 +260,7 @@ class SequenceSolver(RestartCandidates):
         if jump > allowed:
             raise GeometryDegenerate(
                 "implausible_jump",
-                f"theta moved {jump:.0f} deg in {obs.t - self.last_t:.1f} s on a poor fit "
+                f"theta moved {jump:.0f} deg in {dt:.1f} s on a poor fit "
                 f"(RMS {fit.rms_px:.1f} px): a rack hidden by something in front",
             )
 
