@@ -112,18 +112,24 @@ def end_on(args) -> None:
     """Keypoint error on the fixed end-on frames (``detect.evaluate.END_ON_SETS``); with
     ``--mirrored`` also of the detector's mirrored second look at the same frames."""
     from vibrack.detect.evaluate import FAR_OFF_PX, end_on_keypoint_errors
-    from vibrack.detect.runtime import DEFAULT_REFINER, rack_detector
+    from vibrack.detect.runtime import DEFAULT_REFINER, rack_detector, refiner_name
 
     print(
         f"| weights | refiner | look | frames | mean keypoint error px | frames > {FAR_OFF_PX:g} px off |"
     )
     print("|---|---|---|---|---|---|")
-    refiner = None if args.refiner == "none" else Path(args.refiner or DEFAULT_REFINER)
+    refiner = (
+        None
+        if args.refiner == "none"
+        else [Path(p) for p in args.refiner.split(",")]
+        if args.refiner
+        else DEFAULT_REFINER
+    )
     for w in args.weights:
         s = end_on_keypoint_errors(rack_detector(w, refiner), mirrored=args.mirrored)
         for look in ("", "mirrored_") if args.mirrored else ("",):
             print(
-                f"| {w} | {refiner.name if refiner else 'none'} | {look.rstrip('_') or 'first'} | "
+                f"| {w} | {refiner_name(refiner)} | {look.rstrip('_') or 'first'} | "
                 f"{s['frames']} | {s[look + 'mean_err_px']:.2f} | {s[look + 'far_off_frames']} |"
             )
         if args.mirrored:
@@ -151,7 +157,11 @@ def main() -> None:
     lat.set_defaults(fn=latency)
     eo = sub.add_parser("end-on", help="keypoint error on fixed frames of the rack end-on")
     eo.add_argument("--weights", type=Path, nargs="+", default=[Path("weights/rack_pose.onnx")])
-    eo.add_argument("--refiner", default=None, help="a refiner ONNX, or none (default: shipped)")
+    eo.add_argument(
+        "--refiner",
+        default=None,
+        help="refiner ONNX stages, comma-separated, or none (default: shipped)",
+    )
     eo.add_argument("--mirrored", action="store_true", help="also score the mirrored second look")
     eo.set_defaults(fn=end_on)
     args = ap.parse_args()

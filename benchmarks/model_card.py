@@ -2,13 +2,17 @@
 
     python benchmarks/model_card.py --pt runs/pose/train/weights/best.pt --imgsz 256 \
         --refiner weights/rack_refine.onnx --refiner-report weights/rack_refine.json \
+        --fine-refiner weights/rack_refine_fine.onnx \
+        --fine-refiner-report weights/rack_refine_fine.json \
         --heldout data/sim_val --train-data data/sim_train --out weights
 
 Copies the pose checkpoint to weights/rack_pose.pt (its training arguments and per-epoch
 results travel inside it), exports it to ONNX at ``--imgsz`` (weights/rack_pose.onnx),
-evaluates it on the held-out simulated set whole-frame and track-and-crop, each with and
-without the keypoint refiner, and writes the card.  ``--refiner-report`` is the report
-``vibrack train-refiner`` writes beside its model (``rack_refine.json``).
+evaluates it on the held-out simulated set whole-frame and track-and-crop, each without
+the keypoint refiner, with its coarse stage, and with both stages (the default), and
+writes the card.  ``--refiner-report`` / ``--fine-refiner-report`` are the reports
+``vibrack train-refiner`` writes beside its models (``rack_refine.json``,
+``rack_refine_fine.json``).
 """
 
 from __future__ import annotations
@@ -58,6 +62,17 @@ def main() -> None:
         "--refiner-command",
         default="vibrack train-refiner --data TRAIN --epochs 24 --samples-per-point 4 --seed 0",
     )
+    ap.add_argument("--fine-refiner", type=Path, required=True, help="the fine stage's ONNX")
+    ap.add_argument(
+        "--fine-refiner-report",
+        type=Path,
+        required=True,
+        help="the report train-refiner --stage fine wrote beside it",
+    )
+    ap.add_argument(
+        "--fine-refiner-command",
+        default="vibrack train-refiner --data TRAIN --stage fine --epochs 24 --samples-per-point 4 --seed 0",
+    )
     ap.add_argument(
         "--heldout",
         type=Path,
@@ -84,42 +99,55 @@ def main() -> None:
     refiner = a.out / "rack_refine.onnx"
     if a.refiner.resolve() != refiner.resolve():
         shutil.copyfile(a.refiner, refiner)
+    fine = a.out / "rack_refine_fine.onnx"
+    if a.fine_refiner.resolve() != fine.resolve():
+        shutil.copyfile(a.fine_refiner, fine)
     ref_facts = json.loads(a.refiner_report.read_text().strip().splitlines()[-1])
+    fine_facts = json.loads(a.fine_refiner_report.read_text().strip().splitlines()[-1])
+    settings = {"no": None, "coarse": refiner, "coarse + fine": (refiner, fine)}
     rows = {}
     for held in a.heldout:
         for track in (False, True):
-            for ref in (None, refiner):
-                rows[(held, track, ref is not None)] = evaluate_detector(
+            for name, ref in settings.items():
+                rows[(held, track, name)] = evaluate_detector(
                     held, onnx, quiet=True, track=track, refiner=ref
                 )
-    full = rows[(a.heldout[0], False, False)]
+    full = rows[(a.heldout[0], False, "no")]
     train_scn = scenario_of(a.train_data)
     held_desc = "; ".join(
-        f"seed {scenario_of(h).get('seed')} ({rows[(h, False, False)]['images']} frames)"
+        f"seed {scenario_of(h).get('seed')} ({rows[(h, False, 'no')]['images']} frames)"
         for h in a.heldout
     )
     hours = float(last.get("time", float("nan"))) / 3600
     scale = Path(args["model"]).stem[6]
     table = "\n".join(
         f"| {scenario_of(h).get('seed')} | {'track and crop' if t else 'whole frame'} | "
-        f"{'yes' if r else 'no'} | {s['ap50']:.3f} | {s['ap50_95']:.3f} | {s['ar']:.3f} | "
+        f"{r} | {s['ap50']:.3f} | {s['ap50_95']:.3f} | {s['ar']:.3f} | "
         f"{s['kpt_err_px']:.2f} | {s['latency_ms']:.1f} |"
         for (h, t, r), s in rows.items()
     )
-    card = f"""# Model card: rack_pose (LSKA-YOLOv8{scale}-Pose, 10 rack keypoints) + rack_refine
+    facts = ref_facts
+    fine_row = (
+        f"`{a.fine_refiner_command}`: {fine_facts['epochs']} epochs x "
+        f"{fine_facts['train_samples_per_epoch']} patches of {fine_facts['patch_fraction']:g} x "
+        f"the box side, {fine_facts['hours']:.2f} h on the CPU; its own val split: "
+        f"{fine_facts['val_err_px_start']:.1f} px -> {fine_facts['val_err_px']:.2f} px in one pass"
+    )
+    card = f"""# Model card: rack_pose (LSKA-YOLOv8{scale}-Pose, 10 rack keypoints) + rack_refine (coarse + fine)
 
 Status: **{a.status}**.
 
 | | |
 |---|---|
-| architecture | `{Path(args["model"]).name}` (vibrack/detect/models), {full["params_m"]:.2f} M parameters; refiner: a 5-layer CNN on 64-px patches (`detect/refine_train.py`) |
-| files | `rack_pose.pt` (Ultralytics, for fine-tuning), `rack_pose.onnx` ({full["size_mb"]:.1f} MB, input {full["imgsz"]} px), `rack_refine.onnx` ({refiner.stat().st_size / 1e6:.1f} MB) |
+| architecture | `{Path(args["model"]).name}` (vibrack/detect/models), {full["params_m"]:.2f} M parameters; refiner: two stages of a 5-layer CNN on 64-px patches (`detect/refine.py`, `refine_train.py`) |
+| files | `rack_pose.pt` (Ultralytics, for fine-tuning), `rack_pose.onnx` ({full["size_mb"]:.1f} MB, input {full["imgsz"]} px), `rack_refine.onnx` ({refiner.stat().st_size / 1e6:.1f} MB), `rack_refine_fine.onnx` ({fine.stat().st_size / 1e6:.1f} MB) |
 | training data | `vibrack simulate` seed {train_scn.get("seed")}, {train_scn.get("sequences")} sequences x {train_scn.get("frames")} frames, then `datasets/crops.py` (crops around the rack + 30 % whole frames, {args["imgsz"]} px) |
 | pose training | {a.start}, {last.get("epoch")} epochs, batch {args["batch"]}, seed {args["seed"]}, {args["device"]}, {hours:.2f} h; flips left-right with flip_idx; trained at {args["imgsz"]} px, exported at {imgsz} px |
-| refiner training | `{a.refiner_command}`: {ref_facts["epochs"]} epochs x {ref_facts["train_samples_per_epoch"]} patches, {ref_facts["hours"]:.2f} h on the CPU; its own val split: {ref_facts["val_err_px_start"]:.1f} px -> {ref_facts["val_err_px"]:.2f} px in one pass |
+| refiner training, coarse | `{a.refiner_command}`: {facts["epochs"]} epochs x {facts["train_samples_per_epoch"]} patches, {facts["hours"]:.2f} h on the CPU; its own val split: {facts["val_err_px_start"]:.1f} px -> {facts["val_err_px"]:.2f} px in one pass |
+| refiner training, fine | {fine_row} |
 | held-out sets | `vibrack simulate` {held_desc}: 640 x 640, camera jitter and light never seen in training |
 
-## Metrics on the held-out sets (`vibrack evaluate-detector --data HELDOUT [--track] [--refiner none] --json`)
+## Metrics on the held-out sets (`vibrack evaluate-detector --data HELDOUT [--track] [--refiner none | weights/rack_refine.onnx] --json`)
 
 | held-out seed | mode | refiner | AP50 | AP50-95 | AR | keypoint error px (visible) | latency ms (ONNX Runtime, {full["threads"]} threads) |
 |---|---|---|---|---|---|---|---|
@@ -128,7 +156,7 @@ Status: **{a.status}**.
 OKS with `vibrack.rack.KPT_OKS_SIGMAS`; the keypoint error is over visible (v = 2) points of
 racks matched at OKS >= 0.5. Targets (issue "The keypoint detector"): AP50 >= 0.95 and <= 2 px.
 
-Made by `python benchmarks/model_card.py --pt {a.pt} --imgsz {imgsz} --refiner {a.refiner} --refiner-report {a.refiner_report} --heldout {" ".join(str(h) for h in a.heldout)} --train-data {a.train_data} --status "{a.status}" --start "{a.start}"`.
+Made by `python benchmarks/model_card.py --pt {a.pt} --imgsz {imgsz} --refiner {a.refiner} --refiner-report {a.refiner_report} --fine-refiner {a.fine_refiner} --fine-refiner-report {a.fine_refiner_report} --heldout {" ".join(str(h) for h in a.heldout)} --train-data {a.train_data} --status "{a.status}" --start "{a.start}"`.
 """
     (a.out / "MODEL_CARD.md").write_text(card)
     print(card)

@@ -3,8 +3,8 @@
 Simulates a short vibration sequence of the paper's set-up (MuJoCo, the cab camera at
 2 fps), runs the full pipeline on the rendered frames with the shipped detector
 (``weights/rack_pose.onnx`` through ONNX Runtime, track-and-crop, then the keypoint
-refiner ``weights/rack_refine.onnx``) and both geometry
-methods, prints the error table beside the paper's figures, and writes into ``OUT``:
+refiner's two stages ``weights/rack_refine.onnx`` and ``rack_refine_fine.onnx``) and both
+geometry methods, prints the error table beside the paper's figures, and writes into ``OUT``:
 ``report.md``, ``errors.png``, ``fps.png``, ``summary.json`` (as ``vibrack evaluate``) and
 ``demo.mp4``, the annotated clip (keypoints, estimated and true angle).
 """
@@ -20,7 +20,7 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS
+from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS, refiner_name
 from vibrack.errors import VibrackError
 
 PAPER_MEAN_ERROR_DEG = 6.97  # Ren et al. 2024, Table 1 (sum of three validation runs)
@@ -65,7 +65,7 @@ def run_demo(
     seed: int = 7,
     seconds: float = 60.0,
     weights: Path | None = None,
-    refiner: Path | None = DEFAULT_REFINER,
+    refiner=DEFAULT_REFINER,
 ) -> dict:
     """Run the demo, write its files into ``out`` and return the summary."""
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, before mujoco loads
@@ -105,7 +105,7 @@ def run_demo(
         result,
         1,
         out,
-        f"vibrack demo: detector {weights.name}, refiner {refiner.name if refiner else 'none'}, seed {seed}",
+        f"vibrack demo: detector {weights.name}, refiner {refiner_name(refiner)}, seed {seed}",
         placement,
     )
     paper = summary["paper_recipe"]

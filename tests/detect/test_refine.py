@@ -39,13 +39,17 @@ def test_patch_centre_is_the_requested_point(side):
 
 def test_patch_side_follows_the_box():
     assert patch_side_px(np.array([0, 0, 300, 100])) == pytest.approx(0.32 * 300)
+    assert patch_side_px(np.array([0, 0, 300, 100]), 0.16) == pytest.approx(0.16 * 300)
     assert patch_side_px(np.array([0, 0, 10, 10])) == 16.0  # floor for tiny boxes
 
 
-def test_training_targets_point_at_the_true_keypoint():
+@pytest.mark.parametrize("stage", ["coarse", "fine"])
+def test_training_targets_point_at_the_true_keypoint(stage):
     """Every sample's target offset points at its keypoint's dot in the patch, mirrored
-    samples included (their index is the flip_idx partner)."""
-    from vibrack.detect.refine_train import make_samples
+    samples included (their index is the flip_idx partner), for each stage's patch."""
+    from vibrack.detect.refine_train import STAGES, make_samples
+
+    recipe = STAGES[stage]
 
     img = np.zeros((400, 400, 3), np.uint8)
     kp = np.zeros((10, 3))
@@ -55,12 +59,13 @@ def test_training_targets_point_at_the_true_keypoint():
     box = np.array([40.0, 100.0, 360.0, 300.0])
     flip_idx = np.array([1, 0, 3, 2, 5, 4, 7, 6, 9, 8])
     P, K, T, half = make_samples(
-        [(img, [(box, kp)])], np.random.default_rng(0), 6, flip_idx, augment=True
+        [(img, [(box, kp)])], np.random.default_rng(0), 6, flip_idx, augment=True, recipe=recipe
     )
     assert len(P) > 40 and np.all(np.abs(T) < 1)
     flipped = 0
     for patch, k, t, h in zip(P, K, T, half, strict=True):
-        assert 0.9 <= h / (patch_side_px(box) / 2) <= 1.1  # the box-side jitter
+        # the stage's own patch, with the box-side jitter
+        assert 0.9 <= h / (patch_side_px(box, recipe.patch_fraction) / 2) <= 1.1
         u, v = (PATCH_PX - 1) / 2 + t * PATCH_PX / 2  # where the true point is
         level = int(patch[int(round(v)), int(round(u)), 0])
         owner = level // 10 - 1  # the keypoint whose dot this is
@@ -127,7 +132,59 @@ def test_evaluate_detector_with_the_tiny_refiner(tiny_refiner, tiny_dataset):
     from vibrack.detect.evaluate import evaluate_detector
 
     s = evaluate_detector(tiny_dataset.parent, SHIPPED_POSE, quiet=True, refiner=tiny_refiner)
-    assert s["refiner"] == str(tiny_refiner) and np.isfinite(s["latency_ms"])
+    assert s["refiner"] == tiny_refiner.name and np.isfinite(s["latency_ms"])
+
+
+@pytest.fixture(scope="module")
+def tiny_fine_refiner(tiny_dataset, tmp_path_factory):
+    """One epoch of ``vibrack train-refiner --stage fine`` on the tiny data set."""
+    out = tmp_path_factory.mktemp("refiner") / "tiny_refine_fine.onnx"
+    cmd = [sys.executable, "-m", "vibrack.cli", "train-refiner", "--data", str(tiny_dataset.parent)]
+    cmd += ["--out", str(out), "--epochs", "1", "--samples-per-point", "2", "--stage", "fine"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert report["stage"] == "fine" and report["patch_fraction"] == 0.16
+    return out
+
+
+def test_a_stage_reads_its_patch_from_its_file_and_the_cascade_runs_both(
+    tiny_refiner, tiny_fine_refiner, tiny_dataset
+):
+    """The fine stage's file says 0.16 (a file without the key is a coarse stage, 0.32);
+    the cascade moves points by at most what its two patches allow, in that order."""
+    from vibrack.detect.refine import RefinerCascade
+    from vibrack.detect.runtime import refiner_name
+
+    assert KeypointRefiner(tiny_refiner).patch_fraction == 0.32
+    assert KeypointRefiner(tiny_fine_refiner).patch_fraction == 0.16
+    cascade = RefinerCascade([tiny_refiner, tiny_fine_refiner])
+    assert refiner_name([tiny_refiner, tiny_fine_refiner]) == cascade.name
+    assert cascade.name == "tiny_refine.onnx + tiny_refine_fine.onnx"
+    img = cv2.imread(str(next((tiny_dataset.parent / "images").rglob("*.jpg"))))
+    kp = np.column_stack([np.linspace(50, 250, 10), np.linspace(80, 200, 10), np.ones(10)])
+    box = np.array([40.0, 60.0, 260.0, 220.0])
+    coarse = cascade.stages[0].refine(img, kp, box)
+    both = cascade.refine(img, kp, box)
+    fine_side = patch_side_px(box, 0.16)
+    assert np.allclose(both, cascade.stages[1].refine(img, coarse, box))
+    assert np.all(np.linalg.norm(both[:, :2] - coarse[:, :2], axis=1) <= fine_side * 0.75)
+    with pytest.raises(DetectorError, match="at least one stage"):
+        RefinerCascade([])
+
+
+def test_refiner_option_takes_stages_in_order_and_names_a_missing_one(
+    tmp_path, tiny_refiner, capsys
+):
+    import typer
+
+    from vibrack.cli.core import refiner_path
+
+    assert refiner_path("none") is None
+    assert refiner_path(f"{tiny_refiner}, {tiny_refiner}") == (tiny_refiner, tiny_refiner)
+    with pytest.raises(typer.Exit):
+        refiner_path(f"{tiny_refiner},{tmp_path / 'fine.onnx'}")
+    assert "fine.onnx: no such refiner model" in capsys.readouterr().err
 
 
 @pytest.mark.skipif(not SHIPPED_REFINER.is_file(), reason="no shipped refiner")
@@ -157,6 +214,17 @@ def test_shipped_refiner_brings_keypoints_closer_on_fixed_frames():
     e0, e1 = float(np.mean(err_plain)), float(np.mean(err_refined))
     assert e1 < 0.7 * e0, (e0, e1)
     assert e1 < 5.0, (e0, e1)
+
+
+@pytest.mark.skipif(not SHIPPED_REFINER.is_file(), reason="no shipped refiner")
+def test_a_refiner_file_without_a_patch_fraction_is_a_coarse_stage():
+    import onnx
+
+    from vibrack.detect.refine import PATCH_FRACTION_KEY
+
+    meta = {p.key for p in onnx.load(str(SHIPPED_REFINER), load_external_data=False).metadata_props}
+    assert PATCH_FRACTION_KEY not in meta  # trained before stages had one
+    assert KeypointRefiner(SHIPPED_REFINER).patch_fraction == 0.32
 
 
 @pytest.mark.skipif(not SHIPPED_REFINER.is_file(), reason="no shipped refiner")

@@ -3,6 +3,7 @@ two or three misdetected points is answered from the rest (and says which it lef
 is fused into the camera without them, and clean frames lose no points."""
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -10,6 +11,7 @@ from vibrack.geometry import AngleEstimator
 from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.outliers import MAX_OUTLIERS, fit_level_without_outliers
 from vibrack.geometry.synthetic import cab_sequence
+from vibrack.keypoints import RackObservation
 
 
 def moved(obs, points, shift_px):
@@ -126,3 +128,28 @@ def test_a_hidden_face_guessed_a_few_pixels_off_is_left_out():
         errors.append(abs(rack_angle_error_deg(r.angle_deg, fr.angle_deg)))
     assert left_out >= 3, left_out
     assert max(errors) < 3.0, errors
+
+
+def test_a_face_far_off_at_its_hypothesis_is_dropped_together():
+    """Recorded detections (shipped pose model and both refiner stages) of seed 2718,
+    run 0, up to 29 s: in the last frame one side face is hidden and its four junctions
+    guessed 4-13 px off, the other six ~0.3-2.5 px.  The fit without that face is 0.5
+    deg off; dropped one at a time from it, each refit took the rest of the face back
+    in and the frame was answered 3.3 deg off.  Dropped together (all were far off at
+    the fit without them) the six good points decide."""
+    from vibrack.pipeline import keypoint_weights
+    from vibrack.sim.model import installed_camera_placement
+    from vibrack.sim.scenario import load_scenario
+
+    rec = np.load(Path(__file__).parent / "data" / "seed2718_run0_to29s.npz")
+    placement = installed_camera_placement(load_scenario(None, seed=int(rec["seed"])))
+    est = AngleEstimator(placement=placement)
+    W, H = (int(v) for v in rec["size"])
+    for i, (kp, t) in enumerate(zip(rec["kp"], rec["t"], strict=True)):
+        if np.isnan(kp).all():
+            continue  # no rack detected in that frame
+        obs = RackObservation(kp[:, :2], keypoint_weights(kp), (W, H), id=i, sequence="r", t=t)
+        r = est.solve(obs)
+    assert r.ok, r.message
+    assert set(r.outlier_keypoints) >= {4, 5, 9}  # paper numbers of that face
+    assert abs(rack_angle_error_deg(r.angle_deg, float(rec["truth"][-1]))) < 1.0

@@ -8,7 +8,7 @@ import numpy as np
 
 from vibrack.geometry import AngleEstimator
 from vibrack.geometry.angles import rack_angle_error_deg
-from vibrack.geometry.sequence import (
+from vibrack.geometry.frame_gates import (
     JUMP_MEMORY_S,
     JUMP_WINDOW_S,
     MAX_DOUBTFUL_JUMP_DEG,

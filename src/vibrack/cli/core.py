@@ -56,20 +56,28 @@ def placement_option(left_of_arm_m: float | None, tolerance_m: float | None = No
 
 
 #: help of every command's --refiner option
-REFINER_HELP = "keypoint refiner ONNX (second stage), or none to run the pose model alone"
-DEFAULT_REFINER = "weights/rack_refine.onnx"
+REFINER_HELP = (
+    "keypoint refiner ONNX stages run in order, comma-separated (coarse,fine), "
+    "or none to run the pose model alone"
+)
+DEFAULT_REFINER = "weights/rack_refine.onnx,weights/rack_refine_fine.onnx"
 
 
-def refiner_path(value: str) -> Path | None:
-    """The --refiner option: a model file, or None for ``none``; a missing file is an error."""
-    if value.lower() == "none":
+def refiner_path(value: str) -> tuple[Path, ...] | None:
+    """The --refiner option: stage files, comma-separated, or None for ``none``; a
+    missing file is an error."""
+    if value.strip().lower() == "none":
         return None
-    path = Path(value)
-    if not path.is_file():
-        fail(
-            f"{path}: no such refiner model (train one with vibrack train-refiner, or --refiner none)"
-        )
-    return path
+    paths = tuple(Path(p.strip()) for p in value.split(",") if p.strip())
+    if not paths:
+        fail("--refiner: give refiner ONNX files, comma-separated, or none")
+    for path in paths:
+        if not path.is_file():
+            fail(
+                f"{path}: no such refiner model "
+                "(train one with vibrack train-refiner, or --refiner none)"
+            )
+    return paths
 
 
 def read_lines(path: Path):

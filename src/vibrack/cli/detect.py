@@ -152,9 +152,17 @@ def evaluate_detector(
 @app.command("train-refiner")
 def train_refiner_cmd(
     data: Annotated[Path, typer.Option(help="a simulated data set folder (with data.yaml)")],
-    out: Annotated[Path, typer.Option(help="the refiner ONNX to write")] = Path(
-        "weights/rack_refine.onnx"
-    ),
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            help="the refiner ONNX to write [default: weights/rack_refine.onnx, "
+            "weights/rack_refine_fine.onnx for --stage fine]"
+        ),
+    ] = None,
+    stage: Annotated[
+        str,
+        typer.Option(help="coarse (after the pose model) or fine (after the coarse stage)"),
+    ] = "coarse",
     # literals (refine_train.EPOCHS, SAMPLES_PER_POINT: the shipped recipe, test_refine checks)
     # so that the CLI does not load OpenCV at start-up
     epochs: Annotated[int, typer.Option(help="epochs (fresh random errors each)")] = 24,
@@ -162,7 +170,13 @@ def train_refiner_cmd(
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
     threads: Annotated[int, typer.Option(help="torch threads")] = 2,
 ) -> None:
-    """Train the keypoint refiner (second stage) and export it to ONNX."""
+    """Train a keypoint refiner stage and export it to ONNX."""
+    if stage not in ("coarse", "fine"):
+        fail(f"--stage {stage}: choose coarse or fine")
+    if out is None:
+        out = Path(
+            "weights/rack_refine.onnx" if stage == "coarse" else "weights/rack_refine_fine.onnx"
+        )
     if not (data / "data.yaml").is_file():
         fail(f"{data}: no data.yaml (make a data set with vibrack simulate --out DIR)")
     with user_errors("training needs torch: pip install torch==2.14.1 -e '.[test]'"):
@@ -175,6 +189,7 @@ def train_refiner_cmd(
             seed=seed,
             threads=threads,
             samples_per_point=samples_per_point,
+            stage=stage,
         )
     # the training report beside the model: the model card reads it
     report = {**res, "data": str(data), "seed": seed, "samples_per_point": samples_per_point}

@@ -22,7 +22,8 @@ from rich.progress import Progress
 from vibrack.datasets.yolo import parse_label_line, sequence_of
 from vibrack.detect.metrics import ImageResult, score_keypoints
 from vibrack.detect.onnx_detector import DetectorError, OnnxRackDetector
-from vibrack.detect.refine import ITERATIONS, KeypointRefiner, RefinedRackDetector
+from vibrack.detect.refine import ITERATIONS, RefinedRackDetector
+from vibrack.detect.runtime import load_refiner, refiner_name
 from vibrack.detect.tracker import TrackedRackDetector
 
 REFINE_MIN_SCORE = 0.1
@@ -62,14 +63,15 @@ def evaluate_detector(
     threads: int = 2,
     quiet: bool = False,
     track: bool = False,
-    refiner: Path | None = None,
+    refiner=None,
     refine_passes: int = ITERATIONS,
 ) -> dict:
     """Scores of ``weights`` on the validation split of the data set at ``data_root``.
 
     With ``track`` the images are taken as sequences (file names ``<sequence>_<frame>``
     in order) and run through the track-and-crop detector, which keeps one rack a frame.
-    ``refiner``: a keypoint refiner ONNX run after the pose model, ``refine_passes`` times.
+    ``refiner``: keypoint refiner stage file(s) run after the pose model (``runtime.
+    RefinerFiles``), each ``refine_passes`` times.
     """
     data_root = Path(data_root)
     spec_path = data_root / "data.yaml" if data_root.is_dir() else data_root
@@ -84,7 +86,7 @@ def evaluate_detector(
         raise DetectorError("invalid_input", f"{root / spec['val']}: no validation images")
     onnx_path = to_onnx(weights, imgsz)
     det = OnnxRackDetector(onnx_path, conf=0.001 if not track else 0.25, threads=threads)
-    refine = KeypointRefiner(refiner, refine_passes) if refiner is not None else None
+    refine = load_refiner(refiner, iterations=refine_passes)
     tracker = TrackedRackDetector(det) if track else None
     if tracker is not None and refine is not None:
         tracker = RefinedRackDetector(tracker, refine)
@@ -143,8 +145,8 @@ def evaluate_detector(
         "threads": threads,
         "mode": "track-and-crop" if track else "whole frame",
         "weights": str(weights),
-        "refiner": None if refiner is None else str(refiner),
-        "refine_passes": refine_passes if refiner is not None else 0,
+        "refiner": None if refine is None else refiner_name(refiner),
+        "refine_passes": refine_passes if refine is not None else 0,
     }
 
 

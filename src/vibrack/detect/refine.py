@@ -24,6 +24,15 @@ Measured with the previous pose model on cached detections of seeds 2024 / 5151 
 (the worst frame rose, 3.4 / 4.5 / 3.7 -> 4.4 / 6.0 / 6.7 deg), for one more batch
 of ten 64-px patches (~1 ms).
 
+Stages (``RefinerCascade``): the shipped refiner is two networks of the same shape run
+one after the other.  The coarse stage sees a patch of 0.32 x the box side and was
+trained on errors like the pose model's (5 % of the box side); it leaves the visible
+junctions ~0.85 px off (median) with a bias that is the same in every frame of a held
+pose.  The fine stage sees half that patch (0.16: twice the resolution) and was trained
+on errors like the coarse stage's (1 % Gaussian, 4 % disc).  Each file carries its
+patch fraction in its ONNX metadata (``patch_fraction``; a file without it is a coarse
+stage, 0.32), so a stage always gets the patches it was trained on.
+
 Conventions: pixel coordinates as in RACK_GEOMETRY.md (origin at the centre of the
 top-left pixel); keypoints (10, 3) x, y, confidence; the confidence is kept as the pose
 model gave it (the refiner moves points, it does not vouch for them).
@@ -47,12 +56,15 @@ PATCH_FRACTION = 0.32
 ITERATIONS = 1
 #: points with a lower pose-model confidence are left where they are
 MIN_CONFIDENCE = 0.05
+#: the ONNX metadata key of a stage's patch fraction
+PATCH_FRACTION_KEY = "patch_fraction"
 
 
-def patch_side_px(box_xyxy: np.ndarray) -> float:
-    """Patch side in image pixels for a rack box (4,) xyxy."""
+def patch_side_px(box_xyxy: np.ndarray, fraction: float = PATCH_FRACTION) -> float:
+    """Patch side in image pixels for a rack box (4,) xyxy: ``fraction`` of its larger
+    side (a stage's own, ``KeypointRefiner.patch_fraction``), at least 16 px."""
     x0, y0, x1, y1 = box_xyxy
-    return max(PATCH_FRACTION * max(x1 - x0, y1 - y0), 16.0)
+    return max(fraction * max(x1 - x0, y1 - y0), 16.0)
 
 
 def cut_patches(image: np.ndarray, centres_xy: np.ndarray, side_px: float) -> np.ndarray:
@@ -117,6 +129,14 @@ class KeypointRefiner:
         self.input_name = inp.name
         self.iterations = iterations
         self.mirror = mirror
+        meta = self.session.get_modelmeta().custom_metadata_map
+        self.patch_fraction = float(meta.get(PATCH_FRACTION_KEY, PATCH_FRACTION))
+        if not 0.0 < self.patch_fraction <= 1.0:
+            raise DetectorError(
+                "invalid_input",
+                f"{path}: patch_fraction {self.patch_fraction} in its metadata is not in (0, 1]",
+            )
+        self.name = path.name
 
     def offsets(self, patches_bgr: np.ndarray, kp_index: np.ndarray) -> np.ndarray:
         """(n, 2) offsets in half-patch units for patches of keypoints ``kp_index`` (n,)."""
@@ -141,11 +161,39 @@ class KeypointRefiner:
         idx = np.flatnonzero(kp[:, 2] >= MIN_CONFIDENCE)
         if len(idx) == 0:
             return kp
-        side = patch_side_px(box_xyxy)
+        side = patch_side_px(box_xyxy, self.patch_fraction)
         for _ in range(self.iterations):
             patches = cut_patches(image_bgr, kp[idx, :2], side)
             kp[idx, :2] += self.offsets(patches, idx) * side / 2
         return kp
+
+
+class RefinerCascade:
+    """Refiner stages run in order (coarse, then fine), each on the last one's points;
+    the same ``refine`` as one :class:`KeypointRefiner`.
+
+    Args:
+        paths: the stages' ONNX files, in order (at least one).
+        mirror: mirror averaging in every stage.
+    """
+
+    def __init__(self, paths, mirror: bool = True, iterations: int = ITERATIONS):
+        paths = [Path(p) for p in paths]
+        if not paths:
+            raise DetectorError("invalid_input", "a refiner needs at least one stage file")
+        self.stages = [KeypointRefiner(p, iterations, mirror=mirror) for p in paths]
+
+    @property
+    def name(self) -> str:
+        return " + ".join(stage.name for stage in self.stages)
+
+    def refine(
+        self, image_bgr: np.ndarray, keypoints: np.ndarray, box_xyxy: np.ndarray
+    ) -> np.ndarray:
+        """Refined keypoints (10, 3), every stage in turn (confidences unchanged)."""
+        for stage in self.stages:
+            keypoints = stage.refine(image_bgr, keypoints, box_xyxy)
+        return keypoints
 
 
 class RefinedRackDetector:

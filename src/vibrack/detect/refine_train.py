@@ -1,11 +1,12 @@
 """Training the keypoint refiner (``vibrack train-refiner``) on a simulated data set.
 
 Samples: for every labelled rack and every keypoint with v > 0, patches centred on the
-ground-truth point moved by a random error drawn like the pose model's own (a Gaussian
-of 5 % of the box side mixed with a uniform disc of 12 %), with the box side jittered
-±10 % (at run time it is the detector's box).  The target is the true point's offset in
-half-patch units.  Fresh errors every epoch, so a few thousand frames give an endless
-supply.
+ground-truth point moved by a random error drawn like the errors the stage will see (the
+coarse stage: the pose model's, a Gaussian of 5 % of the box side mixed with a uniform
+disc of 12 %; the fine stage: the coarse stage's, 1 % and 4 %, in a patch half as wide;
+``STAGES``), with the box side jittered ±10 % (at run time it is the detector's box).
+The target is the true point's offset in half-patch units.  Fresh errors every epoch,
+so a few thousand frames give an endless supply.
 
 Augmentation: brightness, contrast and colour gains and sensor noise (the
 held-out scenes have light the training never saw); left-right mirror with the data
@@ -19,6 +20,7 @@ Needs torch (the ``[test]``/training extra); the result is an ONNX file for
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -28,12 +30,37 @@ from rich.progress import Progress
 
 from vibrack.datasets.yolo import parse_label_line
 from vibrack.detect.onnx_detector import DetectorError
-from vibrack.detect.refine import PATCH_FRACTION, PATCH_PX, cut_patches, patch_side_px, to_blob
+from vibrack.detect.refine import (
+    PATCH_FRACTION,
+    PATCH_FRACTION_KEY,
+    PATCH_PX,
+    cut_patches,
+    patch_side_px,
+    to_blob,
+)
 from vibrack.rack import NUM_KEYPOINTS
 
 ERROR_SIGMA = 0.05  # of the box side
 ERROR_DISC = 0.12
 GAUSSIAN_SHARE = 0.7
+
+
+@dataclass(frozen=True)
+class StageRecipe:
+    """What one refiner stage sees: its patch side and the errors it starts from, as
+    fractions of the rack box's larger side (Gaussian sigma, disc radius)."""
+
+    patch_fraction: float
+    error_sigma: float
+    error_disc: float
+
+
+#: the shipped stages: coarse after the pose model, fine after the coarse stage (whose
+#: visible points are ~0.85 px off, median, p90 ~2.7 px, on 640-px frames)
+STAGES = {
+    "coarse": StageRecipe(PATCH_FRACTION, ERROR_SIGMA, ERROR_DISC),
+    "fine": StageRecipe(0.16, 0.01, 0.04),
+}
 SAMPLES_PER_POINT = 4
 #: epochs of the shipped refiner
 EPOCHS = 24
@@ -65,24 +92,30 @@ def load_split(data_root: Path, split: str) -> list[tuple[np.ndarray, list]]:
 
 
 def make_samples(
-    frames, rng: np.random.Generator, per_point: int, flip_idx: np.ndarray, augment: bool
+    frames,
+    rng: np.random.Generator,
+    per_point: int,
+    flip_idx: np.ndarray,
+    augment: bool,
+    recipe: StageRecipe = STAGES["coarse"],
 ):
     """(patches (n, P, P, 3) uint8, kp index (n,), target offsets (n, 2) half-patch units,
-    half-patch sides (n,) image pixels)."""
+    half-patch sides (n,) image pixels) for a stage's ``recipe``."""
     patches, idx, targets, halves = [], [], [], []
     for image, racks in frames:
         for box, kp in racks:
             ks = np.repeat(np.flatnonzero(kp[:, 2] > 0), per_point)
             if len(ks) == 0:
                 continue
-            side = patch_side_px(box) * (rng.uniform(0.9, 1.1) if augment else 1.0)
+            side = patch_side_px(box, recipe.patch_fraction)
+            side *= rng.uniform(0.9, 1.1) if augment else 1.0
             n = len(ks)
-            gauss = rng.normal(0, ERROR_SIGMA, (n, 2))
-            r = ERROR_DISC * np.sqrt(rng.random(n))
+            gauss = rng.normal(0, recipe.error_sigma, (n, 2))
+            r = recipe.error_disc * np.sqrt(rng.random(n))
             a = rng.uniform(0, 2 * np.pi, n)
             disc = np.column_stack([r * np.cos(a), r * np.sin(a)])
             err = np.where((rng.random(n) < GAUSSIAN_SHARE)[:, None], gauss, disc)
-            err *= side / PATCH_FRACTION  # the errors above are fractions of the box side
+            err *= side / recipe.patch_fraction  # the errors are fractions of the box side
             centres = kp[ks, :2] + err
             p = cut_patches(image, centres, side)
             t = -err / (side / 2)  # the true point relative to the centre
@@ -153,13 +186,20 @@ def train_refiner(
     quiet: bool = False,
     samples_per_point: int = SAMPLES_PER_POINT,
     width: int = 16,
+    stage: str = "coarse",
 ) -> dict:
-    """Train on ``data``'s train split, score on its val split each epoch, export ``out`` (.onnx).
+    """Train on ``data``'s train split, score on its val split each epoch, export ``out``
+    (.onnx); ``stage``: a key of ``STAGES`` (the patch and starting errors).
 
-    Returns {"epochs", "train_samples_per_epoch", "val_err_px_start", "val_err_px",
+    Returns {"epochs", "stage", "train_samples_per_epoch", "val_err_px_start", "val_err_px",
     "hours"}: the val errors are the mean distance in image pixels between the true point
     and the patch centre before, and the refined point after, one refinement pass.
     """
+    if stage not in STAGES:
+        raise DetectorError(
+            "invalid_input", f"unknown refiner stage {stage!r}: choose one of {', '.join(STAGES)}"
+        )
+    recipe = STAGES[stage]
     import torch
 
     torch.manual_seed(seed)
@@ -172,7 +212,7 @@ def train_refiner(
         raise DetectorError("invalid_input", f"{data}: no labelled training images")
     val = val or train[: max(1, len(train) // 10)]
     vP, vK, vT, v_half = make_samples(
-        val, np.random.default_rng(seed + 1), 1, flip_idx, augment=False
+        val, np.random.default_rng(seed + 1), 1, flip_idx, augment=False, recipe=recipe
     )
     v_blob = torch.from_numpy(to_blob(vP))
     net = build_net(width)
@@ -184,7 +224,9 @@ def train_refiner(
     with Progress(disable=quiet) as progress:
         task = progress.add_task("training refiner", total=epochs)
         for epoch in range(epochs):
-            P, K, T, _ = make_samples(train, rng, samples_per_point, flip_idx, augment=True)
+            P, K, T, _ = make_samples(
+                train, rng, samples_per_point, flip_idx, augment=True, recipe=recipe
+            )
             n_train = len(P)
             order = rng.permutation(len(P))
             net.train()
@@ -208,9 +250,11 @@ def train_refiner(
             progress.update(
                 task, advance=1, description=f"refiner epoch {epoch + 1}: val {val_err:.2f} px"
             )
-    export_refiner(net, out)
+    export_refiner(net, out, recipe.patch_fraction)
     return {
         "epochs": epochs,
+        "stage": stage,
+        "patch_fraction": recipe.patch_fraction,
         "train_samples_per_epoch": n_train,
         "val_err_px_start": start_err,
         "val_err_px": val_err,
@@ -229,8 +273,10 @@ def _val_error(net, blob, K, T, half_px) -> float:
     return float(np.mean(np.linalg.norm(pred - T, axis=1) * half_px))
 
 
-def export_refiner(net, out: Path) -> Path:
-    """ONNX export with a dynamic batch (one row per keypoint patch)."""
+def export_refiner(net, out: Path, patch_fraction: float = PATCH_FRACTION) -> Path:
+    """ONNX export with a dynamic batch (one row per keypoint patch) and the stage's
+    patch fraction in the model's metadata (``refine.PATCH_FRACTION_KEY``)."""
+    import onnx
     import torch
 
     out = Path(out)
@@ -246,4 +292,7 @@ def export_refiner(net, out: Path) -> Path:
         opset_version=17,
         dynamo=False,
     )
+    model = onnx.load(str(out))
+    onnx.helper.set_model_props(model, {PATCH_FRACTION_KEY: repr(float(patch_fraction))})
+    onnx.save(model, str(out))
     return out

@@ -2,27 +2,62 @@
 track-and-crop, optional keypoint refiner.  One place, so the CLI, the demo, the
 evaluation, the benchmark and the vehicle terminal all run the same detector.
 
-The shipped defaults are ``weights/rack_pose.onnx`` and ``weights/rack_refine.onnx``;
-``refiner=None`` turns refinement off (the ablation, or a user's own pose model whose
+The shipped defaults are ``weights/rack_pose.onnx`` and the two refiner stages
+``weights/rack_refine.onnx`` (coarse) then ``weights/rack_refine_fine.onnx`` (fine;
+``vibrack.detect.refine``, Stages).  A refiner is given as one file, a sequence of files
+run in order, or None: refinement off (the ablation, or a user's own pose model whose
 keypoints the shipped refiner was not trained on).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from vibrack.detect.onnx_detector import OnnxRackDetector
-from vibrack.detect.refine import KeypointRefiner, RefinedRackDetector
+from vibrack.detect.refine import ITERATIONS, RefinedRackDetector, RefinerCascade
 from vibrack.detect.tracker import TrackedRackDetector
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[3] / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
-DEFAULT_REFINER = WEIGHTS_DIR / "rack_refine.onnx"
+DEFAULT_REFINER: tuple[Path, ...] = (
+    WEIGHTS_DIR / "rack_refine.onnx",
+    WEIGHTS_DIR / "rack_refine_fine.onnx",
+)
+
+#: a refiner as callers give it: one ONNX file, stage files in order, or None (off)
+RefinerFiles = str | Path | Sequence[str | Path] | None
+
+
+def refiner_stages(refiner: RefinerFiles) -> tuple[Path, ...]:
+    """The stage files of a refiner given as one file, a sequence, or None (none)."""
+    if refiner is None:
+        return ()
+    if isinstance(refiner, (str, Path)):
+        return (Path(refiner),)
+    return tuple(Path(p) for p in refiner)
+
+
+def refiner_name(refiner: RefinerFiles) -> str:
+    """``rack_refine.onnx + rack_refine_fine.onnx``, or ``none`` (for reports)."""
+    return " + ".join(p.name for p in refiner_stages(refiner)) or "none"
+
+
+def load_refiner(
+    refiner: RefinerFiles, mirror: bool = True, iterations: int = ITERATIONS
+) -> RefinerCascade | None:
+    """The refiner's stages loaded in order, or None without any.
+
+    Raises:
+        DetectorError: a stage file that is missing or not a refiner.
+    """
+    stages = refiner_stages(refiner)
+    return RefinerCascade(stages, mirror=mirror, iterations=iterations) if stages else None
 
 
 def rack_detector(
     weights: str | Path = DEFAULT_WEIGHTS,
-    refiner: str | Path | None = DEFAULT_REFINER,
+    refiner: RefinerFiles = DEFAULT_REFINER,
     track: bool = True,
     threads: int = 2,
     conf: float = 0.25,
@@ -37,6 +72,7 @@ def rack_detector(
     """
     det = OnnxRackDetector(weights, conf=conf, threads=threads)
     out = TrackedRackDetector(det) if track else det
-    if refiner is not None:
-        out = RefinedRackDetector(out, KeypointRefiner(refiner, mirror=mirror))
+    cascade = load_refiner(refiner, mirror=mirror)
+    if cascade is not None:
+        out = RefinedRackDetector(out, cascade)
     return out

@@ -83,28 +83,37 @@ def _refit(obs, dims, cam, mount_R, d, start: RackPoseFit, loss) -> RackPoseFit:
 
 
 def _drop_outliers(obs, dims, cam, mount_R, d, fit, loss) -> tuple[RackPoseFit, list[int]]:
-    """From a fit: drop the worst point while it is far off, refitting after each (at
-    most MAX_OUTLIERS, keeping MIN_CUBOID_INLIERS).  "Far off": above OUTLIER_MIN_PX and
-    OUTLIER_MEDIAN_FACTOR x the median residual of the best-fitting points."""
+    """From a hypothesis's fit: drop the points far off at it, refit, and go on dropping
+    the worst point while it is far off, refitting after each (at most MAX_OUTLIERS,
+    keeping MIN_CUBOID_INLIERS).  "Far off": above OUTLIER_MIN_PX and
+    OUTLIER_MEDIAN_FACTOR x the median residual of the best-fitting points.
+
+    The first round drops every far-off point at once: the hypothesis fit left them out
+    (a face), so their residuals are honest; dropped one at a time, the refit takes the
+    others back in and spreads their error again (seed 2718 at 29 s with the fine
+    refiner: a hidden face 4-13 px off, the face fit 0.5 deg off, one-at-a-time 3.3)."""
     proj = RackProjector(dims, obs.xy, obs.confidence, cam.principal_point)
     visible = np.flatnonzero(obs.visible)
     drop: list[int] = []
+    first_round = True
     while len(drop) < MAX_OUTLIERS:
         err = point_residuals_px(proj, fit, mount_R)
         kept = np.array([i not in drop for i in visible])
         good = np.sort(err[kept])[: max(kept.sum() - MAX_OUTLIERS + len(drop), 1)]
         limit = max(OUTLIER_MIN_PX, OUTLIER_MEDIAN_FACTOR * float(np.median(good)))
-        cuboid_left = obs.visible[2:].sum() - sum(i >= 2 for i in drop)
-        worst = None
+        new: list[int] = []
         for k in np.argsort(-np.where(kept, err, -1.0)):
-            if not kept[k] or err[k] <= limit:
+            if not kept[k] or err[k] <= limit or len(drop) + len(new) >= MAX_OUTLIERS:
                 break
+            cuboid_left = obs.visible[2:].sum() - sum(i >= 2 for i in drop + new)
             if visible[k] < 2 or cuboid_left > MIN_CUBOID_INLIERS:
-                worst = int(visible[k])
-                break
-        if worst is None:
+                new.append(int(visible[k]))
+                if not first_round:
+                    break
+        if not new:
             break
-        drop.append(worst)
+        first_round = False
+        drop += new
         fit = _refit(without_points(obs, drop), dims, cam, mount_R, d, fit, loss)
     return fit, drop
 

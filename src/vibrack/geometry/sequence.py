@@ -25,18 +25,20 @@ Frames linearised while s was still poor would bias it, so on a doubling schedul
 et al., "Bundle adjustment: a modern synthesis", 2000, sec. 6.1 and 10).  The first
 frame is initialised by the free single-frame fit; a weak prior holds the principal
 point near the image centre.  Nothing here uses a vanishing point as a finite point,
-so a frame whose VP is at infinity is an ordinary frame.
+so a frame whose VP is at infinity is an ordinary frame.  The frames it refuses rather
+than answer wrong, and why, are ``frame_gates``'s.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import replace
 
 import numpy as np
 
 from vibrack.errors import GeometryDegenerate
-from vibrack.geometry.angles import wrap_rack_angle_deg
 from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
+from vibrack.geometry.frame_gates import RECENT_RMS_FRAMES, FrameGates
 from vibrack.geometry.least_squares import CauchyLoss, robust_weights, rodrigues_batch
 from vibrack.geometry.outliers import fit_level_without_outliers, without_points
 from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level, rot_z_batch
@@ -73,53 +75,16 @@ RELINEARISE_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
 #: buffer sizes at which relinearisation also tries restarting from the
 #: best-conditioned frames' own fits (single-frame fits are kept until the last one)
 RESTART_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
-#: keypoints that no rigid rack explains: when even the free single-frame fit (own
-#: camera) leaves an RMS above this share of the keypoints' extent in the image, the
-#: frame is refused (``inconsistent_keypoints``), not fused.  A rack hidden behind the
-#: machine's body with its points guessed onto the visible part is the case: measured
-#: 0.10-0.12 there, p99 0.041 over ordinary detected frames.
-MAX_FREE_RMS_FRACTION = 0.06
-#: the same once the camera is known (OUTLIER_CHECK_AFTER), when MAX_ANSWER_RMS_FRACTION
-#: and the jump gate also guard: the rack seen end-on (theta ~ 80 deg) came out at
-#: 0.062-0.064 (seeds 9001, 6262), answered then 2.7-3.9 deg off.  Chosen with
-#: MAX_ANSWER_RMS_FRACTION on cached detections of ten seeds (2024 ... 9001; README,
-#: Pipeline): refused frames
-#: with the rack in sight 6 -> 2 of 3 600 after the second look, worst answer unchanged.
-#: Not on a camera's first frames: there 0.07 answered one home-pose frame 47 deg off.
-MAX_FREE_RMS_FRACTION_KNOWN_CAMERA = 0.07
-#: a fused fit with an RMS above this (pixels) is checked against MAX_FREE_RMS_FRACTION
-CHECK_RMS_PX = 4.0
-#: once the camera is known (OUTLIER_CHECK_AFTER), a frame whose best fit still leaves
-#: an RMS above this share of the keypoints' extent is refused: measured p99 0.050,
-#: max 0.078 over 957 answered held-out frames (seeds 5000-7000, shipped detector);
-#: 0.15-0.2 on a reacquired rack whose points were half on the wrong rods (47 deg off);
-#: end-on frames answered 0.04 deg off reached 0.1004 (seed 8181)
-MAX_ANSWER_RMS_FRACTION = 0.11
-#: buffered frames after which a doubtful frame (fused RMS > CHECK_RMS_PX) is first
+#: buffered frames after which a doubtful frame (``frame_gates.CHECK_RMS_PX``) is first
 #: refitted without its outlying keypoints (``geometry.outliers``): by then the camera
 #: is good enough to tell which points are wrong
 OUTLIER_CHECK_AFTER = 8
 #: a warm start from the previous frame with an RMS below this is not second-guessed
 GOOD_RMS_PX = 4.0
-#: a doubtful frame (fused RMS > CHECK_RMS_PX) whose theta is more than this (deg) from
-#: the previous answer, less than JUMP_WINDOW_S earlier, is refused (``implausible_jump``)
-#: and not fused: the rotator turns at most ~12 deg/s, and what jumps is a rack hidden on
-#: both sides whose points were guessed onto the occluders (seed 3131: 19.9 and 8.6 deg
-#: off at RMS 18 and 7 px).  Over cached detections of seeds 2024, 4242, 5151, 8181, 9001
-#: and 3131 it refused those two frames and no other.
-MAX_DOUBTFUL_JUMP_DEG = 8.0
-JUMP_WINDOW_S = 0.5
-#: after a gap (frames refused or without a rack) the allowance grows at the rotator's
-#: top speed with margin, up to JUMP_MEMORY_S after the last answer: 8 deg + 15 deg/s
-#: beyond JUMP_WINDOW_S (the sim's rotator turns up to 12.5 deg/s).  Before, frames more
-#: than 1 s after the last answer were not checked, and a rack hidden for 2 s came back
-#: answered 54 deg off from its second look at RMS 18 px (fresh seed 9753, run 2, 10 s)
-MAX_TURN_RATE_DEG_S = 15.0
-JUMP_MEMORY_S = 5.0
 N_SHARED = 7
 
 
-class SequenceSolver(RestartCandidates):
+class SequenceSolver(FrameGates, RestartCandidates):
     """Causal per-camera solver: feed one camera's frames in time order.
 
     Args:
@@ -153,6 +118,7 @@ class SequenceSolver(RestartCandidates):
         self._pp_prior: tuple[float, float] = (0.0, 0.0)
         self.settled = False  # True once the last relinearisation is done
         self._width = 1
+        self._recent_rms: deque[float] = deque(maxlen=RECENT_RMS_FRAMES)  # answers' RMS
 
     # ----------------------------------------------------------------- state
     @property
@@ -220,7 +186,7 @@ class SequenceSolver(RestartCandidates):
             self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
         fit = self._solve_local(obs)
         dropped: tuple[int, ...] = ()
-        if fit.rms_px > CHECK_RMS_PX:  # the checks cost 10-40 ms: only when in doubt
+        if fit.rms_px > self.check_rms_px:  # the checks cost 10-40 ms: only when in doubt
             if self.camera_known:
                 trimmed, dropped = fit_level_without_outliers(
                     obs, self.dims, self.camera, self.mount_rotation,
@@ -244,25 +210,8 @@ class SequenceSolver(RestartCandidates):
         std = self.angle_std_with_camera_deg(obs, fit)
         self.last = replace(fit, outliers=dropped, angle_std_deg=std)
         self.last_t = obs.t
+        self._recent_rms.append(fit.rms_px)
         return self.last
-
-    def _refuse_jump(self, obs: RackObservation, fit: RackPoseFit) -> None:
-        """Raise ``implausible_jump`` for a doubtful frame far from the last answer
-        (MAX_DOUBTFUL_JUMP_DEG within JUMP_WINDOW_S, then MAX_TURN_RATE_DEG_S more per
-        second up to JUMP_MEMORY_S; frames without times are not checked)."""
-        if self.last is None or obs.t is None or self.last_t is None:
-            return
-        dt = obs.t - self.last_t
-        if not 0.0 <= dt <= JUMP_MEMORY_S:
-            return
-        allowed = MAX_DOUBTFUL_JUMP_DEG + MAX_TURN_RATE_DEG_S * max(dt - JUMP_WINDOW_S, 0.0)
-        jump = abs(float(wrap_rack_angle_deg(fit.rack_angle_deg - self.last.rack_angle_deg)))
-        if jump > allowed:
-            raise GeometryDegenerate(
-                "implausible_jump",
-                f"theta moved {jump:.0f} deg in {dt:.1f} s on a poor fit "
-                f"(RMS {fit.rms_px:.1f} px): a rack hidden by something in front",
-            )
 
     def angle_std_with_camera_deg(self, obs: RackObservation, fit: RackPoseFit) -> float:
         """1-sigma of theta at 1 px keypoint noise including the camera's own
@@ -274,38 +223,6 @@ class SequenceSolver(RestartCandidates):
         g = gain[0]
         var = np.deg2rad(fit.angle_std_deg) ** 2 + float(g @ sigma_s @ g)
         return float(np.rad2deg(np.sqrt(max(var, 0.0))))
-
-    def _refuse_unexplained(self, obs: RackObservation, fit: RackPoseFit) -> None:
-        """Raise ``inconsistent_keypoints`` if the known camera's best fit leaves an RMS
-        above MAX_ANSWER_RMS_FRACTION of the keypoints' extent (a rigid rack, but not
-        one this camera sees: a misdetection that happens to look like a rack)."""
-        extent = _extent_px(obs)
-        if fit.rms_px > MAX_ANSWER_RMS_FRACTION * extent:
-            raise GeometryDegenerate(
-                "inconsistent_keypoints",
-                f"the keypoints do not fit the rack at this camera (RMS {fit.rms_px:.1f} px "
-                f"over a {extent:.0f} px rack): a misdetected rack",
-            )
-
-    def _refuse_inconsistent(self, obs: RackObservation) -> None:
-        """Raise ``inconsistent_keypoints`` if no rigid rack, on any camera, explains the
-        frame (see MAX_FREE_RMS_FRACTION, and MAX_FREE_RMS_FRACTION_KNOWN_CAMERA once the
-        camera is known); a refused first frame leaves no state."""
-        extent = _extent_px(obs)
-        try:
-            free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
-            rms = free.rms_px
-        except GeometryDegenerate:
-            rms = float("inf")
-        limit = MAX_FREE_RMS_FRACTION_KNOWN_CAMERA if self.camera_known else MAX_FREE_RMS_FRACTION
-        if rms > limit * extent:
-            if self.frames_fused == 0 and not self.buffer:
-                self.R_b0 = None  # the state came from this frame: forget it
-            raise GeometryDegenerate(
-                "inconsistent_keypoints",
-                f"no rigid rack fits these keypoints (RMS {rms:.1f} px over a {extent:.0f} px "
-                "rack): a hidden or misdetected rack",
-            )
 
     def _solve_local(self, obs: RackObservation, warm: RackPoseFit | None = None) -> RackPoseFit:
         """Best (theta, a, b) fit for this frame at the current shared state."""
@@ -469,8 +386,3 @@ class SequenceSolver(RestartCandidates):
         if with_gain:
             return H, g, Hll_inv @ Hls
         return H, g
-
-
-def _extent_px(obs: RackObservation) -> float:
-    """The larger side of the visible keypoints' bounding box (pixels)."""
-    return float(np.ptp(obs.xy[obs.visible], axis=0).max())

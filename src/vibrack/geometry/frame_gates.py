@@ -1,0 +1,141 @@
+"""The fused solver's gates: the frames it refuses rather than answer wrong.
+
+A mixin of :class:`~vibrack.geometry.sequence.SequenceSolver` (it uses its state:
+``camera``, ``camera_known``, ``last``, ``last_t``, the frame buffer).  Each gate raises
+:class:`~vibrack.errors.GeometryDegenerate` with its reason; a refused frame is neither
+fused nor answered, and ``vibrack.pipeline`` may try the detector's second look.
+
+* ``inconsistent_keypoints``: no rigid rack on any camera explains the points (a rack
+  hidden behind the machine, its points guessed onto the visible part), or the known
+  camera's best fit leaves too much (a misdetection that looks like a rack);
+* ``implausible_jump``: a doubtful fit far from the last answer, further than the
+  rotator can turn in the time between.
+
+"Doubtful" (``check_rms_px``): a fit that leaves more than the detections usually do;
+only those go through the checks, which cost 10-40 ms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vibrack.errors import GeometryDegenerate
+from vibrack.geometry.angles import wrap_rack_angle_deg
+from vibrack.geometry.rack_pose import RackPoseFit
+from vibrack.geometry.robust_method import solve_single_frame
+from vibrack.keypoints import RackObservation
+
+#: keypoints that no rigid rack explains: when even the free single-frame fit (own
+#: camera) leaves an RMS above this share of the keypoints' extent in the image, the
+#: frame is refused (``inconsistent_keypoints``), not fused.  A rack hidden behind the
+#: machine's body with its points guessed onto the visible part is the case: measured
+#: 0.10-0.12 there, p99 0.041 over ordinary detected frames.
+MAX_FREE_RMS_FRACTION = 0.06
+#: the same once the camera is known (``sequence.OUTLIER_CHECK_AFTER``), when MAX_ANSWER_RMS_FRACTION
+#: and the jump gate also guard: the rack seen end-on (theta ~ 80 deg) came out at
+#: 0.062-0.064 (seeds 9001, 6262), answered then 2.7-3.9 deg off.  Chosen with
+#: MAX_ANSWER_RMS_FRACTION on cached detections of ten seeds (2024 ... 9001; README,
+#: Pipeline): refused frames
+#: with the rack in sight 6 -> 2 of 3 600 after the second look, worst answer unchanged.
+#: Not on a camera's first frames: there 0.07 answered one home-pose frame 47 deg off.
+MAX_FREE_RMS_FRACTION_KNOWN_CAMERA = 0.07
+#: a fused fit with an RMS above this (pixels) is "doubtful": checked for outliers,
+#: against MAX_FREE_RMS_FRACTION and by the jump gate ...
+CHECK_RMS_PX = 4.0
+#: ... or above CHECK_RMS_FACTOR x the median RMS of the camera's last RECENT_RMS_FRAMES
+#: answers, if that is more than CHECK_RMS_MIN_PX.  With the fine refiner stage fits
+#: leave ~0.7-1 px, and a hidden face 4-13 px off left one at 3.9 px, 3.3 deg off and
+#: unchecked (seed 2718, 29 s); a fixed 3 px instead refused 2 % of the frames of
+#: 2 px-noise synthetic sequences as jumps (tests/geometry/test_sequence.py)
+CHECK_RMS_FACTOR = 3.0
+CHECK_RMS_MIN_PX = 2.0
+RECENT_RMS_FRAMES = 30
+#: once the camera is known (``sequence.OUTLIER_CHECK_AFTER``), a frame whose best fit still leaves
+#: an RMS above this share of the keypoints' extent is refused: measured p99 0.050,
+#: max 0.078 over 957 answered held-out frames (seeds 5000-7000, shipped detector);
+#: 0.15-0.2 on a reacquired rack whose points were half on the wrong rods (47 deg off);
+#: end-on frames answered 0.04 deg off reached 0.1004 (seed 8181)
+MAX_ANSWER_RMS_FRACTION = 0.11
+#: a doubtful frame (see CHECK_RMS_PX) whose theta is more than this (deg) from
+#: the previous answer, less than JUMP_WINDOW_S earlier, is refused (``implausible_jump``)
+#: and not fused: the rotator turns at most ~12 deg/s, and what jumps is a rack hidden on
+#: both sides whose points were guessed onto the occluders (seed 3131: 19.9 and 8.6 deg
+#: off at RMS 18 and 7 px).  Over cached detections of seeds 2024, 4242, 5151, 8181, 9001
+#: and 3131 it refused those two frames and no other.
+MAX_DOUBTFUL_JUMP_DEG = 8.0
+JUMP_WINDOW_S = 0.5
+#: after a gap (frames refused or without a rack) the allowance grows at the rotator's
+#: top speed with margin, up to JUMP_MEMORY_S after the last answer: 8 deg + 15 deg/s
+#: beyond JUMP_WINDOW_S (the sim's rotator turns up to 12.5 deg/s).  Before, frames more
+#: than 1 s after the last answer were not checked, and a rack hidden for 2 s came back
+#: answered 54 deg off from its second look at RMS 18 px (fresh seed 9753, run 2, 10 s)
+MAX_TURN_RATE_DEG_S = 15.0
+JUMP_MEMORY_S = 5.0
+
+
+class FrameGates:
+    """Refusing the frames a fused camera must not answer (see the module text)."""
+
+    @property
+    def check_rms_px(self) -> float:
+        """The RMS (pixels) above which a fit is doubtful (CHECK_RMS_PX, lowered to
+        CHECK_RMS_FACTOR x the recent median when the detections are that good)."""
+        if not self._recent_rms:
+            return CHECK_RMS_PX
+        typical = CHECK_RMS_FACTOR * float(np.median(self._recent_rms))
+        return min(CHECK_RMS_PX, max(typical, CHECK_RMS_MIN_PX))
+
+    def _refuse_jump(self, obs: RackObservation, fit: RackPoseFit) -> None:
+        """Raise ``implausible_jump`` for a doubtful frame far from the last answer
+        (MAX_DOUBTFUL_JUMP_DEG within JUMP_WINDOW_S, then MAX_TURN_RATE_DEG_S more per
+        second up to JUMP_MEMORY_S; frames without times are not checked)."""
+        if self.last is None or obs.t is None or self.last_t is None:
+            return
+        dt = obs.t - self.last_t
+        if not 0.0 <= dt <= JUMP_MEMORY_S:
+            return
+        allowed = MAX_DOUBTFUL_JUMP_DEG + MAX_TURN_RATE_DEG_S * max(dt - JUMP_WINDOW_S, 0.0)
+        jump = abs(float(wrap_rack_angle_deg(fit.rack_angle_deg - self.last.rack_angle_deg)))
+        if jump > allowed:
+            raise GeometryDegenerate(
+                "implausible_jump",
+                f"theta moved {jump:.0f} deg in {dt:.1f} s on a poor fit "
+                f"(RMS {fit.rms_px:.1f} px): a rack hidden by something in front",
+            )
+
+    def _refuse_unexplained(self, obs: RackObservation, fit: RackPoseFit) -> None:
+        """Raise ``inconsistent_keypoints`` if the known camera's best fit leaves an RMS
+        above MAX_ANSWER_RMS_FRACTION of the keypoints' extent (a rigid rack, but not
+        one this camera sees: a misdetection that happens to look like a rack)."""
+        extent = _extent_px(obs)
+        if fit.rms_px > MAX_ANSWER_RMS_FRACTION * extent:
+            raise GeometryDegenerate(
+                "inconsistent_keypoints",
+                f"the keypoints do not fit the rack at this camera (RMS {fit.rms_px:.1f} px "
+                f"over a {extent:.0f} px rack): a misdetected rack",
+            )
+
+    def _refuse_inconsistent(self, obs: RackObservation) -> None:
+        """Raise ``inconsistent_keypoints`` if no rigid rack, on any camera, explains the
+        frame (see MAX_FREE_RMS_FRACTION, and MAX_FREE_RMS_FRACTION_KNOWN_CAMERA once the
+        camera is known); a refused first frame leaves no state."""
+        extent = _extent_px(obs)
+        try:
+            free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
+            rms = free.rms_px
+        except GeometryDegenerate:
+            rms = float("inf")
+        limit = MAX_FREE_RMS_FRACTION_KNOWN_CAMERA if self.camera_known else MAX_FREE_RMS_FRACTION
+        if rms > limit * extent:
+            if self.frames_fused == 0 and not self.buffer:
+                self.R_b0 = None  # the state came from this frame: forget it
+            raise GeometryDegenerate(
+                "inconsistent_keypoints",
+                f"no rigid rack fits these keypoints (RMS {rms:.1f} px over a {extent:.0f} px "
+                "rack): a hidden or misdetected rack",
+            )
+
+
+def _extent_px(obs: RackObservation) -> float:
+    """The larger side of the visible keypoints' bounding box (pixels)."""
+    return float(np.ptp(obs.xy[obs.visible], axis=0).max())
