@@ -22,6 +22,7 @@ from vibrack.detect.refine import (
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED_POSE = REPO / "weights" / "rack_pose.onnx"
 SHIPPED_REFINER = REPO / "weights" / "rack_refine.onnx"
+SHIPPED_FINE = REPO / "weights" / "rack_refine_fine.onnx"
 
 
 @pytest.mark.parametrize("side", [PATCH_PX, 2 * PATCH_PX, 0.5 * PATCH_PX])
@@ -214,6 +215,32 @@ def test_shipped_refiner_brings_keypoints_closer_on_fixed_frames():
     e0, e1 = float(np.mean(err_plain)), float(np.mean(err_refined))
     assert e1 < 0.7 * e0, (e0, e1)
     assert e1 < 5.0, (e0, e1)
+
+
+@pytest.mark.skipif(not SHIPPED_FINE.is_file(), reason="no shipped fine stage")
+def test_the_fine_stage_brings_the_coarse_stages_keypoints_closer_on_fixed_frames():
+    """Accuracy regression of the second stage on seeded frames the training never saw:
+    visible keypoints at least 20 % closer than after the coarse stage alone (measured
+    0.87 -> 0.57 px mean) and under 0.8 px on average."""
+    from vibrack.detect.runtime import rack_detector
+    from vibrack.sim.scenario import Scenario
+    from vibrack.sources import SimulatorSource
+
+    coarse, both = rack_detector(refiner=SHIPPED_REFINER), rack_detector()
+    errs: dict[str, list] = {"coarse": [], "both": []}
+    for frame in SimulatorSource(Scenario(seed=4242, frames=16)):
+        lab = frame.meta["sim"].labels
+        if lab.box_xyxy is None:
+            continue
+        vis = lab.keypoints_2d[:, 2] == 2
+        for name, det in (("coarse", coarse), ("both", both)):
+            d = det.detect(frame.image)
+            if d is not None:
+                e = np.linalg.norm(d.keypoints[vis, :2] - lab.keypoints_2d[vis, :2], axis=1)
+                errs[name].extend(e)
+    assert len(errs["both"]) >= 100
+    e0, e1 = float(np.mean(errs["coarse"])), float(np.mean(errs["both"]))
+    assert e1 < 0.8 * e0 and e1 < 0.8, (e0, e1)
 
 
 @pytest.mark.skipif(not SHIPPED_REFINER.is_file(), reason="no shipped refiner")

@@ -98,15 +98,17 @@ class KeypointRefiner:
         path: ``rack_refine.onnx`` (``vibrack train-refiner`` writes one).
         iterations: passes per frame.
         mirror: also refine each patch mirrored and average (see the module text).
-        threads: ONNX Runtime intra-op threads (1: ten 64-px patches are ~1 ms of work,
-            and a second thread pool beside the pose model's costs more than it saves).
+        threads: ONNX Runtime intra-op threads, not spin-waiting (2: with two stages
+            of twenty patches each, ~4.4 ms a stage on one thread, two threads kept
+            the pipeline ahead of Ultralytics' predict in alternating `vibrack bench`
+            runs, one thread did not; README, Pipeline).
     """
 
     def __init__(
         self,
         path: str | Path,
         iterations: int = ITERATIONS,
-        threads: int = 1,
+        threads: int = 2,
         mirror: bool = True,
     ):
         path = Path(path)
@@ -116,8 +118,9 @@ class KeypointRefiner:
                 f"{path}: no such refiner model (train one with vibrack train-refiner)",
             )
         # the pose model's threads spin-wait after each run (that keeps it fast); a
-        # refiner with its own spinning pool fights them for the cores (a frame took
-        # about twice as long with 2 refiner threads as with one, 2-core machine)
+        # refiner whose pool spins too fights them for the cores (a frame took about
+        # twice as long with 2 spinning refiner threads as with one, 2-core machine),
+        # so the refiner's threads sleep between runs
         self.session = open_session(path, threads, spinning=False)
         inp, out = self.session.get_inputs()[0], self.session.get_outputs()[0]
         if inp.shape[1:] != [3, PATCH_PX, PATCH_PX] or out.shape[-1] != 2 * NUM_KEYPOINTS:
