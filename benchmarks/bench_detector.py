@@ -118,13 +118,11 @@ def end_on(args) -> None:
         f"| weights | refiner | look | frames | mean keypoint error px | frames > {FAR_OFF_PX:g} px off |"
     )
     print("|---|---|---|---|---|---|")
-    refiner = (
-        None
-        if args.refiner == "none"
-        else [Path(p) for p in args.refiner.split(",")]
-        if args.refiner
-        else DEFAULT_REFINER
-    )
+    refiner = DEFAULT_REFINER
+    if args.refiner == "none":
+        refiner = None
+    elif args.refiner:
+        refiner = [Path(p) for p in args.refiner.split(",")]
     for w in args.weights:
         s = end_on_keypoint_errors(rack_detector(w, refiner), mirrored=args.mirrored)
         for look in ("", "mirrored_") if args.mirrored else ("",):

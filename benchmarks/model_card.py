@@ -45,6 +45,17 @@ def scenario_of(root: Path) -> dict:
     return yaml.safe_load(path.read_text()) if path.exists() else {}
 
 
+def training_row(command: str, facts: dict) -> str:
+    """The card's row of one refiner stage from its ``train-refiner`` report (a report
+    without ``patch_fraction`` is a coarse stage's, from before stages had one)."""
+    patch = facts.get("patch_fraction", 0.32)
+    return (
+        f"`{command}`: {facts['epochs']} epochs x {facts['train_samples_per_epoch']} patches "
+        f"of {patch:g} x the box side, {facts['hours']:.2f} h on the CPU; its own val split: "
+        f"{facts['val_err_px_start']:.1f} px -> {facts['val_err_px']:.2f} px in one pass"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pt", type=Path, required=True, help="the pose model's best.pt")
@@ -126,13 +137,6 @@ def main() -> None:
         f"{s['kpt_err_px']:.2f} | {s['latency_ms']:.1f} |"
         for (h, t, r), s in rows.items()
     )
-    facts = ref_facts
-    fine_row = (
-        f"`{a.fine_refiner_command}`: {fine_facts['epochs']} epochs x "
-        f"{fine_facts['train_samples_per_epoch']} patches of {fine_facts['patch_fraction']:g} x "
-        f"the box side, {fine_facts['hours']:.2f} h on the CPU; its own val split: "
-        f"{fine_facts['val_err_px_start']:.1f} px -> {fine_facts['val_err_px']:.2f} px in one pass"
-    )
     card = f"""# Model card: rack_pose (LSKA-YOLOv8{scale}-Pose, 10 rack keypoints) + rack_refine (coarse + fine)
 
 Status: **{a.status}**.
@@ -143,8 +147,8 @@ Status: **{a.status}**.
 | files | `rack_pose.pt` (Ultralytics, for fine-tuning), `rack_pose.onnx` ({full["size_mb"]:.1f} MB, input {full["imgsz"]} px), `rack_refine.onnx` ({refiner.stat().st_size / 1e6:.1f} MB), `rack_refine_fine.onnx` ({fine.stat().st_size / 1e6:.1f} MB) |
 | training data | `vibrack simulate` seed {train_scn.get("seed")}, {train_scn.get("sequences")} sequences x {train_scn.get("frames")} frames, then `datasets/crops.py` (crops around the rack + 30 % whole frames, {args["imgsz"]} px) |
 | pose training | {a.start}, {last.get("epoch")} epochs, batch {args["batch"]}, seed {args["seed"]}, {args["device"]}, {hours:.2f} h; flips left-right with flip_idx; trained at {args["imgsz"]} px, exported at {imgsz} px |
-| refiner training, coarse | `{a.refiner_command}`: {facts["epochs"]} epochs x {facts["train_samples_per_epoch"]} patches, {facts["hours"]:.2f} h on the CPU; its own val split: {facts["val_err_px_start"]:.1f} px -> {facts["val_err_px"]:.2f} px in one pass |
-| refiner training, fine | {fine_row} |
+| refiner training, coarse | {training_row(a.refiner_command, ref_facts)} |
+| refiner training, fine | {training_row(a.fine_refiner_command, fine_facts)} |
 | held-out sets | `vibrack simulate` {held_desc}: 640 x 640, camera jitter and light never seen in training |
 
 ## Metrics on the held-out sets (`vibrack evaluate-detector --data HELDOUT [--track] [--refiner none | weights/rack_refine.onnx] --json`)

@@ -99,9 +99,9 @@ class KeypointRefiner:
         iterations: passes per frame.
         mirror: also refine each patch mirrored and average (see the module text).
         threads: ONNX Runtime intra-op threads, not spin-waiting (2: with two stages
-            of twenty patches each, ~4.4 ms a stage on one thread, the pipeline ran
-            ahead of Ultralytics' predict in three of four `vibrack bench` runs on two
-            threads and in none of four on one; README, Pipeline).
+            of twenty patches each the pipeline ran ahead of Ultralytics' predict in
+            three of four `vibrack bench` runs on two threads and in none of four on
+            one; README, Pipeline).
     """
 
     def __init__(

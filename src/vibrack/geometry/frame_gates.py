@@ -31,12 +31,12 @@ from vibrack.keypoints import RackObservation
 #: machine's body with its points guessed onto the visible part is the case: measured
 #: 0.10-0.12 there, p99 0.041 over ordinary detected frames.
 MAX_FREE_RMS_FRACTION = 0.06
-#: the same once the camera is known (``sequence.OUTLIER_CHECK_AFTER``), when MAX_ANSWER_RMS_FRACTION
-#: and the jump gate also guard: the rack seen end-on (theta ~ 80 deg) came out at
-#: 0.062-0.064 (seeds 9001, 6262), answered then 2.7-3.9 deg off.  Chosen with
-#: MAX_ANSWER_RMS_FRACTION on cached detections of ten seeds (2024 ... 9001; README,
-#: Pipeline): refused frames
-#: with the rack in sight 6 -> 2 of 3 600 after the second look, worst answer unchanged.
+#: the same once the camera is known (``sequence.OUTLIER_CHECK_AFTER``), when
+#: MAX_ANSWER_RMS_FRACTION and the jump gate also guard: the rack seen end-on (theta ~ 80
+#: deg) came out at 0.062-0.064 (seeds 9001, 6262), answered then 2.7-3.9 deg off.
+#: Chosen with MAX_ANSWER_RMS_FRACTION on cached detections of ten seeds (2024 ... 9001;
+#: README, Pipeline): refused frames with the rack in sight 6 -> 2 of 3 600 after the
+#: second look, worst answer unchanged.
 #: Not on a camera's first frames: there 0.07 answered one home-pose frame 47 deg off.
 MAX_FREE_RMS_FRACTION_KNOWN_CAMERA = 0.07
 #: a fused fit with an RMS above this (pixels) is "doubtful": checked for outliers,
@@ -50,9 +50,9 @@ CHECK_RMS_PX = 4.0
 CHECK_RMS_FACTOR = 3.0
 CHECK_RMS_MIN_PX = 2.0
 RECENT_RMS_FRAMES = 30
-#: once the camera is known (``sequence.OUTLIER_CHECK_AFTER``), a frame whose best fit still leaves
-#: an RMS above this share of the keypoints' extent is refused: measured p99 0.050,
-#: max 0.078 over 957 answered held-out frames (seeds 5000-7000, shipped detector);
+#: once the camera is known (``sequence.OUTLIER_CHECK_AFTER``), a frame whose best fit
+#: still leaves an RMS above this share of the keypoints' extent is refused: measured p99
+#: 0.050, max 0.078 over 957 answered held-out frames (seeds 5000-7000, shipped detector);
 #: 0.15-0.2 on a reacquired rack whose points were half on the wrong rods (47 deg off);
 #: end-on frames answered 0.04 deg off reached 0.1004 (seed 8181)
 MAX_ANSWER_RMS_FRACTION = 0.11

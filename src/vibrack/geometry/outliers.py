@@ -95,8 +95,8 @@ def _drop_outliers(obs, dims, cam, mount_R, d, fit, loss) -> tuple[RackPoseFit, 
     proj = RackProjector(dims, obs.xy, obs.confidence, cam.principal_point)
     visible = np.flatnonzero(obs.visible)
     drop: list[int] = []
-    first_round = True
     while len(drop) < MAX_OUTLIERS:
+        at_once = not drop  # the first round: every far-off point of the hypothesis fit
         err = point_residuals_px(proj, fit, mount_R)
         kept = np.array([i not in drop for i in visible])
         good = np.sort(err[kept])[: max(kept.sum() - MAX_OUTLIERS + len(drop), 1)]
@@ -108,11 +108,10 @@ def _drop_outliers(obs, dims, cam, mount_R, d, fit, loss) -> tuple[RackPoseFit, 
             cuboid_left = obs.visible[2:].sum() - sum(i >= 2 for i in drop + new)
             if visible[k] < 2 or cuboid_left > MIN_CUBOID_INLIERS:
                 new.append(int(visible[k]))
-                if not first_round:
+                if not at_once:
                     break
         if not new:
             break
-        first_round = False
         drop += new
         fit = _refit(without_points(obs, drop), dims, cam, mount_R, d, fit, loss)
     return fit, drop
