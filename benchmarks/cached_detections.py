@@ -5,7 +5,7 @@ to the geometry only needs the keypoints again.  This caches them once per seed 
 replays the robust solver over the cache in a few seconds, scoring exactly as
 ``vibrack evaluate`` does (same runs, same confidence threshold, Table 1 / Table 2)::
 
-    python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz [--weights X.onnx] [--no-mirror]
+    python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz [--weights X.onnx] [--refiner A.onnx,B.onnx] [--no-mirror]
     python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--no-second-look] [--worst 6]
 
 The cache holds, per frame: run, t (s), phase, insertion, true angle (deg), detected
@@ -31,8 +31,10 @@ def cache(
     scenario: Path | None,
     weights: Path | None = None,
     mirror: bool = True,
+    refiner: tuple[Path, ...] | None = None,
 ) -> None:
-    """Run ``vibrack evaluate``'s loop (``evaluate_runs``) and keep every frame's keypoints."""
+    """Run ``vibrack evaluate``'s loop (``evaluate_runs``) and keep every frame's keypoints
+    (``refiner``: the stage files in order, default the shipped ones)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS, rack_detector
     from vibrack.evaluate.run import evaluate_runs
@@ -42,7 +44,11 @@ def cache(
     sc = load_scenario(scenario, seed=seed)
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
     detector = detector_keypoints(
-        rack_detector(Path(weights or DEFAULT_WEIGHTS), DEFAULT_REFINER, mirror=mirror)
+        rack_detector(
+            Path(weights or DEFAULT_WEIGHTS),
+            DEFAULT_REFINER if refiner is None else refiner,
+            mirror=mirror,
+        )
     )
     first: dict = {}
 
@@ -200,6 +206,11 @@ def main() -> None:
     c.add_argument("--scenario", type=Path, default=None)
     c.add_argument("--weights", type=Path, default=None, help="a pose ONNX (default: shipped)")
     c.add_argument("--no-mirror", action="store_true", help="the refiner without mirror averaging")
+    c.add_argument(
+        "--refiner",
+        default=None,
+        help="refiner stage ONNX files in order, comma-separated (default: the shipped two)",
+    )
     r = sub.add_parser("replay", help="the robust solver over a cache, scored as vibrack evaluate")
     r.add_argument("cache", type=Path)
     r.add_argument("--no-placement", action="store_true", help="the ablation")
@@ -208,7 +219,11 @@ def main() -> None:
     r.add_argument("--no-second-look", action="store_true", help="refused frames stay refused")
     a = ap.parse_args()
     if a.cmd == "cache":
-        cache(a.seed, a.out, a.runs, a.seconds, a.scenario, a.weights, not a.no_mirror)
+        stages = None if a.refiner is None else tuple(Path(p) for p in a.refiner.split(","))
+        for stage in stages or ():
+            if not stage.is_file():
+                ap.error(f"{stage}: no such refiner stage (train one with vibrack train-refiner)")
+        cache(a.seed, a.out, a.runs, a.seconds, a.scenario, a.weights, not a.no_mirror, stages)
     else:
         if not a.cache.is_file():
             ap.error(f"{a.cache}: no such cache (make one with the cache command)")

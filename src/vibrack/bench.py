@@ -1,6 +1,6 @@
 """``vibrack bench``: end-to-end frames per second of our pipeline (decode -> detect ->
 solve) beside Ultralytics' own ``predict`` of the same weights in the same run, and the
-solver's cost alone.  Frames: the JPEGs of a folder (decoded each time, as a camera
+solver's cost alone, in alternating passes over the same frames.  Frames: the JPEGs of a folder (decoded each time, as a camera
 stream would be), processed in order; a simulated data set's ``<sequence>_<frame>`` names
 start a new camera (its own fused solver and track) at each new sequence.  The fused
 solver's start-up (its first 8 frames re-solve the camera, then relinearisations at 16,
@@ -8,6 +8,7 @@ solver's start-up (its first 8 frames re-solve the camera, then relinearisations
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import platform
 import time
@@ -22,34 +23,35 @@ from vibrack.pipeline import AnglePipeline, detector_keypoints
 from vibrack.sources import Frame
 
 
-def bench(
-    images_dir: Path,
-    onnx_path: Path,
-    pt_path: Path | None = None,
-    n: int = 200,
-    threads: int = 2,
-    refiner: Path | None = None,
-) -> dict:
-    files = sorted(Path(images_dir).rglob("*.jpg"))[:n]
-    if not files:
-        raise FileNotFoundError(f"{images_dir}: no .jpg frames")
-    detector = rack_detector(onnx_path, refiner, threads=threads)
-    keypoints = detector_keypoints(detector)
-    pipe, camera = None, None
-    seen = []  # the keypoints the detector found, to time the solver alone after
-    t0 = time.perf_counter()
-    for i, f in enumerate(files):
-        image = cv2.imread(str(f))
-        name = sequence_of(f.stem)
-        if name != camera:  # another camera: its own solver and track
-            camera = name
-            if hasattr(detector, "reset"):
-                detector.reset()
-            pipe = AnglePipeline(keypoints, sequence=f"bench/{name}")
-        est = pipe.process(Frame(i, i / 4.0, image))
-        if est.keypoints is not None:
-            seen.append((est.keypoints, (image.shape[1], image.shape[0]), camera))
-    ours = time.perf_counter() - t0
+class _OursTimed:
+    """Our pipeline over consecutive frames, timed block by block (a fresh camera, i.e.
+    its own fused solver and track, at each new sequence name)."""
+
+    def __init__(self, detector, keypoints):
+        self.detector, self.keypoints = detector, keypoints
+        self.pipe, self.camera, self.index = None, None, 0
+        self.seen = []  # the keypoints the detector found, to time the solver alone after
+
+    def run(self, files: list[Path]) -> float:
+        """Process ``files`` in order; seconds taken."""
+        t0 = time.perf_counter()
+        for f in files:
+            image = cv2.imread(str(f))
+            name = sequence_of(f.stem)
+            if name != self.camera:  # another camera: its own solver and track
+                self.camera = name
+                if hasattr(self.detector, "reset"):
+                    self.detector.reset()
+                self.pipe = AnglePipeline(self.keypoints, sequence=f"bench/{name}")
+            est = self.pipe.process(Frame(self.index, self.index / 4.0, image))
+            self.index += 1
+            if est.keypoints is not None:
+                self.seen.append((est.keypoints, (image.shape[1], image.shape[0]), name))
+        return time.perf_counter() - t0
+
+
+def _time_solver(seen: list) -> float:
+    """The fused solver alone on keypoints already found: ms per frame."""
     from vibrack.geometry import AngleEstimator
     from vibrack.keypoints import RackObservation
 
@@ -58,18 +60,14 @@ def bench(
     for i, (kp, size, cam) in enumerate(seen):
         conf = np.where(kp[:, 2] >= 0.3, 1.0, 0.0)
         est.solve(RackObservation(kp[:, :2], conf, size, sequence=cam, t=i / 4))
-    solver = (time.perf_counter() - t0) / max(len(seen), 1)
-    out = {
-        "frames": len(files),
-        "cameras": len({cam for _, _, cam in seen}),
-        "ours_fps": len(files) / ours,
-        "solver_ms": 1e3 * solver,
-        "model_input_px": detector.size,
-        "refiner": refiner is not None,
-        "threads": threads,
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-    }
-    if pt_path is not None:
+    return 1e3 * (time.perf_counter() - t0) / max(len(seen), 1)
+
+
+def _ultralytics_worker(conn, pt_path: str, size: int, threads: int, files: list[str]) -> None:
+    """A child process timing Ultralytics' predict of the .pt at ``size`` over ``files``
+    each time it is sent ``"pass"`` (warmed up on one frame first); sends back seconds,
+    or one line saying why if the model cannot be loaded."""
+    try:
         from vibrack.detect.register import offline_ultralytics, register
 
         offline_ultralytics()
@@ -78,10 +76,99 @@ def bench(
         from ultralytics import YOLO
 
         torch.set_num_threads(threads)
-        model = YOLO(str(pt_path))
-        model.predict(cv2.imread(str(files[0])), imgsz=detector.size, verbose=False)
+        model = YOLO(pt_path)
+        model.predict(cv2.imread(files[0]), imgsz=size, verbose=False, device="cpu")
+    except Exception as err:  # noqa: BLE001 - reported to the parent as one line
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0]
+        conn.send(f"{pt_path}: Ultralytics cannot run it ({first})")
+        return
+    conn.send("ready")
+    while conn.recv() == "pass":
         t0 = time.perf_counter()
         for f in files:
-            model.predict(cv2.imread(str(f)), imgsz=detector.size, verbose=False, device="cpu")
-        out["ultralytics_predict_fps"] = len(files) / (time.perf_counter() - t0)
+            model.predict(cv2.imread(f), imgsz=size, verbose=False, device="cpu")
+        conn.send(time.perf_counter() - t0)
+
+
+class _UltralyticsTimed:
+    """Ultralytics' predict in its own process (so that neither side's thread pools sit
+    in the other's process), one timed pass over the frames per :meth:`run`."""
+
+    def __init__(self, pt_path: Path, size: int, threads: int, files: list[Path]):
+        ctx = mp.get_context("spawn")
+        self.conn, child = ctx.Pipe()
+        args = (child, str(pt_path), size, threads, [str(f) for f in files])
+        self.proc = ctx.Process(target=_ultralytics_worker, args=args, daemon=True)
+        self.proc.start()
+        status = self.conn.recv()
+        if status != "ready":
+            self.close()
+            raise RuntimeError(status)
+
+    def run(self) -> float:
+        """Seconds one pass took."""
+        self.conn.send("pass")
+        return float(self.conn.recv())
+
+    def close(self) -> None:
+        if self.proc.is_alive():
+            self.conn.send("stop")
+        self.proc.join(timeout=30)
+
+
+def bench(
+    images_dir: Path,
+    onnx_path: Path,
+    pt_path: Path | None = None,
+    n: int = 200,
+    threads: int = 2,
+    refiner: Path | None = None,
+    passes: int = 1,
+) -> dict:
+    """Frames/s of our pipeline and of Ultralytics' predict over the first ``n`` frames,
+    ``passes`` times, taking turns (ours, theirs, ours, ...: a shared machine's load,
+    which drifts by 20 % and more from one run to the next here, then falls on both
+    alike).  Ultralytics runs in a child process of its own, idle while ours runs.
+
+    Returns ``ours_fps`` / ``ultralytics_predict_fps`` (the medians over the passes), the
+    per-pass lists ``*_passes``, ``ours_ahead_passes`` (passes where ours was at least
+    as fast as Ultralytics'), ``solver_ms`` and the set-up.
+    """
+    files = sorted(Path(images_dir).rglob("*.jpg"))[:n]
+    if not files:
+        raise FileNotFoundError(f"{images_dir}: no .jpg frames")
+    if passes < 1:
+        raise ValueError(f"passes={passes}: give at least one pass")
+    detector = rack_detector(onnx_path, refiner, threads=threads)
+    keypoints = detector_keypoints(detector)
+    theirs_timed = None
+    if pt_path is not None:
+        theirs_timed = _UltralyticsTimed(pt_path, detector.size, threads, files)
+    ours, theirs, seen = [], [], []
+    try:
+        for _ in range(passes):
+            timed = _OursTimed(detector, keypoints)  # a fresh camera each pass
+            ours.append(len(files) / timed.run(files))
+            seen = timed.seen
+            if theirs_timed is not None:
+                theirs.append(len(files) / theirs_timed.run())
+    finally:
+        if theirs_timed is not None:
+            theirs_timed.close()
+    out = {
+        "frames": len(files),
+        "cameras": len({cam for _, _, cam in seen}),
+        "passes": passes,
+        "ours_fps": float(np.median(ours)),
+        "ours_fps_passes": ours,
+        "solver_ms": _time_solver(seen),
+        "model_input_px": detector.size,
+        "refiner": refiner is not None,
+        "threads": threads,
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+    }
+    if theirs:
+        out["ultralytics_predict_fps"] = float(np.median(theirs))
+        out["ultralytics_predict_fps_passes"] = theirs
+        out["ours_ahead_passes"] = int(sum(a >= b for a, b in zip(ours, theirs, strict=True)))
     return out

@@ -202,10 +202,25 @@ def test_bench_reports_both_pipelines(tiny_run, tiny_dataset):
 
     best = tiny_run / "weights" / "best.pt"
     onnx = YOLO(str(best)).export(format="onnx", imgsz=160, simplify=False)
-    out = bench(tiny_dataset.parent / "images", onnx, best, n=6)
+    out = bench(tiny_dataset.parent / "images", onnx, best, n=6, passes=2)
     assert (
         out["frames"] == 6
         and out["ours_fps"] > 0
         and out["ultralytics_predict_fps"] > 0
         and out["solver_ms"] >= 0
     )
+    # two alternating passes each, the medians between their extremes
+    assert len(out["ours_fps_passes"]) == len(out["ultralytics_predict_fps_passes"]) == 2
+    assert min(out["ours_fps_passes"]) <= out["ours_fps"] <= max(out["ours_fps_passes"])
+    assert out["ours_ahead_passes"] in (0, 1, 2)
+
+
+def test_bench_with_an_unusable_pt_says_so_in_one_line(tiny_dataset, tmp_path):
+    """Ultralytics' side runs in a child process; a .pt it cannot load is one error."""
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    cmd = [sys.executable, "-m", "vibrack.cli", "bench", "--images", str(tiny_dataset.parent)]
+    cmd += ["--pt", str(bad), "--frames", "2", "--refiner", "none"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0
+    assert "bad.pt" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr[-2000:]

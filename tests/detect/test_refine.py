@@ -138,14 +138,22 @@ def test_evaluate_detector_with_the_tiny_refiner(tiny_refiner, tiny_dataset):
 
 @pytest.fixture(scope="module")
 def tiny_fine_refiner(tiny_dataset, tmp_path_factory):
-    """One epoch of ``vibrack train-refiner --stage fine`` on the tiny data set."""
+    """One epoch of ``vibrack train-refiner --stage fine`` on the tiny data set, at half the
+    shipped width (``--width 8``: the cascade takes any width)."""
     out = tmp_path_factory.mktemp("refiner") / "tiny_refine_fine.onnx"
     cmd = [sys.executable, "-m", "vibrack.cli", "train-refiner", "--data", str(tiny_dataset.parent)]
     cmd += ["--out", str(out), "--epochs", "1", "--samples-per-point", "2", "--stage", "fine"]
+    cmd += ["--width", "8"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     report = json.loads(out.with_suffix(".json").read_text())
     assert report["stage"] == "fine" and report["patch_fraction"] == 0.16
+    assert report["width"] == 8
+    import onnx
+
+    first_conv = next(n for n in onnx.load(str(out)).graph.node if n.op_type == "Conv")
+    weights = {t.name: t for t in onnx.load(str(out)).graph.initializer}
+    assert weights[first_conv.input[1]].dims[0] == 8  # 8 output channels
     return out
 
 

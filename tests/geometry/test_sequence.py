@@ -62,3 +62,27 @@ def test_sequences_are_kept_apart():
     interleaved = [est.solve(fr.obs) for pair in zip(s1, s2, strict=True) for fr in pair]
     assert interleaved[-1].fused_frames == 20 and interleaved[-2].fused_frames == 20
     assert interleaved[-1].focal_px != interleaved[-2].focal_px
+
+
+def test_bounded_restart_scoring_picks_what_full_scoring_picks(monkeypatch):
+    """A restart stops scoring a candidate once it is worse than the best so far; the
+    answers must be exactly those of scoring every candidate in full."""
+    from vibrack.geometry.restart import RestartCandidates
+
+    rng = np.random.default_rng(36)
+    frames = cab_sequence(rng, 40, 3.0, sequence="c")
+    est = AngleEstimator()
+    bounded = [est.solve(fr.obs).angle_deg for fr in frames]
+    calls = {"stopped": 0}
+    full_score = RestartCandidates._score
+
+    def score_in_full(self, frames, theta_shift_deg=None, bound=float("inf")):
+        cost = full_score(self, frames, theta_shift_deg)
+        calls["stopped"] += cost >= bound
+        return cost
+
+    monkeypatch.setattr(RestartCandidates, "_score", score_in_full)
+    est = AngleEstimator()
+    full = [est.solve(fr.obs).angle_deg for fr in frames]
+    np.testing.assert_array_equal(bounded, full)
+    assert calls["stopped"] > 0, "some candidate should have been cut short"

@@ -169,6 +169,9 @@ def train_refiner_cmd(
     samples_per_point: Annotated[int, typer.Option(help="patches per keypoint per epoch")] = 4,
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
     threads: Annotated[int, typer.Option(help="torch threads")] = 2,
+    width: Annotated[
+        int, typer.Option(help="channels of the first conv layer (16; the rest are 2-4 x)")
+    ] = 16,
 ) -> None:
     """Train a keypoint refiner stage and export it to ONNX."""
     if stage not in ("coarse", "fine"):
@@ -179,6 +182,8 @@ def train_refiner_cmd(
         )
     if not (data / "data.yaml").is_file():
         fail(f"{data}: no data.yaml (make a data set with vibrack simulate --out DIR)")
+    if width < 1:
+        fail(f"--width {width}: give a positive number of channels (16 is the shipped one)")
     with user_errors("training needs torch: pip install torch==2.14.1 -e '.[test]'"):
         from vibrack.detect.refine_train import train_refiner
 
@@ -190,9 +195,16 @@ def train_refiner_cmd(
             threads=threads,
             samples_per_point=samples_per_point,
             stage=stage,
+            width=width,
         )
     # the training report beside the model: the model card reads it
-    report = {**res, "data": str(data), "seed": seed, "samples_per_point": samples_per_point}
+    report = {
+        **res,
+        "data": str(data),
+        "seed": seed,
+        "samples_per_point": samples_per_point,
+        "width": width,
+    }
     out.with_suffix(".json").write_text(json.dumps(report) + "\n")
     typer.echo(json.dumps(res))
     typer.echo(f"wrote {out} and {out.with_suffix('.json')}")

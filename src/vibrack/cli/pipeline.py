@@ -169,28 +169,43 @@ def bench_cmd(
     frames: Annotated[int, typer.Option(help="frames to time")] = 200,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
+    passes: Annotated[
+        int,
+        typer.Option(help="passes over the frames, ours and Ultralytics' in turn (medians)"),
+    ] = 1,
 ) -> None:
     """End-to-end frames/s (decode -> detect -> solve) vs Ultralytics' predict; solver cost."""
     if not weights.is_file():
         fail(f"{weights}: no such model")
+    if passes < 1:
+        fail(f"--passes {passes}: give at least 1")
     with user_errors("the benchmark needs the detect extra: pip install -e '.[detect]'"):
         from vibrack.bench import bench
 
         try:
-            out = bench(images, weights, pt, frames, refiner=refiner_path(refiner))
-        except FileNotFoundError as err:
+            out = bench(images, weights, pt, frames, refiner=refiner_path(refiner), passes=passes)
+        except (FileNotFoundError, RuntimeError) as err:
             fail(str(err))
     if as_json:
         typer.echo(json.dumps(out))
         return
-    typer.echo("| pipeline | frames/s |\n|---|---|")
+
+    def each(key: str) -> str:
+        return " / ".join(f"{v:.1f}" for v in out[key])
+
+    typer.echo("| pipeline | frames/s (median) | each pass |\n|---|---|---|")
     typer.echo(
         f"| vibrack (decode, track-and-crop ONNX{', refiner' if out['refiner'] else ''}, "
-        f"fused solver, filter) | {out['ours_fps']:.1f} |"
+        f"fused solver, filter) | {out['ours_fps']:.1f} | {each('ours_fps_passes')} |"
     )
     if "ultralytics_predict_fps" in out:
         typer.echo(
-            f"| Ultralytics predict, same weights (decode, detect) | {out['ultralytics_predict_fps']:.1f} |"
+            "| Ultralytics predict, same weights (decode, detect) | "
+            f"{out['ultralytics_predict_fps']:.1f} | {each('ultralytics_predict_fps_passes')} |"
+        )
+        typer.echo(
+            f"\nours at least as fast in {out['ours_ahead_passes']} of {passes} passes "
+            "(taken in turn; Ultralytics in a process of its own)"
         )
     typer.echo(
         f"\n{out['frames']} frames, {out['cameras']} camera(s); "

@@ -44,17 +44,20 @@ class RestartCandidates:
         ]
         probe = self.buffer[:: max(1, len(self.buffer) // SCORE_FRAMES)][:SCORE_FRAMES]
         saved = self._snapshot()
-        candidates = []
+        best_cost, best = float("inf"), saved
         for turn in (0.0, *HEADING_TURNS_DEG):
             self._restore(saved)
             if turn:
                 self._turn_mount(turn)
-            candidates.append((self._score(probe, -turn), self._snapshot()))
+            cost = self._score(probe, -turn, bound=best_cost)
+            if cost < best_cost:
+                best_cost, best = cost, self._snapshot()
         for free in frees:
             self._restore(saved)
             self._set_state(free)
-            candidates.append((self._score(probe), self._snapshot()))
-        best = min(candidates, key=lambda c: c[0])[1]
+            cost = self._score(probe, bound=best_cost)
+            if cost < best_cost:
+                best_cost, best = cost, self._snapshot()
         self._restore(best)
         self._relinearise()
 
@@ -73,24 +76,31 @@ class RestartCandidates:
         self.info = self.prior_info.copy()
         self.lin = -self.info @ self.prior_mean
 
-    def _score(self, frames, theta_shift_deg: float | None = None) -> float:
+    def _score(
+        self, frames, theta_shift_deg: float | None = None, bound: float = float("inf")
+    ) -> float:
         """Robust cost (px^2) of the given buffered frames fitted at the current state.
 
         With ``theta_shift_deg`` each frame starts from its buffered fit turned by that
         much (the state's mount axis was turned the other way); else from its own VPs.
+        Stops at the first frame that takes the sum past ``bound`` (a better candidate's
+        cost; every term is >= 0, so the winner is the same) and returns that partial
+        sum: a restart scored all ten candidates in full and cost ~100 ms.
         """
         cost, last = 0.0, self.last
+        if self.placement is not None:  # the installed offset's prior, in the same units
+            p = self.placement
+            cost += ((self.s[6] - p.left_of_arm_m) / p.tolerance_m) ** 2
         self.last = None  # not from a neighbour's answer
         for obs, fit, _ in frames:
+            if cost >= bound:
+                break
             if theta_shift_deg is None:
                 cost += self._solve_local(obs).lsq.cost
             else:
                 warm = replace(fit, rack_angle_deg=fit.rack_angle_deg + theta_shift_deg)
                 cost += self._solve_local(obs, warm).lsq.cost
         self.last = last
-        if self.placement is not None:  # the installed offset's prior, in the same units
-            p = self.placement
-            cost += ((self.s[6] - p.left_of_arm_m) / p.tolerance_m) ** 2
         return cost
 
     def _snapshot(self):
