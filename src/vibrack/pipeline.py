@@ -197,12 +197,15 @@ def solve_with_second_look(
 
     A refused frame leaves the fused solver's state as it was, so the second solve sees
     the same camera.  Returns (result, the second look's (kp, box, n, mode) when its
-    answer is the one returned, else None); a second look that is refused too returns
-    the first refusal, with ``second_look: "refused"`` in its record.
+    answer is the one returned, else None); a second look that is refused too (or none)
+    returns the first refusal, with ``second_look: "refused"`` in its record, except a
+    jump whose fit was clean once its far-off points were left out
+    (``clean_after_outliers``): that frame is then answered from its first look, the
+    jump taken as real (the last answer may have been the wrong one).
     """
     H, W = frame.image.shape[:2]
 
-    def solve(points: np.ndarray) -> AngleResult:
+    def solve(points: np.ndarray, answer_clean_jumps: bool = False) -> AngleResult:
         obs = RackObservation(
             points[:, :2],
             keypoint_weights(points, min_conf),
@@ -211,19 +214,28 @@ def solve_with_second_look(
             sequence=sequence,
             t=frame.t_s,
         )
-        return estimator.solve(obs)
+        return estimator.solve(obs, answer_clean_jumps)
+
+    def first_look_answered(refused: AngleResult) -> AngleResult:
+        if not refused.extra.get("clean_after_outliers"):
+            return refused
+        answer = solve(kp, answer_clean_jumps=True)
+        answer.extra["jump_answered"] = refused.message  # what the gate said
+        if "second_look" in refused.extra:
+            answer.extra["second_look"] = refused.extra["second_look"]
+        return answer
 
     result = solve(kp)
     look = getattr(keypoints_from, "second_look", None)
-    if result.ok or result.reason not in SECOND_LOOK_REASONS or look is None:
+    if result.ok or result.reason not in SECOND_LOOK_REASONS:
         return result, None
-    looked = look(frame)
+    looked = None if look is None else look(frame)
     if looked is None or looked[0] is None:
-        return result, None
+        return first_look_answered(result), None
     second = solve(looked[0])
     if not second.ok:
         result.extra["second_look"] = "refused"
-        return result, None
+        return first_look_answered(result), None
     second.extra["second_look"] = "answered"
     return second, looked
 

@@ -153,3 +153,39 @@ def test_a_face_far_off_at_its_hypothesis_is_dropped_together():
     assert r.ok, r.message
     assert set(r.outlier_keypoints) >= {4, 5, 9}  # paper numbers of that face
     assert abs(rack_angle_error_deg(r.angle_deg, float(rec["truth"][-1]))) < 1.0
+
+
+def test_a_clean_fit_after_a_wrong_answer_is_answered_when_no_second_look_does():
+    """Recorded detections of seed 6868, run 1, to 39 s (benchmarks/cached_detections.py):
+    at 38.5 s eight of ten junctions are hidden and the frame is answered 8 deg off; at
+    39 s, with two hidden points left out, the rest fit as usual, 0.3 deg off, but that
+    is a jump from the wrong answer.  The bare solver refuses it (marked
+    ``clean_after_outliers``); the pipeline, whose mirrored second look is refused too,
+    answers it from the first look."""
+    from vibrack.pipeline import keypoint_weights, solve_with_second_look
+    from vibrack.sim.model import installed_camera_placement
+    from vibrack.sim.scenario import load_scenario
+    from vibrack.sources import Frame
+
+    rec = np.load(Path(__file__).parent / "data" / "seed6868_run1_to39s.npz")
+    placement = installed_camera_placement(load_scenario(None, seed=int(rec["seed"])))
+    W, H = (int(v) for v in rec["size"])
+    bare, piped = AngleEstimator(placement=placement), AngleEstimator(placement=placement)
+
+    class Mirrored:
+        def __init__(self, kp):
+            self.kp = kp
+
+        def second_look(self, _frame):
+            return None if np.isnan(self.kp).all() else (self.kp, None, 1, "mirrored")
+
+    for i, (kp, t) in enumerate(zip(rec["kp"], rec["t"], strict=True)):
+        if np.isnan(kp).all():
+            continue
+        obs = RackObservation(kp[:, :2], keypoint_weights(kp), (W, H), id=i, sequence="r", t=t)
+        r_bare = bare.solve(obs)
+        frame = Frame(i, float(t), np.zeros((H, W, 1), np.uint8))
+        r_piped, _ = solve_with_second_look(piped, kp, frame, Mirrored(rec["kp_mirror"][i]), "r")
+    assert r_bare.reason == "implausible_jump" and r_bare.extra["clean_after_outliers"]
+    assert r_piped.ok and "jump_answered" in r_piped.extra
+    assert abs(rack_angle_error_deg(r_piped.angle_deg, float(rec["truth"][-1]))) < 1.0

@@ -85,10 +85,17 @@ class FrameGates:
         typical = CHECK_RMS_FACTOR * float(np.median(self._recent_rms))
         return min(CHECK_RMS_PX, max(typical, CHECK_RMS_MIN_PX))
 
-    def _refuse_jump(self, obs: RackObservation, fit: RackPoseFit) -> None:
+    def _refuse_jump(
+        self, obs: RackObservation, fit: RackPoseFit, clean_after_outliers: bool = False
+    ) -> None:
         """Raise ``implausible_jump`` for a doubtful frame far from the last answer
         (MAX_DOUBTFUL_JUMP_DEG within JUMP_WINDOW_S, then MAX_TURN_RATE_DEG_S more per
-        second up to JUMP_MEMORY_S; frames without times are not checked)."""
+        second up to JUMP_MEMORY_S; frames without times are not checked).
+
+        ``clean_after_outliers`` (the fit left points out and the rest fit as usual) is
+        set on the error: the last answer may be the wrong one (seed 6868, run 1, 38.5 s:
+        a rack with 8 of 10 junctions hidden answered 8 deg off, and the next frame, 0.3
+        deg off once two hidden points were left out, was refused as a jump from it)."""
         if self.last is None or obs.t is None or self.last_t is None:
             return
         dt = obs.t - self.last_t
@@ -97,11 +104,13 @@ class FrameGates:
         allowed = MAX_DOUBTFUL_JUMP_DEG + MAX_TURN_RATE_DEG_S * max(dt - JUMP_WINDOW_S, 0.0)
         jump = abs(float(wrap_rack_angle_deg(fit.rack_angle_deg - self.last.rack_angle_deg)))
         if jump > allowed:
-            raise GeometryDegenerate(
+            err = GeometryDegenerate(
                 "implausible_jump",
                 f"theta moved {jump:.0f} deg in {dt:.1f} s on a poor fit "
                 f"(RMS {fit.rms_px:.1f} px): a rack hidden by something in front",
             )
+            err.clean_after_outliers = clean_after_outliers
+            raise err
 
     def _refuse_unexplained(self, obs: RackObservation, fit: RackPoseFit) -> None:
         """Raise ``inconsistent_keypoints`` if the known camera's best fit leaves an RMS

@@ -171,8 +171,13 @@ class SequenceSolver(FrameGates, RestartCandidates):
         self.s = s0
 
     # ------------------------------------------------------------------ step
-    def step(self, obs: RackObservation) -> RackPoseFit:
+    def step(self, obs: RackObservation, answer_clean_jumps: bool = False) -> RackPoseFit:
         """Fuse this frame and solve its theta with the updated camera.
+
+        ``answer_clean_jumps``: answer a frame whose fit, once its far-off points are left
+        out, is as good as usual even if it jumps (by default refused as
+        ``implausible_jump`` with ``clean_after_outliers`` set on the error: the caller
+        may look again first, see ``vibrack.pipeline.solve_with_second_look``).
 
         Raises:
             GeometryDegenerate: too few keypoints, or the first frame cannot be fitted.
@@ -202,7 +207,9 @@ class SequenceSolver(FrameGates, RestartCandidates):
             if self.camera_known:
                 self._refuse_unexplained(obs, fit)
                 # not while the camera is still being found: then theta itself moves
-                self._refuse_jump(obs, fit)
+                clean = bool(dropped) and fit.rms_px <= self.check_rms_px
+                if not (clean and answer_clean_jumps):
+                    self._refuse_jump(obs, fit, clean_after_outliers=clean)
         if not self.settled and self._buffer(obs, fit):
             fit = self._solve_local(obs, fit)  # the state was just re-solved
         elif fit.rms_px <= self._gate_px([fit.rms_px for _, fit, _ in self.buffer]):

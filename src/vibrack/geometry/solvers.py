@@ -57,19 +57,25 @@ class AngleEstimator:
         self.placement = placement
         self._sequences: dict[tuple[str, tuple[int, int]], SequenceSolver] = {}
 
-    def solve(self, obs: RackObservation) -> AngleResult:
-        """The angle of one observation (frames of a sequence must come in time order)."""
+    def solve(self, obs: RackObservation, answer_clean_jumps: bool = False) -> AngleResult:
+        """The angle of one observation (frames of a sequence must come in time order).
+
+        ``answer_clean_jumps``: see ``SequenceSolver.step``; a refusal it would undo has
+        ``extra["clean_after_outliers"]``.
+        """
         if self.method == "paper":
             result = solve_paper(obs)
         else:
             try:
-                result = self._solve_robust(obs)
+                result = self._solve_robust(obs, answer_clean_jumps)
             except GeometryDegenerate as err:
                 result = AngleResult.failed(err.reason, str(err), method="robust")
+                if getattr(err, "clean_after_outliers", False):
+                    result.extra["clean_after_outliers"] = True
         result.id, result.sequence, result.t = obs.id, obs.sequence, obs.t
         return result
 
-    def _solve_robust(self, obs: RackObservation) -> AngleResult:
+    def _solve_robust(self, obs: RackObservation, answer_clean_jumps: bool) -> AngleResult:
         if obs.sequence is None:
             fit, vps = solve_single_frame(obs, self.dims)
             cam = Intrinsics(fit.focal_px, *_pp(obs))
@@ -79,7 +85,7 @@ class AngleEstimator:
         solver = self._sequences.get(key)
         if solver is None:
             solver = self._sequences[key] = SequenceSolver(self.dims, placement=self.placement)
-        fit = solver.step(obs)
+        fit = solver.step(obs, answer_clean_jumps)
         vps = fit_rack_vanishing_points(obs)
         return _result(fit, vps, solver.camera, fused_frames=solver.frames_fused)
 
