@@ -1,6 +1,7 @@
 """``vibrack bench``: end-to-end frames per second of our pipeline (decode -> detect ->
-solve) beside Ultralytics' own ``predict`` of the same weights in the same run, and the
-solver's cost alone, in alternating passes over the same frames.  Frames: the JPEGs of a folder (decoded each time, as a camera
+solve) beside Ultralytics' own ``predict`` of the same weights in the same run (whole
+passes over the same frames in turn; Ultralytics in a child process of its own), and the
+solver's cost alone.  Frames: the JPEGs of a folder (decoded each time, as a camera
 stream would be), processed in order; a simulated data set's ``<sequence>_<frame>`` names
 start a new camera (its own fused solver and track) at each new sequence.  The fused
 solver's start-up (its first 8 frames re-solve the camera, then relinearisations at 16,
