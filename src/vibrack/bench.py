@@ -24,31 +24,27 @@ from vibrack.pipeline import AnglePipeline, detector_keypoints
 from vibrack.sources import Frame
 
 
-class _OursTimed:
-    """Our pipeline over consecutive frames, timed block by block (a fresh camera, i.e.
-    its own fused solver and track, at each new sequence name)."""
+def _time_ours(files: list[Path], detector, keypoints) -> tuple[float, list]:
+    """One pass of our pipeline over ``files`` in order (a fresh camera, i.e. its own
+    fused solver and track, at each new sequence name).
 
-    def __init__(self, detector, keypoints):
-        self.detector, self.keypoints = detector, keypoints
-        self.pipe, self.camera, self.index = None, None, 0
-        self.seen = []  # the keypoints the detector found, to time the solver alone after
-
-    def run(self, files: list[Path]) -> float:
-        """Process ``files`` in order; seconds taken."""
-        t0 = time.perf_counter()
-        for f in files:
-            image = cv2.imread(str(f))
-            name = sequence_of(f.stem)
-            if name != self.camera:  # another camera: its own solver and track
-                self.camera = name
-                if hasattr(self.detector, "reset"):
-                    self.detector.reset()
-                self.pipe = AnglePipeline(self.keypoints, sequence=f"bench/{name}")
-            est = self.pipe.process(Frame(self.index, self.index / 4.0, image))
-            self.index += 1
-            if est.keypoints is not None:
-                self.seen.append((est.keypoints, (image.shape[1], image.shape[0]), name))
-        return time.perf_counter() - t0
+    Returns (seconds, [(keypoints (10, 3), (W, H), camera)] of the frames with a rack).
+    """
+    pipe, camera = None, None
+    seen = []  # the keypoints the detector found, to time the solver alone after
+    t0 = time.perf_counter()
+    for i, f in enumerate(files):
+        image = cv2.imread(str(f))
+        name = sequence_of(f.stem)
+        if name != camera:  # another camera: its own solver and track
+            camera = name
+            if hasattr(detector, "reset"):
+                detector.reset()
+            pipe = AnglePipeline(keypoints, sequence=f"bench/{name}")
+        est = pipe.process(Frame(i, i / 4.0, image))
+        if est.keypoints is not None:
+            seen.append((est.keypoints, (image.shape[1], image.shape[0]), camera))
+    return time.perf_counter() - t0, seen
 
 
 def _time_solver(seen: list) -> float:
@@ -148,9 +144,8 @@ def bench(
     ours, theirs, seen = [], [], []
     try:
         for _ in range(passes):
-            timed = _OursTimed(detector, keypoints)  # a fresh camera each pass
-            ours.append(len(files) / timed.run(files))
-            seen = timed.seen
+            seconds, seen = _time_ours(files, detector, keypoints)  # a fresh camera each pass
+            ours.append(len(files) / seconds)
             if theirs_timed is not None:
                 theirs.append(len(files) / theirs_timed.run())
     finally:
