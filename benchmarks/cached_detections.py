@@ -50,18 +50,20 @@ def cache(
             mirror=mirror,
         )
     )
-    first: dict = {}
+    first: dict = {}  # frame index -> (first look, mirrored look), until the frame is scored
 
     class Recorded:
-        """The detector, keeping each frame's first look (the loop may show the second)."""
+        """The detector, keeping each frame's first look (the loop may show the second)
+        and its mirrored look, taken at once: the crop it uses is this frame's."""
 
         def __call__(self, frame):
             out = detector(frame)
-            first["kp"] = out[0]
+            looked = detector.second_look(frame) if out[0] is not None else None
+            first[frame.index] = (out[0], looked)
             return out
 
         def second_look(self, frame):
-            return detector.second_look(frame)
+            return first[frame.index][1]
 
     rec: dict[str, list] = {
         k: []
@@ -81,14 +83,13 @@ def cache(
 
     def keep(frame, _kp, _box, score) -> None:
         labels = frame.meta["sim"].labels
-        kp = first["kp"]
-        looked = detector.second_look(frame) if kp is not None else None
+        kp, mirrored = first.pop(frame.index)
         nan = np.full((10, 3), np.nan)
         for key, value in (
             ("run", score.run), ("t", score.t_s), ("phase", score.phase),
             ("insertion", score.insertion), ("truth", score.truth_deg),
             ("kp", nan if kp is None else kp),
-            ("kp_mirror", nan if looked is None else looked[0]),
+            ("kp_mirror", nan if mirrored is None else mirrored[0]),
             ("kp2d", labels.keypoints_2d), ("kp3d", labels.keypoints_3d_cam),
             ("size", frame.image.shape[1::-1]),
         ):  # fmt: skip
@@ -100,12 +101,17 @@ def cache(
 
 
 def replay(
-    path: Path, placement: bool, worst: int, scenario: Path | None, second_look: bool = True
+    path: Path,
+    placement: bool,
+    worst: int,
+    scenario: Path | None,
+    second_look: bool = True,
+    start_up: bool = True,
 ) -> dict:
     """Run the robust solver over a cache; print and return Table 1's sum row and the hold."""
-    from vibrack.evaluate.run import FrameScore, RunResult, abs_err_deg, table1, table2
+    from vibrack.evaluate.run import NO_RACK, FrameScore, RunResult, abs_err_deg, table1, table2
     from vibrack.geometry import AngleEstimator
-    from vibrack.pipeline import solve_with_second_look
+    from vibrack.pipeline import MAX_START_UP_HOLD_S, StartUpHold, solve_with_second_look
     from vibrack.sim.model import installed_camera_placement
     from vibrack.sim.scenario import load_scenario
     from vibrack.sources import Frame
@@ -122,40 +128,50 @@ def replay(
 
     z = np.load(path)
     placed = installed_camera_placement(load_scenario(scenario, seed=int(z["seed"])))
-    result, current = RunResult(), None
+    result, current, held = RunResult(), None, None
+
+    def score(i: int, r) -> None:
+        """Table 1's record of cached frame ``i`` answered ``r``, as ``evaluate_runs``."""
+        result.frames.append(
+            FrameScore(
+                int(z["run"][i]),
+                float(z["t"][i]),
+                str(z["phase"][i]),
+                int(z["insertion"][i]),
+                float(z["truth"][i]),
+                r.angle_deg if r.ok else None,
+                None,
+                smooth.update(float(z["t"][i]), r.angle_deg if r.ok else None),
+                None,
+                r.reason,
+                r.extra.get("second_look"),
+                int((z["kp2d"][i][:, 2] < 2).sum()),
+                r.extra.get("first_answer_deg"),
+            )
+        )
+
     for i in range(len(z["run"])):
         run = int(z["run"][i])
         if run != current:  # a new episode is a new camera
+            for j, r in held.flush() if held else ():
+                score(j, r)
             current = run
             est = AngleEstimator("robust", placement=placed if placement else None)
+            held = StartUpHold(est, f"run{run}", MAX_START_UP_HOLD_S if start_up else None)
             smooth = OneEuroAngleFilter()
         kp, (W, H), t = z["kp"][i], z["size"][i], float(z["t"][i])
-        angle, reason, look = None, "no_rack", None
+        r = NO_RACK
         if not np.isnan(kp).all():
             # the frame as the pipeline sees it: an image of the right size, and the
             # cached mirrored look as its second look (none with --no-second-look)
             frame = Frame(i, t, np.zeros((int(H), int(W), 1), np.uint8))
             mirror = z["kp_mirror"][i] if second_look and "kp_mirror" in z else None
             looks = Cached(None if mirror is None or np.isnan(mirror).all() else mirror)
-            r, looked = solve_with_second_look(est, kp, frame, looks, f"run{run}")
-            angle, reason = (r.angle_deg, None) if r.ok else (None, r.reason)
-            look = r.extra.get("second_look")
-        result.frames.append(
-            FrameScore(
-                run,
-                t,
-                str(z["phase"][i]),
-                int(z["insertion"][i]),
-                float(z["truth"][i]),
-                angle,
-                None,
-                smooth.update(t, angle),
-                None,
-                reason,
-                look,
-                int((z["kp2d"][i][:, 2] < 2).sum()),
-            )
-        )
+            r, _ = solve_with_second_look(est, kp, frame, looks, f"run{run}")
+        for j, final in held.push(i, r, t):
+            score(j, final)
+    for j, r in held.flush():
+        score(j, r)
     second_looks = sum(f.second_look == "answered" for f in result.frames)
     total = table1(result, int(z["run"].max()) + 1)[-1]["robust"]
     hold = table2(result)
@@ -217,6 +233,11 @@ def main() -> None:
     r.add_argument("--worst", type=int, default=6, help="list this many worst frames")
     r.add_argument("--scenario", type=Path, default=None, help="the scenario the cache came from")
     r.add_argument("--no-second-look", action="store_true", help="refused frames stay refused")
+    r.add_argument(
+        "--live-start-up",
+        action="store_true",
+        help="a camera's first answers as given live (not answered again once it is known)",
+    )
     a = ap.parse_args()
     if a.cmd == "cache":
         stages = None if a.refiner is None else tuple(Path(p) for p in a.refiner.split(","))
@@ -227,7 +248,10 @@ def main() -> None:
     else:
         if not a.cache.is_file():
             ap.error(f"{a.cache}: no such cache (make one with the cache command)")
-        replay(a.cache, not a.no_placement, a.worst, a.scenario, not a.no_second_look)
+        replay(
+            a.cache, not a.no_placement, a.worst, a.scenario, not a.no_second_look,
+            not a.live_start_up,
+        )  # fmt: skip
 
 
 if __name__ == "__main__":

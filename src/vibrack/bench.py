@@ -25,26 +25,38 @@ from vibrack.sources import Frame
 
 
 def _time_ours(files: list[Path], detector, keypoints) -> tuple[float, list]:
-    """One pass of our pipeline over ``files`` in order (a fresh camera, i.e. its own
-    fused solver and track, at each new sequence name).
+    """One pass of our pipeline over ``files`` in order, as ``vibrack estimate`` runs it
+    (``AnglePipeline.feed``: a camera's start-up frames answered again once its camera is
+    known; a fresh camera, i.e. its own fused solver and track, at each new sequence name).
 
     Returns (seconds, [(keypoints (10, 3), (W, H), camera)] of the frames with a rack).
     """
-    pipe, camera = None, None
+    pipe, camera, size = None, None, None
     seen = []  # the keypoints the detector found, to time the solver alone after
+    final = []  # the estimates once final (a camera's start-up frames come out late)
+
+    def keep(estimates) -> None:
+        for est in estimates:
+            final.append(est)
+            if est.keypoints is not None:
+                seen.append((est.keypoints, size, camera))
+
     t0 = time.perf_counter()
     for i, f in enumerate(files):
         image = cv2.imread(str(f))
         name = sequence_of(f.stem)
         if name != camera:  # another camera: its own solver and track
-            camera = name
+            keep(pipe.flush() if pipe else [])
+            camera, size = name, (image.shape[1], image.shape[0])
             if hasattr(detector, "reset"):
                 detector.reset()
             pipe = AnglePipeline(keypoints, sequence=f"bench/{name}")
-        est = pipe.process(Frame(i, i / 4.0, image))
-        if est.keypoints is not None:
-            seen.append((est.keypoints, (image.shape[1], image.shape[0]), camera))
-    return time.perf_counter() - t0, seen
+        keep(pipe.feed(Frame(i, i / 4.0, image)))
+    keep(pipe.flush() if pipe else [])
+    elapsed = time.perf_counter() - t0
+    if len(final) != len(files):
+        raise RuntimeError(f"bench: {len(final)} estimates for {len(files)} frames")
+    return elapsed, seen
 
 
 def _time_solver(seen: list) -> float:
@@ -57,6 +69,7 @@ def _time_solver(seen: list) -> float:
     for i, (kp, size, cam) in enumerate(seen):
         conf = np.where(kp[:, 2] >= 0.3, 1.0, 0.0)
         est.solve(RackObservation(kp[:, :2], conf, size, sequence=cam, t=i / 4))
+        est.start_up_revisions(cam)  # a camera's first frames answered again, as in feed
     return 1e3 * (time.perf_counter() - t0) / max(len(seen), 1)
 
 

@@ -137,14 +137,15 @@ def estimate_source(
 
 def run_pipeline_frames(src, pipe, fps):
     """(estimate, frame) pairs: the pipeline with each processed frame kept for drawing."""
-    kept = []
+    kept: dict[int, object] = {}  # frames fed and not yet final (a camera's start-up)
 
     def frames():
         for f in src:
-            kept.append(f)
+            kept[f.index] = f
             yield f
 
     for est in run_pipeline(frames(), pipe, site_fps=fps):
-        frame = next(f for f in reversed(kept) if f.index == est.index)
-        kept.clear()
+        frame = kept[est.index]
+        for index in [i for i in kept if i <= est.index]:  # skipped by the site rate too
+            del kept[index]
         yield est, frame

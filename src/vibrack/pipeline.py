@@ -156,7 +156,36 @@ class AnglePipeline:
         self.filter = FILTERS[smoothing]()
         self.min_conf = min_keypoint_conf
 
+        self.hold = StartUpHold(self.estimator, sequence)
+
     def process(self, frame: Frame) -> FrameEstimate:
+        """The frame's estimate now (live: a camera's first answers are not revised)."""
+        est = self._estimate(frame)
+        est.filtered_deg = self.filter.update(
+            frame.t_s, est.result.angle_deg if est.result.ok else None
+        )
+        return est
+
+    def feed(self, frame: Frame) -> list[FrameEstimate]:
+        """The estimates final now, in frame order: during a camera's start-up none,
+        then the held frames with their revised answers (``StartUpHold``)."""
+        est = self._estimate(frame)
+        return self._released(self.hold.push(est, est.result, frame.t_s))
+
+    def flush(self) -> list[FrameEstimate]:
+        """The frames still held at the end of the stream (their first answers)."""
+        return self._released(self.hold.flush())
+
+    def _released(self, pairs) -> list[FrameEstimate]:
+        out = []
+        for est, result in pairs:
+            est.result = result
+            est.filtered_deg = self.filter.update(est.t_s, result.angle_deg if result.ok else None)
+            out.append(est)
+        return out
+
+    def _estimate(self, frame: Frame) -> FrameEstimate:
+        """Detect and solve one frame (not yet filtered)."""
         kp, box, n, mode = self.keypoints_from(frame)
         if kp is None:
             result = AngleResult.failed(
@@ -173,8 +202,60 @@ class AnglePipeline:
             )
             if looked is not None:
                 kp, box, n, mode = looked
-        filtered = self.filter.update(frame.t_s, result.angle_deg if result.ok else None)
-        return FrameEstimate(frame.index, frame.t_s, result, filtered, kp, box, n, mode)
+        return FrameEstimate(frame.index, frame.t_s, result, None, kp, box, n, mode)
+
+
+#: a camera's frames are held at most this long (s, oldest to newest) for their
+#: start-up answers to be revised; then their first answers stand
+MAX_START_UP_HOLD_S = 8.0
+
+
+class StartUpHold:
+    """Holds a camera's frames while its first answers may still be revised.
+
+    A camera's frames answered before the fused camera was known are answered again
+    once it is (``vibrack.geometry.start_up``: 5-15 deg -> ~1 deg off on a camera that
+    starts with the rack half hidden).  ``push`` takes each frame's item (anything the
+    caller keeps) and its result, in frame order, and returns the (item, result) pairs
+    that are final: none while the estimator has start-up frames pending, then every
+    held frame with its revised result (``extra["start_up"] = "revised"`` and
+    ``"first_answer_deg"``).  Frames without an answer are held too, to keep the order.
+    The delay is the camera's start-up: ``sequence.OUTLIER_CHECK_AFTER`` fused frames
+    (2 s at 4 fps); at most ``max_hold_s`` (MAX_START_UP_HOLD_S), after which the first
+    answers stand; ``max_hold_s=None``: nothing is held (live answers, a terminal's).
+    """
+
+    def __init__(
+        self,
+        estimator: AngleEstimator,
+        sequence: str,
+        max_hold_s: float | None = MAX_START_UP_HOLD_S,
+    ):
+        self.estimator, self.sequence, self.max_hold_s = estimator, sequence, max_hold_s
+        self.held: list[list] = []  # [item, result, t_s]
+        self.revised = 0  # frames released with revised answers
+
+    def push(self, item, result: AngleResult, t_s: float) -> list[tuple]:
+        self.held.append([item, result, t_s])
+        new = {(r.id, r.t): r for r in self.estimator.start_up_revisions(self.sequence)}
+        for h in self.held:
+            old = h[1]
+            r = new.get((old.id, old.t)) if old.ok else None
+            if r is not None:
+                r.extra = {**old.extra, **r.extra, "first_answer_deg": old.angle_deg}
+                h[1] = r
+                self.revised += 1
+        if self.estimator.start_up_pending(self.sequence):
+            live = self.max_hold_s is None
+            if not live and self.held[-1][2] - self.held[0][2] <= self.max_hold_s:
+                return []
+            self.estimator.drop_start_up(self.sequence)  # live, or waited long enough
+        return self.flush()
+
+    def flush(self) -> list[tuple]:
+        """Every held (item, result), in order; the hold is then empty."""
+        out, self.held = [(item, result) for item, result, _ in self.held], []
+        return out
 
 
 #: refusals a second look at the frame may undo: keypoints no rigid rack explains, or
@@ -243,7 +324,8 @@ def solve_with_second_look(
 def run_pipeline(
     frames: Iterable[Frame], pipeline: AnglePipeline, site_fps: float | None = None
 ) -> Iterator[FrameEstimate]:
-    """Process frames (sub-sampled to ``site_fps`` when given), yielding each estimate."""
+    """Process frames (sub-sampled to ``site_fps`` when given), yielding each estimate in
+    frame order once final (a camera's start-up frames after a delay, ``StartUpHold``)."""
     next_tick = None
     for frame in frames:
         if site_fps:
@@ -253,7 +335,8 @@ def run_pipeline(
                 continue
             while next_tick <= frame.t_s + 1e-9:
                 next_tick += 1.0 / site_fps
-        yield pipeline.process(frame)
+        yield from pipeline.feed(frame)
+    yield from pipeline.flush()
 
 
 def per_second(estimates: list[FrameEstimate]) -> list[SecondEstimate]:
@@ -279,6 +362,7 @@ __all__ = [
     "FrameEstimate",
     "SECOND_LOOK_REASONS",
     "SecondEstimate",
+    "StartUpHold",
     "detector_keypoints",
     "keypoint_weights",
     "oracle_keypoints",

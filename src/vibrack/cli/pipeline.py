@@ -103,6 +103,14 @@ def evaluate(
             help="the ablation: do not give the solver the camera's installed offset from the arm",
         ),
     ] = False,
+    live_start_up: Annotated[
+        bool,
+        typer.Option(
+            "--live-start-up",
+            help="score a camera's first answers as given live, not answered again once "
+            "its camera is known (a terminal's answers)",
+        ),
+    ] = False,
 ) -> None:
     """The paper's Tables 1-2 and Figures 12, 17 on simulated runs, through the full pipeline."""
     weights = weights or Path("weights/rack_pose.onnx")
@@ -130,7 +138,12 @@ def evaluate(
         with Progress() as progress:
             task = progress.add_task("evaluating", total=runs * sc.frames)
             result = evaluate_runs(
-                sc, runs, kp, progress=lambda: progress.advance(task), placement=placement
+                sc,
+                runs,
+                kp,
+                progress=lambda: progress.advance(task),
+                placement=placement,
+                revise_start_up=not live_start_up,
             )
         title = "vibrack evaluation: " + (
             "exact keypoints (ablation)"
@@ -149,6 +162,7 @@ def evaluate(
                     "frames",
                     "fps_end_to_end",
                     "hold_precision_deg",
+                    "start_up",
                 )
             }
         )

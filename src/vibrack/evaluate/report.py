@@ -44,6 +44,7 @@ def write_report(
     t1, t2, fps = table1(result, runs), table2(result), fps_study(result)
     # refused frames looked at again mirrored: answered from it / refused again
     looks = {k: sum(f.second_look == k for f in result.frames) for k in ("answered", "refused")}
+    start_up = start_up_summary(result.frames)
     total = t1[-1]
     lines = [
         f"# {title}",
@@ -77,6 +78,11 @@ def write_report(
         f"keypoints hidden left out): {100 * total['robust']['failure_rate_in_sight']:.1f} %. "
         "Refused frames looked at again mirrored (the detector's second look): "
         f"{looks['answered']} answered, {looks['refused']} refused again.",
+        "",
+        "Camera start-ups (a camera's first frames, answered again once its camera was known: "
+        f"`vibrack.geometry.start_up`): {start_up['frames']} frames, max error "
+        f"{_f(start_up['max_abs_err_deg'])}° (their first answers, as a live terminal gives them: "
+        f"{_f(start_up['first_max_abs_err_deg'])}°).",
         "",
         f"## Table 2: one vibration cycle (insertion {t2['insertion']}, run 1)",
         "",
@@ -158,6 +164,7 @@ def write_report(
         "failure_rate_in_sight": r["failure_rate_in_sight"],
         "frames": total["frames"],
         "second_looks": looks,
+        "start_up": start_up,
         "fps_end_to_end": len(fs) / result.seconds if result.seconds > 0 else None,
         "paper_recipe": total["paper"],
         "aob_err_mean_deg": total["aob_err"]["mean"],
@@ -170,6 +177,20 @@ def write_report(
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     write_frames_csv(result.frames, out / "frames.csv")
     return summary
+
+
+def start_up_summary(frames: list[FrameScore]) -> dict:
+    """Frames answered again once their camera was known (``start_up_first_deg`` set):
+    how many, and the max |error| (deg) of their final and of their first answers
+    (None when there are none)."""
+    revised = [f for f in frames if f.start_up_first_deg is not None]
+    final = [abs_err_deg(f.robust_deg, f.truth_deg) for f in revised if f.robust_deg is not None]
+    first = [abs_err_deg(f.start_up_first_deg, f.truth_deg) for f in revised]
+    return {
+        "frames": len(revised),
+        "max_abs_err_deg": max(final) if final else None,
+        "first_max_abs_err_deg": max(first) if first else None,
+    }
 
 
 def write_frames_csv(frames: list[FrameScore], path: Path) -> None:

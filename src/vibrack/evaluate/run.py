@@ -20,10 +20,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vibrack.geometry import AngleEstimator, CameraPlacement
+from vibrack.geometry import AngleEstimator, AngleResult, CameraPlacement
 from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.keypoints import RackObservation
-from vibrack.pipeline import keypoint_weights, oracle_keypoints, solve_with_second_look
+from vibrack.pipeline import (
+    MAX_START_UP_HOLD_S,
+    StartUpHold,
+    keypoint_weights,
+    oracle_keypoints,
+    solve_with_second_look,
+)
 from vibrack.sim.scenario import Scenario
 from vibrack.sources import SimulatorSource
 from vibrack.track import OneEuroAngleFilter, per_second_mean
@@ -31,6 +37,7 @@ from vibrack.track import OneEuroAngleFilter, per_second_mean
 PAPER_TABLE1 = {"mean": 6.97, "max": 17.0, "failure_rate": 0.003}
 PAPER_HOLD_PRECISION_DEG = 2.51
 MANUAL_MEAN_DEG = 8.32
+NO_RACK = AngleResult.failed("no_rack", "no rack detected in this frame", method="robust")
 
 
 @dataclass
@@ -50,6 +57,9 @@ class FrameScore:
     second_look: str | None = None
     #: the simulator's count of the 10 keypoints not in sight (hidden or outside)
     hidden_keypoints: int | None = None
+    #: the first answer (deg) of a camera's start-up frame answered again once the camera
+    #: was known (``vibrack.geometry.start_up``), else None
+    start_up_first_deg: float | None = None
 
 
 @dataclass
@@ -65,11 +75,15 @@ def evaluate_runs(
     progress=None,
     on_frame=None,
     placement: CameraPlacement | None = None,
+    revise_start_up: bool = True,
 ) -> RunResult:
     """Score ``runs`` seeded episodes (episode index = run number); ``on_frame(frame,
-    keypoints (10, 3) | None, box | None, score)`` sees every frame (e.g. a video);
-    ``placement`` is the camera's installed offset given to the robust solver
-    (``vibrack.sim.model.installed_camera_placement``), None for the images alone."""
+    keypoints (10, 3) | None, box | None, score)`` sees every frame (e.g. a video), in
+    order, once its answer is final; ``placement`` is the camera's installed offset
+    given to the robust solver (``vibrack.sim.model.installed_camera_placement``), None
+    for the images alone.  ``revise_start_up``: a camera's first frames get the answers
+    given once its camera is known, as ``vibrack estimate`` gives them
+    (``pipeline.StartUpHold``); False scores the first answers (a live terminal's)."""
     out = RunResult()
     t0 = time.perf_counter()
     kp_fn = keypoints_from or oracle_keypoints
@@ -77,22 +91,13 @@ def evaluate_runs(
         src = SimulatorSource(scenario, episode=run)
         robust = AngleEstimator("robust", placement=placement)
         paper = AngleEstimator("paper")
+        hold = StartUpHold(robust, f"run{run}", MAX_START_UP_HOLD_S if revise_start_up else None)
         smooth = OneEuroAngleFilter()
-        for frame in src:
+
+        def score(item, r: AngleResult, run=run, smooth=smooth) -> None:
+            frame, kp, box, p = item
             fr = frame.meta["sim"]
-            kp, box, _, _ = kp_fn(frame)
-            r = p = None
-            reason = "no_rack"
-            if kp is not None:
-                H, W = frame.image.shape[:2]
-                conf = keypoint_weights(kp)
-                # the paper's recipe has no second look: it answers or fails on the first
-                p = paper.solve(RackObservation(kp[:, :2], conf, (W, H)))
-                r, looked = solve_with_second_look(robust, kp, frame, kp_fn, f"run{run}")
-                if looked is not None:  # the answer came from these: show them
-                    kp, box = looked[0], looked[1]
-                reason = None if r.ok else r.reason
-            rob = r.angle_deg if r is not None and r.ok else None
+            rob = r.angle_deg if r.ok else None
             out.frames.append(
                 FrameScore(
                     run,
@@ -103,16 +108,33 @@ def evaluate_runs(
                     rob,
                     p.angle_deg if p is not None and p.ok else None,
                     smooth.update(frame.t_s, rob),
-                    r.aob_deg if r is not None and r.ok else None,
-                    reason,
-                    None if r is None else r.extra.get("second_look"),
+                    r.aob_deg if r.ok else None,
+                    r.reason,
+                    r.extra.get("second_look"),
                     int((fr.labels.keypoints_2d[:, 2] < 2).sum()),
+                    r.extra.get("first_answer_deg"),
                 )
             )
             if on_frame:
                 on_frame(frame, kp, box, out.frames[-1])
+
+        for frame in src:
+            kp, box, _, _ = kp_fn(frame)
+            r, p = NO_RACK, None
+            if kp is not None:
+                H, W = frame.image.shape[:2]
+                conf = keypoint_weights(kp)
+                # the paper's recipe has no second look: it answers or fails on the first
+                p = paper.solve(RackObservation(kp[:, :2], conf, (W, H)))
+                r, looked = solve_with_second_look(robust, kp, frame, kp_fn, f"run{run}")
+                if looked is not None:  # the answer came from these: show them
+                    kp, box = looked[0], looked[1]
+            for item, result in hold.push((frame, kp, box, p), r, frame.t_s):
+                score(item, result)
             if progress:
                 progress()
+        for item, result in hold.flush():
+            score(item, result)
     out.seconds = time.perf_counter() - t0
     return out
 

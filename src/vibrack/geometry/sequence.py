@@ -49,6 +49,7 @@ from vibrack.geometry.robust_method import (
     solve_single_frame,
     translation_given_rotation,
 )
+from vibrack.geometry.start_up import StartUpRevisions
 from vibrack.keypoints import RackObservation
 from vibrack.rack import DEFAULT_RACK, RackDimensions, rot_z
 
@@ -84,7 +85,7 @@ GOOD_RMS_PX = 4.0
 N_SHARED = 7
 
 
-class SequenceSolver(FrameGates, RestartCandidates):
+class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
     """Causal per-camera solver: feed one camera's frames in time order.
 
     Args:
@@ -119,6 +120,7 @@ class SequenceSolver(FrameGates, RestartCandidates):
         self.settled = False  # True once the last relinearisation is done
         self._width = 1
         self._recent_rms: deque[float] = deque(maxlen=RECENT_RMS_FRAMES)  # answers' RMS
+        self._start_up: list[RackObservation] = []  # answered before camera_known
 
     # ----------------------------------------------------------------- state
     @property
@@ -189,6 +191,7 @@ class SequenceSolver(FrameGates, RestartCandidates):
             )
         if self.R_b0 is None:
             self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
+        was_known = self.camera_known
         fit = self._solve_local(obs)
         dropped: tuple[int, ...] = ()
         if fit.rms_px > self.check_rms_px:  # the checks cost 10-40 ms: only when in doubt
@@ -218,6 +221,8 @@ class SequenceSolver(FrameGates, RestartCandidates):
         self.last = replace(fit, outliers=dropped, angle_std_deg=std)
         self.last_t = obs.t
         self._recent_rms.append(fit.rms_px)
+        if not was_known:
+            self._keep_start_up(obs)  # answered again once the camera is known (start_up)
         return self.last
 
     def angle_std_with_camera_deg(self, obs: RackObservation, fit: RackPoseFit) -> float:

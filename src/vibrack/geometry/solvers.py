@@ -89,6 +89,37 @@ class AngleEstimator:
         vps = fit_rack_vanishing_points(obs)
         return _result(fit, vps, solver.camera, fused_frames=solver.frames_fused)
 
+    # ------------------------------------------------- a camera's start-up frames
+    def _solvers_of(self, sequence: str | None) -> list[SequenceSolver]:
+        return [s for (seq, _), s in self._sequences.items() if seq == sequence]
+
+    def start_up_pending(self, sequence: str | None) -> bool:
+        """True while frames of ``sequence`` answered before its camera was known wait
+        to be answered again (``geometry.start_up``; never for the paper's recipe)."""
+        return any(s.start_up_pending for s in self._solvers_of(sequence))
+
+    def start_up_revisions(self, sequence: str | None) -> list[AngleResult]:
+        """The new answers of ``sequence``'s start-up frames once its camera is known
+        (each with the observation's id and t, ``extra["start_up"] = "revised"``), or
+        an empty list; each frame is answered again once."""
+        out = []
+        for solver in self._solvers_of(sequence):
+            for obs, fit in solver.start_up_revisions():
+                if isinstance(fit, GeometryDegenerate):
+                    r = AngleResult.failed(fit.reason, str(fit), method="robust")
+                else:
+                    vps = fit_rack_vanishing_points(obs)
+                    r = _result(fit, vps, solver.camera, fused_frames=solver.frames_fused)
+                r.id, r.sequence, r.t = obs.id, obs.sequence, obs.t
+                r.extra["start_up"] = "revised"
+                out.append(r)
+        return out
+
+    def drop_start_up(self, sequence: str | None) -> None:
+        """Let ``sequence``'s start-up frames keep their first answers."""
+        for solver in self._solvers_of(sequence):
+            solver.drop_start_up()
+
 
 def estimate_angles(
     observations: Iterable[RackObservation | VibrackError],

@@ -1,0 +1,92 @@
+"""A camera's first answers, given again once the camera is known.
+
+While a sequence's camera is still being found (``SequenceSolver.camera_known`` is
+False: fewer than ``sequence.OUTLIER_CHECK_AFTER`` frames buffered) each frame is
+answered with the camera as the frames so far have it, and a frame cannot be told apart
+from a poor camera, so its far-off keypoints cannot be left out.  A camera that starts
+with the rack half hidden (the rack at its home pose behind its own rods, a passer-by
+in front) is found from frames whose hidden junctions are 5-20 px off, and those frames
+are answered 5-15 deg off (fresh seeds 3345 run 2 at 0.5 s: 15.1 deg; 5567 run 1 at
+0-1.5 s: 2.9-8.4 deg).  Once eight frames have been fused the camera is good enough:
+the same frames answered again at it, far-off points left out as for any later frame,
+come out 0.1-1.1 deg off.
+
+So the solver keeps the observations it answered while the camera was unknown, and
+once the camera is known it answers each again (``start_up_revisions``): the same
+local fit, the outlier check and the known-camera gate (``inconsistent_keypoints``)
+as a later frame gets, without fusing the frame a second time.  A caller that can wait
+(``vibrack.pipeline.StartUpHold``: a camera's first 2 s at 4 fps, 4 s at 2 fps) holds
+those frames and gives the revised answers; a live caller keeps the first ones.
+
+A mixin of :class:`~vibrack.geometry.sequence.SequenceSolver` (it uses ``camera_known``,
+``_solve_local``, the outlier refit and the gates).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from vibrack.errors import GeometryDegenerate
+from vibrack.geometry.outliers import fit_level_without_outliers, without_points
+from vibrack.geometry.rack_pose import RackPoseFit
+from vibrack.keypoints import RackObservation
+
+#: at most this many start-up observations are kept (the camera is known after
+#: ``sequence.OUTLIER_CHECK_AFTER`` buffered frames; refused frames are not kept, but
+#: frames fitted too poorly to buffer are)
+MAX_START_UP_FRAMES = 64
+
+
+class StartUpRevisions:
+    """Keeping the frames answered before the camera was known, and answering them again."""
+
+    def _keep_start_up(self, obs: RackObservation) -> None:
+        """Remember ``obs``, answered while the camera was not known (bounded)."""
+        if len(self._start_up) < MAX_START_UP_FRAMES:
+            self._start_up.append(obs)
+
+    @property
+    def start_up_pending(self) -> bool:
+        """True while frames answered before the camera was known wait for revision."""
+        return bool(self._start_up)
+
+    def drop_start_up(self) -> None:
+        """Forget the kept start-up frames (their first answers stand)."""
+        self._start_up = []
+
+    def start_up_revisions(self) -> list[tuple[RackObservation, RackPoseFit | GeometryDegenerate]]:
+        """Once the camera is known: each kept start-up observation with its new fit
+        (theta deg, ``angle_std_deg`` with the camera's uncertainty, ``outliers``
+        0-based), or the GeometryDegenerate that the known camera's gate raises for it;
+        the kept frames are then forgotten.  Before that: an empty list."""
+        if not self.camera_known or not self._start_up:
+            return []
+        kept, self._start_up = self._start_up, []
+        out: list[tuple[RackObservation, RackPoseFit | GeometryDegenerate]] = []
+        for obs in kept:
+            try:
+                out.append((obs, self._answer_at_known_camera(obs)))
+            except GeometryDegenerate as err:
+                out.append((obs, err))
+        return out
+
+    def _answer_at_known_camera(self, obs: RackObservation) -> RackPoseFit:
+        """``step``'s answer for a frame seen when the camera is known, without fusing it
+        (it was fused when it came) and without the jump gate (its neighbours are being
+        answered again too)."""
+        from vibrack.geometry.sequence import FIT_LOSS, MAX_FUSE_RMS_PX
+
+        fit = self._solve_local(obs)
+        dropped: tuple[int, ...] = ()
+        if fit.rms_px > self.check_rms_px:
+            trimmed, dropped = fit_level_without_outliers(
+                obs, self.dims, self.camera, self.mount_rotation,
+                self.arm_plane_offset_m, fit, FIT_LOSS,
+            )  # fmt: skip
+            if trimmed.rms_px > MAX_FUSE_RMS_PX:
+                dropped = ()
+            if dropped:
+                obs, fit = without_points(obs, dropped), trimmed
+            self._refuse_unexplained(obs, fit)
+        std = self.angle_std_with_camera_deg(obs, fit)
+        return replace(fit, outliers=dropped, angle_std_deg=std)

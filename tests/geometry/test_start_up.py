@@ -1,0 +1,98 @@
+"""A camera's start-up frames answered again once the camera is known
+(``vibrack.geometry.start_up``), on recorded detections of two fresh seeds whose
+cameras started with the rack half hidden, and on synthetic sequences."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vibrack.geometry import AngleEstimator
+from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry.sequence import OUTLIER_CHECK_AFTER
+from vibrack.geometry.synthetic import cab_sequence
+from vibrack.keypoints import RackObservation
+from vibrack.pipeline import keypoint_weights
+
+DATA = Path(__file__).parent / "data"
+
+
+def recorded(name: str):
+    """(estimator with the seed's installed placement, observations, true angles)."""
+    from vibrack.sim.model import installed_camera_placement
+    from vibrack.sim.scenario import load_scenario
+
+    rec = np.load(DATA / name)
+    placement = installed_camera_placement(load_scenario(None, seed=int(rec["seed"])))
+    W, H = (int(v) for v in rec["size"])
+    obs = [
+        RackObservation(kp[:, :2], keypoint_weights(kp), (W, H), id=i, sequence="r", t=float(t))
+        for i, (kp, t) in enumerate(zip(rec["kp"].astype(float), rec["t"], strict=True))
+    ]
+    return AngleEstimator(placement=placement), obs, rec["truth"]
+
+
+@pytest.mark.parametrize(
+    ("name", "worst_first_deg"),
+    # the first answers' worst error, measured: 15.1 (3345) and 8.4 (5567) degrees
+    [("seed3345_run2_start.npz", 10.0), ("seed5567_run1_start.npz", 7.0)],
+)
+def test_start_up_frames_of_a_half_hidden_rack_are_answered_again_within_2_deg(
+    name, worst_first_deg
+):
+    """Recorded detections of a camera's first 5 s (hidden junctions 5-23 px off): the
+    first answers are many degrees off, the revised ones (given once 8 frames are
+    fused) within 2 degrees (measured 0.1-1.4), each frame revised once."""
+    est, frames, truth = recorded(name)
+    first, revised = {}, {}
+    for obs in frames:
+        r = est.solve(obs)
+        assert r.ok, r.message
+        first[obs.id] = r.angle_deg
+        for rev in est.start_up_revisions("r"):
+            assert rev.id not in revised and rev.extra["start_up"] == "revised"
+            revised[rev.id] = rev
+    assert sorted(revised) == list(range(OUTLIER_CHECK_AFTER))  # no later frame is kept
+    assert not est.start_up_pending("r")
+    err_first = [abs(rack_angle_error_deg(first[i], truth[i])) for i in revised]
+    err_revised = [abs(rack_angle_error_deg(revised[i].angle_deg, truth[i])) for i in revised]
+    assert max(err_first) > worst_first_deg, np.round(err_first, 2)
+    assert max(err_revised) < 2.0, np.round(err_revised, 2)
+
+
+def test_revisions_wait_for_the_camera_and_come_once():
+    rng = np.random.default_rng(61)
+    est = AngleEstimator()
+    frames = cab_sequence(rng, OUTLIER_CHECK_AFTER + 4, 1.0, sequence="c")
+    got = []
+    for k, fr in enumerate(frames):
+        assert est.solve(fr.obs).ok
+        rev = est.start_up_revisions("c")
+        if k < OUTLIER_CHECK_AFTER - 1:
+            assert rev == [] and est.start_up_pending("c")
+        got += rev
+    assert len(got) == OUTLIER_CHECK_AFTER and not est.start_up_pending("c")
+    assert [r.t for r in got] == [fr.obs.t for fr in frames[:OUTLIER_CHECK_AFTER]]
+    for r, fr in zip(got, frames, strict=False):
+        assert r.ok and abs(rack_angle_error_deg(r.angle_deg, fr.angle_deg)) < 3.0
+
+
+def test_dropped_start_up_frames_are_not_revised_and_other_sequences_are_kept_apart():
+    rng = np.random.default_rng(62)
+    est = AngleEstimator()
+    a = cab_sequence(rng, OUTLIER_CHECK_AFTER + 1, 1.0, sequence="a")
+    b = cab_sequence(rng, 3, 1.0, sequence="b")
+    for fr in b:
+        est.solve(fr.obs)
+    est.solve(a[0].obs)
+    est.drop_start_up("a")
+    assert not est.start_up_pending("a") and est.start_up_pending("b")
+    for fr in a[1:]:
+        est.solve(fr.obs)
+    assert [r.t for r in est.start_up_revisions("a")] == [
+        fr.obs.t for fr in a[1:OUTLIER_CHECK_AFTER]
+    ]
+    assert est.start_up_revisions("b") == []  # b's camera is not known yet
+    paper = AngleEstimator("paper")
+    paper.solve(a[0].obs)
+    assert not paper.start_up_pending("a") and paper.start_up_revisions("a") == []
