@@ -6,7 +6,11 @@ replays the robust solver over the cache in a few seconds, scoring exactly as
 ``vibrack evaluate`` does (same runs, same confidence threshold, Table 1 / Table 2)::
 
     python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz [--weights X.onnx] [--refiner A.onnx,B.onnx] [--no-mirror]
-    python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--no-second-look] [--worst 6]
+    python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--no-second-look] [--worst 6] [--live-start-up]
+
+The replay lists the worst frames, the frames answered from the second look and every
+refused frame (with what its first look would have answered, fitted anyway at the
+camera as it stood, and how far its keypoints were from the true ones).
 
 The cache holds, per frame: run, t (s), phase, insertion, true angle (deg), detected
 keypoints (10, 3; NaN when no rack), the detector's mirrored second look at the same
@@ -129,6 +133,7 @@ def replay(
     z = np.load(path)
     placed = installed_camera_placement(load_scenario(scenario, seed=int(z["seed"])))
     result, current, held = RunResult(), None, None
+    explained: dict[tuple[int, float], str] = {}  # refused frames: what a fit would say
 
     def score(i: int, r) -> None:
         """Table 1's record of cached frame ``i`` answered ``r``, as ``evaluate_runs``."""
@@ -168,6 +173,10 @@ def replay(
             mirror = z["kp_mirror"][i] if second_look and "kp_mirror" in z else None
             looks = Cached(None if mirror is None or np.isnan(mirror).all() else mirror)
             r, _ = solve_with_second_look(est, kp, frame, looks, f"run{run}")
+            if not r.ok:
+                explained[(run, t)] = _refused_fit(
+                    est, kp, z["kp2d"][i], (W, H), float(z["truth"][i])
+                )
         for j, final in held.push(i, r, t):
             score(j, final)
     for j, r in held.flush():
@@ -207,8 +216,30 @@ def replay(
             print(
                 f"  failed     run {f.run} t {f.t_s:5.1f} s  truth {f.truth_deg:6.1f}  {f.reason}"
                 f"  ({f.hidden_keypoints} of 10 keypoints out of sight)"
+                + explained.get((f.run, f.t_s), "")
             )
     return {"table1": total, "hold": hold, "result": result, "second_looks": second_looks}
+
+
+def _refused_fit(est, kp, true_kp, size, truth_deg: float) -> str:
+    """For a refused frame: the error (deg) of its first look fitted at the camera as it
+    stood, the fit's RMS, and how far its detected keypoints were from the true ones."""
+    from vibrack.geometry.angles import rack_angle_error_deg
+    from vibrack.keypoints import RackObservation
+    from vibrack.pipeline import keypoint_weights
+
+    solver = next(iter(est._sequences.values()), None)  # one camera per run
+    if solver is None or solver.R_b0 is None:
+        return ""
+    W, H = (int(v) for v in size)
+    obs = RackObservation(kp[:, :2], keypoint_weights(kp), (W, H))
+    fit = solver._solve_local(obs)
+    off = np.linalg.norm(kp[:, :2] - true_kp[:, :2], axis=1)
+    return (
+        f"; fitted anyway {abs(rack_angle_error_deg(fit.rack_angle_deg, truth_deg)):.2f} deg off "
+        f"at RMS {fit.rms_px:.1f} px, detected keypoints {off.min():.0f}-{off.max():.0f} px "
+        "from the true ones"
+    )
 
 
 def main() -> None:
