@@ -5,11 +5,11 @@ False: fewer than ``sequence.OUTLIER_CHECK_AFTER`` frames buffered) each frame i
 answered with the camera as the frames so far have it, and a frame cannot be told apart
 from a poor camera, so its far-off keypoints cannot be left out.  A camera that starts
 with the rack half hidden (the rack at its home pose behind its own rods, a passer-by
-in front) is found from frames whose hidden junctions are 5-20 px off, and those frames
+in front) is found from frames whose hidden junctions are 5-23 px off, and those frames
 are answered 5-15 deg off (fresh seeds 3345 run 2 at 0.5 s: 15.1 deg; 5567 run 1 at
 0-1.5 s: 2.9-8.4 deg).  Once eight frames have been fused the camera is good enough:
 the same frames answered again at it, far-off points left out as for any later frame,
-come out 0.1-1.1 deg off.
+come out 0.1-1.4 deg off.
 
 So the solver keeps the observations it answered while the camera was unknown, and
 once the camera is known it answers each again (``start_up_revisions``): the same
