@@ -115,3 +115,14 @@ def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path):
         app, ["estimate", video, "--camera-left-of-arm-m", "0.75", "--placement-tolerance-m", "0"]
     )
     assert bad.exit_code == 2 and "positive 1-sigma" in bad.output
+    # the demo's clip through vibrack estimate: every frame once, in order, the camera's
+    # first 8 answered again once it was known (the start-up hold)
+    out = tmp_path / "angles.jsonl"
+    res = runner.invoke(app, ["estimate", video, "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    frames = [r for r in map(json.loads, out.read_text().splitlines()) if r["type"] == "frame"]
+    assert [r["frame"] for r in frames] == list(range(16))
+    revised = [r["frame"] for r in frames if r.get("start_up") == "revised"]
+    answered = [r["frame"] for r in frames if r["status"] == "ok"]
+    assert len(revised) >= 8 and revised == answered[: len(revised)]
+    assert all("first_answer_deg" in frames[i] for i in revised)
