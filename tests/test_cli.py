@@ -126,3 +126,5 @@ def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path):
     answered = [r["frame"] for r in frames if r["status"] == "ok"]
     assert len(revised) >= 8 and revised == answered[: len(revised)]
     assert all("first_answer_deg" in frames[i] for i in revised)
+    summary = json.loads(out.read_text().splitlines()[-1])
+    assert summary["start_up_revised"] == len(revised)

@@ -123,6 +123,7 @@ def estimate_source(
             "ok": sum(e.result.ok for e in estimates),
             "corrupt": src.stats.corrupt,
             "reopened": src.stats.reopened,
+            "start_up_revised": pipe.hold.revised,  # a camera's first frames answered again
             "seconds": len(seconds),
             "fps": len(estimates) / elapsed if elapsed > 0 else float("nan"),
         }

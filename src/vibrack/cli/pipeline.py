@@ -73,7 +73,8 @@ def estimate(
         )
     typer.echo(
         f"{summary['frames']} frames ({summary['ok']} with an angle, {summary['corrupt']} corrupt skipped, "
-        f"{summary['reopened']} reopenings), {summary['seconds']} seconds, {summary['fps']:.1f} frames/s",
+        f"{summary['reopened']} reopenings, {summary['start_up_revised']} start-up frames answered "
+        f"again), {summary['seconds']} seconds, {summary['fps']:.1f} frames/s",
         err=True,
     )
 
