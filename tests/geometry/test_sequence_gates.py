@@ -147,3 +147,30 @@ def test_after_a_gap_the_jump_allowance_grows_at_the_rotator_speed():
     est.solve(last.obs)
     later = est.solve(replace(noisy, t=last.obs.t + 3.0))
     assert later.ok, later.message
+
+
+def test_a_doubtful_frame_the_camera_explains_skips_the_free_fit(monkeypatch):
+    """A noisy frame (doubtful, nothing to leave out) whose fit at the known camera is
+    within MAX_FREE_RMS_FRACTION_KNOWN_CAMERA of its extent is answered without the free
+    single-frame fit (the free fit, with its own camera, would fit at least as well);
+    a frame no rack explains still gets it, and is refused."""
+    from vibrack.geometry import frame_gates
+
+    rng = np.random.default_rng(45)
+    frames = cab_sequence(rng, 24, 0.3, sequence="c")
+    est = AngleEstimator()
+    for fr in frames[:20]:
+        assert est.solve(fr.obs).ok
+    calls = []
+    free_fit = frame_gates.solve_single_frame
+    monkeypatch.setattr(
+        frame_gates, "solve_single_frame", lambda *a, **k: calls.append(1) or free_fit(*a, **k)
+    )
+    obs = frames[20].obs
+    # within 4.3 px of the true points: below the outlier step's 6 px, nothing is left out
+    noisy = replace(obs, xy=obs.xy + rng.uniform(-3.0, 3.0, obs.xy.shape))
+    r = est.solve(noisy)
+    assert r.ok and r.rms_px > 2.0 and not r.outlier_keypoints  # doubtful, nothing dropped
+    assert calls == []
+    bad = est.solve(squashed(frames[21].obs, rng))
+    assert bad.reason == "inconsistent_keypoints" and calls

@@ -124,17 +124,23 @@ class FrameGates:
                 f"over a {extent:.0f} px rack): a misdetected rack",
             )
 
-    def _refuse_inconsistent(self, obs: RackObservation) -> None:
+    def _refuse_inconsistent(self, obs: RackObservation, fit: RackPoseFit | None = None) -> None:
         """Raise ``inconsistent_keypoints`` if no rigid rack, on any camera, explains the
         frame (see MAX_FREE_RMS_FRACTION, and MAX_FREE_RMS_FRACTION_KNOWN_CAMERA once the
-        camera is known); a refused first frame leaves no state."""
+        camera is known); a refused first frame leaves no state.
+
+        ``fit``: the frame's fit at the sequence's camera, if there is one.  When it
+        already leaves less than the limit the free fit is not run (10-25 ms): with its
+        own camera a rack fits at least as well, so it would not refuse the frame."""
         extent = _extent_px(obs)
+        limit = MAX_FREE_RMS_FRACTION_KNOWN_CAMERA if self.camera_known else MAX_FREE_RMS_FRACTION
+        if fit is not None and fit.rms_px <= limit * extent:
+            return
         try:
             free, _ = solve_single_frame(obs, self.dims, self._pp_prior, self.camera.focal_px)
             rms = free.rms_px
         except GeometryDegenerate:
             rms = float("inf")
-        limit = MAX_FREE_RMS_FRACTION_KNOWN_CAMERA if self.camera_known else MAX_FREE_RMS_FRACTION
         if rms > limit * extent:
             if self.frames_fused == 0 and not self.buffer:
                 self.R_b0 = None  # the state came from this frame: forget it

@@ -206,7 +206,7 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
                     # the rest of the frame is fitted and fused without the bad points
                     obs, fit = without_points(obs, dropped), trimmed
             if not dropped:
-                self._refuse_inconsistent(obs)
+                self._refuse_inconsistent(obs, fit)
             if self.camera_known:
                 self._refuse_unexplained(obs, fit)
                 # not while the camera is still being found: then theta itself moves
