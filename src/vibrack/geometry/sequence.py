@@ -196,15 +196,8 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
         dropped: tuple[int, ...] = ()
         if fit.rms_px > self.check_rms_px:  # the checks cost 10-40 ms: only when in doubt
             if self.camera_known:
-                trimmed, dropped = fit_level_without_outliers(
-                    obs, self.dims, self.camera, self.mount_rotation,
-                    self.arm_plane_offset_m, fit, FIT_LOSS,
-                )  # fmt: skip
-                if trimmed.rms_px > MAX_FUSE_RMS_PX:
-                    dropped = ()
-                if dropped:
-                    # the rest of the frame is fitted and fused without the bad points
-                    obs, fit = without_points(obs, dropped), trimmed
+                # the rest of the frame is fitted and fused without the bad points
+                obs, fit, dropped = self._without_outliers(obs, fit)
             if not dropped:
                 self._refuse_inconsistent(obs, fit)
             if self.camera_known:
@@ -224,6 +217,17 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
         if not was_known:
             self._keep_start_up(obs)  # answered again once the camera is known (start_up)
         return self.last
+
+    def _without_outliers(self, obs: RackObservation, fit: RackPoseFit):
+        """(obs, fit, dropped): the frame refitted without its outlying keypoints at the
+        known camera (``geometry.outliers``) if the rest fit within MAX_FUSE_RMS_PX."""
+        trimmed, dropped = fit_level_without_outliers(
+            obs, self.dims, self.camera, self.mount_rotation,
+            self.arm_plane_offset_m, fit, FIT_LOSS,
+        )  # fmt: skip
+        if not dropped or trimmed.rms_px > MAX_FUSE_RMS_PX:
+            return obs, fit, ()
+        return without_points(obs, dropped), trimmed, dropped
 
     def angle_std_with_camera_deg(self, obs: RackObservation, fit: RackPoseFit) -> float:
         """1-sigma of theta at 1 px keypoint noise including the camera's own

@@ -27,7 +27,6 @@ from __future__ import annotations
 from dataclasses import replace
 
 from vibrack.errors import GeometryDegenerate
-from vibrack.geometry.outliers import fit_level_without_outliers, without_points
 from vibrack.geometry.rack_pose import RackPoseFit
 from vibrack.keypoints import RackObservation
 
@@ -74,19 +73,10 @@ class StartUpRevisions:
         """``step``'s answer for a frame seen when the camera is known, without fusing it
         (it was fused when it came) and without the jump gate (its neighbours are being
         answered again too)."""
-        from vibrack.geometry.sequence import FIT_LOSS, MAX_FUSE_RMS_PX
-
         fit = self._solve_local(obs)
         dropped: tuple[int, ...] = ()
         if fit.rms_px > self.check_rms_px:
-            trimmed, dropped = fit_level_without_outliers(
-                obs, self.dims, self.camera, self.mount_rotation,
-                self.arm_plane_offset_m, fit, FIT_LOSS,
-            )  # fmt: skip
-            if trimmed.rms_px > MAX_FUSE_RMS_PX:
-                dropped = ()
-            if dropped:
-                obs, fit = without_points(obs, dropped), trimmed
+            obs, fit, dropped = self._without_outliers(obs, fit)
             self._refuse_unexplained(obs, fit)
         std = self.angle_std_with_camera_deg(obs, fit)
         return replace(fit, outliers=dropped, angle_std_deg=std)
