@@ -13,8 +13,9 @@ refused frame (with what its first look would have answered, fitted anyway at th
 camera as it stood, and how far its keypoints were from the true ones).
 
 The cache holds, per frame: run, t (s), phase, insertion, true angle (deg), detected
-keypoints (10, 3; NaN when no rack), the detector's mirrored second look at the same
-input (10, 3; ``DetectorKeypoints.second_look``), the true 2-D keypoints with visibility (10, 3) and
+keypoints (10, 3; NaN when no rack), the detector's further looks at the same frame
+(5, 10, 3: mirrored, then the other crops plain and mirrored, ``DetectorKeypoints.
+looks_again``; NaN where a look found no rack), the true 2-D keypoints with visibility (10, 3) and
 3-D keypoints in the camera frame (10, 3, metres), and the image size (W, H).
 """
 
@@ -42,7 +43,7 @@ def cache(
     os.environ.setdefault("MUJOCO_GL", "egl")
     from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS, rack_detector
     from vibrack.evaluate.run import evaluate_runs
-    from vibrack.pipeline import detector_keypoints
+    from vibrack.pipeline import RECROP_SCALES, detector_keypoints
     from vibrack.sim.scenario import load_scenario
 
     sc = load_scenario(scenario, seed=seed)
@@ -54,20 +55,20 @@ def cache(
             mirror=mirror,
         )
     )
-    first: dict = {}  # frame index -> (first look, mirrored look), until the frame is scored
+    first: dict = {}  # frame index -> (first look, further looks), until the frame is scored
 
     class Recorded:
-        """The detector, keeping each frame's first look (the loop may show the second)
-        and its mirrored look, taken at once: the crop it uses is this frame's."""
+        """The detector, keeping each frame's first look (the loop may show another) and
+        all its further looks, taken at once: the crops they use are this frame's."""
 
         def __call__(self, frame):
             out = detector(frame)
-            looked = detector.second_look(frame) if out[0] is not None else None
-            first[frame.index] = (out[0], looked)
+            looks = list(detector.looks_again(frame)) if out[0] is not None else []
+            first[frame.index] = (out[0], looks)
             return out
 
-        def second_look(self, frame):
-            return first[frame.index][1]
+        def looks_again(self, frame):
+            return iter(first[frame.index][1])
 
     rec: dict[str, list] = {
         k: []
@@ -78,7 +79,7 @@ def cache(
             "insertion",
             "truth",
             "kp",
-            "kp_mirror",
+            "kp_looks",
             "kp2d",
             "kp3d",
             "size",
@@ -87,13 +88,15 @@ def cache(
 
     def keep(frame, _kp, _box, score) -> None:
         labels = frame.meta["sim"].labels
-        kp, mirrored = first.pop(frame.index)
+        kp, looks = first.pop(frame.index)
         nan = np.full((10, 3), np.nan)
+        looks = [nan if look is None else look[0] for look in looks]
+        looks += [nan] * (1 + 2 * len(RECROP_SCALES) - len(looks))
         for key, value in (
             ("run", score.run), ("t", score.t_s), ("phase", score.phase),
             ("insertion", score.insertion), ("truth", score.truth_deg),
             ("kp", nan if kp is None else kp),
-            ("kp_mirror", nan if mirrored is None else mirrored[0]),
+            ("kp_looks", np.array(looks)),
             ("kp2d", labels.keypoints_2d), ("kp3d", labels.keypoints_3d_cam),
             ("size", frame.image.shape[1::-1]),
         ):  # fmt: skip
@@ -111,8 +114,10 @@ def replay(
     scenario: Path | None,
     second_look: bool = True,
     start_up: bool = True,
+    max_looks: int | None = None,
 ) -> dict:
-    """Run the robust solver over a cache; print and return Table 1's sum row and the hold."""
+    """Run the robust solver over a cache; print and return Table 1's sum row and the hold
+    (``max_looks``: try only the first that many further looks of a refused frame; None all)."""
     from vibrack.evaluate.run import NO_RACK, FrameScore, RunResult, abs_err_deg, table1, table2
     from vibrack.geometry import AngleEstimator
     from vibrack.pipeline import MAX_START_UP_HOLD_S, StartUpHold, solve_with_second_look
@@ -122,13 +127,15 @@ def replay(
     from vibrack.track import OneEuroAngleFilter
 
     class Cached:
-        """A cached frame's second look, as ``DetectorKeypoints.second_look`` gives it."""
+        """A cached frame's further looks (K, 10, 3), as ``DetectorKeypoints.looks_again``
+        gives them (NaN: no rack in that look)."""
 
-        def __init__(self, kp):
-            self.kp = kp
+        def __init__(self, looks):
+            self.looks = looks
 
-        def second_look(self, _frame):
-            return None if self.kp is None else (self.kp, None, 1, "cached+mirrored")
+        def looks_again(self, _frame):
+            for k, kp in enumerate(self.looks):
+                yield None if np.isnan(kp).all() else (kp, None, 1, f"cached look {k + 1}")
 
     z = np.load(path)
     placed = installed_camera_placement(load_scenario(scenario, seed=int(z["seed"])))
@@ -168,10 +175,14 @@ def replay(
         r = NO_RACK
         if not np.isnan(kp).all():
             # the frame as the pipeline sees it: an image of the right size, and the
-            # cached mirrored look as its second look (none with --no-second-look)
+            # cached further looks as its second looks (none with --no-second-look)
             frame = Frame(i, t, np.zeros((int(H), int(W), 1), np.uint8))
-            mirror = z["kp_mirror"][i] if second_look and "kp_mirror" in z else None
-            looks = Cached(None if mirror is None or np.isnan(mirror).all() else mirror)
+            if not second_look:
+                looks = Cached([])
+            elif "kp_looks" in z:
+                looks = Cached(z["kp_looks"][i][:max_looks])
+            else:  # a cache made before the further crops: the mirrored look alone
+                looks = Cached(z["kp_mirror"][i][None])
             r, _ = solve_with_second_look(est, kp, frame, looks, f"run{run}")
             if not r.ok:
                 explained[(run, t)] = _refused_fit(
@@ -193,7 +204,7 @@ def replay(
         f"{100 * total['failure_rate']:.2f} % ({100 * total['failure_rate_in_sight']:.2f} % with "
         f"the rack in sight), hold {deg(hold['hold_precision_deg'])} / "
         f"{deg(hold['hold_precision_filtered_deg'])} deg (frames / filtered), "
-        f"{second_looks} answered from the second look"
+        f"{second_looks} answered from a second look"
     )
     scored = [
         (abs_err_deg(f.robust_deg, f.truth_deg), f)
@@ -209,7 +220,7 @@ def replay(
         if f.second_look == "answered":
             print(
                 f"  {err:6.2f} deg  run {f.run} t {f.t_s:5.1f} s  truth {f.truth_deg:6.1f}  "
-                "answered from the second look"
+                "answered from a second look"
             )
     for f in result.frames:
         if f.reason:
@@ -265,6 +276,12 @@ def main() -> None:
     r.add_argument("--scenario", type=Path, default=None, help="the scenario the cache came from")
     r.add_argument("--no-second-look", action="store_true", help="refused frames stay refused")
     r.add_argument(
+        "--looks",
+        type=int,
+        default=None,
+        help="try only the first N further looks of a refused frame (1: the mirrored one alone)",
+    )
+    r.add_argument(
         "--live-start-up",
         action="store_true",
         help="a camera's first answers as given live (not answered again once it is known)",
@@ -281,7 +298,7 @@ def main() -> None:
             ap.error(f"{a.cache}: no such cache (make one with the cache command)")
         replay(
             a.cache, not a.no_placement, a.worst, a.scenario, not a.no_second_look,
-            not a.live_start_up,
+            not a.live_start_up, a.looks,
         )  # fmt: skip
 
 

@@ -143,3 +143,37 @@ def test_no_second_look_for_a_good_frame_or_a_missing_rack(sim_sequence):
     pipe.keypoints_from = looks_none = _Looks(rack=False)
     assert pipe.process(sim_sequence[13]).result.reason == "no_rack"
     assert looks.second_looks == 0 and looks_none.second_looks == 0
+
+
+class _ManyLooks(_Looks):
+    """A spoilt first look whose further looks (``looks_again``) are, in order: the
+    spoilt mirror, no rack, then the good keypoints; counts the looks taken."""
+
+    def __init__(self):
+        super().__init__(spoil_first=True)
+        self.taken: list[str] = []
+
+    def looks_again(self, frame):
+        kp, box, n, _ = oracle_keypoints(frame)
+        for mode, keypoints in (
+            ("crop+mirrored", self._collapse(kp)),
+            ("crop+recrop1.2", None),
+            ("crop+recrop1.2+mirrored", kp),
+            ("crop+recrop1.6", kp),
+        ):
+            self.taken.append(mode)
+            yield None if keypoints is None else (keypoints, box, n, mode)
+
+
+def test_further_looks_are_tried_in_order_until_one_is_answered(sim_sequence):
+    pipe = _pipeline_with_known_camera(sim_sequence)
+    f = sim_sequence[12]
+    pipe.keypoints_from = looks = _ManyLooks()
+    e = pipe.process(f)
+    assert e.result.ok, e.result.message
+    assert abs(rack_angle_error_deg(e.result.angle_deg, f.meta["sim"].angle_deg)) < 0.5
+    # the refused mirror and the empty look were passed over; none looked at after the answer
+    assert looks.taken == ["crop+mirrored", "crop+recrop1.2", "crop+recrop1.2+mirrored"]
+    assert e.detector_mode == "crop+recrop1.2+mirrored"
+    assert e.to_record()["second_look"] == "answered"
+    assert looks.second_looks == 0  # looks_again, when there, replaces second_look

@@ -125,3 +125,33 @@ def test_the_mirrored_look_maps_back_onto_the_rack(sim_frames):
     med = {k: float(np.median(v)) for k, v in err.items()}
     assert med["whole mirrored"] < 1.5 * med["whole"] + 1.0, med
     assert med["tracked mirrored"] < 2.0 and med["tracked"] < 2.0, med
+
+
+def test_the_recropped_looks_map_back_onto_the_rack(sim_frames):
+    """detect_recropped looks at the frame just seen through the other crops (plain and
+    mirrored) and maps the points back to the image: each where the simulator has it
+    (a crop placed or scaled wrongly would put them tens of pixels off); the track is
+    left as it is, and there is no such look after a frame without a rack."""
+    from vibrack.detect.runtime import rack_detector
+    from vibrack.pipeline import RECROP_SCALES
+
+    frames, _ = sim_frames
+    tracked = rack_detector(WEIGHTS)
+    err: dict[tuple, list] = {}
+    for f in frames[:6]:
+        gt = f.meta["sim"].labels.keypoints_2d[:, :2]
+        assert tracked.detect(f.image) is not None
+        box = tracked.detector.box.copy()
+        for scale in RECROP_SCALES:
+            for mirrored in (False, True):
+                det = tracked.detect_recropped(f.image, scale, mirrored)
+                assert det is not None
+                err.setdefault((scale, mirrored), []).append(
+                    np.linalg.norm(det.keypoints[:, :2] - gt, axis=1)
+                )
+        np.testing.assert_array_equal(tracked.detector.box, box)  # the track is not moved
+    med = {k: float(np.median(v)) for k, v in err.items()}
+    assert max(med.values()) < 2.0, med
+    empty = np.full_like(frames[0].image, 114)
+    assert tracked.detect(empty) is None
+    assert tracked.detect_recropped(empty, RECROP_SCALES[0]) is None

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vibrack.datasets.crops import CROP_SCALE
 from vibrack.geometry import AngleEstimator, AngleResult, CameraPlacement
 from vibrack.keypoints import RackObservation
 from vibrack.sources import Frame
@@ -76,6 +77,12 @@ class PipelineRun:
     seconds: list[SecondEstimate] = field(default_factory=list)
 
 
+#: crop scales of the further looks at a refused frame (``DetectorKeypoints.looks_again``):
+#: the training crops' extremes.  Seen end-on (|theta| > 80 deg) the pose model's points
+#: at the tracker's middle crop (1.4) are sometimes pulled onto the wrong rods where a
+#: tighter or looser crop of the same frame places them (README: Pipeline, Second look).
+RECROP_SCALES = CROP_SCALE
+
 KeypointsFn = Callable[[Frame], tuple[np.ndarray | None, np.ndarray | None, int, str | None]]
 
 
@@ -98,10 +105,26 @@ class DetectorKeypoints:
         crop, the track left as it is); None when the detector has no second look or
         finds no rack in the mirror image."""
         look = getattr(self.detector, "detect_mirrored", None)
-        det = None if look is None else look(frame.image)
+        return self._look(None if look is None else look(frame.image), "+mirrored")
+
+    def looks_again(self, frame: Frame) -> Iterator[tuple]:
+        """The looks at a refused frame, in the order they are tried: :meth:`second_look`,
+        then the crops of RECROP_SCALES (``detect_recropped``: the crop's side that many
+        times the rack's box, as the training crops' extremes), each plain then mirrored.
+        Each is (kp, box, racks in view, mode) or None (no rack, or no such look)."""
+        yield self.second_look(frame)
+        recrop = getattr(self.detector, "detect_recropped", None)
+        if recrop is None:
+            return
+        for scale in RECROP_SCALES:
+            for mirrored in (False, True):
+                det = recrop(frame.image, scale, mirrored)
+                yield self._look(det, f"+recrop{scale:g}" + ("+mirrored" if mirrored else ""))
+
+    def _look(self, det, how: str):
         if det is None:
             return None
-        mode = getattr(self.detector, "last_mode", "full") + "+mirrored"
+        mode = getattr(self.detector, "last_mode", "full") + how
         return det.keypoints, det.box_xyxy, det.racks_in_view, mode
 
 
@@ -273,14 +296,15 @@ def solve_with_second_look(
     min_conf: float = MIN_KEYPOINT_CONF,
 ) -> tuple[AngleResult, tuple | None]:
     """Solve a frame's keypoints (10, 3); if the geometry refuses them for a reason in
-    SECOND_LOOK_REASONS and ``keypoints_from`` has a ``second_look`` (the detector on the
-    mirror image), solve those instead.
+    SECOND_LOOK_REASONS, solve ``keypoints_from``'s further looks at the frame in turn
+    (``looks_again``, e.g. ``DetectorKeypoints``': mirrored, then other crops; or its one
+    ``second_look``) and answer from the first the geometry accepts.
 
-    A refused frame leaves the fused solver's state as it was, so the second solve sees
-    the same camera.  Returns (result, the second look's (kp, box, n, mode) when its
-    answer is the one returned, else None); a second look that is refused too (or none)
-    returns the first refusal, with ``second_look: "refused"`` in its record, except a
-    jump whose fit was clean once its far-off points were left out
+    A refused frame leaves the fused solver's state as it was, so each look is solved at
+    the same camera.  Returns (result, the answering look's (kp, box, n, mode), else
+    None); when every look is refused too (or there is none) the first refusal is
+    returned, with ``second_look: "refused"`` in its record where a look was tried,
+    except a jump whose fit was clean once its far-off points were left out
     (``clean_after_outliers``): that frame is then answered from its first look, the
     jump taken as real (the last answer may have been the wrong one).
     """
@@ -307,18 +331,32 @@ def solve_with_second_look(
         return answer
 
     result = solve(kp)
-    look = getattr(keypoints_from, "second_look", None)
     if result.ok or result.reason not in SECOND_LOOK_REASONS:
         return result, None
-    looked = None if look is None else look(frame)
-    if looked is None or looked[0] is None:
-        return first_look_answered(result), None
-    second = solve(looked[0])
-    if not second.ok:
+    looked_at = False
+    for looked in _looks_again(keypoints_from, frame):
+        if looked is None or looked[0] is None:
+            continue
+        looked_at = True
+        second = solve(looked[0])
+        if second.ok:  # the first look the camera explains is the answer
+            second.extra["second_look"] = "answered"
+            return second, looked
+    if looked_at:
         result.extra["second_look"] = "refused"
-        return first_look_answered(result), None
-    second.extra["second_look"] = "answered"
-    return second, looked
+    return first_look_answered(result), None
+
+
+def _looks_again(keypoints_from, frame: Frame) -> Iterator:
+    """``keypoints_from``'s further looks at a frame: ``looks_again`` (in order), or its
+    one ``second_look``, or none."""
+    more = getattr(keypoints_from, "looks_again", None)
+    if more is not None:
+        yield from more(frame)
+        return
+    look = getattr(keypoints_from, "second_look", None)
+    if look is not None:
+        yield look(frame)
 
 
 def run_pipeline(

@@ -231,3 +231,14 @@ class RefinedRackDetector:
         if det is not None:
             det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy)
         return det
+
+    def detect_recropped(
+        self, image_bgr: np.ndarray, crop_scale: float, mirrored: bool = False
+    ) -> RackDetection | None:
+        """The tracked detector's look through another crop (``TrackedRackDetector.
+        detect_recropped``), refined; None when the inner detector has no track."""
+        look = getattr(self.detector, "detect_recropped", None)
+        det = None if look is None else look(image_bgr, crop_scale, mirrored)
+        if det is not None:
+            det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy)
+        return det

@@ -57,6 +57,22 @@ class TrackedRackDetector:
         self.box, self.misses = det.box_xyxy.copy(), 0
         return det
 
+    def detect_recropped(
+        self, image_bgr: np.ndarray, crop_scale: float, mirrored: bool = False
+    ) -> RackDetection | None:
+        """The frame just seen looked at again through a square crop ``crop_scale`` times
+        the side of the rack's box as last detected (this frame's), mirrored or not; the
+        track is left as it is.  None without a box (no rack seen this frame)."""
+        if self.box is None or self.misses:
+            return None
+        region, size = square_crop(self.box, crop_scale), self.detector.size
+        crop = cut(image_bgr, region, size)
+        det = (self.detector.detect_mirrored if mirrored else self.detector.detect)(crop)
+        if det is not None:
+            det.box_xyxy = from_crop(det.box_xyxy.reshape(2, 2), region, size).reshape(-1)
+            det.keypoints[:, :2] = from_crop(det.keypoints[:, :2], region, size)
+        return det
+
     def detect_mirrored(self, image_bgr: np.ndarray) -> RackDetection | None:
         """The last :meth:`detect`'s input looked at again mirrored (the same crop, or
         the whole frame); the track is left as it is."""

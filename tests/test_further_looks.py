@@ -1,0 +1,65 @@
+"""Further looks at a refused frame (``DetectorKeypoints.looks_again``: mirrored, then
+the training crops' extremes) on recorded detections of a fresh seed's end-on hold
+(seed 6789 run 2: the rack held at theta = 83.8 deg for 25 s, where the pose model,
+through the tracker's middle crop, often pulls cuboid points onto the wrong rods).
+
+Measured on this recording (the README's Pipeline, Second look): of the hold's 55
+frames with a rack, 39 refused with no further look, 13 with the mirrored look alone,
+1 with the other crops too (answers 0.48 deg mean, 1.93 deg worst)."""
+
+from pathlib import Path
+
+import numpy as np
+
+from vibrack.geometry import AngleEstimator
+from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.pipeline import solve_with_second_look
+from vibrack.sources import Frame
+
+RECORDING = Path(__file__).parent / "data" / "seed6789_run2_end_on.npz"
+HOLD_S = (10.0, 37.5)  # the end-on hold, from the simulator's phases
+
+
+class Recorded:
+    """The recorded further looks of each frame (K, 10, 3; NaN: no rack in that look)."""
+
+    def __init__(self, looks: np.ndarray, tried: int | None):
+        self.looks = looks[:tried]
+
+    def looks_again(self, _frame):
+        for kp in self.looks:
+            yield None if np.isnan(kp).all() else (kp, None, 1, "recorded")
+
+
+def replay(tried: int | None):
+    """(refused frames in the hold, |errors| of the hold's answers) with the first
+    ``tried`` further looks (None: all)."""
+    from vibrack.sim.model import installed_camera_placement
+    from vibrack.sim.scenario import load_scenario
+
+    rec = np.load(RECORDING)
+    est = AngleEstimator(placement=installed_camera_placement(load_scenario(None, seed=6789)))
+    W, H = (int(v) for v in rec["size"])
+    image = np.zeros((H, W, 1), np.uint8)  # the solver reads the frame's size only
+    refused, errors = 0, []
+    for i, (t, truth) in enumerate(zip(rec["t"], rec["truth"], strict=True)):
+        kp = rec["kp"][i].astype(float)
+        if np.isnan(kp).all():
+            continue  # no rack: no look to replay
+        looks = Recorded(rec["kp_looks"][i].astype(float), tried)
+        r, _ = solve_with_second_look(est, kp, Frame(i, float(t), image), looks, "r")
+        if HOLD_S[0] <= t <= HOLD_S[1]:
+            if r.ok:
+                errors.append(abs(float(rack_angle_error_deg(r.angle_deg, truth))))
+            else:
+                refused += 1
+    return refused, np.array(errors)
+
+
+def test_the_other_crops_answer_an_end_on_hold_the_mirrored_look_leaves_refused():
+    refused_none, _ = replay(tried=0)
+    refused_mirrored, _ = replay(tried=1)
+    refused, errors = replay(tried=None)
+    assert refused_none >= refused_mirrored >= 8, (refused_none, refused_mirrored)
+    assert refused <= 3, refused
+    assert errors.max() < 2.5 and errors.mean() < 0.7, (errors.max(), errors.mean())
