@@ -177,3 +177,13 @@ def test_further_looks_are_tried_in_order_until_one_is_answered(sim_sequence):
     assert e.detector_mode == "crop+recrop1.2+mirrored"
     assert e.to_record()["second_look"] == "answered"
     assert looks.second_looks == 0  # looks_again, when there, replaces second_look
+
+
+def test_before_the_camera_is_known_only_the_mirrored_look_is_tried(sim_sequence):
+    """A camera's first frames: the gates cannot yet tell a bad look from a poor camera
+    (a crop's look at a mostly hidden rack was answered 17.7 deg off so, seed 4680)."""
+    pipe = AnglePipeline(_ManyLooks(), sequence="sim")
+    assert not pipe.estimator.camera_known("sim")
+    e = pipe.process(sim_sequence[0])
+    assert pipe.keypoints_from.taken == ["crop+mirrored"]
+    assert not e.result.ok and e.to_record()["second_look"] == "refused"

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
+from itertools import islice
 
 import numpy as np
 
@@ -281,10 +282,12 @@ class StartUpHold:
         return out
 
 
-#: refusals a second look at the frame may undo: keypoints no rigid rack explains, or
-#: that jump (the pose model pulled cuboid points onto the wrong rods), not a missing
-#: rack or too few points.  Measured in the README (Pipeline, Second look).
-SECOND_LOOK_REASONS = frozenset({"inconsistent_keypoints", "implausible_jump"})
+#: refusals a further look at the frame may undo: keypoints no rigid rack explains, or
+#: that jump (the pose model pulled cuboid points onto the wrong rods), or too few sure
+#: points of a rack that was found (a look through a crop closer to it may be surer: a
+#: camera's first frame is looked at whole); not a missing rack.  Measured in the README
+#: (Pipeline, Second look).
+SECOND_LOOK_REASONS = frozenset({"inconsistent_keypoints", "implausible_jump", "missing_keypoints"})
 
 
 def solve_with_second_look(
@@ -298,7 +301,8 @@ def solve_with_second_look(
     """Solve a frame's keypoints (10, 3); if the geometry refuses them for a reason in
     SECOND_LOOK_REASONS, solve ``keypoints_from``'s further looks at the frame in turn
     (``looks_again``, e.g. ``DetectorKeypoints``': mirrored, then other crops; or its one
-    ``second_look``) and answer from the first the geometry accepts.
+    ``second_look``) and answer from the first the geometry accepts; while the camera
+    is not yet known (``AngleEstimator.camera_known``), the first further look only.
 
     A refused frame leaves the fused solver's state as it was, so each look is solved at
     the same camera.  Returns (result, the answering look's (kp, box, n, mode), else
@@ -334,7 +338,10 @@ def solve_with_second_look(
     if result.ok or result.reason not in SECOND_LOOK_REASONS:
         return result, None
     looked_at = False
-    for looked in _looks_again(keypoints_from, frame):
+    # before the camera is known the gates cannot tell a bad look from a poor camera,
+    # so only the first further look (the mirrored one) is tried (README: Second look)
+    tries = None if estimator.camera_known(sequence) else 1
+    for looked in islice(_looks_again(keypoints_from, frame), tries):
         if looked is None or looked[0] is None:
             continue
         looked_at = True

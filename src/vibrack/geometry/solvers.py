@@ -93,6 +93,12 @@ class AngleEstimator:
     def _solvers_of(self, sequence: str | None) -> list[SequenceSolver]:
         return [s for (seq, _), s in self._sequences.items() if seq == sequence]
 
+    def camera_known(self, sequence: str | None) -> bool:
+        """True once ``sequence``'s fused camera is known (``SequenceSolver.camera_known``:
+        from then on its gates tell a bad frame from a poor camera); False before its
+        first frame, and always for the paper's recipe and single frames."""
+        return any(s.camera_known for s in self._solvers_of(sequence))
+
     def start_up_pending(self, sequence: str | None) -> bool:
         """True while frames of ``sequence`` answered before its camera was known wait
         to be answered again (``geometry.start_up``; never for the paper's recipe)."""
