@@ -288,6 +288,8 @@ class StartUpHold:
 #: camera's first frame is looked at whole); not a missing rack.  Measured in the README
 #: (Pipeline, Second look).
 SECOND_LOOK_REASONS = frozenset({"inconsistent_keypoints", "implausible_jump", "missing_keypoints"})
+#: refusals that get the looks after the mirrored one (once the camera is known)
+MORE_LOOKS_REASONS = frozenset({"inconsistent_keypoints", "missing_keypoints"})
 
 
 def solve_with_second_look(
@@ -301,8 +303,9 @@ def solve_with_second_look(
     """Solve a frame's keypoints (10, 3); if the geometry refuses them for a reason in
     SECOND_LOOK_REASONS, solve ``keypoints_from``'s further looks at the frame in turn
     (``looks_again``, e.g. ``DetectorKeypoints``': mirrored, then other crops; or its one
-    ``second_look``) and answer from the first the geometry accepts; while the camera
-    is not yet known (``AngleEstimator.camera_known``), the first further look only.
+    ``second_look``) and answer from the first the geometry accepts; the first further
+    look only while the camera is not yet known (``AngleEstimator.camera_known``) or
+    for a refusal not in MORE_LOOKS_REASONS (a jump).
 
     A refused frame leaves the fused solver's state as it was, so each look is solved at
     the same camera.  Returns (result, the answering look's (kp, box, n, mode), else
@@ -338,9 +341,11 @@ def solve_with_second_look(
     if result.ok or result.reason not in SECOND_LOOK_REASONS:
         return result, None
     looked_at = False
-    # before the camera is known the gates cannot tell a bad look from a poor camera,
-    # so only the first further look (the mirrored one) is tried (README: Second look)
-    tries = None if estimator.camera_known(sequence) else 1
+    # Only the first further look (the mirrored one) is tried before the camera is known
+    # (the gates cannot tell a bad look from a poor camera) and for a jump (a rack hidden
+    # on both sides, whose guessed points another crop guesses again): README, Second look
+    more = estimator.camera_known(sequence) and result.reason in MORE_LOOKS_REASONS
+    tries = None if more else 1
     for looked in islice(_looks_again(keypoints_from, frame), tries):
         if looked is None or looked[0] is None:
             continue
