@@ -5,7 +5,7 @@ through the tracker's middle crop, often pulls cuboid points onto the wrong rods
 
 Measured on this recording (the README's Pipeline, Second look): of the hold's 55
 frames with a rack, 39 refused with no further look, 13 with the mirrored look alone,
-1 with the other crops too (answers 0.48 deg mean, 1.93 deg worst)."""
+1 with the other crops too (answers 0.48 deg mean, 1.86 deg worst)."""
 
 from pathlib import Path
 

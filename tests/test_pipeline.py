@@ -12,6 +12,7 @@ from vibrack.pipeline import (
     oracle_keypoints,
     per_second,
     run_pipeline,
+    solve_with_second_look,
 )
 from vibrack.sources import Frame
 
@@ -187,3 +188,33 @@ def test_before_the_camera_is_known_only_the_mirrored_look_is_tried(sim_sequence
     e = pipe.process(sim_sequence[0])
     assert pipe.keypoints_from.taken == ["crop+mirrored"]
     assert not e.result.ok and e.to_record()["second_look"] == "refused"
+
+
+class _Refusing:
+    """An estimator whose camera is known and which refuses every look with ``reason``."""
+
+    method = "robust"
+
+    def __init__(self, reason: str):
+        self.reason = reason
+
+    def camera_known(self, _sequence) -> bool:
+        return True
+
+    def solve(self, obs, answer_clean_jumps=False):
+        return AngleResult.failed(self.reason, "refused for the test", method="robust")
+
+
+@pytest.mark.parametrize(
+    ("reason", "looks_taken"),
+    [("inconsistent_keypoints", 4), ("missing_keypoints", 4), ("implausible_jump", 1)],
+)
+def test_a_jump_gets_the_mirrored_look_only(sim_sequence, reason, looks_taken):
+    """A jump is a rack hidden on both sides with its points guessed: another crop
+    guesses again (answered 10.6 deg off so, seed 7913), so only the mirror is tried."""
+    looks = _ManyLooks()
+    kp = oracle_keypoints(sim_sequence[0])[0]
+    r, looked = solve_with_second_look(_Refusing(reason), kp, sim_sequence[0], looks, "sim")
+    assert not r.ok and r.reason == reason and looked is None
+    assert len(looks.taken) == looks_taken
+    assert r.extra["second_look"] == "refused"
