@@ -13,15 +13,23 @@ simulator's ground truth: the ablation that isolates the geometry).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
-from itertools import islice
 
 import numpy as np
 
-from vibrack.datasets.crops import CROP_SCALE
 from vibrack.geometry import AngleEstimator, AngleResult, CameraPlacement
-from vibrack.keypoints import RackObservation
+from vibrack.looks import (
+    MIN_KEYPOINT_CONF,
+    MORE_LOOKS_REASONS,
+    RECROP_SCALES,
+    SECOND_LOOK_REASONS,
+    DetectorKeypoints,
+    KeypointsFn,
+    detector_keypoints,
+    keypoint_weights,
+    solve_with_second_look,
+)
 from vibrack.sources import Frame
 from vibrack.track import FILTERS, per_second_mean, subsample_to_fps
 
@@ -76,72 +84,6 @@ class SecondEstimate:
 class PipelineRun:
     frames: list[FrameEstimate] = field(default_factory=list)
     seconds: list[SecondEstimate] = field(default_factory=list)
-
-
-#: crop scales of the further looks at a refused frame (``DetectorKeypoints.looks_again``):
-#: the training crops' extremes.  Seen end-on (|theta| > 80 deg) the pose model's points
-#: at the tracker's middle crop (1.4) are sometimes pulled onto the wrong rods where a
-#: tighter or looser crop of the same frame places them (README: Pipeline, Second look).
-RECROP_SCALES = CROP_SCALE
-
-KeypointsFn = Callable[[Frame], tuple[np.ndarray | None, np.ndarray | None, int, str | None]]
-
-
-class DetectorKeypoints:
-    """Keypoints from a (tracked) ONNX detector: ``fn(frame)`` -> (kp (10, 3), box, racks
-    in view, mode), and :meth:`second_look` for a frame the geometry refused."""
-
-    def __init__(self, detector):
-        self.detector = detector
-
-    def __call__(self, frame: Frame):
-        det = self.detector.detect(frame.image)
-        mode = getattr(self.detector, "last_mode", "full")
-        if det is None:
-            return None, None, 0, mode
-        return det.keypoints, det.box_xyxy, det.racks_in_view, mode
-
-    def second_look(self, frame: Frame):
-        """The frame just seen, looked at again mirrored (``detect_mirrored``: the same
-        crop, the track left as it is); None when the detector has no second look or
-        finds no rack in the mirror image."""
-        look = getattr(self.detector, "detect_mirrored", None)
-        return self._look(None if look is None else look(frame.image), "+mirrored")
-
-    def looks_again(self, frame: Frame) -> Iterator[tuple]:
-        """The looks at a refused frame, in the order they are tried: :meth:`second_look`,
-        then the crops of RECROP_SCALES (``detect_recropped``: the crop's side that many
-        times the rack's box, as the training crops' extremes), each plain then mirrored.
-        Each is (kp, box, racks in view, mode) or None (no rack, or no such look)."""
-        yield self.second_look(frame)
-        recrop = getattr(self.detector, "detect_recropped", None)
-        if recrop is None:
-            return
-        for scale in RECROP_SCALES:
-            for mirrored in (False, True):
-                det = recrop(frame.image, scale, mirrored)
-                yield self._look(det, f"+recrop{scale:g}" + ("+mirrored" if mirrored else ""))
-
-    def _look(self, det, how: str):
-        if det is None:
-            return None
-        mode = getattr(self.detector, "last_mode", "full") + how
-        return det.keypoints, det.box_xyxy, det.racks_in_view, mode
-
-
-def detector_keypoints(detector) -> DetectorKeypoints:
-    """Keypoints from a (tracked) ONNX detector (see :class:`DetectorKeypoints`)."""
-    return DetectorKeypoints(detector)
-
-
-#: keypoints the detector is less sure of than this count as missing
-MIN_KEYPOINT_CONF = 0.3
-
-
-def keypoint_weights(kp: np.ndarray, min_conf: float = MIN_KEYPOINT_CONF) -> np.ndarray:
-    """(10,) solver weights of detected keypoints (10, 3): the confidence, clipped to
-    [0, 1], and 0 below ``min_conf`` (the point is left out)."""
-    return np.where(kp[:, 2] >= min_conf, np.clip(kp[:, 2], 0, 1), 0.0)
 
 
 def oracle_keypoints(frame: Frame):
@@ -282,95 +224,6 @@ class StartUpHold:
         return out
 
 
-#: refusals a further look at the frame may undo: keypoints no rigid rack explains, or
-#: that jump (the pose model pulled cuboid points onto the wrong rods), or too few sure
-#: points of a rack that was found (a look through a crop closer to it may be surer: a
-#: camera's first frame is looked at whole); not a missing rack.  Measured in the README
-#: (Pipeline, Second look).
-SECOND_LOOK_REASONS = frozenset({"inconsistent_keypoints", "implausible_jump", "missing_keypoints"})
-#: refusals that get the looks after the mirrored one (once the camera is known)
-MORE_LOOKS_REASONS = frozenset({"inconsistent_keypoints", "missing_keypoints"})
-
-
-def solve_with_second_look(
-    estimator: AngleEstimator,
-    kp: np.ndarray,
-    frame: Frame,
-    keypoints_from: KeypointsFn | None = None,
-    sequence: str = "camera",
-    min_conf: float = MIN_KEYPOINT_CONF,
-) -> tuple[AngleResult, tuple | None]:
-    """Solve a frame's keypoints (10, 3); if the geometry refuses them for a reason in
-    SECOND_LOOK_REASONS, solve ``keypoints_from``'s further looks at the frame in turn
-    (``looks_again``, e.g. ``DetectorKeypoints``': mirrored, then other crops; or its one
-    ``second_look``) and answer from the first the geometry accepts; the first further
-    look only while the camera is not yet known (``AngleEstimator.camera_known``) or
-    for a refusal not in MORE_LOOKS_REASONS (a jump).
-
-    A refused frame leaves the fused solver's state as it was, so each look is solved at
-    the same camera.  Returns (result, the answering look's (kp, box, n, mode), else
-    None); when every look is refused too (or there is none) the first refusal is
-    returned, with ``second_look: "refused"`` in its record where a look was tried,
-    except a jump whose fit was clean once its far-off points were left out
-    (``clean_after_outliers``): that frame is then answered from its first look, the
-    jump taken as real (the last answer may have been the wrong one).
-    """
-    H, W = frame.image.shape[:2]
-
-    def solve(points: np.ndarray, answer_clean_jumps: bool = False) -> AngleResult:
-        obs = RackObservation(
-            points[:, :2],
-            keypoint_weights(points, min_conf),
-            (W, H),
-            id=frame.index,
-            sequence=sequence,
-            t=frame.t_s,
-        )
-        return estimator.solve(obs, answer_clean_jumps)
-
-    def first_look_answered(refused: AngleResult) -> AngleResult:
-        if not refused.extra.get("clean_after_outliers"):
-            return refused
-        answer = solve(kp, answer_clean_jumps=True)
-        answer.extra["jump_answered"] = refused.message  # what the gate said
-        if "second_look" in refused.extra:
-            answer.extra["second_look"] = refused.extra["second_look"]
-        return answer
-
-    result = solve(kp)
-    if result.ok or result.reason not in SECOND_LOOK_REASONS:
-        return result, None
-    looked_at = False
-    # Only the first further look (the mirrored one) is tried before the camera is known
-    # (the gates cannot tell a bad look from a poor camera) and for a jump (a rack hidden
-    # on both sides, whose guessed points another crop guesses again): README, Second look
-    more = estimator.camera_known(sequence) and result.reason in MORE_LOOKS_REASONS
-    tries = None if more else 1
-    for looked in islice(_looks_again(keypoints_from, frame), tries):
-        if looked is None or looked[0] is None:
-            continue
-        looked_at = True
-        second = solve(looked[0])
-        if second.ok:  # the first look the camera explains is the answer
-            second.extra["second_look"] = "answered"
-            return second, looked
-    if looked_at:
-        result.extra["second_look"] = "refused"
-    return first_look_answered(result), None
-
-
-def _looks_again(keypoints_from, frame: Frame) -> Iterator:
-    """``keypoints_from``'s further looks at a frame: ``looks_again`` (in order), or its
-    one ``second_look``, or none."""
-    more = getattr(keypoints_from, "looks_again", None)
-    if more is not None:
-        yield from more(frame)
-        return
-    look = getattr(keypoints_from, "second_look", None)
-    if look is not None:
-        yield look(frame)
-
-
 def run_pipeline(
     frames: Iterable[Frame], pipeline: AnglePipeline, site_fps: float | None = None
 ) -> Iterator[FrameEstimate]:
@@ -407,10 +260,15 @@ def per_second(estimates: list[FrameEstimate]) -> list[SecondEstimate]:
 
 
 __all__ = [
+    "MAX_START_UP_HOLD_S",
+    "MIN_KEYPOINT_CONF",
+    "MORE_LOOKS_REASONS",
+    "RECROP_SCALES",
+    "SECOND_LOOK_REASONS",
     "AnglePipeline",
     "DetectorKeypoints",
     "FrameEstimate",
-    "SECOND_LOOK_REASONS",
+    "KeypointsFn",
     "SecondEstimate",
     "StartUpHold",
     "detector_keypoints",
