@@ -120,11 +120,23 @@ def replay(
     (``max_looks``: try only the first that many further looks of a refused frame; None all)."""
     from vibrack.evaluate.run import NO_RACK, FrameScore, RunResult, abs_err_deg, table1, table2
     from vibrack.geometry import AngleEstimator
-    from vibrack.pipeline import MAX_START_UP_HOLD_S, StartUpHold, solve_with_second_look
+    from vibrack.pipeline import (
+        MAX_START_UP_HOLD_S,
+        RECROP_SCALES,
+        StartUpHold,
+        solve_with_second_look,
+    )
     from vibrack.sim.model import installed_camera_placement
     from vibrack.sim.scenario import load_scenario
     from vibrack.sources import Frame
     from vibrack.track import OneEuroAngleFilter
+
+    # the cache's further looks, in the order DetectorKeypoints.looks_again takes them
+    look_names = ["mirrored"] + [
+        f"crop {scale:g}" + (" mirrored" if mirrored else "")
+        for scale in RECROP_SCALES
+        for mirrored in (False, True)
+    ]
 
     class Cached:
         """A cached frame's further looks (K, 10, 3), as ``DetectorKeypoints.looks_again``
@@ -135,12 +147,13 @@ def replay(
 
         def looks_again(self, _frame):
             for k, kp in enumerate(self.looks):
-                yield None if np.isnan(kp).all() else (kp, None, 1, f"cached look {k + 1}")
+                yield None if np.isnan(kp).all() else (kp, None, 1, look_names[k])
 
     z = np.load(path)
     placed = installed_camera_placement(load_scenario(scenario, seed=int(z["seed"])))
     result, current, held = RunResult(), None, None
     explained: dict[tuple[int, float], str] = {}  # refused frames: what a fit would say
+    answered_by: dict[tuple[int, float], str] = {}  # frames answered from a further look
 
     def score(i: int, r) -> None:
         """Table 1's record of cached frame ``i`` answered ``r``, as ``evaluate_runs``."""
@@ -183,7 +196,9 @@ def replay(
                 looks = Cached(z["kp_looks"][i][:max_looks])
             else:  # a cache made before the further crops: the mirrored look alone
                 looks = Cached(z["kp_mirror"][i][None])
-            r, _ = solve_with_second_look(est, kp, frame, looks, f"run{run}")
+            r, looked = solve_with_second_look(est, kp, frame, looks, f"run{run}")
+            if looked is not None:
+                answered_by[(run, t)] = looked[3]
             if not r.ok:
                 explained[(run, t)] = _refused_fit(
                     est, kp, z["kp2d"][i], (W, H), float(z["truth"][i])
@@ -220,7 +235,7 @@ def replay(
         if f.second_look == "answered":
             print(
                 f"  {err:6.2f} deg  run {f.run} t {f.t_s:5.1f} s  truth {f.truth_deg:6.1f}  "
-                "answered from a second look"
+                f"answered from a second look ({answered_by.get((f.run, f.t_s), '?')})"
             )
     for f in result.frames:
         if f.reason:

@@ -218,3 +218,15 @@ def test_a_jump_gets_the_mirrored_look_only(sim_sequence, reason, looks_taken):
     assert not r.ok and r.reason == reason and looked is None
     assert len(looks.taken) == looks_taken
     assert r.extra["second_look"] == "refused"
+
+
+def test_the_paper_recipe_answers_or_fails_on_its_first_look(sim_sequence):
+    """Further looks are the robust pipeline's: a frame the paper's recipe refuses (here
+    too few points, the reference points dropped) is not looked at again."""
+    looks = _ManyLooks()
+    kp = oracle_keypoints(sim_sequence[0])[0].copy()
+    kp[:2, 2] = 0.0  # confidence under the threshold: missing
+    est = AnglePipeline(looks, method="paper").estimator
+    r, looked = solve_with_second_look(est, kp, sim_sequence[0], looks, "sim")
+    assert not r.ok and r.reason == "missing_keypoints" and looked is None
+    assert looks.taken == [] and "second_look" not in r.extra

@@ -109,7 +109,7 @@ def solve_with_second_look(
     (``looks_again``, e.g. ``DetectorKeypoints``': mirrored, then other crops; or its one
     ``second_look``) and answer from the first the geometry accepts; the first further
     look only while the camera is not yet known (``AngleEstimator.camera_known``) or
-    for a refusal not in MORE_LOOKS_REASONS (a jump).
+    for a refusal not in MORE_LOOKS_REASONS (a jump); none for the paper's recipe.
 
     A refused frame leaves the fused solver's state as it was, so each look is solved at
     the same camera.  Returns (result, the answering look's (kp, box, n, mode), else
@@ -142,7 +142,8 @@ def solve_with_second_look(
         return answer
 
     result = solve(kp)
-    if result.ok or result.reason not in SECOND_LOOK_REASONS:
+    # the paper's recipe answers or fails on its first look, as the paper has it
+    if result.ok or estimator.method != "robust" or result.reason not in SECOND_LOOK_REASONS:
         return result, None
     looked_at = False
     # Only the first further look (the mirrored one) is tried before the camera is known

@@ -39,12 +39,8 @@ class TrackedRackDetector:
         det = None
         if self.box is not None:
             region = square_crop(self.box, self.crop_scale)
-            size = self.detector.size
-            crop = cut(image_bgr, region, size)
-            det = self.detector.detect(crop)
+            det = self._in_region(self.detector.detect, image_bgr, region)
             if det is not None:
-                det.box_xyxy = from_crop(det.box_xyxy.reshape(2, 2), region, size).reshape(-1)
-                det.keypoints[:, :2] = from_crop(det.keypoints[:, :2], region, size)
                 self.last_mode, self.last_region = "crop", region
         if det is None:
             det = self.detector.detect(image_bgr)
@@ -65,21 +61,22 @@ class TrackedRackDetector:
         track is left as it is.  None without a box (no rack seen this frame)."""
         if self.box is None or self.misses:
             return None
-        region, size = square_crop(self.box, crop_scale), self.detector.size
-        crop = cut(image_bgr, region, size)
-        det = (self.detector.detect_mirrored if mirrored else self.detector.detect)(crop)
-        if det is not None:
-            det.box_xyxy = from_crop(det.box_xyxy.reshape(2, 2), region, size).reshape(-1)
-            det.keypoints[:, :2] = from_crop(det.keypoints[:, :2], region, size)
-        return det
+        look = self.detector.detect_mirrored if mirrored else self.detector.detect
+        return self._in_region(look, image_bgr, square_crop(self.box, crop_scale))
 
     def detect_mirrored(self, image_bgr: np.ndarray) -> RackDetection | None:
         """The last :meth:`detect`'s input looked at again mirrored (the same crop, or
         the whole frame); the track is left as it is."""
         if self.last_region is None:
             return self.detector.detect_mirrored(image_bgr)
-        region, size = self.last_region, self.detector.size
-        det = self.detector.detect_mirrored(cut(image_bgr, region, size))
+        return self._in_region(self.detector.detect_mirrored, image_bgr, self.last_region)
+
+    def _in_region(self, look, image_bgr: np.ndarray, region: np.ndarray) -> RackDetection | None:
+        """``look`` (the model's detect or detect_mirrored) on the square ``region`` of the
+        image resampled to the model's input, its box and keypoints mapped back to image
+        pixels."""
+        size = self.detector.size
+        det = look(cut(image_bgr, region, size))
         if det is not None:
             det.box_xyxy = from_crop(det.box_xyxy.reshape(2, 2), region, size).reshape(-1)
             det.keypoints[:, :2] = from_crop(det.keypoints[:, :2], region, size)
