@@ -24,7 +24,8 @@ from pathlib import Path
 
 import yaml
 
-from vibrack.detect.evaluate import evaluate_detector, to_onnx
+from vibrack.detect.evaluate import evaluate_detector
+from vibrack.detect.onnx_export import to_onnx
 
 
 def checkpoint_facts(pt: Path) -> tuple[dict, dict]:

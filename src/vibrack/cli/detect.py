@@ -90,16 +90,27 @@ def import_coco_cmd(
 @app.command()
 def export(
     weights: Annotated[
-        Path, typer.Argument(help="an Ultralytics .pt (e.g. runs/pose/train/weights/best.pt)")
+        Path,
+        typer.Argument(
+            help="an Ultralytics .pt (e.g. runs/pose/train/weights/best.pt), or an .onnx "
+            "to rewrite in place"
+        ),
     ],
     imgsz: Annotated[int, typer.Option(help="input size of the exported model, pixels")] = 320,
 ) -> None:
-    """Export a trained pose model to ONNX (the run-time detector's format)."""
+    """Export a trained pose model to ONNX (the run-time detector's format), its box
+    decoding rewritten to run faster in ONNX Runtime (``detect/onnx_export.py``)."""
     if not weights.is_file():
         fail(f"{weights}: no such weights file")
+    if weights.suffix not in (".pt", ".onnx"):
+        fail(f"{weights}: give an Ultralytics .pt or an .onnx")
     with user_errors("exporting needs the detector extra: pip install -e '.[detect]'"):
-        from vibrack.detect.evaluate import to_onnx
+        from vibrack.detect.onnx_export import rewrite_dfl_softmax_last, to_onnx
 
+        if weights.suffix == ".onnx":
+            done = rewrite_dfl_softmax_last(weights)
+            typer.echo(f"{weights}: " + ("rewritten" if done else "nothing to rewrite"))
+            return
         path = to_onnx(weights, imgsz)
     typer.echo(f"exported: {path}")
 

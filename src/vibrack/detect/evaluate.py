@@ -22,30 +22,13 @@ from rich.progress import Progress
 from vibrack.datasets.yolo import parse_label_line, sequence_of
 from vibrack.detect.metrics import ImageResult, score_keypoints
 from vibrack.detect.onnx_detector import DetectorError, OnnxRackDetector
+from vibrack.detect.onnx_export import to_onnx
 from vibrack.detect.refine import ITERATIONS, RefinedRackDetector
 from vibrack.detect.runtime import load_refiner, refiner_name
 from vibrack.detect.tracker import TrackedRackDetector
 
 REFINE_MIN_SCORE = 0.1
 REFINE_MAX = 5
-
-
-def to_onnx(weights: Path, imgsz: int) -> Path:
-    """An ONNX file for ``weights`` (exported beside a .pt if needed)."""
-    weights = Path(weights)
-    if weights.suffix == ".onnx":
-        return weights
-    if weights.suffix != ".pt":
-        raise DetectorError("invalid_input", f"{weights}: give a .onnx or an Ultralytics .pt file")
-    from vibrack.detect.register import offline_ultralytics, register
-
-    offline_ultralytics()
-    register()
-    from ultralytics import YOLO
-
-    return Path(
-        YOLO(str(weights)).export(format="onnx", imgsz=imgsz, simplify=False, dynamic=False)
-    )
 
 
 def count_parameters(onnx_path: Path) -> int:
