@@ -108,17 +108,20 @@ def levenberg_marquardt(
     r, J = evaluate(state)
     lam = 1e-4
     it = 0
+    cost = robust_cost(r, loss)
+    on_diagonal = np.diag_indices(J.shape[1])
     for it in range(1, max_iter + 1):  # noqa: B007 - `it` is reported
         w = robust_weights(r, loss)
         Jw = J * w[:, None]
         jtj = Jw.T @ J
         g = Jw.T @ r
-        cost = robust_cost(r, loss)
-        diag = np.diag(jtj) + 1e-12
+        diag = jtj.diagonal() + 1e-12
         accepted = converged = False
         for _ in range(10):
+            damped = jtj.copy()  # jtj + lam diag(diag), the damping added in place
+            damped[on_diagonal] += lam * diag
             try:
-                dx = -np.linalg.solve(jtj + lam * np.diag(diag), g)
+                dx = -np.linalg.solve(damped, g)
             except np.linalg.LinAlgError:
                 lam *= 10
                 continue
@@ -138,9 +141,10 @@ def levenberg_marquardt(
             lam *= 10
         if converged or not accepted:
             break
-        r, J = evaluate(state)
+        r, J = evaluate(state)  # the residuals the accepted step was tested on
         if cost - cost_new <= rel_tol * max(cost, 1e-300):
             break
+        cost = cost_new
     w = robust_weights(r, loss)
     return LeastSquaresResult(
         state=state,

@@ -134,10 +134,15 @@ class RackProjector:
         cuboid, as visible), and d r / d X as (n, 2, 3), and uv - c (n, 2)."""
         z = X[:, 2]
         front = z > _MIN_DEPTH_M
-        zs = np.where(front, z, 1.0)
+        # the usual case, every point in front, skips the masking (this is the
+        # solver's innermost call: ~20 000 a minute of video)
+        everywhere = bool(front.all())
+        zs = z if everywhere else np.where(front, z, 1.0)
         rel = f * X[:, :2] / zs[:, None]
         r = (rel + self.c - self.obs) * self.sqrt_w[:, None]
-        r = np.where(front[:, None], r, _BEHIND_CAMERA_PX).reshape(-1)
+        if not everywhere:
+            r = np.where(front[:, None], r, _BEHIND_CAMERA_PX)
+        r = r.reshape(-1)
         if not jacobian:
             return r, None, rel
         dr = np.zeros((len(X), 2, 3))
@@ -145,7 +150,8 @@ class RackProjector:
         dr[:, 0, 0] = k[:, 0]
         dr[:, 1, 1] = k[:, 0]
         dr[:, :, 2] = -k * X[:, :2] / zs[:, None]
-        dr[~front] = 0.0
+        if not everywhere:
+            dr[~front] = 0.0
         return r, dr, rel
 
 
@@ -239,19 +245,26 @@ def fit_level(
         base = arm_plane_offset_m * Rb[:, 0]
         x0 = np.array([np.deg2rad(theta0_deg), t0 @ Rb[:, 1], t0 @ Rb[:, 2]])
     P = x0.size
+    cuboid = proj.cuboid
+    n = nr + len(cuboid)
+    dX_translation = np.zeros((n, 3, P))  # d X / d x: the translation part is fixed
+    dX_translation[:, :, 1:] = T
 
     def points(x):
         t = base + T @ x[1:]
-        return np.vstack([Xm + t, proj.cuboid @ (Rb @ _rz(x[0])).T + t])
+        X = np.empty((n, 3))
+        np.add(Xm, t, out=X[:nr])
+        np.matmul(cuboid, (Rb @ _rz(x[0])).T, out=X[nr:])
+        X[nr:] += t
+        return X
 
     def residual(x):
         return proj.project(points(x), f, jacobian=False)[0]
 
     def evaluate(x):
         r, dr, _ = proj.project(points(x), f)
-        dX = np.zeros((nr + len(proj.cuboid), 3, P))
-        dX[nr:, :, 0] = proj.cuboid @ (Rb @ _drz(x[0])).T
-        dX[:, :, 1:] = T
+        dX = dX_translation.copy()
+        dX[nr:, :, 0] = cuboid @ (Rb @ _drz(x[0])).T
         return r, np.einsum("nij,njk->nik", dr, dX).reshape(-1, P)
 
     lsq = levenberg_marquardt(evaluate, residual, lambda x, dx: x + dx, x0, loss=loss)

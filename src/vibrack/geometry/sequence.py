@@ -121,6 +121,8 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
         self._width = 1
         self._recent_rms: deque[float] = deque(maxlen=RECENT_RMS_FRAMES)  # answers' RMS
         self._start_up: list[RackObservation] = []  # answered before camera_known
+        self._mount_rotation_key: bytes | None = None  # what mount_rotation was made from
+        self._mount_rotation = np.eye(3)
 
     # ----------------------------------------------------------------- state
     @property
@@ -129,8 +131,15 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
 
     @property
     def mount_rotation(self) -> np.ndarray:
-        """R_b: mount -> camera rotation (columns m, u x m, u)."""
-        return self.R_b0 @ rodrigues_batch(self.s[None, 3:6])[0]
+        """R_b: mount -> camera rotation (columns m, u x m, u); (3, 3), not to be
+        modified (it is kept for the next call while R_b0 and s[3:6] stay the same:
+        every local fit asks for it)."""
+        key = self.R_b0.tobytes() + self.s[3:6].tobytes()
+        if self._mount_rotation_key != key:
+            self._mount_rotation = self.R_b0 @ rodrigues_batch(self.s[None, 3:6])[0]
+            self._mount_rotation.flags.writeable = False  # shared by the callers
+            self._mount_rotation_key = key
+        return self._mount_rotation
 
     @property
     def camera_known(self) -> bool:
