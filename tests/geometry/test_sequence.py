@@ -86,3 +86,25 @@ def test_bounded_restart_scoring_picks_what_full_scoring_picks(monkeypatch):
     full = [est.solve(fr.obs).angle_deg for fr in frames]
     np.testing.assert_array_equal(bounded, full)
     assert calls["stopped"] > 0, "some candidate should have been cut short"
+
+
+def test_the_kept_mount_rotation_follows_the_state_and_cannot_be_written():
+    """``SequenceSolver.mount_rotation`` is kept between calls (every local fit asks for
+    it): it must follow R_b0 and s[3:6] whenever either changes, in place or not."""
+    from vibrack.geometry.least_squares import rodrigues
+    from vibrack.geometry.sequence import SequenceSolver
+
+    solver = SequenceSolver()
+    solver.R_b0 = rodrigues(np.array([0.1, -0.2, 0.3]))
+    solver.s = np.array([6.0, 320.0, 240.0, 0.01, 0.02, -0.03, 1.5])
+
+    def expected():
+        return solver.R_b0 @ rodrigues(solver.s[3:6])
+
+    np.testing.assert_allclose(solver.mount_rotation, expected(), atol=1e-12)
+    solver.s[4] += 0.05  # in place, as a Gauss-Newton step may
+    np.testing.assert_allclose(solver.mount_rotation, expected(), atol=1e-12)
+    solver.R_b0 = rodrigues(np.array([0.0, 0.0, 1.0]))  # a restart's new heading
+    np.testing.assert_allclose(solver.mount_rotation, expected(), atol=1e-12)
+    with pytest.raises(ValueError):
+        solver.mount_rotation[0, 0] = 2.0
