@@ -6,11 +6,12 @@ replays the robust solver over the cache in a few seconds, scoring exactly as
 ``vibrack evaluate`` does (same runs, same confidence threshold, Table 1 / Table 2)::
 
     python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz [--weights X.onnx] [--refiner A.onnx,B.onnx] [--no-mirror]
-    python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--no-second-look] [--worst 6] [--live-start-up]
+    python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--no-second-look] [--worst 6] [--live-start-up] [--holds]
 
 The replay lists the worst frames, the frames answered from the second look and every
 refused frame (with what its first look would have answered, fitted anyway at the
-camera as it stood, and how far its keypoints were from the true ones).
+camera as it stood, and how far its keypoints were from the true ones); ``--holds`` also
+every vibration cycle's hold, of every run (Table 2 scores only run 1's first).
 
 The cache holds, per frame: run, t (s), phase, insertion, true angle (deg), detected
 keypoints (10, 3; NaN when no rack), the detector's further looks at the same frame
@@ -115,6 +116,7 @@ def replay(
     second_look: bool = True,
     start_up: bool = True,
     max_looks: int | None = None,
+    holds: bool = False,
 ) -> dict:
     """Run the robust solver over a cache; print and return Table 1's sum row and the hold
     (``max_looks``: try only the first that many further looks of a refused frame; None all)."""
@@ -244,7 +246,45 @@ def replay(
                 f"  ({f.hidden_keypoints} of 10 keypoints out of sight)"
                 + explained.get((f.run, f.t_s), "")
             )
+    if holds:
+        print_every_hold(result)
     return {"table1": total, "hold": hold, "result": result, "second_looks": second_looks}
+
+
+def print_every_hold(result) -> None:
+    """Each vibration cycle of each run: when it starts, the true angle, the largest
+    per-second deviation (Table 2's hold, for every cycle), the signed mean deviation
+    (a bias of the whole hold), refused frames and the mean number of hidden keypoints."""
+    from vibrack.geometry.angles import wrap_rack_angle_deg
+    from vibrack.track import per_second_mean
+
+    for run in sorted({f.run for f in result.frames}):
+        starts: dict[int, float] = {}  # insertion -> its first frame's time, in time order
+        for f in result.frames:
+            if f.run == run and f.phase == "vibrate":
+                starts.setdefault(f.insertion, f.t_s)
+        for ins in sorted(starts, key=starts.get):
+            hold = [
+                f for f in result.frames if (f.run, f.insertion, f.phase) == (run, ins, "vibrate")
+            ]
+            if not hold:
+                continue
+            t = [f.t_s for f in hold]
+            truth = {s.second: s.angle_deg for s in per_second_mean(t, [f.truth_deg for f in hold])}
+            dev = [
+                float(wrap_rack_angle_deg(s.angle_deg - truth[s.second]))
+                for s in per_second_mean(t, [f.robust_deg for f in hold])
+                if s.frames
+            ]
+            refused = sum(f.robust_deg is None for f in hold)
+            hidden = np.mean([f.hidden_keypoints for f in hold])
+            worst = f"{max(abs(d) for d in dev):.2f}" if dev else "-"
+            mean = f"{np.mean(dev):+.2f}" if dev else "-"
+            print(
+                f"  hold: run {run + 1} insertion {ins} from {hold[0].t_s:5.1f} s, truth "
+                f"{np.mean([f.truth_deg for f in hold]):6.1f} deg: worst second {worst} deg, "
+                f"mean {mean} deg, {refused} refused, {hidden:.1f} of 10 keypoints hidden"
+            )
 
 
 def _refused_fit(est, kp, true_kp, size, truth_deg: float) -> str:
@@ -301,6 +341,7 @@ def main() -> None:
         action="store_true",
         help="a camera's first answers as given live (not answered again once it is known)",
     )
+    r.add_argument("--holds", action="store_true", help="also every vibration cycle's hold")
     a = ap.parse_args()
     if a.cmd == "cache":
         stages = None if a.refiner is None else tuple(Path(p) for p in a.refiner.split(","))
@@ -313,7 +354,7 @@ def main() -> None:
             ap.error(f"{a.cache}: no such cache (make one with the cache command)")
         replay(
             a.cache, not a.no_placement, a.worst, a.scenario, not a.no_second_look,
-            not a.live_start_up, a.looks,
+            not a.live_start_up, a.looks, a.holds,
         )  # fmt: skip
 
 
