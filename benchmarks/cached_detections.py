@@ -7,11 +7,15 @@ replays the robust solver over the cache in a few seconds, scoring exactly as
 
     python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz [--weights X.onnx] [--refiner A.onnx,B.onnx] [--no-mirror]
     python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--no-second-look] [--worst 6] [--live-start-up] [--holds]
+    python benchmarks/cached_detections.py solver-time det_2024.npz [--rounds 2]
 
 The replay lists the worst frames, the frames answered from the second look and every
 refused frame (with what its first look would have answered, fitted anyway at the
 camera as it stood, and how far its keypoints were from the true ones); ``--holds`` also
 every vibration cycle's hold, of every run (Table 2 scores only run 1's first).
+``solver-time`` times the robust solver alone on the cache's first looks (CPU time per
+frame, each run a fresh camera, start-up revisions included, as ``vibrack bench``'s
+solver column); run it with ``PYTHONPATH=OLD/src`` for another version of the solver.
 
 The cache holds, per frame: run, t (s), phase, insertion, true angle (deg), detected
 keypoints (10, 3; NaN when no rack), the detector's further looks at the same frame
@@ -24,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -287,6 +292,34 @@ def print_every_hold(result) -> None:
             )
 
 
+def solver_time(path: Path, rounds: int) -> list[float]:
+    """CPU milliseconds per frame of the robust solver over the cache's first looks, once
+    per round (printed and returned)."""
+    from vibrack.geometry import AngleEstimator
+    from vibrack.keypoints import RackObservation
+    from vibrack.pipeline import MIN_KEYPOINT_CONF
+
+    z = np.load(path)
+    kp_all, runs, sizes = z["kp"], z["run"], z["size"]
+    out = []
+    for _ in range(rounds + 1):  # the first round warms up
+        est, frames = AngleEstimator(), 0
+        t0 = time.process_time()
+        for i in range(len(runs)):
+            kp = kp_all[i]
+            if np.isnan(kp).all():
+                continue
+            conf = np.where(kp[:, 2] >= MIN_KEYPOINT_CONF, 1.0, 0.0)
+            size = (int(sizes[i][0]), int(sizes[i][1]))
+            est.solve(RackObservation(kp[:, :2], conf, size, sequence=f"run{runs[i]}", t=i / 2))
+            est.start_up_revisions(f"run{runs[i]}")
+            frames += 1
+        out.append(1e3 * (time.process_time() - t0) / max(frames, 1))
+    out = out[1:]
+    print(f"{path}: solver {' / '.join(f'{ms:.2f}' for ms in out)} ms a frame (CPU time)")
+    return out
+
+
 def _refused_fit(est, kp, true_kp, size, truth_deg: float) -> str:
     """For a refused frame: the error (deg) of its first look fitted at the camera as it
     stood, the fit's RMS, and how far its detected keypoints were from the true ones."""
@@ -342,7 +375,15 @@ def main() -> None:
         help="a camera's first answers as given live (not answered again once it is known)",
     )
     r.add_argument("--holds", action="store_true", help="also every vibration cycle's hold")
+    t = sub.add_parser("solver-time", help="CPU time of the robust solver alone on a cache")
+    t.add_argument("cache", type=Path)
+    t.add_argument("--rounds", type=int, default=2)
     a = ap.parse_args()
+    if a.cmd == "solver-time":
+        if not a.cache.is_file():
+            ap.error(f"{a.cache}: no such cache (make one with the cache command)")
+        solver_time(a.cache, a.rounds)
+        return
     if a.cmd == "cache":
         stages = None if a.refiner is None else tuple(Path(p) for p in a.refiner.split(","))
         for stage in stages or ():
