@@ -260,8 +260,7 @@ def print_every_hold(result) -> None:
     """Each vibration cycle of each run: when it starts, the true angle, the largest
     per-second deviation (Table 2's hold, for every cycle), the signed mean deviation
     (a bias of the whole hold), refused frames and the mean number of hidden keypoints."""
-    from vibrack.geometry.angles import wrap_rack_angle_deg
-    from vibrack.track import per_second_mean
+    from vibrack.evaluate.run import hold_deviations_deg
 
     for run in sorted({f.run for f in result.frames}):
         starts: dict[int, float] = {}  # insertion -> its first frame's time, in time order
@@ -272,15 +271,7 @@ def print_every_hold(result) -> None:
             hold = [
                 f for f in result.frames if (f.run, f.insertion, f.phase) == (run, ins, "vibrate")
             ]
-            if not hold:
-                continue
-            t = [f.t_s for f in hold]
-            truth = {s.second: s.angle_deg for s in per_second_mean(t, [f.truth_deg for f in hold])}
-            dev = [
-                float(wrap_rack_angle_deg(s.angle_deg - truth[s.second]))
-                for s in per_second_mean(t, [f.robust_deg for f in hold])
-                if s.frames
-            ]
+            dev = hold_deviations_deg(hold, [f.robust_deg for f in hold])
             refused = sum(f.robust_deg is None for f in hold)
             hidden = np.mean([f.hidden_keypoints for f in hold])
             worst = f"{max(abs(d) for d in dev):.2f}" if dev else "-"
@@ -294,7 +285,9 @@ def print_every_hold(result) -> None:
 
 def solver_time(path: Path, rounds: int) -> list[float]:
     """CPU milliseconds per frame of the robust solver over the cache's first looks, once
-    per round (printed and returned)."""
+    per round (printed and returned).  The loop of ``vibrack.bench``'s solver column, kept
+    here rather than imported so that it runs against an older ``src`` too (the version
+    compared), and on CPU time rather than wall time (this machine's speed drifts)."""
     from vibrack.geometry import AngleEstimator
     from vibrack.keypoints import RackObservation
     from vibrack.pipeline import MIN_KEYPOINT_CONF

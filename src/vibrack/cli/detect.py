@@ -102,8 +102,6 @@ def export(
     decoding rewritten to run faster in ONNX Runtime (``detect/onnx_export.py``)."""
     if not weights.is_file():
         fail(f"{weights}: no such weights file")
-    if weights.suffix not in (".pt", ".onnx"):
-        fail(f"{weights}: give an Ultralytics .pt or an .onnx")
     with user_errors("exporting needs the detector extra: pip install -e '.[detect]'"):
         from vibrack.detect.onnx_export import rewrite_dfl_softmax_last, to_onnx
 

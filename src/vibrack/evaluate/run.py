@@ -209,17 +209,11 @@ def table2(result: RunResult) -> dict:
             }
         )
     hold = [f for f in cyc if f.phase == "vibrate"]
-    t = [f.t_s for f in hold]
-    true_s = {s.second: s.angle_deg for s in per_second_mean(t, [f.truth_deg for f in hold])}
 
     def worst(values) -> float | None:
         """Max |per-second mean - truth| over the hold's seconds (None if none)."""
-        dev = [
-            abs_err_deg(s.angle_deg, true_s[s.second])
-            for s in per_second_mean(t, values)
-            if s.frames
-        ]
-        return float(max(dev)) if dev else None
+        dev = hold_deviations_deg(hold, values)
+        return float(max(abs(d) for d in dev)) if dev else None
 
     return {
         "insertion": target,
@@ -229,6 +223,19 @@ def table2(result: RunResult) -> dict:
         # ours: per-second means of the 1-euro-filtered angles (the pipeline's output)
         "hold_precision_filtered_deg": worst([f.filtered_deg for f in hold]),
     }
+
+
+def hold_deviations_deg(hold: list[FrameScore], values) -> list[float]:
+    """Per-second mean of ``values`` (one per frame of ``hold``, None where refused) minus
+    that second's true mean, wrapped to the rack angle's period (deg, signed), for each
+    second of the hold with an answer."""
+    t = [f.t_s for f in hold]
+    true_s = {s.second: s.angle_deg for s in per_second_mean(t, [f.truth_deg for f in hold])}
+    return [
+        float(rack_angle_error_deg(s.angle_deg, true_s[s.second]))
+        for s in per_second_mean(t, values)
+        if s.frames
+    ]
 
 
 def fps_study(result: RunResult, rates=(1.0, 2.0)) -> dict[float, list[tuple[int, float, float]]]:
