@@ -229,8 +229,8 @@ def test_shipped_refiner_brings_keypoints_closer_on_fixed_frames():
 def test_the_fine_stage_brings_the_coarse_stages_keypoints_closer_on_fixed_frames():
     """Accuracy regression of the second stage on seeded frames the training never saw:
     visible keypoints at least 30 % closer than after the coarse stage alone (measured
-    0.87 -> 0.51 px mean) and under 0.55 px on average (the fine stage shipped before,
-    24 epochs on half the frames, gave 0.57 px: this fails on it)."""
+    0.87 -> 0.48 px mean) and under 0.53 px on average (the fine stage shipped until
+    this session, 24 epochs on a quarter of the frames, gave 0.57 px: this fails on it)."""
     from vibrack.detect.runtime import rack_detector
     from vibrack.sim.scenario import Scenario
     from vibrack.sources import SimulatorSource
@@ -249,7 +249,7 @@ def test_the_fine_stage_brings_the_coarse_stages_keypoints_closer_on_fixed_frame
                 errs[name].extend(e)
     assert len(errs["both"]) >= 100
     e0, e1 = float(np.mean(errs["coarse"])), float(np.mean(errs["both"]))
-    assert e1 < 0.7 * e0 and e1 < 0.55, (e0, e1)
+    assert e1 < 0.7 * e0 and e1 < 0.53, (e0, e1)
 
 
 @pytest.mark.skipif(not SHIPPED_REFINER.is_file(), reason="no shipped refiner")

@@ -62,7 +62,7 @@ STAGES = {
     "fine": StageRecipe(0.16, 0.01, 0.04),
 }
 SAMPLES_PER_POINT = 4
-#: epochs of the shipped coarse stage (the shipped fine stage: 30, ``--epochs 30``; README)
+#: epochs of the shipped coarse stage (the shipped fine stage: 30 at 3 patches a point; README)
 EPOCHS = 24
 
 
