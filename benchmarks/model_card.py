@@ -161,7 +161,7 @@ Status: **{a.status}**.
 OKS with `vibrack.rack.KPT_OKS_SIGMAS`; the keypoint error is over visible (v = 2) points of
 racks matched at OKS >= 0.5. Targets (issue "The keypoint detector"): AP50 >= 0.95 and <= 2 px.
 
-Made by `python benchmarks/model_card.py --pt {a.pt} --imgsz {imgsz} --refiner {a.refiner} --refiner-report {a.refiner_report} --fine-refiner {a.fine_refiner} --fine-refiner-report {a.fine_refiner_report} --heldout {" ".join(str(h) for h in a.heldout)} --train-data {a.train_data} --status "{a.status}" --start "{a.start}"`.
+Made by `python benchmarks/model_card.py --pt {a.pt} --imgsz {imgsz} --refiner {a.refiner} --refiner-report {a.refiner_report} --fine-refiner {a.fine_refiner} --fine-refiner-report {a.fine_refiner_report} --refiner-command "{a.refiner_command}" --fine-refiner-command "{a.fine_refiner_command}" --heldout {" ".join(str(h) for h in a.heldout)} --train-data {a.train_data} --status "{a.status}" --start "{a.start}"`.
 """
     (a.out / "MODEL_CARD.md").write_text(card)
     print(card)
