@@ -17,6 +17,7 @@ import numpy as np
 
 from vibrack.datasets.crops import CROP_SCALE
 from vibrack.geometry import AngleEstimator, AngleResult
+from vibrack.geometry.outliers import MAX_OUTLIERS
 from vibrack.keypoints import RackObservation
 from vibrack.sources import Frame
 
@@ -86,6 +87,31 @@ def keypoint_weights(kp: np.ndarray, min_conf: float = MIN_KEYPOINT_CONF) -> np.
     return np.where(kp[:, 2] >= min_conf, np.clip(kp[:, 2], 0, 1), 0.0)
 
 
+#: the weight of a point the detector placed but is not sure it sees (the visibility
+#: stage called it hidden: a guess), where guesses are taken (``guessed_point_weights``):
+#: as the pose model's own confidence in it would have it (0.91-1.0 on the fixed frames
+#: of seed 4242; 0.35 instead refused more of seed 1593's end-on frames: README, Pipeline)
+GUESSED_POINT_WEIGHT = 1.0
+#: a point below this confidence was not placed at all (the visibility stage leaves a
+#: point it calls hidden at least refine.MIN_CONFIDENCE x visibility.MIN_VISIBLE_PROB)
+MIN_PLACED_CONF = 5e-4
+
+
+def called_hidden(kp: np.ndarray, min_conf: float = MIN_KEYPOINT_CONF) -> int:
+    """How many of a rack's keypoints (10, 3) were placed but are below ``min_conf``
+    (with the visibility stage: called hidden)."""
+    return int(((kp[:, 2] < min_conf) & (kp[:, 2] >= MIN_PLACED_CONF)).sum())
+
+
+def guessed_point_weights(kp: np.ndarray, min_conf: float = MIN_KEYPOINT_CONF) -> np.ndarray:
+    """(10,) weights that take every placed point, a guess at GUESSED_POINT_WEIGHT: the
+    paper's recipe (its detector gave all ten points, seen or not), a camera's start-up
+    and a last resort (``solve_with_second_look``) use them."""
+    w = keypoint_weights(kp, min_conf)
+    guess = (w == 0) & (kp[:, 2] >= MIN_PLACED_CONF)
+    return np.where(guess, GUESSED_POINT_WEIGHT, w)
+
+
 #: refusals a further look at the frame may undo: keypoints no rigid rack explains, or
 #: that jump (the pose model pulled cuboid points onto the wrong rods), or too few sure
 #: points of a rack that was found (a look through a crop closer to it may be surer: a
@@ -121,10 +147,13 @@ def solve_with_second_look(
     """
     H, W = frame.image.shape[:2]
 
-    def solve(points: np.ndarray, answer_clean_jumps: bool = False) -> AngleResult:
+    def solve(
+        points: np.ndarray, answer_clean_jumps: bool = False, guesses: bool = False
+    ) -> AngleResult:
+        weights = guessed_point_weights if guesses else keypoint_weights
         obs = RackObservation(
             points[:, :2],
-            keypoint_weights(points, min_conf),
+            weights(points, min_conf),
             (W, H),
             id=frame.index,
             sequence=sequence,
@@ -141,7 +170,13 @@ def solve_with_second_look(
             answer.extra["second_look"] = refused.extra["second_look"]
         return answer
 
-    result = solve(kp)
+    result = solve(kp, guesses=estimator.method != "robust")
+    if result.reason == "missing_keypoints" and not estimator.camera_known(sequence):
+        # a camera's first frames need the mount points and two vanishing-point groups;
+        # with the points called hidden left out a rack half hidden at its home pose has
+        # too few, so until the camera is known they are taken as guesses (the answers
+        # are revised once it is known: StartUpHold)
+        result = solve(kp, guesses=True)
     # the paper's recipe answers or fails on its first look, as the paper has it
     if result.ok or estimator.method != "robust" or result.reason not in SECOND_LOOK_REASONS:
         return result, None
@@ -161,6 +196,21 @@ def solve_with_second_look(
             return second, looked
     if looked_at:
         result.extra["second_look"] = "refused"
+    guesses = called_hidden(kp, min_conf)
+    if result.reason == "inconsistent_keypoints" and 0 < guesses <= MAX_OUTLIERS:
+        # The last resort: the seen points alone are refused, and few enough were called
+        # hidden for the outlier step to leave them all out again, so the frame is
+        # solved from every point.  Seen end-on the visibility stage calls the far
+        # face's junctions hidden behind the near rods, and the seen rest cannot show
+        # which of them the pose model pulled onto the wrong rod (seed 1593, 10-17 s);
+        # with more called hidden the guesses answered racks mostly hidden many degrees
+        # off (6925, 4711): README, Pipeline
+        guessed = solve(kp, guesses=True)
+        if guessed.ok:
+            guessed.extra["guessed_points"] = guesses
+            if "second_look" in result.extra:
+                guessed.extra["second_look"] = result.extra["second_look"]
+            return guessed, None
     return first_look_answered(result), None
 
 

@@ -27,6 +27,7 @@ from vibrack.looks import (
     DetectorKeypoints,
     KeypointsFn,
     detector_keypoints,
+    guessed_point_weights,
     keypoint_weights,
     solve_with_second_look,
 )
@@ -272,6 +273,7 @@ __all__ = [
     "SecondEstimate",
     "StartUpHold",
     "detector_keypoints",
+    "guessed_point_weights",
     "keypoint_weights",
     "oracle_keypoints",
     "per_second",

@@ -57,10 +57,12 @@ def placement_option(left_of_arm_m: float | None, tolerance_m: float | None = No
 
 #: help of every command's --refiner option
 REFINER_HELP = (
-    "keypoint refiner ONNX stages run in order, comma-separated (coarse,fine), "
+    "keypoint refiner ONNX stages run in order, comma-separated (coarse,fine,visibility), "
     "or none to run the pose model alone"
 )
-DEFAULT_REFINER = "weights/rack_refine.onnx,weights/rack_refine_fine.onnx"
+DEFAULT_REFINER = (
+    "weights/rack_refine.onnx,weights/rack_refine_fine.onnx,weights/rack_visibility.onnx"
+)
 
 
 def refiner_path(value: str) -> tuple[Path, ...] | None:

@@ -165,12 +165,16 @@ def train_refiner_cmd(
         Path | None,
         typer.Option(
             help="the refiner ONNX to write [default: weights/rack_refine.onnx, "
-            "weights/rack_refine_fine.onnx for --stage fine]"
+            "weights/rack_refine_fine.onnx for --stage fine, weights/rack_visibility.onnx "
+            "for --stage visibility]"
         ),
     ] = None,
     stage: Annotated[
         str,
-        typer.Option(help="coarse (after the pose model) or fine (after the coarse stage)"),
+        typer.Option(
+            help="coarse (after the pose model), fine (after the coarse stage) or visibility "
+            "(says which refined points are seen; its recipe: 12 epochs, 2 patches a point)"
+        ),
     ] = "coarse",
     # literals (refine_train.EPOCHS, SAMPLES_PER_POINT: the shipped recipe, test_refine checks)
     # so that the CLI does not load OpenCV at start-up
@@ -182,30 +186,33 @@ def train_refiner_cmd(
         int, typer.Option(help="channels of the first conv layer (16; the rest are 2-4 x)")
     ] = 16,
 ) -> None:
-    """Train a keypoint refiner stage and export it to ONNX."""
-    if stage not in ("coarse", "fine"):
-        fail(f"--stage {stage}: choose coarse or fine")
-    if out is None:
-        out = Path(
-            "weights/rack_refine.onnx" if stage == "coarse" else "weights/rack_refine_fine.onnx"
-        )
+    """Train a keypoint refiner stage (or the visibility stage) and export it to ONNX."""
+    outs = {
+        "coarse": "weights/rack_refine.onnx",
+        "fine": "weights/rack_refine_fine.onnx",
+        "visibility": "weights/rack_visibility.onnx",
+    }
+    if stage not in outs:
+        fail(f"--stage {stage}: choose coarse, fine or visibility")
+    out = Path(outs[stage]) if out is None else out
     if not (data / "data.yaml").is_file():
         fail(f"{data}: no data.yaml (make a data set with vibrack simulate --out DIR)")
     if width < 1:
         fail(f"--width {width}: give a positive number of channels (16 is the shipped one)")
     with user_errors("training needs torch: pip install torch==2.14.1 -e '.[test]'"):
         from vibrack.detect.refine_train import train_refiner
+        from vibrack.detect.visibility_train import train_visibility
 
-        res = train_refiner(
-            data,
-            out,
-            epochs=epochs,
-            seed=seed,
-            threads=threads,
-            samples_per_point=samples_per_point,
-            stage=stage,
-            width=width,
-        )
+        if stage == "visibility":
+            res = train_visibility(
+                data, out, epochs=epochs, seed=seed, threads=threads,
+                samples_per_point=samples_per_point,
+            )  # fmt: skip
+        else:
+            res = train_refiner(
+                data, out, epochs=epochs, seed=seed, threads=threads,
+                samples_per_point=samples_per_point, stage=stage, width=width,
+            )  # fmt: skip
     # the training report beside the model: the model card reads it
     report = {
         **res,

@@ -91,11 +91,30 @@ def to_blob(patches_bgr: np.ndarray) -> np.ndarray:
     )
 
 
+def open_refiner_session(path: Path, threads: int = 2):
+    """An ONNX Runtime session on a stage file, its threads sleeping between runs.
+
+    Raises:
+        DetectorError: the file is missing.
+    """
+    if not Path(path).is_file():
+        raise DetectorError(
+            "invalid_input",
+            f"{path}: no such refiner model (train one with vibrack train-refiner)",
+        )
+    # the pose model's threads spin-wait after each run (that keeps it fast); a
+    # refiner whose pool spins too fights them for the cores (a frame took about
+    # twice as long with 2 spinning refiner threads as with one, 2-core machine),
+    # so the refiner's threads sleep between runs
+    return open_session(path, threads, spinning=False)
+
+
 class KeypointRefiner:
     """The refiner at run time (ONNX Runtime).
 
     Args:
         path: ``rack_refine.onnx`` (``vibrack train-refiner`` writes one).
+        session: that file's session when the caller has opened it already.
         iterations: passes per frame.
         mirror: also refine each patch mirrored and average (see the module text).
         threads: ONNX Runtime intra-op threads, not spin-waiting (2: with two stages
@@ -110,18 +129,10 @@ class KeypointRefiner:
         iterations: int = ITERATIONS,
         threads: int = 2,
         mirror: bool = True,
+        session=None,
     ):
         path = Path(path)
-        if not path.is_file():
-            raise DetectorError(
-                "invalid_input",
-                f"{path}: no such refiner model (train one with vibrack train-refiner)",
-            )
-        # the pose model's threads spin-wait after each run (that keeps it fast); a
-        # refiner whose pool spins too fights them for the cores (a frame took about
-        # twice as long with 2 spinning refiner threads as with one, 2-core machine),
-        # so the refiner's threads sleep between runs
-        self.session = open_session(path, threads, spinning=False)
+        self.session = session or open_refiner_session(path, threads)
         inp, out = self.session.get_inputs()[0], self.session.get_outputs()[0]
         if inp.shape[1:] != [3, PATCH_PX, PATCH_PX] or out.shape[-1] != 2 * NUM_KEYPOINTS:
             raise DetectorError(
@@ -172,8 +183,9 @@ class KeypointRefiner:
 
 
 class RefinerCascade:
-    """Refiner stages run in order (coarse, then fine), each on the last one's points;
-    the same ``refine`` as one :class:`KeypointRefiner`.
+    """Refiner stages run in order (coarse, then fine, then optionally the visibility
+    stage), each on the last one's points; the same ``refine`` as one
+    :class:`KeypointRefiner`.
 
     Args:
         paths: the stages' ONNX files, in order (at least one).
@@ -184,7 +196,16 @@ class RefinerCascade:
         paths = [Path(p) for p in paths]
         if not paths:
             raise DetectorError("invalid_input", "a refiner needs at least one stage file")
-        self.stages = [KeypointRefiner(p, iterations, mirror=mirror) for p in paths]
+        # a visibility stage (detect/visibility.py) is known by its file's metadata
+        from vibrack.detect.visibility import VisibilityStage, is_visibility_stage
+
+        self.stages = []
+        for p in paths:
+            session = open_refiner_session(p)
+            if is_visibility_stage(session):
+                self.stages.append(VisibilityStage(p, session=session))
+            else:
+                self.stages.append(KeypointRefiner(p, iterations, mirror=mirror, session=session))
 
     @property
     def name(self) -> str:

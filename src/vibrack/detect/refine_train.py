@@ -91,6 +91,16 @@ def load_split(data_root: Path, split: str) -> list[tuple[np.ndarray, list]]:
     return frames
 
 
+def centre_errors(rng: np.random.Generator, n: int, sigma: float, disc: float) -> np.ndarray:
+    """(n, 2) random patch-centre errors: a Gaussian of ``sigma`` (GAUSSIAN_SHARE of them)
+    or uniform in a disc of radius ``disc`` (same units as the two)."""
+    gauss = rng.normal(0, sigma, (n, 2))
+    r = disc * np.sqrt(rng.random(n))
+    a = rng.uniform(0, 2 * np.pi, n)
+    in_disc = np.column_stack([r * np.cos(a), r * np.sin(a)])
+    return np.where((rng.random(n) < GAUSSIAN_SHARE)[:, None], gauss, in_disc)
+
+
 def make_samples(
     frames,
     rng: np.random.Generator,
@@ -109,12 +119,7 @@ def make_samples(
                 continue
             side = patch_side_px(box, recipe.patch_fraction)
             side *= rng.uniform(0.9, 1.1) if augment else 1.0
-            n = len(ks)
-            gauss = rng.normal(0, recipe.error_sigma, (n, 2))
-            r = recipe.error_disc * np.sqrt(rng.random(n))
-            a = rng.uniform(0, 2 * np.pi, n)
-            disc = np.column_stack([r * np.cos(a), r * np.sin(a)])
-            err = np.where((rng.random(n) < GAUSSIAN_SHARE)[:, None], gauss, disc)
+            err = centre_errors(rng, len(ks), recipe.error_sigma, recipe.error_disc)
             err *= side / recipe.patch_fraction  # the errors are fractions of the box side
             centres = kp[ks, :2] + err
             p = cut_patches(image, centres, side)
@@ -144,10 +149,11 @@ def photometric(blob: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.clip(out, 0, 1).astype(np.float32)
 
 
-def build_net(width: int = 16):
+def build_net(width: int = 16, outputs: int = 2 * NUM_KEYPOINTS):
     """The refiner network: five 3x3 conv layers, three of stride 2 (64 -> 8 px, ~8 M
     multiply-adds a patch), then a dense head with one (dx, dy) per keypoint type.
-    Input (n, 3, 64, 64) RGB in [0, 1]; output (n, 20) = (n, 10, 2) half-patch units."""
+    Input (n, 3, 64, 64) RGB in [0, 1]; output (n, 20) = (n, 10, 2) half-patch units
+    (``outputs``: the head's width; the visibility stage's is one logit per type, 10)."""
     import torch.nn as nn
 
     def cbr(c_in, c_out, stride=1):
@@ -170,7 +176,7 @@ def build_net(width: int = 16):
         nn.Flatten(),
         nn.Linear(4 * w * side * side, 128),
         nn.ReLU(inplace=True),
-        nn.Linear(128, 2 * NUM_KEYPOINTS),
+        nn.Linear(128, outputs),
     ]
     return nn.Sequential(*layers, *head)
 
@@ -273,9 +279,16 @@ def _val_error(net, blob, K, T, half_px) -> float:
     return float(np.mean(np.linalg.norm(pred - T, axis=1) * half_px))
 
 
-def export_refiner(net, out: Path, patch_fraction: float = PATCH_FRACTION) -> Path:
+def export_refiner(
+    net,
+    out: Path,
+    patch_fraction: float = PATCH_FRACTION,
+    output_name: str = "offsets",
+    metadata: dict[str, str] | None = None,
+) -> Path:
     """ONNX export with a dynamic batch (one row per keypoint patch) and the stage's
-    patch fraction in the model's metadata (``refine.PATCH_FRACTION_KEY``)."""
+    patch fraction in the model's metadata (``refine.PATCH_FRACTION_KEY``), with
+    ``metadata`` besides (the visibility stage's ``stage`` key)."""
     import onnx
     import torch
 
@@ -287,12 +300,13 @@ def export_refiner(net, out: Path, patch_fraction: float = PATCH_FRACTION) -> Pa
         torch.zeros(NUM_KEYPOINTS, 3, PATCH_PX, PATCH_PX),
         str(out),
         input_names=["patches"],
-        output_names=["offsets"],
-        dynamic_axes={"patches": {0: "n"}, "offsets": {0: "n"}},
+        output_names=[output_name],
+        dynamic_axes={"patches": {0: "n"}, output_name: {0: "n"}},
         opset_version=17,
         dynamo=False,
     )
     model = onnx.load(str(out))
-    onnx.helper.set_model_props(model, {PATCH_FRACTION_KEY: repr(float(patch_fraction))})
+    props = {PATCH_FRACTION_KEY: repr(float(patch_fraction)), **(metadata or {})}
+    onnx.helper.set_model_props(model, props)
     onnx.save(model, str(out))
     return out

@@ -4,7 +4,8 @@ evaluation, the benchmark and the vehicle terminal all run the same detector.
 
 The shipped defaults are ``weights/rack_pose.onnx`` and the two refiner stages
 ``weights/rack_refine.onnx`` (coarse) then ``weights/rack_refine_fine.onnx`` (fine;
-``vibrack.detect.refine``, Stages).  A refiner is given as one file, a sequence of files
+``vibrack.detect.refine``, Stages), then the visibility stage
+``weights/rack_visibility.onnx`` (``vibrack.detect.visibility``: which points are seen).  A refiner is given as one file, a sequence of files
 run in order, or None: refinement off (the ablation, or a user's own pose model whose
 keypoints the shipped refiner was not trained on).
 """
@@ -23,6 +24,7 @@ DEFAULT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
 DEFAULT_REFINER: tuple[Path, ...] = (
     WEIGHTS_DIR / "rack_refine.onnx",
     WEIGHTS_DIR / "rack_refine_fine.onnx",
+    WEIGHTS_DIR / "rack_visibility.onnx",
 )
 
 #: a refiner as callers give it: one ONNX file, stage files in order, or None (off)
@@ -39,7 +41,7 @@ def refiner_stages(refiner: RefinerFiles) -> tuple[Path, ...]:
 
 
 def refiner_name(refiner: RefinerFiles) -> str:
-    """``rack_refine.onnx + rack_refine_fine.onnx``, or ``none`` (for reports)."""
+    """``rack_refine.onnx + rack_refine_fine.onnx + ...``, or ``none`` (for reports)."""
     return " + ".join(p.name for p in refiner_stages(refiner)) or "none"
 
 

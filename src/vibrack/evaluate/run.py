@@ -26,7 +26,7 @@ from vibrack.keypoints import RackObservation
 from vibrack.pipeline import (
     MAX_START_UP_HOLD_S,
     StartUpHold,
-    keypoint_weights,
+    guessed_point_weights,
     oracle_keypoints,
     solve_with_second_look,
 )
@@ -123,7 +123,7 @@ def evaluate_runs(
             r, p = NO_RACK, None
             if kp is not None:
                 H, W = frame.image.shape[:2]
-                conf = keypoint_weights(kp)
+                conf = guessed_point_weights(kp)
                 # the paper's recipe has no second look: it answers or fails on the first
                 p = paper.solve(RackObservation(kp[:, :2], conf, (W, H)))
                 r, looked = solve_with_second_look(robust, kp, frame, kp_fn, f"run{run}")

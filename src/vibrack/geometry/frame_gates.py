@@ -21,6 +21,7 @@ import numpy as np
 
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.angles import wrap_rack_angle_deg
+from vibrack.geometry.outliers import MIN_CUBOID_INLIERS
 from vibrack.geometry.rack_pose import RackPoseFit
 from vibrack.geometry.robust_method import solve_single_frame
 from vibrack.keypoints import RackObservation
@@ -122,6 +123,22 @@ class FrameGates:
                 "inconsistent_keypoints",
                 f"the keypoints do not fit the rack at this camera (RMS {fit.rms_px:.1f} px "
                 f"over a {extent:.0f} px rack): a misdetected rack",
+            )
+
+    def _refuse_unchecked(self, obs: RackObservation, fit: RackPoseFit) -> None:
+        """Raise ``inconsistent_keypoints`` for a doubtful frame at the known camera with
+        too few cuboid points for the outlier step to leave one out (it keeps
+        ``outliers.MIN_CUBOID_INLIERS``): its far-off points cannot be told from the
+        rest.  Such frames are racks mostly hidden, their hidden points left out by the
+        visibility stage (seed 3614, 52.5 s: four points, two of them 18 px off, a fit
+        leaving 7 px RMS answered 7.6 deg off; README, Pipeline).  Refusing only fits
+        over 1.5 x or 3 x the doubt threshold was tried on six caches: the same figures
+        at 1.5 x, the 7.6 deg frame answered at 3 x."""
+        if obs.visible[2:].sum() <= MIN_CUBOID_INLIERS:
+            raise GeometryDegenerate(
+                "inconsistent_keypoints",
+                f"a fit of {int(obs.visible.sum())} keypoints leaving {fit.rms_px:.1f} px "
+                "RMS, too few points to tell which are off: a rack mostly hidden",
             )
 
     def _refuse_inconsistent(self, obs: RackObservation, fit: RackPoseFit | None = None) -> None:

@@ -1,0 +1,64 @@
+"""Frames with few seen points (the visibility stage leaves hidden ones out): answered
+from three points once the camera is known, never before; a doubtful fit of too few
+points to check is refused rather than answered."""
+
+from dataclasses import replace
+
+import numpy as np
+
+from vibrack.geometry import AngleEstimator
+from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry.sequence import MIN_KEYPOINTS_KNOWN_CAMERA, MIN_KEYPOINTS_NEW_CAMERA
+from vibrack.geometry.synthetic import cab_sequence
+
+
+def seen_only(obs, keep):
+    """The observation with only the points ``keep`` (indices) seen."""
+    conf = np.zeros(10)
+    conf[list(keep)] = 1.0
+    return replace(obs, confidence=conf)
+
+
+def test_the_known_camera_needs_fewer_points_than_a_new_one():
+    assert MIN_KEYPOINTS_KNOWN_CAMERA == (3, 2) and MIN_KEYPOINTS_NEW_CAMERA == (4, 3)
+    rng = np.random.default_rng(61)
+    frames = cab_sequence(rng, 40, 0.5, sequence="c")
+    new = AngleEstimator().solve(seen_only(frames[0].obs, [0, 4, 7]))
+    assert new.reason == "missing_keypoints" and "at least 4 keypoints" in new.message
+    est = AngleEstimator()
+    for fr in frames[:30]:
+        assert est.solve(fr.obs).ok
+    three = est.solve(seen_only(frames[30].obs, [0, 4, 7]))  # one mount point, two cuboid
+    assert three.ok, three.message
+    assert abs(rack_angle_error_deg(three.angle_deg, frames[30].angle_deg)) < 2.0
+    two = est.solve(seen_only(frames[31].obs, [4, 7]))
+    assert two.reason == "missing_keypoints" and "at least 3 keypoints" in two.message
+    one_on_cuboid = est.solve(seen_only(frames[32].obs, [0, 1, 7]))
+    assert one_on_cuboid.reason == "missing_keypoints"
+
+
+def test_a_doubtful_fit_of_too_few_points_to_check_is_refused():
+    """Five seen points, two of them 18 px off (seed 3614's frame at 52.5 s, in
+    synthetic form): the outlier step cannot leave one out and keep four on the cuboid,
+    so the frame is refused; with all ten seen the same two points are left out and
+    the frame answered."""
+    rng = np.random.default_rng(62)
+    frames = cab_sequence(rng, 40, 0.5, sequence="c")
+    est = AngleEstimator()
+    for fr in frames[:30]:
+        assert est.solve(fr.obs).ok
+    obs = frames[30].obs
+    xy = obs.xy.copy()
+    xy[[3, 6]] += np.array([18.0, -12.0])
+    few = est.solve(seen_only(replace(obs, xy=xy), [0, 1, 2, 3, 6]))
+    assert not few.ok and few.reason == "inconsistent_keypoints"
+    assert "too few points to tell which are off" in few.message
+    every = est.solve(replace(frames[31].obs, xy=frames[31].obs.xy + _offsets([3, 6])))
+    assert every.ok and set(every.outlier_keypoints or []) == {4, 7}  # numbered from 1
+    assert abs(rack_angle_error_deg(every.angle_deg, frames[31].angle_deg)) < 2.0
+
+
+def _offsets(points):
+    off = np.zeros((10, 2))
+    off[points] = [18.0, -12.0]
+    return off

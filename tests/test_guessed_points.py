@@ -1,0 +1,71 @@
+"""Points the visibility stage calls hidden: left out of the robust fit, taken back as
+guesses for a camera's start-up and for the paper's recipe."""
+
+from dataclasses import replace
+
+import numpy as np
+
+from vibrack.geometry import AngleEstimator
+from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry.synthetic import cab_sequence
+from vibrack.looks import (
+    GUESSED_POINT_WEIGHT,
+    MIN_KEYPOINT_CONF,
+    guessed_point_weights,
+    keypoint_weights,
+    solve_with_second_look,
+)
+from vibrack.sources import Frame
+
+
+def test_a_point_called_hidden_is_left_out_or_taken_as_a_guess():
+    kp = np.zeros((10, 3))
+    kp[:, 2] = [1.0, 0.01, 0.0, 0.5, 0.2, 1, 1, 1, 1, 1]  # 0.01: called hidden; 0: not placed
+    assert np.allclose(keypoint_weights(kp)[:5], [1.0, 0, 0, 0.5, 0])
+    g = GUESSED_POINT_WEIGHT
+    assert np.allclose(guessed_point_weights(kp)[:5], [1.0, g, 0, 0.5, g])
+    assert GUESSED_POINT_WEIGHT >= MIN_KEYPOINT_CONF
+
+
+def _kp(obs, hidden):
+    kp = np.column_stack([obs.xy, np.ones(10)])
+    kp[hidden, 2] = 0.01  # the visibility stage's floor: placed, not seen
+    return kp
+
+
+def test_a_camera_starts_from_guesses_and_then_leaves_them_out():
+    """A camera's first frame with its mount points called hidden cannot start from the
+    seen points alone (missing_keypoints); it is answered from the guesses.  Once the
+    camera is known a frame with two seen points is refused, not answered from guesses."""
+    frames = cab_sequence(np.random.default_rng(71), 40, 0.5, sequence="c")
+    est = AngleEstimator()
+    W, H = frames[0].obs.image_size
+    image = np.zeros((H, W, 1), np.uint8)
+    first, _ = solve_with_second_look(
+        est, _kp(frames[0].obs, [0, 1, 5]), Frame(0, 0.0, image), sequence="c"
+    )
+    assert first.ok, first.message  # (a first frame at the home pose can be far off)
+    kp = _kp(frames[0].obs, [0, 1, 5])
+    alone = AngleEstimator().solve(replace(frames[0].obs, confidence=keypoint_weights(kp)))
+    assert alone.reason == "missing_keypoints"  # the seen points alone
+    for i, fr in enumerate(frames[1:30], start=1):
+        r, _ = solve_with_second_look(est, _kp(fr.obs, []), Frame(i, fr.obs.t, image), sequence="c")
+        assert r.ok
+    assert est.camera_known("c")
+    assert abs(rack_angle_error_deg(r.angle_deg, frames[29].angle_deg)) < 2.0
+    late, _ = solve_with_second_look(
+        est, _kp(frames[30].obs, [0, 1, 2, 3, 4, 5, 6, 7]), Frame(30, frames[30].obs.t, image),
+        sequence="c",
+    )  # fmt: skip
+    assert late.reason == "missing_keypoints"
+
+
+def test_the_paper_recipe_takes_the_guesses():
+    frames = cab_sequence(np.random.default_rng(72), 2, 0.5, sequence="c")
+    W, H = frames[0].obs.image_size
+    image = np.zeros((H, W, 1), np.uint8)
+    kp = _kp(frames[0].obs, [5, 9])
+    paper, _ = solve_with_second_look(
+        AngleEstimator("paper"), kp, Frame(0, 0.0, image), sequence="c"
+    )
+    assert paper.ok, paper.message
