@@ -69,3 +69,30 @@ def test_the_paper_recipe_takes_the_guesses():
         AngleEstimator("paper"), kp, Frame(0, 0.0, image), sequence="c"
     )
     assert paper.ok, paper.message
+
+
+def test_the_last_resort_answers_from_every_point_when_few_were_called_hidden():
+    """Seen points that cannot be checked (two of six 18 px off) are refused; with four
+    points called hidden (at most what the outlier step can leave out) the frame is
+    solved from all ten, the two off points left out; with five called hidden it stays
+    refused."""
+    frames = cab_sequence(np.random.default_rng(73), 40, 0.5, sequence="c")
+    W, H = frames[0].obs.image_size
+    image = np.zeros((H, W, 1), np.uint8)
+    est = AngleEstimator()
+    for i, fr in enumerate(frames[:30]):
+        r, _ = solve_with_second_look(est, _kp(fr.obs, []), Frame(i, fr.obs.t, image), sequence="c")
+        assert r.ok
+
+    def frame_with(i, hidden):
+        kp = _kp(frames[i].obs, hidden)
+        kp[[2, 5], :2] += [18.0, -12.0]  # two seen cuboid points well off
+        return kp, Frame(i, frames[i].obs.t, image)
+
+    kp, fr = frame_with(30, [3, 4, 6, 7])
+    last, _ = solve_with_second_look(est, kp, fr, sequence="c")
+    assert last.ok and last.extra.get("guessed_points") == 4, last.message
+    assert abs(rack_angle_error_deg(last.angle_deg, frames[30].angle_deg)) < 2.0
+    kp, fr = frame_with(31, [3, 4, 6, 7, 8])
+    many, _ = solve_with_second_look(est, kp, fr, sequence="c")
+    assert not many.ok and many.reason in ("inconsistent_keypoints", "missing_keypoints")
