@@ -57,6 +57,20 @@ def training_row(command: str, facts: dict) -> str:
     )
 
 
+def visibility_row(command: str, facts: dict) -> str:
+    """The card's row of the visibility stage from its ``train-refiner`` report; it moves
+    no point, so the keypoint metrics below are the same with it."""
+    return (
+        f"`{command}`: {facts['epochs']} epochs x {facts['train_samples_per_epoch']} patches "
+        f"of {facts['patch_fraction']:g} x the box side, {facts['hours']:.2f} h on the CPU; "
+        f"its own val split at p = 0.5: {100 * facts['val_visible_called_visible']:.1f} % of "
+        f"{facts['val_visible_points']} visible points called visible, "
+        f"{100 * facts['val_occluded_called_occluded']:.1f} % of "
+        f"{facts['val_occluded_points']} occluded ones called occluded (it moves no point: "
+        "the keypoint errors below are the same with it)"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pt", type=Path, required=True, help="the pose model's best.pt")
@@ -84,6 +98,19 @@ def main() -> None:
     ap.add_argument(
         "--fine-refiner-command",
         default="vibrack train-refiner --data TRAIN --stage fine --epochs 24 --samples-per-point 4 --seed 0",
+    )
+    ap.add_argument(
+        "--visibility", type=Path, default=None, help="the visibility stage's ONNX (optional)"
+    )
+    ap.add_argument(
+        "--visibility-report",
+        type=Path,
+        default=None,
+        help="the report train-refiner --stage visibility wrote beside it",
+    )
+    ap.add_argument(
+        "--visibility-command",
+        default="vibrack train-refiner --data TRAIN --stage visibility --epochs 12 --samples-per-point 2 --seed 0",
     )
     ap.add_argument(
         "--heldout",
@@ -114,6 +141,25 @@ def main() -> None:
     fine = a.out / "rack_refine_fine.onnx"
     if a.fine_refiner.resolve() != fine.resolve():
         shutil.copyfile(a.fine_refiner, fine)
+    vis_row, vis_file, vis_made = "", "", ""
+    if a.visibility is not None:
+        if a.visibility_report is None:
+            ap.error("--visibility needs --visibility-report (the report beside the model)")
+        vis = a.out / "rack_visibility.onnx"
+        if a.visibility.resolve() != vis.resolve():
+            shutil.copyfile(a.visibility, vis)
+        vis_row = (
+            "\n| visibility stage | "
+            + visibility_row(
+                a.visibility_command, json.loads(a.visibility_report.read_text().strip())
+            )
+            + " |"
+        )
+        vis_file = f", `rack_visibility.onnx` ({vis.stat().st_size / 1e6:.1f} MB)"
+        vis_made = (
+            f" --visibility {a.visibility} --visibility-report {a.visibility_report}"
+            f' --visibility-command "{a.visibility_command}"'
+        )
     ref_facts = json.loads(a.refiner_report.read_text().strip().splitlines()[-1])
     fine_facts = json.loads(a.fine_refiner_report.read_text().strip().splitlines()[-1])
     settings = {"no": None, "coarse": refiner, "coarse + fine": (refiner, fine)}
@@ -138,18 +184,19 @@ def main() -> None:
         f"{s['kpt_err_px']:.2f} | {s['latency_ms']:.1f} |"
         for (h, t, r), s in rows.items()
     )
-    card = f"""# Model card: rack_pose (LSKA-YOLOv8{scale}-Pose, 10 rack keypoints) + rack_refine (coarse + fine)
+    stages = "coarse + fine" + (" + visibility" if vis_file else "")
+    card = f"""# Model card: rack_pose (LSKA-YOLOv8{scale}-Pose, 10 rack keypoints) + rack_refine ({stages})
 
 Status: **{a.status}**.
 
 | | |
 |---|---|
 | architecture | `{Path(args["model"]).name}` (vibrack/detect/models), {full["params_m"]:.2f} M parameters; refiner: two stages of a 5-layer CNN on 64-px patches (`detect/refine.py`, `refine_train.py`) |
-| files | `rack_pose.pt` (Ultralytics, for fine-tuning), `rack_pose.onnx` ({full["size_mb"]:.1f} MB, input {full["imgsz"]} px), `rack_refine.onnx` ({refiner.stat().st_size / 1e6:.1f} MB), `rack_refine_fine.onnx` ({fine.stat().st_size / 1e6:.1f} MB) |
+| files | `rack_pose.pt` (Ultralytics, for fine-tuning), `rack_pose.onnx` ({full["size_mb"]:.1f} MB, input {full["imgsz"]} px), `rack_refine.onnx` ({refiner.stat().st_size / 1e6:.1f} MB), `rack_refine_fine.onnx` ({fine.stat().st_size / 1e6:.1f} MB){vis_file} |
 | training data | `vibrack simulate` seed {train_scn.get("seed")}, {train_scn.get("sequences")} sequences x {train_scn.get("frames")} frames, then `datasets/crops.py` (crops around the rack + 30 % whole frames, {args["imgsz"]} px) |
 | pose training | {a.start}, {last.get("epoch")} epochs, batch {args["batch"]}, seed {args["seed"]}, {args["device"]}, {hours:.2f} h; flips left-right with flip_idx; trained at {args["imgsz"]} px, exported at {imgsz} px |
 | refiner training, coarse | {training_row(a.refiner_command, ref_facts)} |
-| refiner training, fine | {training_row(a.fine_refiner_command, fine_facts)} |
+| refiner training, fine | {training_row(a.fine_refiner_command, fine_facts)} |{vis_row}
 | held-out sets | `vibrack simulate` {held_desc}: 640 x 640, camera jitter and light never seen in training |
 
 ## Metrics on the held-out sets (`vibrack evaluate-detector --data HELDOUT [--track] [--refiner none | weights/rack_refine.onnx] --json`)
@@ -161,7 +208,7 @@ Status: **{a.status}**.
 OKS with `vibrack.rack.KPT_OKS_SIGMAS`; the keypoint error is over visible (v = 2) points of
 racks matched at OKS >= 0.5. Targets (issue "The keypoint detector"): AP50 >= 0.95 and <= 2 px.
 
-Made by `python benchmarks/model_card.py --pt {a.pt} --imgsz {imgsz} --refiner {a.refiner} --refiner-report {a.refiner_report} --fine-refiner {a.fine_refiner} --fine-refiner-report {a.fine_refiner_report} --refiner-command "{a.refiner_command}" --fine-refiner-command "{a.fine_refiner_command}" --heldout {" ".join(str(h) for h in a.heldout)} --train-data {a.train_data} --status "{a.status}" --start "{a.start}"`.
+Made by `python benchmarks/model_card.py --pt {a.pt} --imgsz {imgsz} --refiner {a.refiner} --refiner-report {a.refiner_report} --fine-refiner {a.fine_refiner} --fine-refiner-report {a.fine_refiner_report} --refiner-command "{a.refiner_command}" --fine-refiner-command "{a.fine_refiner_command}"{vis_made} --heldout {" ".join(str(h) for h in a.heldout)} --train-data {a.train_data} --status "{a.status}" --start "{a.start}"`.
 """
     (a.out / "MODEL_CARD.md").write_text(card)
     print(card)
