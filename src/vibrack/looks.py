@@ -144,6 +144,12 @@ def solve_with_second_look(
     except a jump whose fit was clean once its far-off points were left out
     (``clean_after_outliers``): that frame is then answered from its first look, the
     jump taken as real (the last answer may have been the wrong one).
+
+    Points below ``min_conf`` (with the visibility stage: called hidden) are left out,
+    and taken back as guesses (``guessed_point_weights``) for the paper's recipe, for a
+    camera's first frames refused as ``missing_keypoints``, and as a last resort for a
+    frame still refused as ``inconsistent_keypoints`` with at most MAX_OUTLIERS of them
+    (its record then says ``guessed_points``).
     """
     H, W = frame.image.shape[:2]
 

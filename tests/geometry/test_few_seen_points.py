@@ -8,7 +8,7 @@ import numpy as np
 
 from vibrack.geometry import AngleEstimator
 from vibrack.geometry.angles import rack_angle_error_deg
-from vibrack.geometry.sequence import MIN_KEYPOINTS_KNOWN_CAMERA, MIN_KEYPOINTS_NEW_CAMERA
+from vibrack.geometry.frame_gates import MIN_KEYPOINTS_KNOWN_CAMERA, MIN_KEYPOINTS_NEW_CAMERA
 from vibrack.geometry.synthetic import cab_sequence
 
 

@@ -26,6 +26,14 @@ from vibrack.geometry.rack_pose import RackPoseFit
 from vibrack.geometry.robust_method import solve_single_frame
 from vibrack.keypoints import RackObservation
 
+#: keypoints a frame needs (in all, on the cuboid) while the camera is being found,
+#: and once it is known: then a frame is four unknowns (theta and the rack's
+#: translation), and three points leave two to check the fit with.  With the
+#: visibility stage leaving out hidden points, a rack mostly hidden behind the machine
+#: often has three seen; answering those at the known camera took the caches' refusals
+#: of racks in sight of 3 points down and no worst frame up (README, Pipeline)
+MIN_KEYPOINTS_NEW_CAMERA = (4, 3)
+MIN_KEYPOINTS_KNOWN_CAMERA = (3, 2)
 #: keypoints that no rigid rack explains: when even the free single-frame fit (own
 #: camera) leaves an RMS above this share of the keypoints' extent in the image, the
 #: frame is refused (``inconsistent_keypoints``), not fused.  A rack hidden behind the
@@ -123,6 +131,18 @@ class FrameGates:
                 "inconsistent_keypoints",
                 f"the keypoints do not fit the rack at this camera (RMS {fit.rms_px:.1f} px "
                 f"over a {extent:.0f} px rack): a misdetected rack",
+            )
+
+    def _refuse_too_few(self, obs: RackObservation) -> None:
+        """Raise ``missing_keypoints`` for a frame with fewer seen keypoints than
+        MIN_KEYPOINTS_NEW_CAMERA, or MIN_KEYPOINTS_KNOWN_CAMERA once the camera is known."""
+        least, on_cuboid = (
+            MIN_KEYPOINTS_KNOWN_CAMERA if self.camera_known else MIN_KEYPOINTS_NEW_CAMERA
+        )
+        vis = obs.visible
+        if vis.sum() < least or vis[2:].sum() < on_cuboid:
+            raise GeometryDegenerate(
+                "missing_keypoints", f"need at least {least} keypoints, {on_cuboid} on the cuboid"
             )
 
     def _refuse_unchecked(self, obs: RackObservation, fit: RackPoseFit) -> None:

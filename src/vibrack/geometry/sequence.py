@@ -53,14 +53,6 @@ from vibrack.geometry.start_up import StartUpRevisions
 from vibrack.keypoints import RackObservation
 from vibrack.rack import DEFAULT_RACK, RackDimensions, rot_z
 
-#: keypoints a frame needs (in all, on the cuboid) while the camera is being found,
-#: and once it is known: then a frame is four unknowns (theta and the rack's
-#: translation), and three points leave two to check the fit with.  With the
-#: visibility stage leaving out hidden points, a rack mostly hidden behind the machine
-#: often has three seen; answering those at the known camera took the caches' refusals
-#: of racks in sight of 3 points down and no worst frame up (README, Pipeline)
-MIN_KEYPOINTS_NEW_CAMERA = (4, 3)
-MIN_KEYPOINTS_KNOWN_CAMERA = (3, 2)
 #: a frame whose fit has an RMS above this (pixels) is not fused (a bad detection)
 MAX_FUSE_RMS_PX = 8.0
 #: prior 1-sigma of the principal point around the image centre, fraction of the width
@@ -201,15 +193,7 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
         Raises:
             GeometryDegenerate: too few keypoints, or the first frame cannot be fitted.
         """
-        vis = obs.visible
-        least, on_cuboid = (
-            MIN_KEYPOINTS_KNOWN_CAMERA if self.camera_known else MIN_KEYPOINTS_NEW_CAMERA
-        )
-        if vis.sum() < least or vis[2:].sum() < on_cuboid:
-            raise GeometryDegenerate(
-                "missing_keypoints",
-                f"need at least {least} keypoints, {on_cuboid} on the cuboid",
-            )
+        self._refuse_too_few(obs)
         if self.R_b0 is None:
             self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
         was_known = self.camera_known
