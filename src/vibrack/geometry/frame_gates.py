@@ -5,9 +5,12 @@ A mixin of :class:`~vibrack.geometry.sequence.SequenceSolver` (it uses its state
 :class:`~vibrack.errors.GeometryDegenerate` with its reason; a refused frame is neither
 fused nor answered, and ``vibrack.pipeline`` may try the detector's second look.
 
+* ``missing_keypoints``: too few seen points (MIN_KEYPOINTS_NEW_CAMERA, fewer once the
+  camera is known);
 * ``inconsistent_keypoints``: no rigid rack on any camera explains the points (a rack
   hidden behind the machine, its points guessed onto the visible part), or the known
-  camera's best fit leaves too much (a misdetection that looks like a rack);
+  camera's best fit leaves too much (a misdetection that looks like a rack), or a
+  doubtful fit has too few points for the outlier step to check it;
 * ``implausible_jump``: a doubtful fit far from the last answer, further than the
   rotator can turn in the time between.
 
