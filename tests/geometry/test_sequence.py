@@ -65,8 +65,9 @@ def test_sequences_are_kept_apart():
 
 
 def test_bounded_restart_scoring_picks_what_full_scoring_picks(monkeypatch):
-    """A restart stops scoring a candidate once it is worse than the best so far; the
-    answers must be exactly those of scoring every candidate in full."""
+    """A restart stops scoring a candidate once it is worse than the best so far (its
+    frames taken most costly first); the answers must be exactly those of scoring every
+    candidate in full, in the frames' own order."""
     from vibrack.geometry.restart import RestartCandidates
 
     rng = np.random.default_rng(36)
@@ -76,8 +77,10 @@ def test_bounded_restart_scoring_picks_what_full_scoring_picks(monkeypatch):
     calls = {"stopped": 0}
     full_score = RestartCandidates._score
 
-    def score_in_full(self, frames, theta_shift_deg=None, bound=float("inf")):
-        cost = full_score(self, frames, theta_shift_deg)
+    def score_in_full(
+        self, frames, theta_shift_deg=None, bound=float("inf"), order=None, costs_out=None
+    ):
+        cost = full_score(self, frames, theta_shift_deg, costs_out=costs_out)
         calls["stopped"] += cost >= bound
         return cost
 

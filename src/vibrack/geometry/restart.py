@@ -44,18 +44,22 @@ class RestartCandidates:
         ]
         probe = self.buffer[:: max(1, len(self.buffer) // SCORE_FRAMES)][:SCORE_FRAMES]
         saved = self._snapshot()
-        best_cost, best = float("inf"), saved
-        for turn in (0.0, *HEADING_TURNS_DEG):
+        # the current state first, in full; the other candidates then score its most
+        # costly frames first, so that a worse one passes the bound sooner (the order
+        # only decides where scoring stops: a full score is summed in buffer order)
+        first = np.zeros(len(probe))
+        best_cost = self._score(probe, -0.0, costs_out=first)
+        best, order = self._snapshot(), np.argsort(-first, kind="stable")
+        for turn in HEADING_TURNS_DEG:
             self._restore(saved)
-            if turn:
-                self._turn_mount(turn)
-            cost = self._score(probe, -turn, bound=best_cost)
+            self._turn_mount(turn)
+            cost = self._score(probe, -turn, bound=best_cost, order=order)
             if cost < best_cost:
                 best_cost, best = cost, self._snapshot()
         for free in frees:
             self._restore(saved)
             self._set_state(free)
-            cost = self._score(probe, bound=best_cost)
+            cost = self._score(probe, bound=best_cost, order=order)
             if cost < best_cost:
                 best_cost, best = cost, self._snapshot()
         self._restore(best)
@@ -77,7 +81,12 @@ class RestartCandidates:
         self.lin = -self.info @ self.prior_mean
 
     def _score(
-        self, frames, theta_shift_deg: float | None = None, bound: float = float("inf")
+        self,
+        frames,
+        theta_shift_deg: float | None = None,
+        bound: float = float("inf"),
+        order=None,
+        costs_out: np.ndarray | None = None,
     ) -> float:
         """Robust cost (px^2) of the given buffered frames fitted at the current state.
 
@@ -85,22 +94,34 @@ class RestartCandidates:
         much (the state's mount axis was turned the other way); else from its own VPs.
         Stops at the first frame that takes the sum past ``bound`` (a better candidate's
         cost; every term is >= 0, so the winner is the same) and returns that partial
-        sum: a restart scored all ten candidates in full and cost ~100 ms.
+        sum: a restart scored all ten candidates in full and cost ~100 ms.  ``order``:
+        the frames' indices in the order to score them (default: as given); a full
+        score is the same sum either way, added up in the frames' own order.
+        ``costs_out``: filled with each frame's cost (a full score only).
         """
-        cost, last = 0.0, self.last
+        prior, last = 0.0, self.last
         if self.placement is not None:  # the installed offset's prior, in the same units
             p = self.placement
-            cost += ((self.s[6] - p.left_of_arm_m) / p.tolerance_m) ** 2
+            prior = ((self.s[6] - p.left_of_arm_m) / p.tolerance_m) ** 2
         self.last = None  # not from a neighbour's answer
-        for obs, fit, _ in frames:
-            if cost >= bound:
-                break
+        costs, partial = [0.0] * len(frames), prior
+        for i in range(len(frames)) if order is None else order:
+            if partial >= bound:
+                self.last = last
+                return partial
+            obs, fit, _ = frames[i]
             if theta_shift_deg is None:
-                cost += self._solve_local(obs).lsq.cost
+                costs[i] = self._solve_local(obs).lsq.cost
             else:
                 warm = replace(fit, rack_angle_deg=fit.rack_angle_deg + theta_shift_deg)
-                cost += self._solve_local(obs, warm).lsq.cost
+                costs[i] = self._solve_local(obs, warm).lsq.cost
+            partial += costs[i]
         self.last = last
+        if costs_out is not None:
+            costs_out[:] = costs
+        cost = prior
+        for c in costs:  # in the frames' own order, as ever
+            cost += c
         return cost
 
     def _snapshot(self):
