@@ -155,8 +155,8 @@ class FrameGates:
         rest.  Such frames are racks mostly hidden, their hidden points left out by the
         visibility stage (seed 3614, 52.5 s: four points, two of them 18 px off, a fit
         leaving 7 px RMS answered 7.6 deg off; README, Pipeline).  Refusing only fits
-        over 1.5 x or 3 x the doubt threshold was tried on six caches: the same figures
-        at 1.5 x, the 7.6 deg frame answered at 3 x."""
+        over 1.5 x or 3 x the doubt threshold was tried on six caches: nearly the same
+        figures at 1.5 x, the 7.6 deg frame answered at 3 x."""
         if obs.visible[2:].sum() <= MIN_CUBOID_INLIERS:
             raise GeometryDegenerate(
                 "inconsistent_keypoints",
