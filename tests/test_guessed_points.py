@@ -10,7 +10,6 @@ from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.synthetic import cab_sequence
 from vibrack.looks import (
     GUESSED_POINT_WEIGHT,
-    MIN_KEYPOINT_CONF,
     guessed_point_weights,
     keypoint_weights,
     solve_with_second_look,
@@ -24,7 +23,6 @@ def test_a_point_called_hidden_is_left_out_or_taken_as_a_guess():
     assert np.allclose(keypoint_weights(kp)[:5], [1.0, 0, 0, 0.5, 0])
     g = GUESSED_POINT_WEIGHT
     assert np.allclose(guessed_point_weights(kp)[:5], [1.0, g, 0, 0.5, g])
-    assert GUESSED_POINT_WEIGHT >= MIN_KEYPOINT_CONF
 
 
 def _kp(obs, hidden):

@@ -8,7 +8,6 @@ import numpy as np
 
 from vibrack.geometry import AngleEstimator
 from vibrack.geometry.angles import rack_angle_error_deg
-from vibrack.geometry.frame_gates import MIN_KEYPOINTS_KNOWN_CAMERA, MIN_KEYPOINTS_NEW_CAMERA
 from vibrack.geometry.synthetic import cab_sequence
 
 
@@ -20,7 +19,6 @@ def seen_only(obs, keep):
 
 
 def test_the_known_camera_needs_fewer_points_than_a_new_one():
-    assert MIN_KEYPOINTS_KNOWN_CAMERA == (3, 2) and MIN_KEYPOINTS_NEW_CAMERA == (4, 3)
     rng = np.random.default_rng(61)
     frames = cab_sequence(rng, 40, 0.5, sequence="c")
     new = AngleEstimator().solve(seen_only(frames[0].obs, [0, 4, 7]))

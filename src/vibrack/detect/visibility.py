@@ -31,7 +31,6 @@ from vibrack.detect.onnx_detector import DetectorError, open_session
 from vibrack.detect.refine import (
     MIN_CONFIDENCE,
     PATCH_FRACTION_KEY,
-    PATCH_PX,
     cut_patches,
     patch_side_px,
     to_blob,
@@ -105,6 +104,3 @@ class VisibilityStage:
         judged = np.isfinite(p)
         kp[judged, 2] *= np.maximum(p[judged], MIN_VISIBLE_PROB)
         return kp
-
-
-__all__ = ["PATCH_PX", "VisibilityStage", "is_visibility_stage"]

@@ -36,7 +36,7 @@ from vibrack.detect.refine_train import (
     load_split,
     photometric,
 )
-from vibrack.detect.visibility import STAGE_KEY
+from vibrack.detect.visibility import STAGE_KEY, VISIBILITY_STAGE
 from vibrack.rack import NUM_KEYPOINTS
 
 #: the stage's patch: the fine refiner stage's (0.16 x the box side)
@@ -112,6 +112,9 @@ def train_visibility(
     v_blob = torch.from_numpy(to_blob(vP))
     net = build_net(outputs=NUM_KEYPOINTS)
     opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
+    # the schedule's length estimated from the first 50 frames' patches, with 10 steps an
+    # epoch to spare (the schedule must not run out); it draws from ``rng``, so the
+    # shipped stage's command gives the shipped stage only with it left as it is
     P0, *_ = make_visibility_samples(train[:50], rng, samples_per_point, flip_idx, augment=True)
     steps_per_epoch = int(np.ceil(len(P0) * len(train) / 50 / batch)) + 10
     sched = torch.optim.lr_scheduler.OneCycleLR(
@@ -175,5 +178,9 @@ def export_visibility(net, out: Path) -> Path:
     """ONNX export: patches (n, 3, 64, 64) -> logits (n, 10), with the patch fraction and
     ``stage: visibility`` in the model's metadata."""
     return export_refiner(
-        net, out, PATCH_FRACTION, output_name="visible_logits", metadata={STAGE_KEY: "visibility"}
+        net,
+        out,
+        PATCH_FRACTION,
+        output_name="visible_logits",
+        metadata={STAGE_KEY: VISIBILITY_STAGE},
     )

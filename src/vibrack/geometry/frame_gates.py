@@ -33,8 +33,10 @@ from vibrack.keypoints import RackObservation
 #: and once it is known: then a frame is four unknowns (theta and the rack's
 #: translation), and three points leave two to check the fit with.  With the
 #: visibility stage leaving out hidden points, a rack mostly hidden behind the machine
-#: often has three seen; answering those at the known camera took the caches' refusals
-#: of racks in sight of 3 points down and no worst frame up (README, Pipeline)
+#: often has three seen: on the caches of 6925, 3468, 6802 and 4711 (replayed with the
+#: stage, before the unchecked-fit gate and the last resort) the refusals went from
+#: 2.78 / 0.83 / 1.39 / 0.83 % to 1.67 / 0.56 / 0.56 / 0.56 %, the worst frames 4.40 /
+#: 0.65 / 2.10 / 10.39 deg to 4.47 / 0.65 / 2.10 / 3.44
 MIN_KEYPOINTS_NEW_CAMERA = (4, 3)
 MIN_KEYPOINTS_KNOWN_CAMERA = (3, 2)
 #: keypoints that no rigid rack explains: when even the free single-frame fit (own
