@@ -34,7 +34,7 @@ def _kp(obs, hidden):
 def test_a_camera_starts_from_guesses_and_then_leaves_them_out():
     """A camera's first frame with its mount points called hidden cannot start from the
     seen points alone (missing_keypoints); it is answered from the guesses.  Once the
-    camera is known a frame with two seen points is refused, not answered from guesses."""
+    camera is known a frame with one seen cuboid point is refused, not answered from guesses."""
     frames = cab_sequence(np.random.default_rng(71), 40, 0.5, sequence="c")
     est = AngleEstimator()
     W, H = frames[0].obs.image_size
@@ -52,7 +52,7 @@ def test_a_camera_starts_from_guesses_and_then_leaves_them_out():
     assert est.camera_known("c")
     assert abs(rack_angle_error_deg(r.angle_deg, frames[29].angle_deg)) < 2.0
     late, _ = solve_with_second_look(
-        est, _kp(frames[30].obs, [0, 1, 2, 3, 4, 5, 6, 7]), Frame(30, frames[30].obs.t, image),
+        est, _kp(frames[30].obs, [2, 3, 4, 5, 6, 7, 8]), Frame(30, frames[30].obs.t, image),
         sequence="c",
     )  # fmt: skip
     assert late.reason == "missing_keypoints"

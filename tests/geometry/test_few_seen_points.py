@@ -1,5 +1,5 @@
 """Frames with few seen points (the visibility stage leaves hidden ones out): answered
-from three points once the camera is known, never before; a doubtful fit of too few
+from two cuboid points once the camera is known, never before; a doubtful fit of too few
 points to check is refused rather than answered."""
 
 from dataclasses import replace
@@ -29,10 +29,16 @@ def test_the_known_camera_needs_fewer_points_than_a_new_one():
     three = est.solve(seen_only(frames[30].obs, [0, 4, 7]))  # one mount point, two cuboid
     assert three.ok, three.message
     assert abs(rack_angle_error_deg(three.angle_deg, frames[30].angle_deg)) < 2.0
-    two = est.solve(seen_only(frames[31].obs, [4, 7]))
-    assert two.reason == "missing_keypoints" and "at least 3 keypoints" in two.message
-    one_on_cuboid = est.solve(seen_only(frames[32].obs, [0, 1, 7]))
-    assert one_on_cuboid.reason == "missing_keypoints"
+    for i, keep in ((31, [4, 7]), (32, [6, 9]), (33, [2, 3])):  # two on the cuboid
+        two = est.solve(seen_only(frames[i].obs, keep))
+        assert two.ok, (keep, two.message)
+        assert abs(rack_angle_error_deg(two.angle_deg, frames[i].angle_deg)) < 2.0, keep
+    # the mount points do not turn with theta: with one cuboid point nothing checks it
+    for i, keep in ((34, [0, 1]), (35, [0, 1, 7]), (36, [7])):
+        few = est.solve(seen_only(frames[i].obs, keep))
+        assert few.reason == "missing_keypoints" and "2 keypoints on the cuboid" in few.message, (
+            keep
+        )
 
 
 def test_a_doubtful_fit_of_too_few_points_to_check_is_refused():

@@ -30,15 +30,19 @@ from vibrack.geometry.robust_method import solve_single_frame
 from vibrack.keypoints import RackObservation
 
 #: keypoints a frame needs (in all, on the cuboid) while the camera is being found,
-#: and once it is known: then a frame is four unknowns (theta and the rack's
-#: translation), and three points leave two to check the fit with.  With the
-#: visibility stage leaving out hidden points, a rack mostly hidden behind the machine
-#: often has three seen: on the caches of 6925, 3468, 6802 and 4711 (replayed with the
-#: stage, before the unchecked-fit gate and the last resort) the refusals went from
-#: 2.78 / 0.83 / 1.39 / 0.83 % to 1.67 / 0.56 / 0.56 / 0.56 %, the worst frames 4.40 /
-#: 0.65 / 2.10 / 10.39 deg to 4.47 / 0.65 / 2.10 / 3.44
+#: and once it is known: then a frame is three unknowns (theta and the rack origin's two
+#: coordinates in the arm plane), and two cuboid points leave one to check the fit
+#: with.  The mount points do not turn with theta: with them and a single cuboid point
+#: nothing checks theta, and such frames were answered 2.5 and 12.1 deg off (seed 6802,
+#: a truly hidden junction called seen, 6-24 px off).  With the visibility stage
+#: leaving out hidden points, a rack mostly hidden behind the machine often has only
+#: two or three junctions seen.  (3, 2) against the old (4, 3), on the caches of 6925,
+#: 3468, 6802 and 4711 (replayed with the stage, before the unchecked-fit gate and the
+#: last resort): refusals 2.78 / 0.83 / 1.39 / 0.83 % -> 1.67 / 0.56 / 0.56 / 0.56 %,
+#: worst frames 4.40 / 0.65 / 2.10 / 10.39 deg -> 4.47 / 0.65 / 2.10 / 3.44; (2, 2)
+#: against (3, 2): README, Pipeline (Hidden junctions).
 MIN_KEYPOINTS_NEW_CAMERA = (4, 3)
-MIN_KEYPOINTS_KNOWN_CAMERA = (3, 2)
+MIN_KEYPOINTS_KNOWN_CAMERA = (2, 2)
 #: keypoints that no rigid rack explains: when even the free single-frame fit (own
 #: camera) leaves an RMS above this share of the keypoints' extent in the image, the
 #: frame is refused (``inconsistent_keypoints``), not fused.  A rack hidden behind the
@@ -146,9 +150,12 @@ class FrameGates:
         )
         vis = obs.visible
         if vis.sum() < least or vis[2:].sum() < on_cuboid:
-            raise GeometryDegenerate(
-                "missing_keypoints", f"need at least {least} keypoints, {on_cuboid} on the cuboid"
+            need = (
+                f"{least} keypoints, {on_cuboid} on the cuboid"
+                if least > on_cuboid
+                else (f"{on_cuboid} keypoints on the cuboid")
             )
+            raise GeometryDegenerate("missing_keypoints", f"need at least {need}")
 
     def _refuse_unchecked(self, obs: RackObservation, fit: RackPoseFit) -> None:
         """Raise ``inconsistent_keypoints`` for a doubtful frame at the known camera with
