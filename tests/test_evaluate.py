@@ -116,3 +116,24 @@ def test_failures_with_the_rack_in_sight_leave_out_the_mostly_hidden_frames():
     r = table1(res, 1)[-1]["robust"]
     assert r["failure_rate"] == pytest.approx(2 / 8)
     assert r["failure_rate_in_sight"] == pytest.approx(1 / 7)
+
+
+def test_refusals_are_broken_down_by_how_much_of_the_rack_was_in_sight():
+    """Each refused frame falls in the band of its simulator count of keypoints out of
+    sight, with its reason; answered frames count in ``frames`` only."""
+    from vibrack.evaluate.run import FrameScore, RunResult, refusals_by_sight
+
+    res = RunResult()
+    cases = [(10.0, 0, None), (None, 4, "inconsistent_keypoints"), (10.0, 6, None),
+             (None, 7, "missing_keypoints"), (None, 10, "no_rack"), (None, 9, "no_rack"),
+             (None, None, "no_rack")]  # fmt: skip
+    for k, (angle, hidden, reason) in enumerate(cases):
+        res.frames.append(
+            FrameScore(0, k / 2, "move", 1, 10.0, angle, None, angle, None, reason, None, hidden)
+        )
+    bands = refusals_by_sight(res)
+    assert [b["hidden"] for b in bands] == ["0-5", "6-7", "8-10"]
+    assert [(b["frames"], b["refused"]) for b in bands] == [(2, 1), (2, 1), (2, 2)]
+    assert bands[0]["reasons"] == {"inconsistent_keypoints": 1}
+    assert bands[1]["reasons"] == {"missing_keypoints": 1}
+    assert bands[2]["reasons"] == {"no_rack": 2}

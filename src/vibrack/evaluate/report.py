@@ -19,6 +19,7 @@ from vibrack.evaluate.run import (
     RunResult,
     abs_err_deg,
     fps_study,
+    refusals_by_sight,
     table1,
     table2,
 )
@@ -45,6 +46,7 @@ def write_report(
     # refused frames looked at again mirrored: answered from it / refused again
     looks = {k: sum(f.second_look == k for f in result.frames) for k in ("answered", "refused")}
     start_up = start_up_summary(result.frames)
+    by_sight = refusals_by_sight(result)
     total = t1[-1]
     lines = [
         f"# {title}",
@@ -78,6 +80,18 @@ def write_report(
         f"keypoints hidden left out): {100 * total['robust']['failure_rate_in_sight']:.1f} %. "
         "Refused frames looked at again mirrored (the detector's second look): "
         f"{looks['answered']} answered, {looks['refused']} refused again.",
+        "",
+        "Robust refusals by how much of the rack was in sight (the simulator's count of its "
+        "10 keypoints hidden or outside the image):",
+        "",
+        "| keypoints out of sight | frames | refused | why |",
+        "|---|---|---|---|",
+        *(
+            f"| {b['hidden']} | {b['frames']} | {b['refused']} | "
+            + (", ".join(f"{k} {v}" for k, v in b["reasons"].items()) or "–")
+            + " |"
+            for b in by_sight
+        ),
         "",
         "Camera start-ups (a camera's first frames, answered again once its camera was known: "
         f"`vibrack.geometry.start_up`): {start_up['frames']} frames, max error "
@@ -162,6 +176,7 @@ def write_report(
         "angle_min_abs_err_deg": r["min"],
         "failure_rate": r["failure_rate"],
         "failure_rate_in_sight": r["failure_rate_in_sight"],
+        "refusals_by_sight": by_sight,
         "frames": total["frames"],
         "second_looks": looks,
         "start_up": start_up,

@@ -151,6 +151,37 @@ def rack_mostly_hidden(f: FrameScore) -> bool:
     return f.hidden_keypoints is not None and f.hidden_keypoints >= RACK_HIDDEN_AT
 
 
+#: bands of the simulator's count of keypoints out of sight, for the refusals' breakdown:
+#: the rack in sight (below RACK_HIDDEN_AT), mostly hidden, and at most two junctions
+#: in sight (a known camera needs two cuboid points: ``geometry.frame_gates``)
+SIGHT_BANDS = ((0, RACK_HIDDEN_AT - 1), (RACK_HIDDEN_AT, 7), (8, 10))
+
+
+def refusals_by_sight(result: RunResult) -> list[dict]:
+    """The robust solver's refusals per band of SIGHT_BANDS: for each band, ``hidden``
+    ("0-5" ...), ``frames``, ``refused`` and ``reasons`` (reason -> count).  Frames
+    without a simulator count (``hidden_keypoints`` None) are in no band."""
+    rows = []
+    for lo, hi in SIGHT_BANDS:
+        fs = [
+            f for f in result.frames
+            if f.hidden_keypoints is not None and lo <= f.hidden_keypoints <= hi
+        ]  # fmt: skip
+        refused = [f for f in fs if f.robust_deg is None]
+        reasons: dict[str, int] = {}
+        for f in refused:
+            reasons[f.reason or "unknown"] = reasons.get(f.reason or "unknown", 0) + 1
+        rows.append(
+            {
+                "hidden": f"{lo}-{hi}",
+                "frames": len(fs),
+                "refused": len(refused),
+                "reasons": dict(sorted(reasons.items())),
+            }
+        )
+    return rows
+
+
 def abs_err_deg(est, truth):
     return abs(float(rack_angle_error_deg(est, truth)))
 
