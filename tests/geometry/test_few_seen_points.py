@@ -1,6 +1,6 @@
 """Frames with few seen points (the visibility stage leaves hidden ones out): answered
 from two cuboid points once the camera is known, never before; a doubtful fit of too few
-points to check is refused rather than answered."""
+points to check is refused rather than answered, unless one point alone is off."""
 
 from dataclasses import replace
 
@@ -66,3 +66,25 @@ def _offsets(points):
     off = np.zeros((10, 2))
     off[points] = [18.0, -12.0]
     return off
+
+
+def test_one_point_off_among_few_is_left_out():
+    """Five seen points, one of them 18 px off: leaving each out in turn, only that one
+    leaves a clean fit, so the frame is answered without it; with four seen points none
+    can be left out (four must remain) and the same frame is refused."""
+    rng = np.random.default_rng(63)
+    frames = cab_sequence(rng, 40, 0.5, sequence="c")
+    est = AngleEstimator()
+    for fr in frames[:30]:
+        assert est.solve(fr.obs).ok
+    for i, keep, answered in ((30, [0, 1, 2, 3, 6], True), (31, [0, 2, 3, 6], False)):
+        obs = frames[i].obs
+        xy = obs.xy.copy()
+        xy[3] += np.array([18.0, -12.0])
+        r = est.solve(seen_only(replace(obs, xy=xy), keep))
+        if answered:
+            assert r.ok, r.message
+            assert r.outlier_keypoints == [4]  # numbered from 1
+            assert abs(rack_angle_error_deg(r.angle_deg, frames[i].angle_deg)) < 2.0
+        else:
+            assert r.reason == "inconsistent_keypoints", r.message

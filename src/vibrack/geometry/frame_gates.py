@@ -160,8 +160,9 @@ class FrameGates:
     def _refuse_unchecked(self, obs: RackObservation, fit: RackPoseFit) -> None:
         """Raise ``inconsistent_keypoints`` for a doubtful frame at the known camera with
         too few cuboid points for the outlier step to leave one out (it keeps
-        ``outliers.MIN_CUBOID_INLIERS``): its far-off points cannot be told from the
-        rest.  Such frames are racks mostly hidden, their hidden points left out by the
+        ``outliers.MIN_CUBOID_INLIERS``) and no single point whose removal alone cleans
+        the fit (``outliers.fit_level_without_one``): its far-off points cannot be told
+        from the rest.  Such frames are racks mostly hidden, their hidden points left out by the
         visibility stage (seed 3614, 52.5 s: four points, two of them 18 px off, a fit
         leaving 7 px RMS answered 7.6 deg off; README, Pipeline).  Refusing only fits
         over 1.5 x or 3 x the doubt threshold was tried on six caches: nearly the same

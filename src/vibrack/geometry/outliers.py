@@ -168,3 +168,55 @@ def fit_level_without_outliers(
     if ratio > MAX_SCORE_RATIO and not clean:
         return first, ()  # not clearly better than every point: keep them all
     return fit, tuple(dropped)
+
+
+#: leaving one point out of a frame too few cuboid points for the faces above: at
+#: least this many points, this many on the cuboid, must remain (three unknowns: four
+#: points leave five residuals to check the fit with, two cuboid points fix theta)
+ONE_OUT_MIN_POINTS = 4
+ONE_OUT_MIN_CUBOID = 2
+#: ... and the point must stand out: leaving out any other one leaves more than this
+#: multiple of the best RMS (floored at ONE_OUT_RMS_FLOOR_PX, the fits' own noise)
+ONE_OUT_UNIQUE_FACTOR = 2.0
+ONE_OUT_RMS_FLOOR_PX = 0.5
+
+
+def fit_level_without_one(
+    obs: RackObservation,
+    dims: RackDimensions,
+    cam: Intrinsics,
+    mount_R: np.ndarray,
+    arm_plane_offset_m: float,
+    first: RackPoseFit,
+    clean_rms_px: float,
+    loss: Loss = 3.0,
+) -> tuple[RackPoseFit, tuple[int, ...]]:
+    """The level fit of a frame with too few cuboid points for
+    :func:`fit_level_without_outliers` (MIN_CUBOID_INLIERS or fewer: a rack mostly
+    hidden, its hidden junctions left out by the visibility stage, one seen point
+    placed well off), without the one point that explains the doubt.
+
+    Each seen point is left out in turn (keeping ONE_OUT_MIN_POINTS, ONE_OUT_MIN_CUBOID
+    on the cuboid) and the rest refitted at the known camera from ``first``.  The best
+    is taken when it fits within ``clean_rms_px`` and every other choice leaves more
+    than ONE_OUT_UNIQUE_FACTOR x its RMS: one point, and only that one, is off.  Two
+    points off leave no clean choice, and the frame stays doubtful (``frame_gates``).
+
+    Returns:
+        (fit, (k,)) with k the 0-based index left out, or ``(first, ())``.
+    """
+    tries: list[tuple[float, int, RackPoseFit]] = []
+    for k in np.flatnonzero(obs.visible):
+        rest = without_points(obs, (int(k),))
+        if rest.visible.sum() < ONE_OUT_MIN_POINTS or rest.visible[2:].sum() < ONE_OUT_MIN_CUBOID:
+            continue
+        fit = _refit(rest, dims, cam, mount_R, arm_plane_offset_m, first, loss)
+        tries.append((fit.rms_px, int(k), fit))
+    if not tries:
+        return first, ()
+    tries.sort(key=lambda t: t[0])
+    rms, k, fit = tries[0]
+    runner_up = tries[1][0] if len(tries) > 1 else float("inf")
+    if rms > clean_rms_px or runner_up <= ONE_OUT_UNIQUE_FACTOR * max(rms, ONE_OUT_RMS_FLOOR_PX):
+        return first, ()
+    return fit, (k,)

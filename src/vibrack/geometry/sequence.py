@@ -40,7 +40,12 @@ from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
 from vibrack.geometry.frame_gates import RECENT_RMS_FRAMES, FrameGates
 from vibrack.geometry.least_squares import CauchyLoss, robust_weights, rodrigues_batch
-from vibrack.geometry.outliers import fit_level_without_outliers, without_points
+from vibrack.geometry.outliers import (
+    MIN_CUBOID_INLIERS,
+    fit_level_without_one,
+    fit_level_without_outliers,
+    without_points,
+)
 from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level, rot_z_batch
 from vibrack.geometry.restart import RESTART_WINDOW, RestartCandidates
 from vibrack.geometry.robust_method import (
@@ -232,6 +237,12 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
             obs, self.dims, self.camera, self.mount_rotation,
             self.arm_plane_offset_m, fit, FIT_LOSS,
         )  # fmt: skip
+        if not dropped and obs.visible[2:].sum() <= MIN_CUBOID_INLIERS:
+            # too few cuboid points for the faces: one point alone may be off
+            trimmed, dropped = fit_level_without_one(
+                obs, self.dims, self.camera, self.mount_rotation,
+                self.arm_plane_offset_m, fit, self.check_rms_px, FIT_LOSS,
+            )  # fmt: skip
         if not dropped or trimmed.rms_px > MAX_FUSE_RMS_PX:
             return obs, fit, ()
         return without_points(obs, dropped), trimmed, dropped
