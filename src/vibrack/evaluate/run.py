@@ -16,6 +16,7 @@ the rotator joint:
 from __future__ import annotations
 
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -168,9 +169,7 @@ def refusals_by_sight(result: RunResult) -> list[dict]:
             if f.hidden_keypoints is not None and lo <= f.hidden_keypoints <= hi
         ]  # fmt: skip
         refused = [f for f in fs if f.robust_deg is None]
-        reasons: dict[str, int] = {}
-        for f in refused:
-            reasons[f.reason or "unknown"] = reasons.get(f.reason or "unknown", 0) + 1
+        reasons = Counter(f.reason or "unknown" for f in refused)
         rows.append(
             {
                 "hidden": f"{lo}-{hi}",

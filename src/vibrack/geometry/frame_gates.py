@@ -150,11 +150,9 @@ class FrameGates:
         )
         vis = obs.visible
         if vis.sum() < least or vis[2:].sum() < on_cuboid:
-            need = (
-                f"{least} keypoints, {on_cuboid} on the cuboid"
-                if least > on_cuboid
-                else (f"{on_cuboid} keypoints on the cuboid")
-            )
+            need = f"{least} keypoints, {on_cuboid} on the cuboid"
+            if least == on_cuboid:
+                need = f"{on_cuboid} keypoints on the cuboid"
             raise GeometryDegenerate("missing_keypoints", f"need at least {need}")
 
     def _refuse_unchecked(self, obs: RackObservation, fit: RackPoseFit) -> None:
@@ -162,8 +160,8 @@ class FrameGates:
         too few cuboid points for the outlier step to leave one out (it keeps
         ``outliers.MIN_CUBOID_INLIERS``) and no single point whose removal alone cleans
         the fit (``outliers.fit_level_without_one``): its far-off points cannot be told
-        from the rest.  Such frames are racks mostly hidden, their hidden points left out by the
-        visibility stage (seed 3614, 52.5 s: four points, two of them 18 px off, a fit
+        from the rest.  Such frames are racks mostly hidden, their hidden points left out
+        by the visibility stage (seed 3614, 52.5 s: four points, two of them 18 px off, a fit
         leaving 7 px RMS answered 7.6 deg off; README, Pipeline).  Refusing only fits
         over 1.5 x or 3 x the doubt threshold was tried on six caches: nearly the same
         figures at 1.5 x, the 7.6 deg frame answered at 3 x."""

@@ -172,7 +172,9 @@ def fit_level_without_outliers(
 
 #: leaving one point out of a frame too few cuboid points for the faces above: at
 #: least this many points, this many on the cuboid, must remain (three unknowns: four
-#: points leave five residuals to check the fit with, two cuboid points fix theta)
+#: points leave five residuals to check the fit with, two cuboid points fix theta: the
+#: known camera's own rule, ``frame_gates.MIN_KEYPOINTS_KNOWN_CAMERA``, which imports
+#: this module)
 ONE_OUT_MIN_POINTS = 4
 ONE_OUT_MIN_CUBOID = 2
 #: ... and the point must stand out: leaving out any other one leaves more than this
