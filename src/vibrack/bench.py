@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from vibrack.datasets.yolo import sequence_of
+from vibrack.detect.quantize import is_quantized
 from vibrack.detect.runtime import rack_detector
 from vibrack.pipeline import AnglePipeline, detector_keypoints
 from vibrack.sources import Frame
@@ -172,6 +173,8 @@ def bench(
         "ours_fps_passes": ours,
         "solver_ms": _time_solver(seen),
         "model_input_px": detector.size,
+        "pose_model": Path(onnx_path).name,
+        "pose_model_8bit": is_quantized(onnx_path),
         "refiner": refiner is not None,
         "threads": threads,
         "machine": f"{platform.machine()}, {os.cpu_count()} cores",

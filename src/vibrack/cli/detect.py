@@ -8,7 +8,15 @@ from typing import Annotated
 
 import typer
 
-from vibrack.cli.core import DEFAULT_REFINER, REFINER_HELP, app, fail, refiner_path, user_errors
+from vibrack.cli.core import (
+    DEFAULT_POSE,
+    DEFAULT_REFINER,
+    REFINER_HELP,
+    app,
+    fail,
+    refiner_path,
+    user_errors,
+)
 
 
 @app.command()
@@ -113,12 +121,42 @@ def export(
     typer.echo(f"exported: {path}")
 
 
+@app.command()
+def quantize(
+    weights: Annotated[Path, typer.Argument(help="an exported pose model .onnx (vibrack export)")],
+    data: Annotated[
+        Path, typer.Option(help="a vibrack simulate folder: its labelled frames calibrate")
+    ],
+    out: Annotated[Path, typer.Option(help="the 8-bit model to write (.onnx)")],
+    frames: Annotated[int, typer.Option(help="calibration frames, spread over the folder")] = 64,
+) -> None:
+    """Write the pose model's 8-bit form (ONNX Runtime static quantization, the detect
+    head kept in float; ``detect/quantize.py``); check it with vibrack evaluate-detector."""
+    if not weights.is_file():
+        fail(f"{weights}: no such model file (export one with vibrack export)")
+    if frames < 1:
+        fail(f"--frames {frames}: give at least one calibration frame")
+    with user_errors("quantizing needs the detector extra: pip install -e '.[detect]'"):
+        from rich.progress import Progress
+
+        from vibrack.detect.quantize import WHOLE_FRAME_EVERY, quantize_pose_model
+
+        with Progress() as progress:
+            total = frames + -(-frames // WHOLE_FRAME_EVERY)
+            task = progress.add_task("calibrating", total=total)
+            done = quantize_pose_model(
+                weights, data, out, frames, progress=lambda i: progress.update(task, completed=i)
+            )
+    typer.echo(
+        f"wrote {done['out']}: calibrated on {done['calibration_inputs']} inputs from "
+        f"{done['frames']} frames, {done['head_nodes_in_float']} head nodes left in float"
+    )
+
+
 @app.command("evaluate-detector")
 def evaluate_detector(
     data: Annotated[Path, typer.Option(help="data set folder (with data.yaml) or its data.yaml")],
-    weights: Annotated[Path, typer.Option(help=".onnx or .pt weights")] = Path(
-        "weights/rack_pose.onnx"
-    ),
+    weights: Annotated[Path, typer.Option(help=".onnx or .pt weights")] = Path(DEFAULT_POSE),
     imgsz: Annotated[int, typer.Option(help="export size for a .pt")] = 640,
     threads: Annotated[int, typer.Option(help="ONNX Runtime threads")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,

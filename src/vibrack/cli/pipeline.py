@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from vibrack.cli.core import (
+    DEFAULT_POSE,
     DEFAULT_REFINER,
     REFINER_HELP,
     app,
@@ -25,7 +26,7 @@ def estimate(
     source: Annotated[
         str, typer.Argument(help="video file, image folder, rtsp:// / http:// URL or camera index")
     ],
-    weights: Annotated[Path, typer.Option(help="ONNX pose model")] = Path("weights/rack_pose.onnx"),
+    weights: Annotated[Path, typer.Option(help="ONNX pose model")] = Path(DEFAULT_POSE),
     fps: Annotated[
         float | None, typer.Option(help="site rate: process this many frames per second")
     ] = None,
@@ -91,7 +92,7 @@ def evaluate(
     runs: Annotated[int, typer.Option(help="validation runs (the paper has three)")] = 3,
     seconds: Annotated[float, typer.Option(help="simulated seconds per run")] = 60.0,
     weights: Annotated[
-        Path | None, typer.Option(help="ONNX pose model (default weights/rack_pose.onnx)")
+        Path | None, typer.Option(help="ONNX pose model (default weights/rack_pose_int8.onnx)")
     ] = None,
     oracle_keypoints: Annotated[
         bool, typer.Option("--oracle-keypoints", help="the ablation: exact keypoints, no detector")
@@ -114,7 +115,7 @@ def evaluate(
     ] = False,
 ) -> None:
     """The paper's Tables 1-2 and Figures 12, 17 on simulated runs, through the full pipeline."""
-    weights = weights or Path("weights/rack_pose.onnx")
+    weights = weights or Path(DEFAULT_POSE)
     if not oracle_keypoints and not weights.is_file():
         fail(
             f"{weights}: no such model (give --weights, or --oracle-keypoints for the geometry alone)"
@@ -176,7 +177,7 @@ def bench_cmd(
     images: Annotated[
         Path, typer.Option(help="folder of frames (e.g. a simulated data set's images)")
     ],
-    weights: Annotated[Path, typer.Option(help="ONNX pose model")] = Path("weights/rack_pose.onnx"),
+    weights: Annotated[Path, typer.Option(help="ONNX pose model")] = Path(DEFAULT_POSE),
     pt: Annotated[
         Path | None,
         typer.Option(help="the same model's .pt, to time Ultralytics' predict beside ours"),
@@ -210,12 +211,13 @@ def bench_cmd(
 
     typer.echo("| pipeline | frames/s (median) | each pass |\n|---|---|---|")
     typer.echo(
-        f"| vibrack (decode, track-and-crop ONNX{', refiner' if out['refiner'] else ''}, "
+        f"| vibrack (decode, track-and-crop ONNX {out['pose_model']}"
+        f"{' (8-bit)' if out['pose_model_8bit'] else ''}{', refiner' if out['refiner'] else ''}, "
         f"fused solver, filter) | {out['ours_fps']:.1f} | {each('ours_fps_passes')} |"
     )
     if "ultralytics_predict_fps" in out:
         typer.echo(
-            "| Ultralytics predict, same weights (decode, detect) | "
+            f"| Ultralytics predict, same weights ({pt.name}, float; decode, detect) | "
             f"{out['ultralytics_predict_fps']:.1f} | {each('ultralytics_predict_fps_passes')} |"
         )
         typer.echo(

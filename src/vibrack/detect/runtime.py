@@ -2,7 +2,8 @@
 track-and-crop, optional keypoint refiner.  One place, so the CLI, the demo, the
 evaluation, the benchmark and the vehicle terminal all run the same detector.
 
-The shipped defaults are ``weights/rack_pose.onnx`` and the two refiner stages
+The shipped defaults are ``weights/rack_pose_int8.onnx`` (the pose model's 8-bit form,
+``vibrack.detect.quantize``; its float form ``weights/rack_pose.onnx``) and the two refiner stages
 ``weights/rack_refine.onnx`` (coarse) then ``weights/rack_refine_fine.onnx`` (fine;
 ``vibrack.detect.refine``, Stages), then the visibility stage
 ``weights/rack_visibility.onnx`` (``vibrack.detect.visibility``: which points are seen).  A refiner is given as one file, a sequence of files
@@ -20,7 +21,10 @@ from vibrack.detect.refine import ITERATIONS, RefinedRackDetector, RefinerCascad
 from vibrack.detect.tracker import TrackedRackDetector
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[3] / "weights"
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
+#: the pose model as the pipeline runs it: 8-bit (quantize.py; README, Detector)
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "rack_pose_int8.onnx"
+#: the same trained model in float, as exported (``vibrack export``)
+FLOAT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
 DEFAULT_REFINER: tuple[Path, ...] = (
     WEIGHTS_DIR / "rack_refine.onnx",
     WEIGHTS_DIR / "rack_refine_fine.onnx",

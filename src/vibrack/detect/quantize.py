@@ -1,0 +1,191 @@
+"""The pose model in 8-bit integers: the same trained weights, run about a third faster.
+
+ONNX Runtime runs a convolution network's 8-bit form (``QLinearConv``, 8-bit weights and
+activations) faster than its float form on a CPU, and most of a frame's time is the pose
+model (README, Pipeline: speed).  :func:`quantize_pose_model` makes that form of an
+exported model (``vibrack export``) with ONNX Runtime's static quantization:
+
+- weights int8 per output channel, activations uint8 per tensor, their ranges taken from
+  calibration inputs made as the run-time detector makes them (``calibration_inputs``:
+  the square crop around the rack that track-and-crop feeds the model, and the whole
+  frame letterboxed that it feeds when it has no track);
+- the detect head's (``/model.23/``, the last layer of the yolov8-pose YAML) last
+  convolution of each branch and its decoding left in float (``float_head_nodes``): its
+  one output tensor holds box coordinates in pixels (0-256) beside scores in [0, 1], and
+  one 8-bit scale over both rounds every score to 0 (tried: the whole graph quantized
+  found no rack on the held-out set); the branches' last convolutions quantized too
+  left the boxes looser (AP50-95 0.90 -> 0.81, pose model alone) and the keypoints
+  farther (4.9 -> 5.9 px).  The head's inner convolutions (each followed by its SiLU)
+  are quantized: the same held-out errors as with the whole head in float, and faster.
+
+Which model is the default is decided by measurement, not here: the held-out keypoint
+errors and the angles of fresh seeds with both (README, Detector and Pipeline).
+Conventions: inputs (1, 3, S, S) float32 RGB in [0, 1], as ``OnnxRackDetector.raw``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vibrack.datasets.crops import CROP_SCALE, cut, square_crop
+from vibrack.datasets.yolo import parse_label_line
+from vibrack.detect.onnx_detector import DetectorError, letterbox
+
+#: the name prefix of the detect head's nodes (Ultralytics' export: layer 23 of the YAML)
+HEAD_PREFIX = "/model.23/"
+#: every this many calibration frames is also given whole (the detector without a track)
+WHOLE_FRAME_EVERY = 4
+
+
+def _blob(image_bgr: np.ndarray) -> np.ndarray:
+    """(S, S, 3) uint8 BGR -> (1, 3, S, S) float32 RGB in [0, 1] (``OnnxRackDetector.raw``)."""
+    return np.ascontiguousarray(image_bgr[:, :, ::-1].transpose(2, 0, 1)[None], np.float32) / 255.0
+
+
+def labelled_frames(data: Path) -> list[tuple[Path, Path]]:
+    """(image, label) pairs of a ``vibrack simulate`` folder (``images/<split>/*.jpg`` with
+    ``labels/<split>/*.txt``), in name order; frames without a label file are left out.
+
+    Raises:
+        DetectorError: no labelled frame in the folder.
+    """
+    data = Path(data)
+    pairs = []
+    for image in sorted(data.glob("images/*/*.jpg")):
+        label = data / "labels" / image.parent.name / (image.stem + ".txt")
+        if label.is_file():
+            pairs.append((image, label))
+    if not pairs:
+        raise DetectorError(
+            "invalid_input",
+            f"{data}: no labelled frames (images/<split>/*.jpg with labels/<split>/*.txt); "
+            "make some with vibrack simulate",
+        )
+    return pairs
+
+
+def calibration_inputs(pairs: list[tuple[Path, Path]], size: int) -> Iterator[np.ndarray]:
+    """The model's inputs (1, 3, size, size) for each labelled frame: its rack's square
+    crop at the tracker's mean scale, and every ``WHOLE_FRAME_EVERY``-th frame also whole
+    (letterboxed).  A frame whose image cannot be read is skipped (said by the caller's
+    count: ``quantize_pose_model`` returns how many inputs were used)."""
+    crop_scale = float(np.mean(CROP_SCALE))
+    for i, (image_path, label_path) in enumerate(pairs):
+        image = cv2.imread(str(image_path))
+        if image is None:
+            continue
+        h, w = image.shape[:2]
+        for line in label_path.read_text().splitlines():
+            if line.strip():
+                box, _ = parse_label_line(line, w, h)
+                yield _blob(cut(image, square_crop(box, crop_scale), size))
+                break  # the first rack: the one the tracker follows in a simulated frame
+        if i % WHOLE_FRAME_EVERY == 0:
+            yield _blob(letterbox(image, size)[0])
+
+
+def is_quantized(path: Path) -> bool:
+    """True when the ONNX model at ``path`` has 8-bit convolutions (QuantizeLinear nodes)."""
+    import onnx
+
+    return any(n.op_type == "QuantizeLinear" for n in onnx.load(str(path)).graph.node)
+
+
+def float_head_nodes(graph) -> list[str]:
+    """Names of the nodes of an ONNX graph left in float: every detect-head node but its
+    inner convolutions, i.e. those whose output goes only to their SiLU (Sigmoid, Mul)."""
+    consumers: dict[str, list] = {}
+    for node in graph.node:
+        for name in node.input:
+            consumers.setdefault(name, []).append(node)
+    names = []
+    for node in graph.node:
+        if not node.name.startswith(HEAD_PREFIX):
+            continue
+        after = consumers.get(node.output[0], [])
+        inner_conv = (
+            node.op_type == "Conv" and after and all(c.op_type in ("Sigmoid", "Mul") for c in after)
+        )
+        if not inner_conv:
+            names.append(node.name)
+    return names
+
+
+def quantize_pose_model(
+    model: Path,
+    data: Path,
+    out: Path,
+    frames: int = 64,
+    progress: Callable[[int], None] | None = None,
+) -> dict:
+    """Write the 8-bit form of the pose model ``model`` (.onnx) to ``out``, calibrated on
+    the first ``frames`` labelled frames of ``data`` spread over the whole folder.
+
+    Returns {"model", "out", "calibration_inputs", "frames", "head_nodes_in_float"}.
+    ``progress`` is called with each calibration input's number (for a progress bar).
+
+    Raises:
+        DetectorError: the model is missing or not ONNX, or ``data`` has no labelled frames.
+    """
+    import onnx
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        QuantFormat,
+        QuantType,
+        quant_pre_process,
+        quantize_static,
+    )
+
+    model, out = Path(model), Path(out)
+    if not model.is_file() or model.suffix != ".onnx":
+        raise DetectorError("invalid_input", f"{model}: give an exported .onnx pose model")
+    pairs = labelled_frames(data)
+    step = max(len(pairs) // max(frames, 1), 1)
+    pairs = pairs[::step][:frames]  # spread over the folder's sequences, not its first one
+    graph = onnx.load(str(model))
+    size = int(graph.graph.input[0].type.tensor_type.shape.dim[2].dim_value)
+    input_name = graph.graph.input[0].name
+    used = 0
+
+    class Reader(CalibrationDataReader):
+        def __init__(self):
+            self.inputs = calibration_inputs(pairs, size)
+
+        def get_next(self):
+            nonlocal used
+            blob = next(self.inputs, None)
+            if blob is None:
+                return None
+            used += 1
+            if progress is not None:
+                progress(used)
+            return {input_name: blob}
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    prepared = out.with_suffix(".prepared.onnx")
+    try:
+        quant_pre_process(str(model), str(prepared))  # shapes inferred, graph folded
+        head = float_head_nodes(onnx.load(str(prepared)).graph)
+        quantize_static(
+            str(prepared),
+            str(out),
+            Reader(),
+            quant_format=QuantFormat.QDQ,
+            per_channel=True,
+            activation_type=QuantType.QUInt8,
+            weight_type=QuantType.QInt8,
+            nodes_to_exclude=head,
+        )
+    finally:
+        prepared.unlink(missing_ok=True)
+    return {
+        "model": str(model),
+        "out": str(out),
+        "calibration_inputs": used,
+        "frames": len(pairs),
+        "head_nodes_in_float": len(head),
+    }
