@@ -55,9 +55,9 @@ def placement_option(left_of_arm_m: float | None, tolerance_m: float | None = No
         fail(f"--camera-left-of-arm-m / --placement-tolerance-m: {err}")
 
 
-#: every command's default pose model: the shipped one's 8-bit form (float:
-#: weights/rack_pose.onnx), as ``vibrack.detect.runtime.DEFAULT_WEIGHTS``
-DEFAULT_POSE = "weights/rack_pose_int8.onnx"
+#: every command's default pose model, as ``vibrack.detect.runtime.DEFAULT_WEIGHTS`` (its
+#: 8-bit form, weights/rack_pose_int8.onnx, is one --weights away: README, Detector)
+DEFAULT_POSE = "weights/rack_pose.onnx"
 
 #: help of every command's --refiner option
 REFINER_HELP = (

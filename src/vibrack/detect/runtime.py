@@ -2,8 +2,9 @@
 track-and-crop, optional keypoint refiner.  One place, so the CLI, the demo, the
 evaluation, the benchmark and the vehicle terminal all run the same detector.
 
-The shipped defaults are ``weights/rack_pose_int8.onnx`` (the pose model's 8-bit form,
-``vibrack.detect.quantize``; its float form ``weights/rack_pose.onnx``) and the two refiner stages
+The shipped defaults are ``weights/rack_pose.onnx`` (its 8-bit form
+``weights/rack_pose_int8.onnx``, ``vibrack.detect.quantize``, is faster but not the
+default: README, Detector) and the two refiner stages
 ``weights/rack_refine.onnx`` (coarse) then ``weights/rack_refine_fine.onnx`` (fine;
 ``vibrack.detect.refine``, Stages), then the visibility stage
 ``weights/rack_visibility.onnx`` (``vibrack.detect.visibility``: which points are seen).  A refiner is given as one file, a sequence of files
@@ -21,10 +22,11 @@ from vibrack.detect.refine import ITERATIONS, RefinedRackDetector, RefinerCascad
 from vibrack.detect.tracker import TrackedRackDetector
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[3] / "weights"
-#: the pose model as the pipeline runs it: 8-bit (quantize.py; README, Detector)
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "rack_pose_int8.onnx"
-#: the same trained model in float, as exported (``vibrack export``)
-FLOAT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
+#: the pose model as the pipeline runs it (float, as ``vibrack export`` writes it)
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
+#: the same trained model in 8 bits (quantize.py): about a third faster alone, one frame
+#: of a fresh seed answered 41 deg off where the float model's worst was 0.9 (README)
+INT8_WEIGHTS = WEIGHTS_DIR / "rack_pose_int8.onnx"
 DEFAULT_REFINER: tuple[Path, ...] = (
     WEIGHTS_DIR / "rack_refine.onnx",
     WEIGHTS_DIR / "rack_refine_fine.onnx",

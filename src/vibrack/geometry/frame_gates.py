@@ -89,6 +89,14 @@ JUMP_WINDOW_S = 0.5
 #: answered 54 deg off from its second look at RMS 18 px (fresh seed 9753, run 2, 10 s)
 MAX_TURN_RATE_DEG_S = 15.0
 JUMP_MEMORY_S = 5.0
+#: a frame with at most this many seen keypoints goes through the jump gate even when
+#: its fit is tight: few points fit tightly at more than one theta (fresh seed 4170,
+#: run 2, a rack end-on at 83 deg with 6 of 10 keypoints out of sight: four seen points
+#: fitted at RMS below the doubt threshold at -64 deg, 0.5 s after an answer at 85)
+FEW_SEEN_FOR_JUMP_GATE = 5
+#: a jump answered as real once its far-off points are left out (``clean_after_outliers``)
+#: may be at most this much (deg) beyond the allowance
+CLEAN_JUMP_MAX_EXTRA_DEG = 12.0
 
 
 class FrameGates:
@@ -127,7 +135,9 @@ class FrameGates:
                 f"theta moved {jump:.0f} deg in {dt:.1f} s on a poor fit "
                 f"(RMS {fit.rms_px:.1f} px): a rack hidden by something in front",
             )
-            err.clean_after_outliers = clean_after_outliers
+            err.clean_after_outliers = (
+                clean_after_outliers and jump <= allowed + CLEAN_JUMP_MAX_EXTRA_DEG
+            )
             raise err
 
     def _refuse_unexplained(self, obs: RackObservation, fit: RackPoseFit) -> None:

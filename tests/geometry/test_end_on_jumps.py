@@ -1,0 +1,78 @@
+"""Jumps the rotator cannot make, in a held end-on pose: recorded detections of fresh seed
+4170, run 2, to 30 s (``benchmarks/cached_detections.py cache --seed 4170``, float pose
+model), a rack at 83 deg with 2-6 of its 10 keypoints out of sight.  Before the two
+rules below, 11.0 s was answered 32.8 deg off (four seen points fitted tightly at the
+wrong theta, 0.5 s after an answer at 85 deg) and 29.0 and 29.5 s 28.7 and 28.5 deg off
+(a jump of 30 deg taken as real because its fit was clean once two points were left
+out, and the next frame's mirrored look then agreeing with it)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vibrack.geometry import AngleEstimator, frame_gates
+from vibrack.geometry.angles import rack_angle_error_deg
+
+DATA = Path(__file__).parent / "data" / "seed4170_run2_to30s.npz"
+
+
+class CachedLooks:
+    """A frame's recorded further looks (mirrored, then the other crops), as
+    ``DetectorKeypoints.looks_again`` gives them."""
+
+    def __init__(self, looks):
+        self.looks = looks
+
+    def looks_again(self, _frame):
+        for kp in self.looks:
+            yield None if np.isnan(kp).all() else (kp, None, 1, "recorded")
+
+
+def replay(monkeypatch=None, few_seen=None, clean_extra=None):
+    """{t: (answer deg or None, reason)} of the recorded frames through the pipeline's
+    solve (second looks included), the two rules' constants set as given."""
+    from vibrack.pipeline import solve_with_second_look
+    from vibrack.sim.model import installed_camera_placement
+    from vibrack.sim.scenario import load_scenario
+    from vibrack.sources import Frame
+
+    if few_seen is not None:
+        monkeypatch.setattr(frame_gates, "FEW_SEEN_FOR_JUMP_GATE", few_seen)
+    if clean_extra is not None:
+        monkeypatch.setattr(frame_gates, "CLEAN_JUMP_MAX_EXTRA_DEG", clean_extra)
+    rec = np.load(DATA)
+    placement = installed_camera_placement(load_scenario(None, seed=int(rec["seed"])))
+    W, H = (int(v) for v in rec["size"])
+    est = AngleEstimator(placement=placement)
+    out = {}
+    for i, (kp, t) in enumerate(zip(rec["kp"], rec["t"], strict=True)):
+        if np.isnan(kp).all():
+            continue
+        frame = Frame(i, float(t), np.zeros((H, W, 1), np.uint8))
+        r, _ = solve_with_second_look(est, kp, frame, CachedLooks(rec["kp_looks"][i]), "r")
+        error = abs(rack_angle_error_deg(r.angle_deg, float(rec["truth"][i]))) if r.ok else None
+        out[round(float(t), 1)] = (error, r.reason)
+    return out
+
+
+def test_end_on_hold_has_no_answer_the_rotator_could_not_reach():
+    """Every answer from 5 s on (the camera known) within 3 deg of the truth; the two
+    frames that jumped are refused as ``implausible_jump``."""
+    answers = replay()
+    late = {t: a for t, a in answers.items() if t >= 5.0}
+    errors = [e for e, _ in late.values() if e is not None]
+    assert len(errors) >= len(late) - 3 and max(errors) < 3.0, sorted(errors)[-3:]
+    assert answers[11.0] == (None, "implausible_jump")
+    assert answers[29.0] == (None, "implausible_jump")
+
+
+@pytest.mark.parametrize(
+    "rule, off", [({"few_seen": 0}, 11.0), ({"clean_extra": float("inf")}, 29.0)]
+)
+def test_each_rule_is_needed(monkeypatch, rule, off):
+    """Without the few-seen jump gate 11.0 s is answered over 8 deg off; without the
+    limit on a clean jump, 29.0 s is."""
+    answers = replay(monkeypatch, **rule)
+    error, _ = answers[off]
+    assert error is not None and error > 8.0, answers[off]
