@@ -2,17 +2,15 @@
 it finds the same racks as the float model, its keypoints a few pixels from the float
 model's, its detect head left in float; bad input is one clear error."""
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
 
 from vibrack.detect.onnx_detector import DetectorError, OnnxRackDetector
 from vibrack.detect.quantize import float_head_nodes, labelled_frames, quantize_pose_model
+from vibrack.detect.runtime import DEFAULT_WEIGHTS, INT8_WEIGHTS
 
-REPO = Path(__file__).resolve().parents[2]
-FLOAT_POSE = REPO / "weights" / "rack_pose.onnx"
+FLOAT_POSE = DEFAULT_WEIGHTS
 pytestmark = pytest.mark.skipif(not FLOAT_POSE.is_file(), reason="no shipped weights")
 
 
@@ -20,15 +18,23 @@ pytestmark = pytest.mark.skipif(not FLOAT_POSE.is_file(), reason="no shipped wei
 def int8_model(tiny_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("int8") / "pose_int8.onnx"
     seen = []
-    done = quantize_pose_model(FLOAT_POSE, tiny_dataset.parent, out, frames=8, progress=seen.append)
+    done = quantize_pose_model(
+        FLOAT_POSE,
+        tiny_dataset.parent,
+        out,
+        frames=8,
+        progress=lambda i, most: seen.append((i, most)),
+    )
     return out, done, seen
 
 
-def test_quantized_model_finds_the_float_models_racks(int8_model, tiny_dataset):
-    """On every labelled frame both models find a rack or neither does, and the visible
-    keypoints of the 8-bit model lie within 3 px (median within 1.5 px) of the float
+@pytest.mark.parametrize("which", ["made here", "shipped"])
+def test_quantized_model_finds_the_float_models_racks(int8_model, tiny_dataset, which):
+    """On every labelled frame both models find a rack or neither does, and the
+    keypoints of the 8-bit model (made here from a few frames, or the shipped
+    ``weights/rack_pose_int8.onnx``) lie within 3 px (median within 1.5 px) of the float
     model's: the same trained weights, rounded (320-px frames, model input 256 px)."""
-    out, _, _ = int8_model
+    out = int8_model[0] if which == "made here" else INT8_WEIGHTS
     fp32, int8 = OnnxRackDetector(FLOAT_POSE), OnnxRackDetector(out)
     gaps = []
     for image_path, _ in labelled_frames(tiny_dataset.parent):
@@ -58,6 +64,8 @@ def test_quantized_model_keeps_its_head_in_float(int8_model):
     assert all(n.input[1] in dequantized for n in others)  # 8-bit weights
     assert not any(n.input[1] in dequantized for n in last)  # float weights
     assert done["head_nodes_in_float"] > 0 and done["calibration_inputs"] == len(seen) > 0
+    assert [i for i, _ in seen] == list(range(1, len(seen) + 1))
+    assert all(i <= most for i, most in seen)
 
 
 def test_quantize_refuses_bad_input(tmp_path):

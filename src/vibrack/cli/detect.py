@@ -139,13 +139,16 @@ def quantize(
     with user_errors("quantizing needs the detector extra: pip install -e '.[detect]'"):
         from rich.progress import Progress
 
-        from vibrack.detect.quantize import WHOLE_FRAME_EVERY, quantize_pose_model
+        from vibrack.detect.quantize import quantize_pose_model
 
         with Progress() as progress:
-            total = frames + -(-frames // WHOLE_FRAME_EVERY)
-            task = progress.add_task("calibrating", total=total)
+            task = progress.add_task("calibrating", total=None)
             done = quantize_pose_model(
-                weights, data, out, frames, progress=lambda i: progress.update(task, completed=i)
+                weights,
+                data,
+                out,
+                frames,
+                progress=lambda i, most: progress.update(task, completed=i, total=most),
             )
     typer.echo(
         f"wrote {done['out']}: calibrated on {done['calibration_inputs']} inputs from "

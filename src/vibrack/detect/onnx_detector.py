@@ -63,6 +63,12 @@ def letterbox(image: np.ndarray, size: int) -> tuple[np.ndarray, float, tuple[in
     return out, r, (left, top)
 
 
+def input_blob(square_bgr: np.ndarray) -> np.ndarray:
+    """(S, S, 3) uint8 BGR -> the pose model's input (1, 3, S, S) float32 RGB in [0, 1]."""
+    blob = square_bgr[:, :, ::-1].transpose(2, 0, 1)[None].astype(np.float32) / 255.0
+    return np.ascontiguousarray(blob)
+
+
 def open_session(path: Path, threads: int, spinning: bool = True):
     """An ONNX Runtime CPU session of ``path`` (checked to exist by the caller).
 
@@ -134,8 +140,7 @@ class OnnxRackDetector:
     def raw(self, image_bgr: np.ndarray) -> np.ndarray:
         """All detections after NMS, (n, 5 + 30): x0, y0, x1, y1, score, keypoints, image pixels."""
         padded, r, (left, top) = letterbox(image_bgr, self.size)
-        blob = padded[:, :, ::-1].transpose(2, 0, 1)[None].astype(np.float32) / 255.0
-        (pred,) = self.session.run(None, {self.input_name: np.ascontiguousarray(blob)})
+        (pred,) = self.session.run(None, {self.input_name: input_blob(padded)})
         p = pred[0].T  # (N, 35): cx, cy, w, h, score, kpts
         p = p[p[:, 4] >= self.conf]
         if len(p) == 0:

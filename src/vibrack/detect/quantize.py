@@ -20,7 +20,7 @@ exported model (``vibrack export``) with ONNX Runtime's static quantization:
 
 Which model is the default is decided by measurement, not here: the held-out keypoint
 errors and the angles of fresh seeds with both (README, Detector and Pipeline).
-Conventions: inputs (1, 3, S, S) float32 RGB in [0, 1], as ``OnnxRackDetector.raw``.
+Conventions: inputs (1, 3, S, S) float32 RGB in [0, 1] (``onnx_detector.input_blob``).
 """
 
 from __future__ import annotations
@@ -33,17 +33,12 @@ import numpy as np
 
 from vibrack.datasets.crops import CROP_SCALE, cut, square_crop
 from vibrack.datasets.yolo import parse_label_line
-from vibrack.detect.onnx_detector import DetectorError, letterbox
+from vibrack.detect.onnx_detector import DetectorError, input_blob, letterbox
 
 #: the name prefix of the detect head's nodes (Ultralytics' export: layer 23 of the YAML)
 HEAD_PREFIX = "/model.23/"
 #: every this many calibration frames is also given whole (the detector without a track)
 WHOLE_FRAME_EVERY = 4
-
-
-def _blob(image_bgr: np.ndarray) -> np.ndarray:
-    """(S, S, 3) uint8 BGR -> (1, 3, S, S) float32 RGB in [0, 1] (``OnnxRackDetector.raw``)."""
-    return np.ascontiguousarray(image_bgr[:, :, ::-1].transpose(2, 0, 1)[None], np.float32) / 255.0
 
 
 def labelled_frames(data: Path) -> list[tuple[Path, Path]]:
@@ -82,10 +77,10 @@ def calibration_inputs(pairs: list[tuple[Path, Path]], size: int) -> Iterator[np
         for line in label_path.read_text().splitlines():
             if line.strip():
                 box, _ = parse_label_line(line, w, h)
-                yield _blob(cut(image, square_crop(box, crop_scale), size))
+                yield input_blob(cut(image, square_crop(box, crop_scale), size))
                 break  # the first rack: the one the tracker follows in a simulated frame
         if i % WHOLE_FRAME_EVERY == 0:
-            yield _blob(letterbox(image, size)[0])
+            yield input_blob(letterbox(image, size)[0])
 
 
 def is_quantized(path: Path) -> bool:
@@ -120,13 +115,14 @@ def quantize_pose_model(
     data: Path,
     out: Path,
     frames: int = 64,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Write the 8-bit form of the pose model ``model`` (.onnx) to ``out``, calibrated on
     the first ``frames`` labelled frames of ``data`` spread over the whole folder.
 
     Returns {"model", "out", "calibration_inputs", "frames", "head_nodes_in_float"}.
-    ``progress`` is called with each calibration input's number (for a progress bar).
+    ``progress`` is called with each calibration input's number and how many there are
+    at most (a frame that cannot be read gives none; for a progress bar).
 
     Raises:
         DetectorError: the model is missing or not ONNX, or ``data`` has no labelled frames.
@@ -149,6 +145,7 @@ def quantize_pose_model(
     graph = onnx.load(str(model))
     size = int(graph.graph.input[0].type.tensor_type.shape.dim[2].dim_value)
     input_name = graph.graph.input[0].name
+    most = len(pairs) + -(-len(pairs) // WHOLE_FRAME_EVERY)  # crops + whole frames
     used = 0
 
     class Reader(CalibrationDataReader):
@@ -162,7 +159,7 @@ def quantize_pose_model(
                 return None
             used += 1
             if progress is not None:
-                progress(used)
+                progress(used, most)
             return {input_name: blob}
 
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -112,16 +112,22 @@ class FrameGates:
         return min(CHECK_RMS_PX, max(typical, CHECK_RMS_MIN_PX))
 
     def _refuse_jump(
-        self, obs: RackObservation, fit: RackPoseFit, clean_after_outliers: bool = False
+        self,
+        obs: RackObservation,
+        fit: RackPoseFit,
+        clean_after_outliers: bool = False,
+        basis: str = "a poor fit",
     ) -> None:
         """Raise ``implausible_jump`` for a doubtful frame far from the last answer
         (MAX_DOUBTFUL_JUMP_DEG within JUMP_WINDOW_S, then MAX_TURN_RATE_DEG_S more per
         second up to JUMP_MEMORY_S; frames without times are not checked).
 
         ``clean_after_outliers`` (the fit left points out and the rest fit as usual) is
-        set on the error: the last answer may be the wrong one (seed 6868, run 1, 38.5 s:
-        a rack with 8 of 10 junctions hidden answered 8 deg off, and the next frame, 0.3
-        deg off once two hidden points were left out, was refused as a jump from it)."""
+        set on the error when the jump is at most CLEAN_JUMP_MAX_EXTRA_DEG beyond the
+        allowance: the last answer may be the wrong one (seed 6868, run 1, 38.5 s: a rack
+        with 8 of 10 junctions hidden answered 8 deg off, and the next frame, 0.3 deg off
+        once two hidden points were left out, was refused as a jump from it).  ``basis``:
+        what the message says the answer rests on."""
         if self.last is None or obs.t is None or self.last_t is None:
             return
         dt = obs.t - self.last_t
@@ -132,13 +138,21 @@ class FrameGates:
         if jump > allowed:
             err = GeometryDegenerate(
                 "implausible_jump",
-                f"theta moved {jump:.0f} deg in {dt:.1f} s on a poor fit "
+                f"theta moved {jump:.0f} deg in {dt:.1f} s on {basis} "
                 f"(RMS {fit.rms_px:.1f} px): a rack hidden by something in front",
             )
             err.clean_after_outliers = (
                 clean_after_outliers and jump <= allowed + CLEAN_JUMP_MAX_EXTRA_DEG
             )
             raise err
+
+    def _refuse_few_seen_jump(self, obs: RackObservation, fit: RackPoseFit) -> None:
+        """The jump gate for a frame whose fit is not doubtful but rests on at most
+        FEW_SEEN_FOR_JUMP_GATE seen keypoints: few points fit tightly at more than one
+        theta (see the constant)."""
+        seen = int(obs.visible.sum())
+        if self.camera_known and seen <= FEW_SEEN_FOR_JUMP_GATE:
+            self._refuse_jump(obs, fit, basis=f"{seen} seen keypoints")
 
     def _refuse_unexplained(self, obs: RackObservation, fit: RackPoseFit) -> None:
         """Raise ``inconsistent_keypoints`` if the known camera's best fit leaves an RMS

@@ -37,7 +37,6 @@ from dataclasses import replace
 import numpy as np
 
 from vibrack.errors import GeometryDegenerate
-from vibrack.geometry import frame_gates
 from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
 from vibrack.geometry.frame_gates import RECENT_RMS_FRAMES, FrameGates
 from vibrack.geometry.least_squares import CauchyLoss, robust_weights, rodrigues_batch
@@ -219,8 +218,8 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
                 clean = bool(dropped) and fit.rms_px <= self.check_rms_px
                 if not (clean and answer_clean_jumps):
                     self._refuse_jump(obs, fit, clean_after_outliers=clean)
-        elif self.camera_known and obs.visible.sum() <= frame_gates.FEW_SEEN_FOR_JUMP_GATE:
-            self._refuse_jump(obs, fit)  # a tight fit of few points may be the wrong theta
+        else:
+            self._refuse_few_seen_jump(obs, fit)
         if not self.settled and self._buffer(obs, fit):
             fit = self._solve_local(obs, fit)  # the state was just re-solved
         elif fit.rms_px <= self._gate_px([fit.rms_px for _, fit, _ in self.buffer]):
