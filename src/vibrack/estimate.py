@@ -5,7 +5,9 @@ Output, one object per line: ``{"type": "frame", "frame", "t", "status", "angle_
 "detector_mode", "keypoints", "box_xyxy"}`` for every processed frame, then
 ``{"type": "second", "second", "angle_deg", "filtered_deg", "frames", "resultant"}`` for
 every second (the paper's per-second mean, and the mean of the 1-euro-filtered frames),
-then ``{"type": "summary", ...}``.  With ``annotate``, a video of the processed frames
+then ``{"type": "summary", ...}``.  A failed frame's ``filtered_deg`` is the last
+filtered angle carried while the rack was held (at most 2 s, ``track.smoothing``
+MAX_CARRY_S), else null.  With ``annotate``, a video of the processed frames
 with the keypoints, the edges extended towards their vanishing points and the angle.
 """
 

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from vibrack.track import AngleKalmanFilter, OneEuroAngleFilter, per_second_mean, subsample_to_fps
+from vibrack.track.smoothing import MAX_CARRY_DRIFT_DEG, MAX_CARRY_S
 
 
 def test_per_second_mean_across_the_wrap():
@@ -60,3 +61,22 @@ def test_failed_frames_do_not_move_the_filters():
     for f in (AngleKalmanFilter(), OneEuroAngleFilter()):
         f.update(0.0, 20.0)
         assert f.update(0.5, None) == pytest.approx(20.0)
+
+
+@pytest.mark.parametrize("make", [AngleKalmanFilter, OneEuroAngleFilter])
+def test_a_held_angle_is_carried_through_refused_frames_a_turning_one_is_not(make):
+    """A refused frame gets the last filtered angle while the rack was held, for at
+    most MAX_CARRY_S; in a turn at the rotator's 12 deg/s it would be stale by a
+    frame's 6 deg (fresh seed 7403: 13.6 deg 1 s on), so it gets None."""
+    held, turning = make(), make()
+    for k in range(20):  # 10 s at 2 fps
+        held.update(k * 0.5, 30.0 + 0.2 * (-1) ** k)
+        turning.update(k * 0.5, -60.0 + 6.0 * k)
+    # the last answer at 9.5 s
+    # (within the drift allowed, MAX_CARRY_DRIFT_DEG: the Kalman predicts at its rate)
+    assert held.update(10.0, None) == pytest.approx(30.0, abs=MAX_CARRY_DRIFT_DEG)
+    assert held.update(10.5, None) == pytest.approx(30.0, abs=MAX_CARRY_DRIFT_DEG)
+    assert held.update(9.5 + MAX_CARRY_S + 0.1, None) is None  # too old
+    assert turning.update(10.0, None) is None
+    # an answer again: the filters go on from it
+    assert turning.update(10.5, 57.0) is not None

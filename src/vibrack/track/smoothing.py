@@ -11,6 +11,13 @@
 
 All are causal.  Defaults were tuned on seeded synthetic cab sequences (a seed the
 benchmark does not use); ``benchmarks/bench_geometry.py`` compares them.
+
+A frame without an angle (refused, or no rack) gets the filter's last value carried
+only while that is still good: within MAX_CARRY_S of the last measured frame and while
+the rack's filtered speed times that age stays within MAX_CARRY_DRIFT_DEG.  In a turn
+the carried value goes stale at the rotator's speed (12 deg/s: 13.6 deg off 1 s after
+the last answer, fresh seed 7403) and the rods would be placed with it, so there the
+frame has no filtered angle either (None).
 Convention: angles in degrees, outputs in (-90, 90], times in seconds.
 """
 
@@ -34,6 +41,28 @@ class PerSecondAngle:
     angle_deg: float
     frames: int
     resultant: float
+
+
+#: a frame without an angle carries the filter's last value at most this long after the
+#: last measured frame (s) ...
+MAX_CARRY_S = 2.0
+#: ... and only while |filtered speed| x that age is at most this (deg): a held rack
+#: (speed noise ~0.1-0.5 deg/s) keeps its angle through a refused frame, a turning one
+#: does not
+MAX_CARRY_DRIFT_DEG = 1.0
+
+
+def carried_deg(
+    value_deg: float | None, rate_deg_s: float, last_t_s: float | None, t_s: float
+) -> float | None:
+    """The filter's ``value_deg`` for a frame at ``t_s`` without a measurement, or None
+    when it is too old or the rack was turning (MAX_CARRY_S, MAX_CARRY_DRIFT_DEG)."""
+    if value_deg is None or last_t_s is None:
+        return None
+    age_s = t_s - last_t_s
+    if not 0.0 <= age_s <= MAX_CARRY_S or abs(rate_deg_s) * age_s > MAX_CARRY_DRIFT_DEG:
+        return None
+    return value_deg
 
 
 def per_second_mean(
@@ -99,17 +128,21 @@ class AngleKalmanFilter:
         self.x: np.ndarray | None = None  # [angle (unwrapped), rate] deg, deg/s
         self.P = np.eye(2)
         self.t: float | None = None
+        self.t_measured: float | None = None  # the last frame with an angle (s)
         self.rejections = 0
 
     def update(
         self, t_s: float, angle_deg: float | None, std_deg: float | None = None
     ) -> float | None:
-        """Feed one frame (angle None = failed frame) and return the filtered angle."""
+        """Feed one frame (angle None = failed frame) and return the filtered angle (for a
+        failed frame the prediction, while ``carried_deg`` allows it, else None)."""
         if self.x is not None and self.t is not None:
             self._predict(t_s - self.t)
         self.t = t_s
         if angle_deg is None or not math.isfinite(angle_deg):
-            return self.value
+            rate = 0.0 if self.x is None else float(self.x[1])
+            return carried_deg(self.value, rate, self.t_measured, t_s)
+        self.t_measured = t_s
         r = self.r_default if std_deg is None else max(std_deg**2, 1e-4)
         if self.x is None:
             self._reset(angle_deg, r)
@@ -170,9 +203,10 @@ class OneEuroAngleFilter:
     def update(
         self, t_s: float, angle_deg: float | None, std_deg: float | None = None
     ) -> float | None:
-        """Feed one frame (None = failed) and return the filtered angle."""
+        """Feed one frame (None = failed) and return the filtered angle (for a failed
+        frame the last one, while ``carried_deg`` allows it, else None)."""
         if angle_deg is None or not math.isfinite(angle_deg):
-            return self.value
+            return carried_deg(self.value, self.dx, self.t, t_s)
         if self.x is None or self.t is None:
             self.x, self.t = float(angle_deg), t_s
             return self.value
