@@ -201,7 +201,7 @@ class _Refusing:
     def camera_known(self, _sequence) -> bool:
         return True
 
-    def solve(self, obs, answer_clean_jumps=False):
+    def solve(self, obs, answer_clean_jumps=False, further_look=False):
         return AngleResult.failed(self.reason, "refused for the test", method="robust")
 
 

@@ -154,7 +154,10 @@ def solve_with_second_look(
     H, W = frame.image.shape[:2]
 
     def solve(
-        points: np.ndarray, answer_clean_jumps: bool = False, guesses: bool = False
+        points: np.ndarray,
+        answer_clean_jumps: bool = False,
+        guesses: bool = False,
+        further_look: bool = False,
     ) -> AngleResult:
         weights = guessed_point_weights if guesses else keypoint_weights
         obs = RackObservation(
@@ -165,7 +168,7 @@ def solve_with_second_look(
             sequence=sequence,
             t=frame.t_s,
         )
-        return estimator.solve(obs, answer_clean_jumps)
+        return estimator.solve(obs, answer_clean_jumps, further_look)
 
     def first_look_answered(refused: AngleResult) -> AngleResult:
         if not refused.extra.get("clean_after_outliers"):
@@ -196,7 +199,7 @@ def solve_with_second_look(
         if looked is None or looked[0] is None:
             continue
         looked_at = True
-        second = solve(looked[0])
+        second = solve(looked[0], further_look=True)  # it must follow the motion
         if second.ok:  # the first look the camera explains is the answer
             second.extra["second_look"] = "answered"
             return second, looked

@@ -97,6 +97,21 @@ FEW_SEEN_FOR_JUMP_GATE = 5
 #: a jump answered as real once its far-off points are left out (``clean_after_outliers``)
 #: may be at most this much (deg) beyond the allowance
 CLEAN_JUMP_MAX_EXTRA_DEG = 12.0
+#: an answer from the detector's further look at a frame (its first look refused:
+#: ``vibrack.looks``) must follow the rack's motion: within this (deg) of the angle the
+#: camera's last two answers predict at their rate, when both are less than JUMP_MEMORY_S
+#: old.  Fresh seed 9625, run 1, 5 s (the 8-bit pose model): a rack mostly hidden, the
+#: mirrored look put one edge on the wrong rod and four points of one face fitted
+#: 16.4 deg off, 6.9 deg from the last answer (within the jump allowance) but 18.9 deg
+#: from the prediction; the 14 other further-look answers on five caches (6392, 3069,
+#: 7403, 4170, 9625) were within 3.1 deg of it.
+MAX_LOOK_OFF_MOTION_DEG = 8.0
+#: ... checked only while the last two answers say the rack is turning at least this
+#: fast (deg/s): a rate from two answers 0.5 s apart is known to a few deg/s only (4170,
+#: run 2, a rack held end-on at 83 deg: answers 1-3 deg apart gave "rates" of 3-5
+#: deg/s, and two right further looks 1.5 s on were 8-12 deg from that prediction);
+#: at 9625 it turned at 12 deg/s
+MIN_TURN_RATE_FOR_LOOK_CHECK_DEG_S = 8.0
 
 
 class FrameGates:
@@ -153,6 +168,30 @@ class FrameGates:
         seen = int(obs.visible.sum())
         if self.camera_known and seen <= FEW_SEEN_FOR_JUMP_GATE:
             self._refuse_jump(obs, fit, basis=f"{seen} seen keypoints")
+
+    def _refuse_look_off_motion(self, obs: RackObservation, fit: RackPoseFit) -> None:
+        """Raise ``implausible_jump`` for a further look's fit more than
+        MAX_LOOK_OFF_MOTION_DEG from the angle the last two answers predict at constant
+        rate, while that rate is a clear turn (MIN_TURN_RATE_FOR_LOOK_CHECK_DEG_S; see
+        the constants); not checked without two recent answers with times."""
+        prev = self.before_last
+        if self.last is None or prev is None or obs.t is None or self.last_t is None:
+            return
+        prev_angle_deg, prev_t = prev
+        dt, span = obs.t - self.last_t, self.last_t - prev_t
+        if span <= 0.0 or dt < 0.0 or obs.t - prev_t > JUMP_MEMORY_S:
+            return
+        rate = float(wrap_rack_angle_deg(self.last.rack_angle_deg - prev_angle_deg)) / span
+        if abs(rate) < MIN_TURN_RATE_FOR_LOOK_CHECK_DEG_S:
+            return
+        predicted = self.last.rack_angle_deg + rate * dt
+        off = abs(float(wrap_rack_angle_deg(fit.rack_angle_deg - predicted)))
+        if off > MAX_LOOK_OFF_MOTION_DEG:
+            raise GeometryDegenerate(
+                "implausible_jump",
+                f"a further look answered {off:.0f} deg from where the rack's motion puts it "
+                f"(RMS {fit.rms_px:.1f} px): not taken",
+            )
 
     def _refuse_unexplained(self, obs: RackObservation, fit: RackPoseFit) -> None:
         """Raise ``inconsistent_keypoints`` if the known camera's best fit leaves an RMS

@@ -120,6 +120,8 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
         self.frames_fused = 0
         self.last: RackPoseFit | None = None
         self.last_t: float | None = None  # the last answer's time (s), if frames have times
+        #: the answer before the last: (theta deg, time s), for the rack's rate
+        self.before_last: tuple[float, float] | None = None
         self.buffer: list[tuple[RackObservation, RackPoseFit, RackPoseFit | None]] = []
         self._pp_prior: tuple[float, float] = (0.0, 0.0)
         self.settled = False  # True once the last relinearisation is done
@@ -187,13 +189,18 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
         self.s = s0
 
     # ------------------------------------------------------------------ step
-    def step(self, obs: RackObservation, answer_clean_jumps: bool = False) -> RackPoseFit:
+    def step(
+        self, obs: RackObservation, answer_clean_jumps: bool = False, further_look: bool = False
+    ) -> RackPoseFit:
         """Fuse this frame and solve its theta with the updated camera.
 
         ``answer_clean_jumps``: answer a frame whose fit, once its far-off points are left
         out, is as good as usual even if it jumps (by default refused as
         ``implausible_jump`` with ``clean_after_outliers`` set on the error: the caller
         may look again first, see ``vibrack.pipeline.solve_with_second_look``).
+        ``further_look``: the keypoints are the detector's further look at a frame whose
+        first look was refused; once the camera is known its answer must follow the
+        rack's motion (``FrameGates._refuse_look_off_motion``).
 
         Raises:
             GeometryDegenerate: too few keypoints, or the first frame cannot be fitted.
@@ -220,11 +227,15 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
                     self._refuse_jump(obs, fit, clean_after_outliers=clean)
         else:
             self._refuse_few_seen_jump(obs, fit)
+        if further_look and self.camera_known:
+            self._refuse_look_off_motion(obs, fit)
         if not self.settled and self._buffer(obs, fit):
             fit = self._solve_local(obs, fit)  # the state was just re-solved
         elif fit.rms_px <= self._gate_px([fit.rms_px for _, fit, _ in self.buffer]):
             fit = self._fuse(obs, fit)
         std = self.angle_std_with_camera_deg(obs, fit)
+        if self.last is not None and self.last_t is not None:
+            self.before_last = (self.last.rack_angle_deg, self.last_t)
         self.last = replace(fit, outliers=dropped, angle_std_deg=std)
         self.last_t = obs.t
         self._recent_rms.append(fit.rms_px)

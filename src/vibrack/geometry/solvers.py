@@ -57,17 +57,19 @@ class AngleEstimator:
         self.placement = placement
         self._sequences: dict[tuple[str, tuple[int, int]], SequenceSolver] = {}
 
-    def solve(self, obs: RackObservation, answer_clean_jumps: bool = False) -> AngleResult:
+    def solve(
+        self, obs: RackObservation, answer_clean_jumps: bool = False, further_look: bool = False
+    ) -> AngleResult:
         """The angle of one observation (frames of a sequence must come in time order).
 
-        ``answer_clean_jumps``: see ``SequenceSolver.step``; a refusal it would undo has
-        ``extra["clean_after_outliers"]``.
+        ``answer_clean_jumps``, ``further_look``: see ``SequenceSolver.step``; a refusal
+        ``answer_clean_jumps`` would undo has ``extra["clean_after_outliers"]``.
         """
         if self.method == "paper":
             result = solve_paper(obs)
         else:
             try:
-                result = self._solve_robust(obs, answer_clean_jumps)
+                result = self._solve_robust(obs, answer_clean_jumps, further_look)
             except GeometryDegenerate as err:
                 result = AngleResult.failed(err.reason, str(err), method="robust")
                 if getattr(err, "clean_after_outliers", False):
@@ -75,7 +77,9 @@ class AngleEstimator:
         result.id, result.sequence, result.t = obs.id, obs.sequence, obs.t
         return result
 
-    def _solve_robust(self, obs: RackObservation, answer_clean_jumps: bool) -> AngleResult:
+    def _solve_robust(
+        self, obs: RackObservation, answer_clean_jumps: bool, further_look: bool = False
+    ) -> AngleResult:
         if obs.sequence is None:
             fit, vps = solve_single_frame(obs, self.dims)
             cam = Intrinsics(fit.focal_px, *_pp(obs))
@@ -85,7 +89,7 @@ class AngleEstimator:
         solver = self._sequences.get(key)
         if solver is None:
             solver = self._sequences[key] = SequenceSolver(self.dims, placement=self.placement)
-        fit = solver.step(obs, answer_clean_jumps)
+        fit = solver.step(obs, answer_clean_jumps, further_look)
         vps = fit_rack_vanishing_points(obs)
         return _result(fit, vps, solver.camera, fused_frames=solver.frames_fused)
 
