@@ -2,18 +2,17 @@
 two racks in view (the closest is kept, the count reported), a rack half out of the
 picture (an answer with a reason, never a crash or a silent wrong-count), no rack."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 pytest.importorskip("mujoco")
 pytest.importorskip("onnxruntime")
 
+from vibrack.detect.runtime import DEFAULT_WEIGHTS  # noqa: E402
 from vibrack.pipeline import AnglePipeline, detector_keypoints  # noqa: E402
 from vibrack.sources import Frame  # noqa: E402
 
-WEIGHTS = Path(__file__).parents[1] / "weights" / "rack_pose.onnx"
+WEIGHTS = DEFAULT_WEIGHTS  # the pose model the pipeline runs by default
 pytestmark = pytest.mark.skipif(not WEIGHTS.is_file(), reason="no shipped weights")
 
 

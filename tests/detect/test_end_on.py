@@ -12,8 +12,10 @@ from pathlib import Path
 
 import pytest
 
+from vibrack.detect.runtime import DEFAULT_WEIGHTS
+
 REPO = Path(__file__).resolve().parents[2]
-SHIPPED_POSE = REPO / "weights" / "rack_pose.onnx"
+SHIPPED_POSE = DEFAULT_WEIGHTS  # the pose model the pipeline runs by default
 
 
 @pytest.mark.skipif(not SHIPPED_POSE.is_file(), reason="no shipped pose weights")

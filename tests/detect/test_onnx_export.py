@@ -14,7 +14,7 @@ from onnx import TensorProto, helper, numpy_helper  # noqa: E402
 
 from vibrack.detect.onnx_detector import DetectorError  # noqa: E402
 from vibrack.detect.onnx_export import rewrite_dfl_softmax_last  # noqa: E402
-from vibrack.detect.runtime import DEFAULT_WEIGHTS  # noqa: E402
+from vibrack.detect.runtime import FLOAT_WEIGHTS  # noqa: E402
 
 ANCHORS = 84
 
@@ -73,7 +73,7 @@ def test_the_rewrite_is_idempotent(tmp_path):
 
 
 def test_the_shipped_pose_model_is_rewritten():
-    nodes = onnx.load(str(DEFAULT_WEIGHTS)).graph.node
+    nodes = onnx.load(str(FLOAT_WEIGHTS)).graph.node
     dfl = [n for n in nodes if "dfl" in n.name]
     assert dfl, "the shipped model has no DFL nodes"
     assert not [n for n in dfl if n.op_type == "Conv"]

@@ -8,9 +8,9 @@ import pytest
 
 from vibrack.detect.onnx_detector import DetectorError, OnnxRackDetector
 from vibrack.detect.quantize import float_head_nodes, labelled_frames, quantize_pose_model
-from vibrack.detect.runtime import DEFAULT_WEIGHTS, INT8_WEIGHTS
+from vibrack.detect.runtime import FLOAT_WEIGHTS, INT8_WEIGHTS
 
-FLOAT_POSE = DEFAULT_WEIGHTS
+FLOAT_POSE = FLOAT_WEIGHTS
 pytestmark = pytest.mark.skipif(not FLOAT_POSE.is_file(), reason="no shipped weights")
 
 

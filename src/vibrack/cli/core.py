@@ -55,9 +55,10 @@ def placement_option(left_of_arm_m: float | None, tolerance_m: float | None = No
         fail(f"--camera-left-of-arm-m / --placement-tolerance-m: {err}")
 
 
-#: every command's default pose model, as ``vibrack.detect.runtime.DEFAULT_WEIGHTS`` (its
-#: 8-bit form, weights/rack_pose_int8.onnx, is one --weights away: README, Detector)
-DEFAULT_POSE = "weights/rack_pose.onnx"
+#: every command's default pose model, as ``vibrack.detect.runtime.DEFAULT_WEIGHTS`` (the
+#: float model it was made from, weights/rack_pose.onnx, is one --weights away: README,
+#: Detector)
+DEFAULT_POSE = "weights/rack_pose_int8.onnx"
 
 #: help of every command's --refiner option
 REFINER_HELP = (

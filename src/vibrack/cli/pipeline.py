@@ -92,7 +92,7 @@ def evaluate(
     runs: Annotated[int, typer.Option(help="validation runs (the paper has three)")] = 3,
     seconds: Annotated[float, typer.Option(help="simulated seconds per run")] = 60.0,
     weights: Annotated[
-        Path | None, typer.Option(help="ONNX pose model (default weights/rack_pose.onnx)")
+        Path | None, typer.Option(help=f"ONNX pose model (default {DEFAULT_POSE})")
     ] = None,
     oracle_keypoints: Annotated[
         bool, typer.Option("--oracle-keypoints", help="the ablation: exact keypoints, no detector")

@@ -22,11 +22,14 @@ from vibrack.detect.refine import ITERATIONS, RefinedRackDetector, RefinerCascad
 from vibrack.detect.tracker import TrackedRackDetector
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[3] / "weights"
-#: the pose model as the pipeline runs it (float, as ``vibrack export`` writes it)
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
-#: the same trained model in 8 bits (quantize.py): about a third faster alone, one frame
-#: of a fresh seed answered 41 deg off where the float model's worst was 0.9 (README)
+#: the pose model as ``vibrack export`` writes it (float)
+FLOAT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
+#: the same trained model in 8 bits (quantize.py): about a third faster alone, the
+#: pipeline 8-10 % faster, its keypoints within 0.01 px of the float model's on held-out
+#: frames (README, Detector: The pose model in 8 bits)
 INT8_WEIGHTS = WEIGHTS_DIR / "rack_pose_int8.onnx"
+#: the pose model the pipeline runs by default
+DEFAULT_WEIGHTS = INT8_WEIGHTS
 DEFAULT_REFINER: tuple[Path, ...] = (
     WEIGHTS_DIR / "rack_refine.onnx",
     WEIGHTS_DIR / "rack_refine_fine.onnx",
