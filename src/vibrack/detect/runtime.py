@@ -25,8 +25,8 @@ WEIGHTS_DIR = Path(__file__).resolve().parents[3] / "weights"
 #: the pose model as ``vibrack export`` writes it (float)
 FLOAT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
 #: the same trained model in 8 bits (quantize.py): about a third faster alone, the
-#: pipeline 8-10 % faster, its keypoints within 0.01 px of the float model's on held-out
-#: frames (README, Detector: The pose model in 8 bits)
+#: pipeline 8-22 % faster on the EPYC, its held-out keypoint error within 0.02 px of the
+#: float model's (README, Detector: The pose model in 8 bits)
 INT8_WEIGHTS = WEIGHTS_DIR / "rack_pose_int8.onnx"
 #: the pose model the pipeline runs by default
 DEFAULT_WEIGHTS = INT8_WEIGHTS
