@@ -3,8 +3,8 @@
 Simulates a short vibration sequence of the paper's set-up (MuJoCo, the cab camera at
 2 fps), runs the full pipeline on the rendered frames with the shipped detector
 (``weights/rack_pose_int8.onnx``, the pose model in 8 bits, through ONNX Runtime,
-track-and-crop, then the keypoint refiner's two stages ``weights/rack_refine.onnx`` and ``rack_refine_fine.onnx``, then
-the visibility stage ``rack_visibility.onnx``) and both
+track-and-crop, then the keypoint refiner's two stages ``weights/rack_refine.onnx`` and
+``rack_refine_fine.onnx``, then the visibility stage ``rack_visibility.onnx``) and both
 geometry methods, prints the error table beside the paper's figures, and writes into ``OUT``:
 ``report.md``, ``errors.png``, ``fps.png``, ``summary.json`` (as ``vibrack evaluate``) and
 ``demo.mp4``, the annotated clip (keypoints, estimated and true angle).
