@@ -26,7 +26,8 @@ WEIGHTS_DIR = Path(__file__).resolve().parents[3] / "weights"
 FLOAT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
 #: the same trained model in 8 bits (quantize.py): about a third faster alone, the
 #: pipeline 8-22 % faster on the EPYC, its held-out keypoint error within 0.02 px of the
-#: float model's (README, Detector: The pose model in 8 bits)
+#: float model's; over stop 24's 20 fresh seeds one frame over 8 deg with each model
+#: (README, Detector: The pose model in 8 bits)
 INT8_WEIGHTS = WEIGHTS_DIR / "rack_pose_int8.onnx"
 #: the pose model the pipeline runs by default
 DEFAULT_WEIGHTS = INT8_WEIGHTS
