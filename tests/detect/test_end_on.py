@@ -8,13 +8,10 @@ keypoint error 3.3 px over 60 frames, 6 frames with a point more than 15 px off 
 rack; the previous default: 8.7 px, 11.
 """
 
-from pathlib import Path
-
 import pytest
 
 from vibrack.detect.runtime import DEFAULT_WEIGHTS
 
-REPO = Path(__file__).resolve().parents[2]
 SHIPPED_POSE = DEFAULT_WEIGHTS  # the pose model the pipeline runs by default
 
 

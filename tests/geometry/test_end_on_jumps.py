@@ -8,52 +8,23 @@ out, and the next frame's mirrored look then agreeing with it)."""
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from vibrack.geometry import AngleEstimator, frame_gates
-from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry import frame_gates
+
+from .recorded import replay_recording
 
 DATA = Path(__file__).parent / "data" / "seed4170_run2_to30s.npz"
 
 
-class CachedLooks:
-    """A frame's recorded further looks (mirrored, then the other crops), as
-    ``DetectorKeypoints.looks_again`` gives them."""
-
-    def __init__(self, looks):
-        self.looks = looks
-
-    def looks_again(self, _frame):
-        for kp in self.looks:
-            yield None if np.isnan(kp).all() else (kp, None, 1, "recorded")
-
-
 def replay(monkeypatch=None, few_seen=None, clean_extra=None):
-    """{t: (answer deg or None, reason)} of the recorded frames through the pipeline's
-    solve (second looks included), the two rules' constants set as given."""
-    from vibrack.pipeline import solve_with_second_look
-    from vibrack.sim.model import installed_camera_placement
-    from vibrack.sim.scenario import load_scenario
-    from vibrack.sources import Frame
-
+    """{t: (|error| deg or None, reason)} of the recorded frames, the two rules'
+    constants set as given."""
     if few_seen is not None:
         monkeypatch.setattr(frame_gates, "FEW_SEEN_FOR_JUMP_GATE", few_seen)
     if clean_extra is not None:
         monkeypatch.setattr(frame_gates, "CLEAN_JUMP_MAX_EXTRA_DEG", clean_extra)
-    rec = np.load(DATA)
-    placement = installed_camera_placement(load_scenario(None, seed=int(rec["seed"])))
-    W, H = (int(v) for v in rec["size"])
-    est = AngleEstimator(placement=placement)
-    out = {}
-    for i, (kp, t) in enumerate(zip(rec["kp"], rec["t"], strict=True)):
-        if np.isnan(kp).all():
-            continue
-        frame = Frame(i, float(t), np.zeros((H, W, 1), np.uint8))
-        r, _ = solve_with_second_look(est, kp, frame, CachedLooks(rec["kp_looks"][i]), "r")
-        error = abs(rack_angle_error_deg(r.angle_deg, float(rec["truth"][i]))) if r.ok else None
-        out[round(float(t), 1)] = (error, r.reason)
-    return out
+    return {t: (e, r.reason) for t, (e, r) in replay_recording(DATA).items()}
 
 
 def test_end_on_hold_has_no_answer_the_rotator_could_not_reach():

@@ -7,47 +7,20 @@ answer, within the jump allowance, but 18.9 deg from where the turn puts it."""
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from vibrack.geometry import AngleEstimator, frame_gates
-from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.geometry import frame_gates
+
+from .recorded import replay_recording
 
 DATA = Path(__file__).parent / "data" / "seed9625_run1_to8s_int8.npz"
 
 
-class CachedLooks:
-    """A frame's recorded further looks (mirrored, then the other crops)."""
-
-    def __init__(self, looks):
-        self.looks = looks
-
-    def looks_again(self, _frame):
-        for kp in self.looks:
-            yield None if np.isnan(kp).all() else (kp, None, 1, "recorded")
-
-
 def replay() -> dict[float, tuple[float | None, str | None, str | None]]:
-    """{t: (|error| deg or None, reason, second look)} of the recorded frames through the
-    pipeline's solve, further looks included."""
-    from vibrack.pipeline import solve_with_second_look
-    from vibrack.sim.model import installed_camera_placement
-    from vibrack.sim.scenario import load_scenario
-    from vibrack.sources import Frame
-
-    rec = np.load(DATA)
-    placement = installed_camera_placement(load_scenario(None, seed=int(rec["seed"])))
-    W, H = (int(v) for v in rec["size"])
-    est = AngleEstimator(placement=placement)
-    out = {}
-    for i, (kp, t) in enumerate(zip(rec["kp"], rec["t"], strict=True)):
-        if np.isnan(kp).all():
-            continue
-        frame = Frame(i, float(t), np.zeros((H, W, 1), np.uint8))
-        r, _ = solve_with_second_look(est, kp, frame, CachedLooks(rec["kp_looks"][i]), "r")
-        error = abs(rack_angle_error_deg(r.angle_deg, float(rec["truth"][i]))) if r.ok else None
-        out[round(float(t), 1)] = (error, r.reason, r.extra.get("second_look"))
-    return out
+    """{t: (|error| deg or None, reason, second look)} of the recorded frames."""
+    return {
+        t: (e, r.reason, r.extra.get("second_look")) for t, (e, r) in replay_recording(DATA).items()
+    }
 
 
 def test_a_further_look_off_the_racks_motion_is_not_taken():

@@ -2,9 +2,9 @@
 track-and-crop, optional keypoint refiner.  One place, so the CLI, the demo, the
 evaluation, the benchmark and the vehicle terminal all run the same detector.
 
-The shipped defaults are ``weights/rack_pose.onnx`` (its 8-bit form
-``weights/rack_pose_int8.onnx``, ``vibrack.detect.quantize``, is faster but not the
-default: README, Detector) and the two refiner stages
+The shipped defaults are ``weights/rack_pose_int8.onnx`` (the pose model's 8-bit form,
+``vibrack.detect.quantize``; the float one ``weights/rack_pose.onnx``: README, Detector)
+and the two refiner stages
 ``weights/rack_refine.onnx`` (coarse) then ``weights/rack_refine_fine.onnx`` (fine;
 ``vibrack.detect.refine``, Stages), then the visibility stage
 ``weights/rack_visibility.onnx`` (``vibrack.detect.visibility``: which points are seen).  A refiner is given as one file, a sequence of files

@@ -103,8 +103,8 @@ CLEAN_JUMP_MAX_EXTRA_DEG = 12.0
 #: old.  Fresh seed 9625, run 1, 5 s (the 8-bit pose model): a rack mostly hidden, the
 #: mirrored look put one edge on the wrong rod and four points of one face fitted
 #: 16.4 deg off, 6.9 deg from the last answer (within the jump allowance) but 18.9 deg
-#: from the prediction; the 14 other further-look answers on five caches (6392, 3069,
-#: 7403, 4170, 9625) were within 3.1 deg of it.
+#: from the prediction; on four other caches (6392, 3069, 7403, 4170) the rule changes
+#: no figure of the replay (README, Pipeline).
 MAX_LOOK_OFF_MOTION_DEG = 8.0
 #: ... checked only while the last two answers say the rack is turning at least this
 #: fast (deg/s): a rate from two answers 0.5 s apart is known to a few deg/s only (4170,
