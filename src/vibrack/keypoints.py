@@ -36,6 +36,9 @@ class RackObservation:
         sequence: camera/sequence key; None = an isolated frame.
         t: time in seconds within the sequence, or None.
         extra: any other fields of the input record.
+        guessed: (10,) bool, the points taken as guesses (placed by the pose model but
+            called hidden: ``vibrack.looks.guessed_point_weights``), or None when none
+            was; a camera's start-up frames are answered again without them.
     """
 
     xy: np.ndarray
@@ -45,10 +48,13 @@ class RackObservation:
     sequence: str | None = None
     t: float | None = None
     extra: dict = field(default_factory=dict)
+    guessed: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.xy = np.asarray(self.xy, dtype=float)
         self.confidence = np.asarray(self.confidence, dtype=float)
+        if self.guessed is not None:
+            self.guessed = np.asarray(self.guessed, dtype=bool).reshape(NUM_KEYPOINTS)
         if self.xy.shape != (NUM_KEYPOINTS, 2):
             raise InputFormatError(
                 "invalid_input", f"xy must have shape ({NUM_KEYPOINTS}, 2), got {self.xy.shape}"

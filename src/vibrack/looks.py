@@ -159,14 +159,16 @@ def solve_with_second_look(
         guesses: bool = False,
         further_look: bool = False,
     ) -> AngleResult:
-        weights = guessed_point_weights if guesses else keypoint_weights
+        sure = keypoint_weights(points, min_conf)
+        weights = guessed_point_weights(points, min_conf) if guesses else sure
         obs = RackObservation(
             points[:, :2],
-            weights(points, min_conf),
+            weights,
             (W, H),
             id=frame.index,
             sequence=sequence,
             t=frame.t_s,
+            guessed=(weights > 0) & (sure == 0) if guesses else None,
         )
         return estimator.solve(obs, answer_clean_jumps, further_look)
 
@@ -184,7 +186,7 @@ def solve_with_second_look(
         # a camera's first frames need the mount points and two vanishing-point groups;
         # with the points called hidden left out a rack half hidden at its home pose has
         # too few, so until the camera is known they are taken as guesses (the answers
-        # are revised once it is known: StartUpHold)
+        # are revised once it is known, from the sure points: geometry.start_up)
         result = solve(kp, guesses=True)
     # the paper's recipe answers or fails on its first look, as the paper has it
     if result.ok or estimator.method != "robust" or result.reason not in SECOND_LOOK_REASONS:

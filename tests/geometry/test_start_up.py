@@ -96,3 +96,51 @@ def test_dropped_start_up_frames_are_not_revised_and_other_sequences_are_kept_ap
     paper = AngleEstimator("paper")
     paper.solve(a[0].obs)
     assert not paper.start_up_pending("a") and paper.start_up_revisions("a") == []
+
+
+def start_up_from_guesses(monkeypatch=None, last_resort_max=None):
+    """(first, revised {t: result}, truth {t: deg}) of recorded fresh seed 7747, run 1, to
+    6 s (float pose model): the camera's first frame (0.5 s; at 0 s no rack) has three
+    sure points, one of them 44 px off, and is answered from guessed points."""
+    from vibrack.geometry import start_up
+    from vibrack.pipeline import solve_with_second_look
+    from vibrack.sim.model import installed_camera_placement
+    from vibrack.sim.scenario import load_scenario
+    from vibrack.sources import Frame
+
+    from .recorded import CachedLooks
+
+    if last_resort_max is not None:
+        monkeypatch.setattr(start_up, "MAX_OUTLIERS", last_resort_max)
+    rec = np.load(DATA / "seed7747_run1_to6s.npz")
+    est = AngleEstimator(placement=installed_camera_placement(load_scenario(None, seed=7747)))
+    W, H = (int(v) for v in rec["size"])
+    first, revised, truth = {}, {}, {}
+    for i, (kp, t) in enumerate(zip(rec["kp"], rec["t"], strict=True)):
+        if np.isnan(kp).all():
+            continue
+        frame = Frame(i, float(t), np.zeros((H, W, 1), np.uint8))
+        r, _ = solve_with_second_look(est, kp, frame, CachedLooks(rec["kp_looks"][i]), "r")
+        first[float(t)], truth[float(t)] = r, float(rec["truth"][i])
+        revised.update({rev.t: rev for rev in est.start_up_revisions("r")})
+    return first, revised, truth
+
+
+def test_a_start_up_frame_found_from_guesses_is_answered_again_from_its_sure_points():
+    """Revised at the known camera, 0.5 s's sure points do not fit (one is 44 px off) and
+    seven guesses are too many for the last resort: refused, not answered 35 deg off
+    from the guesses; every other revised frame within 3 deg."""
+    first, revised, truth = start_up_from_guesses()
+    assert first[0.5].ok  # the first answer, from the guesses
+    assert revised[0.5].reason == "inconsistent_keypoints", revised[0.5]
+    others = [
+        abs(rack_angle_error_deg(r.angle_deg, truth[t])) for t, r in revised.items() if t != 0.5
+    ]
+    assert len(others) >= OUTLIER_CHECK_AFTER - 1 and max(others) < 3.0, others
+
+
+def test_without_the_last_resort_limit_the_guesses_answer_it_far_off(monkeypatch):
+    """The limit on guesses is what refuses it (so the test above can fail)."""
+    _, revised, truth = start_up_from_guesses(monkeypatch, last_resort_max=10)
+    assert revised[0.5].ok
+    assert abs(rack_angle_error_deg(revised[0.5].angle_deg, truth[0.5])) > 20.0

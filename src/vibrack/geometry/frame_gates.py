@@ -6,7 +6,7 @@ A mixin of :class:`~vibrack.geometry.sequence.SequenceSolver` (it uses its state
 fused nor answered, and ``vibrack.pipeline`` may try the detector's second look.
 
 * ``missing_keypoints``: too few seen points (MIN_KEYPOINTS_NEW_CAMERA, fewer once the
-  camera is known);
+  camera is known, more again for a further look at a refused frame);
 * ``inconsistent_keypoints``: no rigid rack on any camera explains the points (a rack
   hidden behind the machine, its points guessed onto the visible part), or the known
   camera's best fit leaves too much (a misdetection that looks like a rack), or a
@@ -43,6 +43,17 @@ from vibrack.keypoints import RackObservation
 #: against (3, 2): README, Pipeline (Hidden junctions).
 MIN_KEYPOINTS_NEW_CAMERA = (4, 3)
 MIN_KEYPOINTS_KNOWN_CAMERA = (2, 2)
+#: ... and for the detector's further look at a frame whose first look was refused
+#: (``vibrack.looks``), once the camera is known: four sure points, two on the cuboid.
+#: Fresh seed 4414, run 0, 42.0 s (8-bit pose model): a rack at rest, 7 of 10 out of
+#: sight, back after 1 s without a rack; its mirrored look's three sure points (one
+#: mount point, 11 px off, fixing the arm-plane offsets alone, and two junctions)
+#: fitted at 1.0 px RMS 10.9 deg off.  Of the 39 further-look answers of nine caches
+#: (1958 2069 3171 4282 4414 5393 6404 7515 8-bit, 7747 float) the two that rested on two
+#: junctions and at most one mount point were 10.9 and 7.8 deg off (7515, run 1, 10 s);
+#: with both mount points and two junctions 2 (0.64, 0.72 deg), with more points 35 (at
+#: most 1.37 deg): README, Pipeline
+MIN_KEYPOINTS_FURTHER_LOOK = (4, 2)
 #: keypoints that no rigid rack explains: when even the free single-frame fit (own
 #: camera) leaves an RMS above this share of the keypoints' extent in the image, the
 #: frame is refused (``inconsistent_keypoints``), not fused.  A rack hidden behind the
@@ -205,12 +216,15 @@ class FrameGates:
                 f"over a {extent:.0f} px rack): a misdetected rack",
             )
 
-    def _refuse_too_few(self, obs: RackObservation) -> None:
+    def _refuse_too_few(self, obs: RackObservation, further_look: bool = False) -> None:
         """Raise ``missing_keypoints`` for a frame with fewer seen keypoints than
-        MIN_KEYPOINTS_NEW_CAMERA, or MIN_KEYPOINTS_KNOWN_CAMERA once the camera is known."""
+        MIN_KEYPOINTS_NEW_CAMERA, or MIN_KEYPOINTS_KNOWN_CAMERA once the camera is known
+        (MIN_KEYPOINTS_FURTHER_LOOK for a further look at a refused frame)."""
         least, on_cuboid = (
             MIN_KEYPOINTS_KNOWN_CAMERA if self.camera_known else MIN_KEYPOINTS_NEW_CAMERA
         )
+        if further_look and self.camera_known:
+            least, on_cuboid = MIN_KEYPOINTS_FURTHER_LOOK
         vis = obs.visible
         if vis.sum() < least or vis[2:].sum() < on_cuboid:
             need = f"{least} keypoints, {on_cuboid} on the cuboid"

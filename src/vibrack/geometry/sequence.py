@@ -205,7 +205,7 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
         Raises:
             GeometryDegenerate: too few keypoints, or the first frame cannot be fitted.
         """
-        self._refuse_too_few(obs)
+        self._refuse_too_few(obs, further_look)
         if self.R_b0 is None:
             self._initialise(obs)  # raises GeometryDegenerate if the frame is unusable
         was_known = self.camera_known

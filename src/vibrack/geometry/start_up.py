@@ -18,6 +18,17 @@ as a later frame gets, without fusing the frame a second time.  A caller that ca
 (``vibrack.pipeline.StartUpHold``: a camera's first 2 s at 4 fps, 4 s at 2 fps) holds
 those frames and gives the revised answers; a live caller keeps the first ones.
 
+A camera's first frame may have too few sure points to find a camera from (the mount
+points and two vanishing-point groups are needed), and is then solved with the points
+the visibility stage called hidden taken as guesses (``vibrack.looks``).  Its revision
+leaves those out again: it is answered from its sure points, as a later frame would be,
+and from the guesses only where ``vibrack.looks``' last resort would take them (the sure
+points refused as ``inconsistent_keypoints``, at most ``outliers.MAX_OUTLIERS``
+guessed).  Fresh seed 7747, run 1 (float pose model): a camera whose first frame had
+three sure points, one of them 44 px off, and seven guessed, was answered 18 deg off
+and, revised from the same guesses, 36 deg off; its sure points alone do not fit the
+known camera, so it is refused now.
+
 A mixin of :class:`~vibrack.geometry.sequence.SequenceSolver` (it uses ``camera_known``,
 ``_solve_local``, the outlier refit and the gates).
 """
@@ -26,7 +37,10 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
+
 from vibrack.errors import GeometryDegenerate
+from vibrack.geometry.outliers import MAX_OUTLIERS
 from vibrack.geometry.rack_pose import RackPoseFit
 from vibrack.keypoints import RackObservation
 
@@ -72,7 +86,28 @@ class StartUpRevisions:
     def _answer_at_known_camera(self, obs: RackObservation) -> RackPoseFit:
         """``step``'s answer for a frame seen when the camera is known, without fusing it
         (it was fused when it came) and without the jump gate (its neighbours are being
-        answered again too)."""
+        answered again too).  A frame the camera was found with guessed points
+        (``RackObservation.guessed``) is answered as a later frame would be: from its
+        sure points, and from the guesses only as ``vibrack.looks``' last resort (the
+        sure points refused as ``inconsistent_keypoints``, at most MAX_OUTLIERS
+        guessed); see the module text.
+
+        Raises:
+            GeometryDegenerate: the known camera's gates refuse the frame.
+        """
+        if obs.guessed is None or not obs.guessed.any():
+            return self._answer_from(obs)
+        sure = replace(obs, confidence=np.where(obs.guessed, 0.0, obs.confidence), guessed=None)
+        try:
+            self._refuse_too_few(sure)
+            return self._answer_from(sure)
+        except GeometryDegenerate as err:
+            if err.reason != "inconsistent_keypoints" or obs.guessed.sum() > MAX_OUTLIERS:
+                raise
+        return self._answer_from(obs)
+
+    def _answer_from(self, obs: RackObservation) -> RackPoseFit:
+        """The known camera's answer for ``obs`` (see ``_answer_at_known_camera``)."""
         fit = self._solve_local(obs)
         dropped: tuple[int, ...] = ()
         if fit.rms_px > self.check_rms_px:
