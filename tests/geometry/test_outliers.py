@@ -6,12 +6,20 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from vibrack.geometry import AngleEstimator
+from vibrack.geometry import AngleEstimator, sequence
 from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.outliers import MAX_OUTLIERS, fit_level_without_outliers
 from vibrack.geometry.synthetic import cab_sequence
 from vibrack.keypoints import RackObservation
+
+
+@pytest.fixture
+def every_frame_fused(monkeypatch):
+    """These tests count fused frames: a synthetic hold's frames are fused each time
+    (``sequence.SAME_VIEW_MAX_FUSED`` lifted), so a frame's count says what it did."""
+    monkeypatch.setattr(sequence, "SAME_VIEW_MAX_FUSED", 10**9)
 
 
 def moved(obs, points, shift_px):
@@ -30,7 +38,7 @@ def settled(seed, frames=40, noise_px=1.0):
     return est, seq
 
 
-def test_misdetected_points_are_left_out_and_named():
+def test_misdetected_points_are_left_out_and_named(every_frame_fused):
     est, seq = settled(51)
     fr = seq[30]
     clean = est.solve(fr.obs)

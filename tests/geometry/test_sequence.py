@@ -25,7 +25,8 @@ def test_the_fused_camera_converges_to_the_true_focal_length():
     frames = cab_sequence(rng, 200, 1.0, sequence="c")
     est = AngleEstimator()
     results = [est.solve(fr.obs) for fr in frames]
-    assert results[-1].fused_frames == 200
+    # each hold's rack at rest is fused once, not once per frame (sequence.SAME_VIEW_DEG)
+    assert 40 <= results[-1].fused_frames < 200
     assert results[-1].focal_px == pytest.approx(frames[0].camera.focal_px, rel=0.03)
 
 
@@ -60,7 +61,12 @@ def test_sequences_are_kept_apart():
     s2 = cab_sequence(rng, 20, 1.0, sequence="two")
     est = AngleEstimator()
     interleaved = [est.solve(fr.obs) for pair in zip(s1, s2, strict=True) for fr in pair]
-    assert interleaved[-1].fused_frames == 20 and interleaved[-2].fused_frames == 20
+    alone = []
+    for s in (s1, s2):
+        own = AngleEstimator()
+        alone.append([own.solve(fr.obs) for fr in s][-1])
+    assert [r.fused_frames for r in interleaved[-2:]] == [r.fused_frames for r in alone]
+    assert [r.angle_deg for r in interleaved[-2:]] == [r.angle_deg for r in alone]
     assert interleaved[-1].focal_px != interleaved[-2].focal_px
 
 

@@ -5,8 +5,9 @@ start-up frames (f still unknown) are re-solved frame by frame."""
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
-from vibrack.geometry import AngleEstimator
+from vibrack.geometry import AngleEstimator, sequence
 from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.frame_gates import (
     JUMP_MEMORY_S,
@@ -15,6 +16,13 @@ from vibrack.geometry.frame_gates import (
     MAX_TURN_RATE_DEG_S,
 )
 from vibrack.geometry.synthetic import CabRig, cab_sequence
+
+
+@pytest.fixture
+def every_frame_fused(monkeypatch):
+    """These tests count fused frames: a synthetic hold's frames are fused each time
+    (``sequence.SAME_VIEW_MAX_FUSED`` lifted), so a frame's count says what it did."""
+    monkeypatch.setattr(sequence, "SAME_VIEW_MAX_FUSED", 10**9)
 
 
 def squashed(obs, rng):
@@ -26,7 +34,7 @@ def squashed(obs, rng):
     return replace(obs, xy=xy)
 
 
-def test_keypoints_no_rack_explains_are_refused_and_not_fused():
+def test_keypoints_no_rack_explains_are_refused_and_not_fused(every_frame_fused):
     rng = np.random.default_rng(41)
     frames = cab_sequence(rng, 40, 1.0, sequence="c")
     est = AngleEstimator()
@@ -119,7 +127,7 @@ def settled_with_a_far_frame(seed, min_jump_deg, max_jump_deg=90.0):
     return est, last, far, noisy
 
 
-def test_a_doubtful_frame_that_jumps_is_refused_and_not_fused():
+def test_a_doubtful_frame_that_jumps_is_refused_and_not_fused(every_frame_fused):
     """A poor fit (RMS > 4 px) whose theta is > 8 deg from the answer half a second
     earlier is refused as ``implausible_jump`` (the rotator cannot turn that fast);
     the same frame more than JUMP_MEMORY_S after the last answer is answered."""
