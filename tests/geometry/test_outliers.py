@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vibrack.geometry import AngleEstimator, sequence
+from vibrack.geometry import AngleEstimator, views
 from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.outliers import MAX_OUTLIERS, fit_level_without_outliers
 from vibrack.geometry.synthetic import cab_sequence
@@ -18,8 +18,8 @@ from vibrack.keypoints import RackObservation
 @pytest.fixture
 def every_frame_fused(monkeypatch):
     """These tests count fused frames: a synthetic hold's frames are fused each time
-    (``sequence.SAME_VIEW_MAX_FUSED`` lifted), so a frame's count says what it did."""
-    monkeypatch.setattr(sequence, "SAME_VIEW_MAX_FUSED", 10**9)
+    (``views.SAME_VIEW_MAX_FUSED`` lifted), so a frame's count says what it did."""
+    monkeypatch.setattr(views, "SAME_VIEW_MAX_FUSED", 10**9)
 
 
 def moved(obs, points, shift_px):

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vibrack.geometry import sequence
+from vibrack.geometry import views
 
 from .recorded import replay_recording
 
@@ -20,7 +20,7 @@ DATA = Path(__file__).parent / "data" / "seed2486_run0_to28s_int8.npz"
 def hold_errors(monkeypatch=None, same_view_deg=None) -> list[float]:
     """|error| (deg) of the answers in the hold's last 4 s (23.5-27.5 s)."""
     if same_view_deg is not None:
-        monkeypatch.setattr(sequence, "SAME_VIEW_DEG", same_view_deg)
+        monkeypatch.setattr(views, "SAME_VIEW_DEG", same_view_deg)
     out = replay_recording(DATA)
     late = [e for t, (e, _) in out.items() if 23.5 <= t <= 27.5]
     assert len(late) == 9 and None not in late, late

@@ -25,7 +25,7 @@ def test_the_fused_camera_converges_to_the_true_focal_length():
     frames = cab_sequence(rng, 200, 1.0, sequence="c")
     est = AngleEstimator()
     results = [est.solve(fr.obs) for fr in frames]
-    # each hold's rack at rest is fused once, not once per frame (sequence.SAME_VIEW_DEG)
+    # a hold's rack at rest is fused twice, not once per frame (views.SAME_VIEW_MAX_FUSED)
     assert 40 <= results[-1].fused_frames < 200
     assert results[-1].focal_px == pytest.approx(frames[0].camera.focal_px, rel=0.03)
 

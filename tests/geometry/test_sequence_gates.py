@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from vibrack.geometry import AngleEstimator, sequence
+from vibrack.geometry import AngleEstimator, views
 from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.frame_gates import (
     JUMP_MEMORY_S,
@@ -21,8 +21,8 @@ from vibrack.geometry.synthetic import CabRig, cab_sequence
 @pytest.fixture
 def every_frame_fused(monkeypatch):
     """These tests count fused frames: a synthetic hold's frames are fused each time
-    (``sequence.SAME_VIEW_MAX_FUSED`` lifted), so a frame's count says what it did."""
-    monkeypatch.setattr(sequence, "SAME_VIEW_MAX_FUSED", 10**9)
+    (``views.SAME_VIEW_MAX_FUSED`` lifted), so a frame's count says what it did."""
+    monkeypatch.setattr(views, "SAME_VIEW_MAX_FUSED", 10**9)
 
 
 def squashed(obs, rng):

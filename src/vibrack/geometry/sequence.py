@@ -37,7 +37,6 @@ from dataclasses import replace
 import numpy as np
 
 from vibrack.errors import GeometryDegenerate
-from vibrack.geometry.angles import wrap_rack_angle_deg
 from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
 from vibrack.geometry.frame_gates import RECENT_RMS_FRAMES, FrameGates
 from vibrack.geometry.least_squares import CauchyLoss, robust_weights, rodrigues_batch
@@ -56,6 +55,7 @@ from vibrack.geometry.robust_method import (
     translation_given_rotation,
 )
 from vibrack.geometry.start_up import StartUpRevisions
+from vibrack.geometry.views import ViewFusion
 from vibrack.keypoints import RackObservation
 from vibrack.rack import DEFAULT_RACK, RackDimensions, rot_z
 
@@ -89,22 +89,9 @@ OUTLIER_CHECK_AFTER = 8
 #: a warm start from the previous frame with an RMS below this is not second-guessed
 GOOD_RMS_PX = 4.0
 N_SHARED = 7
-#: once the camera is known, a view (the rack within SAME_VIEW_DEG of theta and
-#: SAME_VIEW_M of its origin where the view's first answer had it) is fused at most
-#: SAME_VIEW_MAX_FUSED times; later frames of it are answered, not fused.  A rack at rest
-#: is seen again with the same detection errors, not new evidence.  Fresh seed 2486, run 0
-#: (8-bit pose model): a hold at 57.3 deg from 11.5 s (the camera's 24th frame) drifted
-#: 0.7 -> 1.6 deg off over 16 s as its frames were fused one by one (0.6-0.7 deg with the
-#: rule: tests/geometry/test_same_view.py).  Fused once per view, a synthetic camera with
-#: independent noise was left too weak to find a hidden face's points (test_outliers.py,
-#: 7.4 deg off); twice, it does.  On ten caches (README, Pipeline): the worst hold 1.56 ->
-#: 0.85 deg, holds better on six and worse on three (by at most 0.05 deg)
-SAME_VIEW_DEG = 1.0
-SAME_VIEW_M = 0.05
-SAME_VIEW_MAX_FUSED = 2
 
 
-class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
+class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions, ViewFusion):
     """Causal per-camera solver: feed one camera's frames in time order.
 
     Args:
@@ -144,8 +131,8 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
         self._start_up: list[RackObservation] = []  # answered before camera_known
         self._mount_rotation_key: bytes | None = None  # what mount_rotation was made from
         self._mount_rotation = np.eye(3)
-        self._view: RackPoseFit | None = None  # the first answer of the current view
-        self._view_frames = 0  # answers since then within SAME_VIEW_DEG / _M of it
+        self._view: RackPoseFit | None = None  # views.ViewFusion: the current view's first
+        self._view_frames = 0  # answer, and the answers since within the same view
 
     # ----------------------------------------------------------------- state
     @property
@@ -260,26 +247,6 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions):
         if not was_known:
             self._keep_start_up(obs)  # answered again once the camera is known (start_up)
         return self.last
-
-    def _seen_before(self, fit: RackPoseFit) -> bool:
-        """True when this answer's view was fused SAME_VIEW_MAX_FUSED times already: the
-        rack stands within SAME_VIEW_DEG of theta and SAME_VIEW_M of its origin where it
-        stood at the first answer of that view, the camera being known.  A rack at rest
-        is seen again with the same detection errors; fused as new evidence frame after
-        frame, they pulled the camera towards that one view (see the constants)."""
-        view = self._view
-        same = (
-            self.camera_known
-            and view is not None
-            and abs(float(wrap_rack_angle_deg(fit.rack_angle_deg - view.rack_angle_deg)))
-            < SAME_VIEW_DEG
-            and float(np.linalg.norm(fit.t - view.t)) < SAME_VIEW_M
-        )
-        if same:
-            self._view_frames += 1
-        else:
-            self._view, self._view_frames = fit, 0
-        return self._view_frames >= SAME_VIEW_MAX_FUSED
 
     def _without_outliers(self, obs: RackObservation, fit: RackPoseFit):
         """(obs, fit, dropped): the frame refitted without its outlying keypoints at the
