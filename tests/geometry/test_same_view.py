@@ -1,9 +1,9 @@
-"""A rack at rest is one view, fused once: recorded detections of fresh seed 2486, run 0,
-to 28 s, with the 8-bit pose model (``benchmarks/cached_detections.py cache --seed 2486
---weights weights/rack_pose_int8.onnx``).  The rack holds at 57.3 deg from 11.5 s (the
-camera's 24th frame) to 27.5 s with 1 of 10 keypoints out of sight; fused frame after
-frame, the same view's detection errors pulled the camera and the answers drifted from
-0.7 to 1.6 deg off."""
+"""A rack at rest is one view, fused at most twice: recorded detections of fresh seed
+2486, run 0, to 28 s, with the 8-bit pose model (``benchmarks/cached_detections.py cache
+--seed 2486 --weights weights/rack_pose_int8.onnx``).  The rack holds at 57.3 deg from
+11.5 s (the camera's 24th frame) to 27.5 s with 1 of 10 keypoints out of sight; fused
+frame after frame, the same view's detection errors pulled the camera and the answers
+drifted from 0.7 to 1.6 deg off."""
 
 from pathlib import Path
 
@@ -34,5 +34,6 @@ def test_the_hold_does_not_drift():
 
 def test_fused_frame_after_frame_the_hold_drifts(monkeypatch):
     """Every frame fused (the rule off): 1.3-1.6 deg off by the hold's end."""
-    assert np.mean(hold_errors(monkeypatch, same_view_deg=-1.0)) > 1.2
-    assert max(hold_errors(monkeypatch, same_view_deg=-1.0)) == pytest.approx(1.5, abs=0.3)
+    errors = hold_errors(monkeypatch, same_view_deg=-1.0)
+    assert np.mean(errors) > 1.2
+    assert max(errors) == pytest.approx(1.5, abs=0.3)

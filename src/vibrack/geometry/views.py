@@ -36,10 +36,9 @@ SAME_VIEW_MAX_FUSED = 2
 
 
 class ViewFusion:
-    """Telling a frame of a view already fused enough (see the module text)."""
-
-    _view: RackPoseFit | None = None  # the first answer of the current view
-    _view_frames = 0  # answers since then within SAME_VIEW_DEG / _M of it
+    """Telling a frame of a view already fused enough (see the module text); the state
+    (``_view``, the view's first answer, and ``_view_frames``, the answers since within
+    it) is set up by ``SequenceSolver.__init__``."""
 
     def _seen_before(self, fit: RackPoseFit) -> bool:
         """True when this answer's view was fused SAME_VIEW_MAX_FUSED times already: the
