@@ -208,7 +208,7 @@ def replay(
                 answered_by[(run, t)] = looked[3]
             if not r.ok:
                 explained[(run, t)] = _refused_fit(
-                    est, kp, z["kp2d"][i], (W, H), float(z["truth"][i])
+                    est, kp, z["kp2d"][i], (W, H), float(z["truth"][i]), t
                 )
         for j, final in held.push(i, r, t):
             score(j, final)
@@ -313,7 +313,7 @@ def solver_time(path: Path, rounds: int) -> list[float]:
     return out
 
 
-def _refused_fit(est, kp, true_kp, size, truth_deg: float) -> str:
+def _refused_fit(est, kp, true_kp, size, truth_deg: float, t_s: float) -> str:
     """For a refused frame: the error (deg) of its first look fitted at the camera as it
     stood, the fit's RMS, and how far its detected keypoints were from the true ones."""
     from vibrack.geometry.angles import rack_angle_error_deg
@@ -327,10 +327,14 @@ def _refused_fit(est, kp, true_kp, size, truth_deg: float) -> str:
     obs = RackObservation(kp[:, :2], keypoint_weights(kp), (W, H))
     fit = solver._solve_local(obs)
     off = np.linalg.norm(kp[:, :2] - true_kp[:, :2], axis=1)
+    last = ""
+    if solver.last is not None and solver.last_t is not None:
+        moved = abs(rack_angle_error_deg(fit.rack_angle_deg, solver.last.rack_angle_deg))
+        last = f", {moved:.2f} deg from the last answer ({t_s - solver.last_t:.1f} s before)"
     return (
         f"; fitted anyway {abs(rack_angle_error_deg(fit.rack_angle_deg, truth_deg)):.2f} deg off "
-        f"at RMS {fit.rms_px:.1f} px, detected keypoints {off.min():.0f}-{off.max():.0f} px "
-        "from the true ones"
+        f"at RMS {fit.rms_px:.1f} px from {int(obs.visible.sum())} seen keypoints{last}, "
+        f"detected keypoints {off.min():.0f}-{off.max():.0f} px from the true ones"
     )
 
 

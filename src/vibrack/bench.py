@@ -21,42 +21,47 @@ import numpy as np
 from vibrack.datasets.yolo import sequence_of
 from vibrack.detect.quantize import is_quantized
 from vibrack.detect.runtime import rack_detector
-from vibrack.pipeline import AnglePipeline, detector_keypoints
+from vibrack.pipeline import AnglePipeline, detector_keypoints, run_pipeline
 from vibrack.sources import Frame
 
 
-def _time_ours(files: list[Path], detector, keypoints) -> tuple[float, list]:
+def _time_ours(
+    files: list[Path], detector, keypoints, detect_ahead: bool = True
+) -> tuple[float, list]:
     """One pass of our pipeline over ``files`` in order, as ``vibrack estimate`` runs it
-    (``AnglePipeline.feed``: a camera's start-up frames answered again once its camera is
-    known; a fresh camera, i.e. its own fused solver and track, at each new sequence name).
+    (``run_pipeline``: each frame detected while the one before is solved, unless not
+    ``detect_ahead``; a camera's start-up frames answered again once its camera is
+    known; a fresh camera, i.e. its own fused solver and track, at each new sequence
+    name).
 
     Returns (seconds, [(keypoints (10, 3), (W, H), camera)] of the frames with a rack).
     """
-    pipe, camera, size = None, None, None
+    cameras: dict[str, list[tuple[int, Path]]] = {}
+    for i, f in enumerate(files):
+        cameras.setdefault(sequence_of(f.stem), []).append((i, f))
     seen = []  # the keypoints the detector found, to time the solver alone after
-    final = []  # the estimates once final (a camera's start-up frames come out late)
+    final = 0  # the estimates once final (a camera's start-up frames come out late)
+    sizes: dict[str, tuple[int, int]] = {}
 
-    def keep(estimates) -> None:
-        for est in estimates:
-            final.append(est)
-            if est.keypoints is not None:
-                seen.append((est.keypoints, size, camera))
+    def decoded(camera: str, numbered: list[tuple[int, Path]]):
+        for i, f in numbered:
+            image = cv2.imread(str(f))
+            sizes[camera] = (image.shape[1], image.shape[0])
+            yield Frame(i, i / 4.0, image)
 
     t0 = time.perf_counter()
-    for i, f in enumerate(files):
-        image = cv2.imread(str(f))
-        name = sequence_of(f.stem)
-        if name != camera:  # another camera: its own solver and track
-            keep(pipe.flush() if pipe else [])
-            camera, size = name, (image.shape[1], image.shape[0])
-            if hasattr(detector, "reset"):
-                detector.reset()
-            pipe = AnglePipeline(keypoints, sequence=f"bench/{name}")
-        keep(pipe.feed(Frame(i, i / 4.0, image)))
-    keep(pipe.flush() if pipe else [])
+    for camera, numbered in cameras.items():
+        if hasattr(detector, "reset"):
+            detector.reset()
+        pipe = AnglePipeline(keypoints, sequence=f"bench/{camera}")
+        frames = decoded(camera, numbered)
+        for est in run_pipeline(frames, pipe, detect_ahead=detect_ahead):
+            final += 1
+            if est.keypoints is not None:
+                seen.append((est.keypoints, sizes[camera], camera))
     elapsed = time.perf_counter() - t0
-    if len(final) != len(files):
-        raise RuntimeError(f"bench: {len(final)} estimates for {len(files)} frames")
+    if final != len(files):
+        raise RuntimeError(f"bench: {final} estimates for {len(files)} frames")
     return elapsed, seen
 
 
@@ -135,6 +140,7 @@ def bench(
     threads: int = 2,
     refiner: Path | None = None,
     passes: int = 1,
+    detect_ahead: bool = True,
 ) -> dict:
     """Frames/s of our pipeline and of Ultralytics' predict over the first ``n`` frames,
     ``passes`` times, taking turns (ours, theirs, ours, ...: a shared machine's load,
@@ -143,7 +149,9 @@ def bench(
 
     Returns ``ours_fps`` / ``ultralytics_predict_fps`` (the medians over the passes), the
     per-pass lists ``*_passes``, ``ours_ahead_passes`` (passes where ours was at least
-    as fast as Ultralytics'), ``solver_ms`` and the set-up.
+    as fast as Ultralytics'), ``solver_ms`` and the set-up.  ``detect_ahead``: ours
+    detects each frame while it solves the one before (``vibrack.ahead``), as
+    ``vibrack estimate`` does; False: frame by frame.
     """
     files = sorted(Path(images_dir).rglob("*.jpg"))[:n]
     if not files:
@@ -158,7 +166,8 @@ def bench(
     ours, theirs, seen = [], [], []
     try:
         for _ in range(passes):
-            seconds, seen = _time_ours(files, detector, keypoints)  # a fresh camera each pass
+            # a fresh camera each pass
+            seconds, seen = _time_ours(files, detector, keypoints, detect_ahead)
             ours.append(len(files) / seconds)
             if theirs_timed is not None:
                 theirs.append(len(files) / theirs_timed.run())
@@ -177,6 +186,7 @@ def bench(
         "pose_model_8bit": is_quantized(onnx_path),
         "refiner": refiner is not None,
         "threads": threads,
+        "detect_ahead": detect_ahead,
         "machine": f"{platform.machine()}, {os.cpu_count()} cores",
     }
     if theirs:

@@ -27,6 +27,9 @@ from vibrack.sources import Frame
 #: tighter or looser crop of the same frame places them (README: Pipeline, Second look).
 RECROP_SCALES = CROP_SCALE
 
+#: where ``DetectorKeypoints`` keeps a frame's track state in ``Frame.meta``
+TRACK_STATE_KEY = "track_state"
+
 KeypointsFn = Callable[[Frame], tuple[np.ndarray | None, np.ndarray | None, int, str | None]]
 
 
@@ -40,36 +43,53 @@ class DetectorKeypoints:
     def __call__(self, frame: Frame):
         det = self.detector.detect(frame.image)
         mode = getattr(self.detector, "last_mode", "full")
+        track_state = getattr(self.detector, "track_state", None)
+        if track_state is not None:
+            # the track as this frame left it, for its further looks: the next frames
+            # may be detected before this one is solved (pipeline.run_pipeline)
+            frame.meta[TRACK_STATE_KEY] = (track_state(), mode)
         if det is None:
             return None, None, 0, mode
         return det.keypoints, det.box_xyxy, det.racks_in_view, mode
 
     def second_look(self, frame: Frame):
-        """The frame just seen, looked at again mirrored (``detect_mirrored``: the same
-        crop, the track left as it is); None when the detector has no second look or
+        """The frame looked at again mirrored (``detect_mirrored``: the crop it was seen
+        through, the track left as it is); None when the detector has no second look or
         finds no rack in the mirror image."""
         look = getattr(self.detector, "detect_mirrored", None)
-        return self._look(None if look is None else look(frame.image), "+mirrored")
+        if look is None:
+            return None
+        state, _ = self._state(frame)
+        det = look(frame.image) if state is None else look(frame.image, state=state)
+        return self._look(frame, det, "+mirrored")
 
     def looks_again(self, frame: Frame) -> Iterator[tuple]:
         """The looks at a refused frame, in the order they are tried: :meth:`second_look`,
         then the crops of RECROP_SCALES (``detect_recropped``: the crop's side that many
         times the rack's box, as the training crops' extremes), each plain then mirrored.
-        Each is (kp, box, racks in view, mode) or None (no rack, or no such look)."""
+        Each is (kp, box, racks in view, mode) or None (no rack, or no such look).  The
+        crops are the frame's own (its track state, kept by ``__call__``), whichever
+        frames were detected since."""
         yield self.second_look(frame)
         recrop = getattr(self.detector, "detect_recropped", None)
         if recrop is None:
             return
+        state, _ = self._state(frame)
         for scale in RECROP_SCALES:
             for mirrored in (False, True):
-                det = recrop(frame.image, scale, mirrored)
-                yield self._look(det, f"+recrop{scale:g}" + ("+mirrored" if mirrored else ""))
+                det = recrop(frame.image, scale, mirrored, state=state)
+                how = f"+recrop{scale:g}" + ("+mirrored" if mirrored else "")
+                yield self._look(frame, det, how)
 
-    def _look(self, det, how: str):
+    def _state(self, frame: Frame) -> tuple:
+        """(track state, detector mode) the frame's detect left, or (None, None)."""
+        return frame.meta.get(TRACK_STATE_KEY, (None, None))
+
+    def _look(self, frame: Frame, det, how: str):
         if det is None:
             return None
-        mode = getattr(self.detector, "last_mode", "full") + how
-        return det.keypoints, det.box_xyxy, det.racks_in_view, mode
+        mode = self._state(frame)[1] or getattr(self.detector, "last_mode", "full")
+        return det.keypoints, det.box_xyxy, det.racks_in_view, mode + how
 
 
 def detector_keypoints(detector) -> DetectorKeypoints:

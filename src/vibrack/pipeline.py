@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vibrack.ahead import at_site_rate, detected_ahead
 from vibrack.geometry import AngleEstimator, AngleResult, CameraPlacement
 from vibrack.looks import (
     MIN_KEYPOINT_CONF,
@@ -133,10 +134,13 @@ class AnglePipeline:
         )
         return est
 
-    def feed(self, frame: Frame) -> list[FrameEstimate]:
+    def feed(self, frame: Frame, detection: tuple | None = None) -> list[FrameEstimate]:
         """The estimates final now, in frame order: during a camera's start-up none,
-        then the held frames with their revised answers (``StartUpHold``)."""
-        est = self._estimate(frame)
+        then the held frames with their revised answers (``StartUpHold``).
+
+        ``detection``: ``keypoints_from(frame)`` when the caller ran it already (a frame
+        ahead, ``run_pipeline``); None: it is run here."""
+        est = self._estimate(frame, detection)
         return self._released(self.hold.push(est, est.result, frame.t_s))
 
     def flush(self) -> list[FrameEstimate]:
@@ -151,9 +155,9 @@ class AnglePipeline:
             out.append(est)
         return out
 
-    def _estimate(self, frame: Frame) -> FrameEstimate:
-        """Detect and solve one frame (not yet filtered)."""
-        kp, box, n, mode = self.keypoints_from(frame)
+    def _estimate(self, frame: Frame, detection: tuple | None = None) -> FrameEstimate:
+        """Detect (unless ``detection`` is given) and solve one frame (not yet filtered)."""
+        kp, box, n, mode = self.keypoints_from(frame) if detection is None else detection
         if kp is None:
             result = AngleResult.failed(
                 "no_rack", "no rack detected in this frame", method=self.estimator.method
@@ -226,20 +230,24 @@ class StartUpHold:
 
 
 def run_pipeline(
-    frames: Iterable[Frame], pipeline: AnglePipeline, site_fps: float | None = None
+    frames: Iterable[Frame],
+    pipeline: AnglePipeline,
+    site_fps: float | None = None,
+    detect_ahead: bool = True,
 ) -> Iterator[FrameEstimate]:
     """Process frames (sub-sampled to ``site_fps`` when given), yielding each estimate in
-    frame order once final (a camera's start-up frames after a delay, ``StartUpHold``)."""
-    next_tick = None
-    for frame in frames:
-        if site_fps:
-            if next_tick is None:
-                next_tick = np.ceil(frame.t_s * site_fps - 1e-9) / site_fps
-            if frame.t_s + 1e-9 < next_tick:
-                continue
-            while next_tick <= frame.t_s + 1e-9:
-                next_tick += 1.0 / site_fps
-        yield from pipeline.feed(frame)
+    frame order once final (a camera's start-up frames after a delay, ``StartUpHold``).
+
+    ``detect_ahead``: each frame is detected in a worker thread while the one before it
+    is solved (``vibrack.ahead``); the estimates are the same as without (tested), the
+    frames per second higher on two cores (README, Pipeline: speed)."""
+    sampled = at_site_rate(frames, site_fps)
+    if detect_ahead:
+        for frame, detection in detected_ahead(sampled, pipeline.keypoints_from):
+            yield from pipeline.feed(frame, detection)
+    else:
+        for frame in sampled:
+            yield from pipeline.feed(frame)
     yield from pipeline.flush()
 
 

@@ -156,6 +156,49 @@ def quantize(
     )
 
 
+@app.command("quantize-refiner")
+def quantize_refiner(
+    data: Annotated[
+        Path, typer.Option(help="a vibrack simulate folder: its labelled frames calibrate")
+    ],
+    out_dir: Annotated[Path, typer.Option(help="where to write <stage>_int8.onnx")],
+    refiner: Annotated[str, typer.Option(help="the float stage files, in order")] = (
+        DEFAULT_REFINER
+    ),
+    pose: Annotated[Path, typer.Option(help="the pose model that finds the racks")] = Path(
+        DEFAULT_POSE
+    ),
+    frames: Annotated[int, typer.Option(help="calibration frames, spread over the folder")] = 64,
+) -> None:
+    """Write the refiner stages' 8-bit forms (each calibrated on the patches the run-time
+    detector gives it, its output layer in float; ``detect/quantize.py``)."""
+    if frames < 1:
+        fail(f"--frames {frames}: give at least one calibration frame")
+    stages = refiner_path(refiner)
+    if not stages:
+        fail("--refiner none: give the stage files to quantize")
+    with user_errors("quantizing needs the detector extra: pip install -e '.[detect]'"):
+        from rich.progress import Progress
+
+        from vibrack.detect.quantize import quantize_refiner_stages
+
+        with Progress() as progress:
+            task = progress.add_task("calibrating", total=None)
+            done = quantize_refiner_stages(
+                stages,
+                data,
+                out_dir,
+                pose,
+                frames,
+                progress=lambda i, most: progress.update(task, completed=i, total=most),
+            )
+    for d in done:
+        typer.echo(
+            f"wrote {d['out']}: calibrated on {d['calibration_batches']} patch batches "
+            f"from {d['frames']} frames"
+        )
+
+
 @app.command("evaluate-detector")
 def evaluate_detector(
     data: Annotated[Path, typer.Option(help="data set folder (with data.yaml) or its data.yaml")],

@@ -189,6 +189,10 @@ def bench_cmd(
         int,
         typer.Option(help="passes over the frames, ours and Ultralytics' in turn (medians)"),
     ] = 1,
+    detect_ahead: Annotated[
+        bool,
+        typer.Option(help="detect each frame while solving the one before (off: frame by frame)"),
+    ] = True,
 ) -> None:
     """End-to-end frames/s (decode -> detect -> solve) vs Ultralytics' predict; solver cost."""
     if not weights.is_file():
@@ -199,7 +203,10 @@ def bench_cmd(
         from vibrack.bench import bench
 
         try:
-            out = bench(images, weights, pt, frames, refiner=refiner_path(refiner), passes=passes)
+            out = bench(
+                images, weights, pt, frames, refiner=refiner_path(refiner), passes=passes,
+                detect_ahead=detect_ahead,
+            )  # fmt: skip
         except (FileNotFoundError, RuntimeError) as err:
             fail(str(err))
     if as_json:
@@ -213,7 +220,8 @@ def bench_cmd(
     typer.echo(
         f"| vibrack (decode, track-and-crop ONNX {out['pose_model']}"
         f"{' (8-bit)' if out['pose_model_8bit'] else ''}{', refiner' if out['refiner'] else ''}, "
-        f"fused solver, filter) | {out['ours_fps']:.1f} | {each('ours_fps_passes')} |"
+        f"fused solver, filter{', detected a frame ahead' if out['detect_ahead'] else ''}) | "
+        f"{out['ours_fps']:.1f} | {each('ours_fps_passes')} |"
     )
     if "ultralytics_predict_fps" in out:
         typer.echo(

@@ -72,8 +72,9 @@ def input_blob(square_bgr: np.ndarray) -> np.ndarray:
 def open_session(path: Path, threads: int, spinning: bool = True):
     """An ONNX Runtime CPU session of ``path`` (checked to exist by the caller).
 
-    ``spinning=False`` stops its threads spin-waiting after a run (for a second model
-    that takes turns with the pose model on the same cores).
+    ``spinning=False`` stops its threads spin-waiting after a run: every model of the
+    run-time detector takes turns with Python code (decoding, patches, the solver) on
+    the same cores, and a spinning pool takes a core from it (``POSE_SPINNING``).
 
     Raises:
         DetectorError: the file is not a model ONNX Runtime can load.
@@ -109,6 +110,15 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
     return np.array(keep, dtype=int)
 
 
+#: whether the pose model's ONNX Runtime threads spin-wait after a run.  They did until
+#: stop 26; off, `vibrack bench` frame by frame on the 2-core EPYC ran 24.8 against 24.3
+#: frames/s (medians of five interleaved passes of 300 frames; 6 of 6 passes ahead in
+#: another run, 27.7 against 23.3), and with the detection a frame ahead of the solver
+#: (``vibrack.ahead``) 27.3 against 21.9 with spinning: the spinning thread took the
+#: core the solver ran on (README, Pipeline: speed)
+POSE_SPINNING = False
+
+
 class OnnxRackDetector:
     """Rack keypoints from an ONNX export of a pose model.
 
@@ -117,15 +127,23 @@ class OnnxRackDetector:
         conf: minimum detection confidence.
         iou: NMS IoU threshold.
         threads: ONNX Runtime intra-op threads (2 on the terminal's CPU).
+        spinning: its threads spin-wait after a run (POSE_SPINNING).
     """
 
-    def __init__(self, path: str | Path, conf: float = 0.25, iou: float = 0.7, threads: int = 2):
+    def __init__(
+        self,
+        path: str | Path,
+        conf: float = 0.25,
+        iou: float = 0.7,
+        threads: int = 2,
+        spinning: bool = POSE_SPINNING,
+    ):
         path = Path(path)
         if not path.is_file():
             raise DetectorError(
                 "invalid_input", f"{path}: no such model file (export one with vibrack export)"
             )
-        self.session = open_session(path, threads)
+        self.session = open_session(path, threads, spinning=spinning)
         inp = self.session.get_inputs()[0]
         self.input_name = inp.name
         self.size = int(inp.shape[2]) if isinstance(inp.shape[2], int) else 640

@@ -18,9 +18,16 @@ exported model (``vibrack export``) with ONNX Runtime's static quantization:
   farther (4.9 -> 5.9 px).  The head's inner convolutions (each followed by its SiLU)
   are quantized: the same held-out errors as with the whole head in float, and faster.
 
+The refiner's stages (``vibrack.detect.refine``, ``visibility``) have their 8-bit form
+too (:func:`quantize_refiner_stages`): each stage calibrated on the patches it is given
+when the run-time detector (the 8-bit pose model and the float stages before it) runs
+over the calibration frames, its last layer (the offsets, or the visibility logits)
+left in float, its metadata (patch fraction, stage kind) kept.
+
 Which model is the default is decided by measurement, not here: the held-out keypoint
 errors and the angles of fresh seeds with both (README, Detector and Pipeline).
-Conventions: inputs (1, 3, S, S) float32 RGB in [0, 1] (``onnx_detector.input_blob``).
+Conventions: inputs (1, 3, S, S) float32 RGB in [0, 1] (``onnx_detector.input_blob``);
+a stage's (n, 3, 64, 64), one row per keypoint patch (``refine.to_blob``).
 """
 
 from __future__ import annotations
@@ -186,3 +193,124 @@ def quantize_pose_model(
         "frames": len(pairs),
         "head_nodes_in_float": len(head),
     }
+
+
+class _RecordingSession:
+    """An ONNX Runtime session that keeps every input it is run on (calibration)."""
+
+    def __init__(self, session, inputs: list):
+        self._session, self._inputs = session, inputs
+
+    def run(self, output_names, feed):
+        self._inputs.append(next(iter(feed.values())))
+        return self._session.run(output_names, feed)
+
+    def __getattr__(self, name):
+        return getattr(self._session, name)
+
+
+def refiner_calibration_inputs(
+    pairs: list[tuple[Path, Path]],
+    pose: Path,
+    stages: tuple[Path, ...],
+    progress: Callable[[int, int], None] | None = None,
+) -> list[list[np.ndarray]]:
+    """Each stage's inputs ((n, 3, 64, 64) batches, in order) when the run-time detector
+    (``pose`` whole-frame, then ``stages`` in float, mirror averaging on) detects the rack
+    of each labelled frame; a frame that cannot be read gives none."""
+    from vibrack.detect.runtime import rack_detector
+
+    detector = rack_detector(pose, stages, track=False)
+    inputs: list[list[np.ndarray]] = [[] for _ in stages]
+    for stage, kept in zip(detector.refiner.stages, inputs, strict=True):
+        stage.session = _RecordingSession(stage.session, kept)
+    for i, (image_path, _) in enumerate(pairs):
+        image = cv2.imread(str(image_path))
+        if image is not None:
+            detector.detect(image)
+        if progress is not None:
+            progress(i + 1, len(pairs))
+    return inputs
+
+
+def quantize_refiner_stages(
+    stages: tuple[Path, ...],
+    data: Path,
+    out_dir: Path,
+    pose: Path,
+    frames: int = 64,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[dict]:
+    """Write the 8-bit form of each refiner stage file in ``stages`` (in their run-time
+    order) to ``out_dir/<name>_int8.onnx``, calibrated on the patches the run-time
+    detector gives each stage on the first ``frames`` labelled frames of ``data`` spread
+    over the folder; each stage's last Gemm (its output layer) stays in float.
+
+    Returns one {"stage", "out", "calibration_batches", "frames"} per stage.
+
+    Raises:
+        DetectorError: a stage or the pose model is missing, or ``data`` has no
+            labelled frames, or the detector found no rack to calibrate on.
+    """
+    import onnx
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        QuantFormat,
+        QuantType,
+        quant_pre_process,
+        quantize_static,
+    )
+
+    for path in (*stages, pose):
+        if not Path(path).is_file() or Path(path).suffix != ".onnx":
+            raise DetectorError("invalid_input", f"{path}: no such .onnx model file")
+    pairs = labelled_frames(data)
+    step = max(len(pairs) // max(frames, 1), 1)
+    pairs = pairs[::step][:frames]
+    inputs = refiner_calibration_inputs(pairs, Path(pose), tuple(stages), progress)
+    if not inputs[0]:
+        raise DetectorError("invalid_input", f"{data}: no rack detected to calibrate on")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    done = []
+    for path, batches in zip(stages, inputs, strict=True):
+        path = Path(path)
+        out = out_dir / f"{path.stem}_int8.onnx"
+
+        class Reader(CalibrationDataReader):
+            def __init__(self, batches=batches):
+                self.batches = iter(batches)
+
+            def get_next(self):
+                batch = next(self.batches, None)
+                return None if batch is None else {"patches": batch}
+
+        prepared = out.with_suffix(".prepared.onnx")
+        try:
+            quant_pre_process(str(path), str(prepared))
+            gemms = [n.name for n in onnx.load(str(prepared)).graph.node if n.op_type == "Gemm"]
+            quantize_static(
+                str(prepared),
+                str(out),
+                Reader(),
+                quant_format=QuantFormat.QDQ,
+                per_channel=True,
+                activation_type=QuantType.QUInt8,
+                weight_type=QuantType.QInt8,
+                nodes_to_exclude=gemms[-1:],  # the output layer: offsets / logits in float
+            )
+        finally:
+            prepared.unlink(missing_ok=True)
+        model = onnx.load(str(out))
+        del model.metadata_props[:]  # the stage's own: patch fraction, stage kind
+        model.metadata_props.extend(onnx.load(str(path)).metadata_props)
+        onnx.save(model, str(out))
+        done.append(
+            {
+                "stage": str(path),
+                "out": str(out),
+                "calibration_batches": len(batches),
+                "frames": len(pairs),
+            }
+        )
+    return done

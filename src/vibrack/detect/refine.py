@@ -102,10 +102,10 @@ def open_refiner_session(path: Path, threads: int = 2):
             "invalid_input",
             f"{path}: no such refiner model (train one with vibrack train-refiner)",
         )
-    # the pose model's threads spin-wait after each run (that keeps it fast); a
-    # refiner whose pool spins too fights them for the cores (a frame took about
-    # twice as long with 2 spinning refiner threads as with one, 2-core machine),
-    # so the refiner's threads sleep between runs
+    # a refiner whose pool spin-waits after a run fights the pose model's threads and
+    # the Python code for the cores (a frame took about twice as long with 2 spinning
+    # refiner threads as with one, 2-core machine), so its threads sleep between runs
+    # (the pose model's too since stop 26: onnx_detector.POSE_SPINNING)
     return open_session(path, threads, spinning=False)
 
 
@@ -245,21 +245,28 @@ class RefinedRackDetector:
             det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy)
         return det
 
-    def detect_mirrored(self, image_bgr: np.ndarray) -> RackDetection | None:
+    def track_state(self):
+        """The inner detector's ``TrackedRackDetector.track_state``, None without a track."""
+        state = getattr(self.detector, "track_state", None)
+        return None if state is None else state()
+
+    def detect_mirrored(self, image_bgr: np.ndarray, state=None) -> RackDetection | None:
         """The inner detector's mirrored second look, refined (see
-        :meth:`OnnxRackDetector.detect_mirrored`)."""
-        det = self.detector.detect_mirrored(image_bgr)
+        :meth:`OnnxRackDetector.detect_mirrored`; ``state``: the frame's
+        ``TrackState``, for a tracked detector)."""
+        inner = self.detector.detect_mirrored
+        det = inner(image_bgr) if state is None else inner(image_bgr, state=state)
         if det is not None:
             det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy)
         return det
 
     def detect_recropped(
-        self, image_bgr: np.ndarray, crop_scale: float, mirrored: bool = False
+        self, image_bgr: np.ndarray, crop_scale: float, mirrored: bool = False, state=None
     ) -> RackDetection | None:
         """The tracked detector's look through another crop (``TrackedRackDetector.
         detect_recropped``), refined; None when the inner detector has no track."""
         look = getattr(self.detector, "detect_recropped", None)
-        det = None if look is None else look(image_bgr, crop_scale, mirrored)
+        det = None if look is None else look(image_bgr, crop_scale, mirrored, state)
         if det is not None:
             det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy)
         return det

@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from vibrack.detect.onnx_detector import OnnxRackDetector
+from vibrack.detect.onnx_detector import POSE_SPINNING, OnnxRackDetector
 from vibrack.detect.refine import ITERATIONS, RefinedRackDetector, RefinerCascade
 from vibrack.detect.tracker import TrackedRackDetector
 
@@ -74,6 +74,7 @@ def rack_detector(
     threads: int = 2,
     conf: float = 0.25,
     mirror: bool = True,
+    pose_spinning: bool = POSE_SPINNING,
 ):
     """A detector with ``detect(image_bgr) -> RackDetection | None`` and ``last_mode``.
 
@@ -81,8 +82,9 @@ def rack_detector(
         DetectorError: a model file that is missing or unusable (one line saying which).
 
     ``mirror``: the refiner's mirror averaging (``KeypointRefiner``); off is the ablation.
+    ``pose_spinning``: the pose model's threads spin-wait after a run (POSE_SPINNING).
     """
-    det = OnnxRackDetector(weights, conf=conf, threads=threads)
+    det = OnnxRackDetector(weights, conf=conf, threads=threads, spinning=pose_spinning)
     out = TrackedRackDetector(det) if track else det
     cascade = load_refiner(refiner, mirror=mirror)
     if cascade is not None:

@@ -6,6 +6,8 @@ the whole frame.  Crops follow ``vibrack.datasets.crops`` (the training data's r
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from vibrack.datasets.crops import CROP_SCALE, cut, from_crop, square_crop
@@ -13,6 +15,18 @@ from vibrack.detect.onnx_detector import OnnxRackDetector, RackDetection
 
 #: lose the track after this many frames without a rack
 MAX_MISSES = 2
+
+
+class TrackState(NamedTuple):
+    """What a further look at a frame needs of the track as that frame's ``detect`` left
+    it: the rack's box (4,) xyxy pixels or None, the frames missed since, and the crop
+    (4,) the rack came from (None: the whole frame).  Kept per frame, so that a frame is
+    looked at again as it was seen even after the next frames were detected
+    (``vibrack.pipeline``: detection runs a frame ahead of the solver)."""
+
+    box: np.ndarray | None
+    misses: int
+    region: np.ndarray | None
 
 
 class TrackedRackDetector:
@@ -53,23 +67,39 @@ class TrackedRackDetector:
         self.box, self.misses = det.box_xyxy.copy(), 0
         return det
 
+    def track_state(self) -> TrackState:
+        """The track as the last :meth:`detect` left it (copies)."""
+        box = None if self.box is None else self.box.copy()
+        region = None if self.last_region is None else self.last_region.copy()
+        return TrackState(box, self.misses, region)
+
     def detect_recropped(
-        self, image_bgr: np.ndarray, crop_scale: float, mirrored: bool = False
+        self,
+        image_bgr: np.ndarray,
+        crop_scale: float,
+        mirrored: bool = False,
+        state: TrackState | None = None,
     ) -> RackDetection | None:
-        """The frame just seen looked at again through a square crop ``crop_scale`` times
-        the side of the rack's box as last detected (this frame's), mirrored or not; the
-        track is left as it is.  None without a box (no rack seen this frame)."""
-        if self.box is None or self.misses:
+        """A frame looked at again through a square crop ``crop_scale`` times the side of
+        the rack's box as that frame's detect left it (``state``, default the last
+        frame's), mirrored or not; the track is left as it is.  None without a box (no
+        rack seen in that frame)."""
+        state = state or self.track_state()
+        if state.box is None or state.misses:
             return None
         look = self.detector.detect_mirrored if mirrored else self.detector.detect
-        return self._in_region(look, image_bgr, square_crop(self.box, crop_scale))
+        return self._in_region(look, image_bgr, square_crop(state.box, crop_scale))
 
-    def detect_mirrored(self, image_bgr: np.ndarray) -> RackDetection | None:
-        """The last :meth:`detect`'s input looked at again mirrored (the same crop, or
-        the whole frame); the track is left as it is."""
-        if self.last_region is None:
+    def detect_mirrored(
+        self, image_bgr: np.ndarray, state: TrackState | None = None
+    ) -> RackDetection | None:
+        """A frame's input looked at again mirrored (the same crop as that frame's
+        detect, ``state``, default the last frame's; or the whole frame); the track is
+        left as it is."""
+        region = (state or self.track_state()).region
+        if region is None:
             return self.detector.detect_mirrored(image_bgr)
-        return self._in_region(self.detector.detect_mirrored, image_bgr, self.last_region)
+        return self._in_region(self.detector.detect_mirrored, image_bgr, region)
 
     def _in_region(self, look, image_bgr: np.ndarray, region: np.ndarray) -> RackDetection | None:
         """``look`` (the model's detect or detect_mirrored) on the square ``region`` of the

@@ -1,0 +1,72 @@
+"""The pipeline's run-time modes compared, their passes alternating: the pose model's
+ONNX Runtime threads spin-waiting after a run or not (``onnx_detector.POSE_SPINNING``),
+and each frame detected a frame ahead of the solver or frame by frame
+(``vibrack.ahead``).
+
+    python benchmarks/ab_run_modes.py [--images BENCH] [--frames 300] [--rounds 5] [--weights X.onnx]
+
+Each round runs one pass of ``vibrack bench``'s own loop (``bench._time_ours``: decode,
+track-and-crop, the shipped refiner, the fused solver, the filter; a fresh camera each
+pass) per mode, in turn, so that a shared machine's drift (20 % and more within minutes
+here) falls on all of them alike.  Prints frames/s: each mode's median, every round, and
+in how many rounds each mode beat the first (the old default: spinning, frame by frame).
+BENCH is ``vibrack simulate --out BENCH --scenario benchmarks/scenarios/bench_one_camera.yaml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+from pathlib import Path
+
+import numpy as np
+
+#: (name, pose threads spin-wait, detect a frame ahead); the first is the baseline
+MODES = (
+    ("spinning, frame by frame (to stop 25)", True, False),
+    ("not spinning, frame by frame", False, False),
+    ("not spinning, detected a frame ahead (stop 26 default)", False, True),
+    ("spinning, detected a frame ahead", True, True),
+)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--images", type=Path, default=Path("BENCH"))
+    ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--weights", type=Path, default=None, help="a pose ONNX (default: shipped)")
+    a = ap.parse_args()
+    files = sorted(a.images.rglob("*.jpg"))[: a.frames]
+    if not files:
+        ap.error(f"{a.images}: no .jpg frames (make them with vibrack simulate)")
+    from vibrack.bench import _time_ours
+    from vibrack.detect.runtime import DEFAULT_WEIGHTS, rack_detector
+    from vibrack.pipeline import detector_keypoints
+
+    weights = a.weights or DEFAULT_WEIGHTS
+    if not Path(weights).is_file():
+        ap.error(f"{weights}: no such model file")
+    fps: dict[str, list[float]] = {name: [] for name, _, _ in MODES}
+    for _ in range(a.rounds):
+        for name, spinning, ahead in MODES:
+            # a fresh detector per pass: its sessions' thread pools as a new process's
+            detector = rack_detector(weights, pose_spinning=spinning)
+            seconds, _ = _time_ours(files, detector, detector_keypoints(detector), ahead)
+            fps[name].append(len(files) / seconds)
+    base = fps[MODES[0][0]]
+    print(
+        f"| run-time mode | frames/s, median | each round | rounds ahead of the first |  "
+        f"({len(files)} frames, {Path(weights).name}, {platform.machine()}, "
+        f"{os.cpu_count()} cores)"
+    )
+    print("|---|---|---|---|")
+    for name, values in fps.items():
+        ahead = sum(v > b for v, b in zip(values, base, strict=True))
+        each = " / ".join(f"{v:.1f}" for v in values)
+        print(f"| {name} | {np.median(values):.1f} | {each} | {ahead} of {a.rounds} |")
+
+
+if __name__ == "__main__":
+    main()
