@@ -3,13 +3,16 @@ ONNX Runtime threads spin-waiting after a run or not (``onnx_detector.POSE_SPINN
 and each frame detected a frame ahead of the solver or frame by frame
 (``vibrack.ahead``).
 
-    python benchmarks/ab_run_modes.py [--images BENCH] [--frames 300] [--rounds 5] [--weights X.onnx]
+    python benchmarks/ab_run_modes.py [--images BENCH] [--frames 300] [--rounds 5] [--weights X.onnx] \
+        [--refiner A.onnx,B.onnx,C.onnx] [--also-refiner A8.onnx,B8.onnx,C8.onnx]
 
 Each round runs one pass of ``vibrack bench``'s own loop (``bench._time_ours``: decode,
 track-and-crop, the shipped refiner, the fused solver, the filter; a fresh camera each
 pass) per mode, in turn, so that a shared machine's drift (20 % and more within minutes
 here) falls on all of them alike.  Prints frames/s: each mode's median, every round, and
 in how many rounds each mode beat the first (the old default: spinning, frame by frame).
+``--also-refiner``: one more mode, the stop 26 default with those refiner stages instead
+(e.g. their 8-bit forms, ``vibrack quantize-refiner``).
 BENCH is ``vibrack simulate --out BENCH --scenario benchmarks/scenarios/bench_one_camera.yaml``.
 """
 
@@ -37,28 +40,40 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--weights", type=Path, default=None, help="a pose ONNX (default: shipped)")
+    ap.add_argument(
+        "--refiner", default=None, help="stage files, comma-separated (default: shipped)"
+    )
+    ap.add_argument("--also-refiner", default=None, help="another refiner's stages, one more mode")
     a = ap.parse_args()
     files = sorted(a.images.rglob("*.jpg"))[: a.frames]
     if not files:
         ap.error(f"{a.images}: no .jpg frames (make them with vibrack simulate)")
     from vibrack.bench import _time_ours
-    from vibrack.detect.runtime import DEFAULT_WEIGHTS, rack_detector
+    from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS, rack_detector
     from vibrack.pipeline import detector_keypoints
 
     weights = a.weights or DEFAULT_WEIGHTS
-    if not Path(weights).is_file():
-        ap.error(f"{weights}: no such model file")
-    fps: dict[str, list[float]] = {name: [] for name, _, _ in MODES}
+    refiner = tuple(Path(p) for p in a.refiner.split(",")) if a.refiner else DEFAULT_REFINER
+    modes = [(name, spinning, ahead, refiner) for name, spinning, ahead in MODES]
+    if a.also_refiner:
+        other = tuple(Path(p) for p in a.also_refiner.split(","))
+        names = " + ".join(p.name for p in other)
+        modes.append((f"not spinning, detected a frame ahead, {names}", False, True, other))
+    for path in (Path(weights), *(p for m in modes for p in m[3])):
+        if not path.is_file():
+            ap.error(f"{path}: no such model file")
+    fps: dict[str, list[float]] = {m[0]: [] for m in modes}
     for _ in range(a.rounds):
-        for name, spinning, ahead in MODES:
+        for name, spinning, ahead, stages in modes:
             # a fresh detector per pass: its sessions' thread pools as a new process's
-            detector = rack_detector(weights, pose_spinning=spinning)
+            detector = rack_detector(weights, stages, pose_spinning=spinning)
             seconds, _ = _time_ours(files, detector, detector_keypoints(detector), ahead)
             fps[name].append(len(files) / seconds)
     base = fps[MODES[0][0]]
     print(
         f"| run-time mode | frames/s, median | each round | rounds ahead of the first |  "
-        f"({len(files)} frames, {Path(weights).name}, {platform.machine()}, "
+        f"({len(files)} frames, {Path(weights).name}, refiner "
+        f"{' + '.join(p.name for p in refiner)}, {platform.machine()}, "
         f"{os.cpu_count()} cores)"
     )
     print("|---|---|---|---|")
