@@ -71,11 +71,10 @@ def main() -> None:
             fps[name].append(len(files) / seconds)
     base = fps[MODES[0][0]]
     print(
-        f"| run-time mode | frames/s, median | each round | rounds ahead of the first |  "
-        f"({len(files)} frames, {Path(weights).name}, refiner "
-        f"{' + '.join(p.name for p in refiner)}, {platform.machine()}, "
-        f"{os.cpu_count()} cores)"
+        f"{len(files)} frames, {Path(weights).name}, refiner "
+        f"{' + '.join(p.name for p in refiner)}, {platform.machine()}, {os.cpu_count()} cores\n"
     )
+    print("| run-time mode | frames/s, median | each round | rounds ahead of the first |")
     print("|---|---|---|---|")
     for name, values in fps.items():
         ahead = sum(v > b for v, b in zip(values, base, strict=True))
