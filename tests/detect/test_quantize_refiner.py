@@ -79,3 +79,22 @@ def test_quantize_refiner_refuses_bad_input(tmp_path, tiny_dataset):
         quantize_refiner_stages(
             (tmp_path / "missing.onnx",), tiny_dataset.parent, tmp_path / "q", INT8_WEIGHTS
         )
+
+
+def test_the_command_writes_every_stage_and_refuses_no_stages(tiny_dataset, tmp_path):
+    from typer.testing import CliRunner
+
+    from vibrack.cli import app
+
+    runner = CliRunner()
+    refiner = ",".join(str(p) for p in DEFAULT_REFINER)
+    args = ["quantize-refiner", "--data", str(tiny_dataset.parent), "--out-dir", str(tmp_path)]
+    res = runner.invoke(
+        app, [*args, "--refiner", refiner, "--pose", str(INT8_WEIGHTS), "--frames", "4"]
+    )
+    assert res.exit_code == 0, res.output
+    for stage in DEFAULT_REFINER:
+        assert (tmp_path / f"{stage.stem}_int8.onnx").is_file()
+        assert f"{stage.stem}_int8.onnx: calibrated on" in res.output
+    res = runner.invoke(app, [*args, "--refiner", "none"])
+    assert res.exit_code != 0 and "give the stage files" in res.output

@@ -121,6 +121,16 @@ def export(
     typer.echo(f"exported: {path}")
 
 
+def _calibrating(run):
+    """``run(progress)`` with a progress bar that ``progress(done, most)`` advances (a
+    quantizer's calibration); returns what ``run`` returns."""
+    from rich.progress import Progress
+
+    with Progress() as bar:
+        task = bar.add_task("calibrating", total=None)
+        return run(lambda i, most: bar.update(task, completed=i, total=most))
+
+
 @app.command()
 def quantize(
     weights: Annotated[Path, typer.Argument(help="an exported pose model .onnx (vibrack export)")],
@@ -137,19 +147,9 @@ def quantize(
     if frames < 1:
         fail(f"--frames {frames}: give at least one calibration frame")
     with user_errors("quantizing needs the detector extra: pip install -e '.[detect]'"):
-        from rich.progress import Progress
-
         from vibrack.detect.quantize import quantize_pose_model
 
-        with Progress() as progress:
-            task = progress.add_task("calibrating", total=None)
-            done = quantize_pose_model(
-                weights,
-                data,
-                out,
-                frames,
-                progress=lambda i, most: progress.update(task, completed=i, total=most),
-            )
+        done = _calibrating(lambda bar: quantize_pose_model(weights, data, out, frames, bar))
     typer.echo(
         f"wrote {done['out']}: calibrated on {done['calibration_inputs']} inputs from "
         f"{done['frames']} frames, {done['head_nodes_in_float']} head nodes left in float"
@@ -178,20 +178,11 @@ def quantize_refiner(
     if not stages:
         fail("--refiner none: give the stage files to quantize")
     with user_errors("quantizing needs the detector extra: pip install -e '.[detect]'"):
-        from rich.progress import Progress
-
         from vibrack.detect.quantize import quantize_refiner_stages
 
-        with Progress() as progress:
-            task = progress.add_task("calibrating", total=None)
-            done = quantize_refiner_stages(
-                stages,
-                data,
-                out_dir,
-                pose,
-                frames,
-                progress=lambda i, most: progress.update(task, completed=i, total=most),
-            )
+        done = _calibrating(
+            lambda bar: quantize_refiner_stages(stages, data, out_dir, pose, frames, bar)
+        )
     for d in done:
         typer.echo(
             f"wrote {d['out']}: calibrated on {d['calibration_batches']} patch batches "

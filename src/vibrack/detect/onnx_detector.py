@@ -111,11 +111,11 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
 
 
 #: whether the pose model's ONNX Runtime threads spin-wait after a run.  They did until
-#: stop 26; off, `vibrack bench` frame by frame on the 2-core EPYC ran 24.8 against 24.3
-#: frames/s (medians of five interleaved passes of 300 frames; 6 of 6 passes ahead in
-#: another run, 27.7 against 23.3), and with the detection a frame ahead of the solver
-#: (``vibrack.ahead``) 27.3 against 21.9 with spinning: the spinning thread took the
-#: core the solver ran on (README, Pipeline: speed)
+#: stop 26; off, the pipeline frame by frame on the 2-core EPYC ran 26.3 and 32.9 against
+#: 22.2 and 29.3 frames/s (``benchmarks/ab_run_modes.py``, two runs, medians of five
+#: alternating passes of 300 frames), and with detection a frame ahead of the solver
+#: (``vibrack.ahead``) 26.9 and 36.3 against 24.2 and 27.8 spinning: the spinning thread
+#: took the core the Python code ran on (README, Pipeline: Run-time modes)
 POSE_SPINNING = False
 
 

@@ -117,6 +117,56 @@ def float_head_nodes(graph) -> list[str]:
     return names
 
 
+def spread_frames(pairs: list, frames: int) -> list:
+    """At most ``frames`` of ``pairs`` spread evenly over them (over a folder's
+    sequences, not its first one)."""
+    step = max(len(pairs) // max(frames, 1), 1)
+    return pairs[::step][:frames]
+
+
+def _quantize_qdq(
+    model: Path,
+    out: Path,
+    inputs: Iterator[dict],
+    left_in_float: Callable[[object], list[str]],
+) -> list[str]:
+    """ONNX Runtime's static quantization of ``model`` to ``out``, the way every 8-bit
+    model here is made: QDQ, weights int8 per output channel, activations uint8, their
+    ranges from ``inputs`` (feeds, in turn); ``left_in_float(graph)`` names the nodes of
+    the prepared graph to leave in float.  Returns those names."""
+    import onnx
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        QuantFormat,
+        QuantType,
+        quant_pre_process,
+        quantize_static,
+    )
+
+    class Reader(CalibrationDataReader):
+        def get_next(self):
+            return next(inputs, None)
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    prepared = out.with_suffix(".prepared.onnx")
+    try:
+        quant_pre_process(str(model), str(prepared))  # shapes inferred, graph folded
+        kept = left_in_float(onnx.load(str(prepared)).graph)
+        quantize_static(
+            str(prepared),
+            str(out),
+            Reader(),
+            quant_format=QuantFormat.QDQ,
+            per_channel=True,
+            activation_type=QuantType.QUInt8,
+            weight_type=QuantType.QInt8,
+            nodes_to_exclude=kept,
+        )
+    finally:
+        prepared.unlink(missing_ok=True)
+    return kept
+
+
 def quantize_pose_model(
     model: Path,
     data: Path,
@@ -135,57 +185,26 @@ def quantize_pose_model(
         DetectorError: the model is missing or not ONNX, or ``data`` has no labelled frames.
     """
     import onnx
-    from onnxruntime.quantization import (
-        CalibrationDataReader,
-        QuantFormat,
-        QuantType,
-        quant_pre_process,
-        quantize_static,
-    )
 
     model, out = Path(model), Path(out)
     if not model.is_file() or model.suffix != ".onnx":
         raise DetectorError("invalid_input", f"{model}: give an exported .onnx pose model")
-    pairs = labelled_frames(data)
-    step = max(len(pairs) // max(frames, 1), 1)
-    pairs = pairs[::step][:frames]  # spread over the folder's sequences, not its first one
+    pairs = spread_frames(labelled_frames(data), frames)
     graph = onnx.load(str(model))
     size = int(graph.graph.input[0].type.tensor_type.shape.dim[2].dim_value)
     input_name = graph.graph.input[0].name
     most = len(pairs) + -(-len(pairs) // WHOLE_FRAME_EVERY)  # crops + whole frames
     used = 0
 
-    class Reader(CalibrationDataReader):
-        def __init__(self):
-            self.inputs = calibration_inputs(pairs, size)
-
-        def get_next(self):
-            nonlocal used
-            blob = next(self.inputs, None)
-            if blob is None:
-                return None
+    def feeds():
+        nonlocal used
+        for blob in calibration_inputs(pairs, size):
             used += 1
             if progress is not None:
                 progress(used, most)
-            return {input_name: blob}
+            yield {input_name: blob}
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    prepared = out.with_suffix(".prepared.onnx")
-    try:
-        quant_pre_process(str(model), str(prepared))  # shapes inferred, graph folded
-        head = float_head_nodes(onnx.load(str(prepared)).graph)
-        quantize_static(
-            str(prepared),
-            str(out),
-            Reader(),
-            quant_format=QuantFormat.QDQ,
-            per_channel=True,
-            activation_type=QuantType.QUInt8,
-            weight_type=QuantType.QInt8,
-            nodes_to_exclude=head,
-        )
-    finally:
-        prepared.unlink(missing_ok=True)
+    head = _quantize_qdq(model, out, feeds(), float_head_nodes)
     return {
         "model": str(model),
         "out": str(out),
@@ -253,54 +272,22 @@ def quantize_refiner_stages(
             labelled frames, or the detector found no rack to calibrate on.
     """
     import onnx
-    from onnxruntime.quantization import (
-        CalibrationDataReader,
-        QuantFormat,
-        QuantType,
-        quant_pre_process,
-        quantize_static,
-    )
+
+    def output_layer(graph) -> list[str]:  # the offsets / logits stay in float
+        return [n.name for n in graph.node if n.op_type == "Gemm"][-1:]
 
     for path in (*stages, pose):
         if not Path(path).is_file() or Path(path).suffix != ".onnx":
             raise DetectorError("invalid_input", f"{path}: no such .onnx model file")
-    pairs = labelled_frames(data)
-    step = max(len(pairs) // max(frames, 1), 1)
-    pairs = pairs[::step][:frames]
+    pairs = spread_frames(labelled_frames(data), frames)
     inputs = refiner_calibration_inputs(pairs, Path(pose), tuple(stages), progress)
     if not inputs[0]:
         raise DetectorError("invalid_input", f"{data}: no rack detected to calibrate on")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     done = []
     for path, batches in zip(stages, inputs, strict=True):
         path = Path(path)
-        out = out_dir / f"{path.stem}_int8.onnx"
-
-        class Reader(CalibrationDataReader):
-            def __init__(self, batches=batches):
-                self.batches = iter(batches)
-
-            def get_next(self):
-                batch = next(self.batches, None)
-                return None if batch is None else {"patches": batch}
-
-        prepared = out.with_suffix(".prepared.onnx")
-        try:
-            quant_pre_process(str(path), str(prepared))
-            gemms = [n.name for n in onnx.load(str(prepared)).graph.node if n.op_type == "Gemm"]
-            quantize_static(
-                str(prepared),
-                str(out),
-                Reader(),
-                quant_format=QuantFormat.QDQ,
-                per_channel=True,
-                activation_type=QuantType.QUInt8,
-                weight_type=QuantType.QInt8,
-                nodes_to_exclude=gemms[-1:],  # the output layer: offsets / logits in float
-            )
-        finally:
-            prepared.unlink(missing_ok=True)
+        out = Path(out_dir) / f"{path.stem}_int8.onnx"
+        _quantize_qdq(path, out, ({"patches": b} for b in batches), output_layer)
         model = onnx.load(str(out))
         del model.metadata_props[:]  # the stage's own: patch fraction, stage kind
         model.metadata_props.extend(onnx.load(str(path)).metadata_props)
