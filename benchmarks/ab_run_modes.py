@@ -1,7 +1,9 @@
 """The pipeline's run-time modes compared, their passes alternating: the pose model's
 ONNX Runtime threads spin-waiting after a run or not (``onnx_detector.POSE_SPINNING``),
-and each frame detected a frame ahead of the solver or frame by frame
-(``vibrack.ahead``).
+how many of them (``runtime.POSE_THREADS``), and each frame detected frame by frame, or
+a frame ahead of the solver (``vibrack.ahead``): the whole detection in the worker
+(stop 26), or only the pose model, its keypoints refined in the caller's thread beside
+the solver (stop 27).
 
     python benchmarks/ab_run_modes.py [--images BENCH] [--frames 300] [--rounds 5] [--weights X.onnx] \
         [--refiner A.onnx,B.onnx,C.onnx] [--also-refiner A8.onnx,B8.onnx,C8.onnx]
@@ -25,13 +27,27 @@ from pathlib import Path
 
 import numpy as np
 
-#: (name, pose threads spin-wait, detect a frame ahead); the first is the baseline
+#: (name, pose threads spin-wait, pose threads, ahead: None frame by frame, "whole" the
+#: detection in the worker, "pose" only the pose model); the first is the baseline
 MODES = (
-    ("spinning, frame by frame (to stop 25)", True, False),
-    ("not spinning, frame by frame", False, False),
-    ("not spinning, detected a frame ahead (stop 26 default)", False, True),
-    ("spinning, detected a frame ahead", True, True),
+    ("spinning, 2 pose threads, frame by frame (to stop 25)", True, 2, None),
+    ("not spinning, 2 pose threads, frame by frame", False, 2, None),
+    ("not spinning, 2 pose threads, whole detection ahead (stop 26)", False, 2, "whole"),
+    ("not spinning, 2 pose threads, pose model ahead (stop 27 default)", False, 2, "pose"),
+    ("not spinning, 1 pose thread, pose model ahead", False, 1, "pose"),
 )
+
+
+class OneStage:
+    """The detector's keypoints as one function: ``run_pipeline`` then runs all of the
+    detection a frame ahead (the path of a keypoint function without stages)."""
+
+    def __init__(self, keypoints):
+        self.keypoints = keypoints
+        self.looks_again = keypoints.looks_again
+
+    def __call__(self, frame):
+        return self.keypoints(frame)
 
 
 def main() -> None:
@@ -54,20 +70,23 @@ def main() -> None:
 
     weights = a.weights or DEFAULT_WEIGHTS
     refiner = tuple(Path(p) for p in a.refiner.split(",")) if a.refiner else DEFAULT_REFINER
-    modes = [(name, spinning, ahead, refiner) for name, spinning, ahead in MODES]
+    modes = [(*mode, refiner) for mode in MODES]
     if a.also_refiner:
         other = tuple(Path(p) for p in a.also_refiner.split(","))
         names = " + ".join(p.name for p in other)
-        modes.append((f"not spinning, detected a frame ahead, {names}", False, True, other))
-    for path in (Path(weights), *(p for m in modes for p in m[3])):
+        modes.append((f"stop 27 default with {names}", False, 2, "pose", other))
+    for path in (Path(weights), *(p for m in modes for p in m[4])):
         if not path.is_file():
             ap.error(f"{path}: no such model file")
     fps: dict[str, list[float]] = {m[0]: [] for m in modes}
     for _ in range(a.rounds):
-        for name, spinning, ahead, stages in modes:
+        for name, spinning, threads, ahead, stages in modes:
             # a fresh detector per pass: its sessions' thread pools as a new process's
-            detector = rack_detector(weights, stages, pose_spinning=spinning)
-            seconds, _ = _time_ours(files, detector, detector_keypoints(detector), ahead)
+            detector = rack_detector(weights, stages, threads=threads, pose_spinning=spinning)
+            keypoints = detector_keypoints(detector)
+            if ahead == "whole":
+                keypoints = OneStage(keypoints)
+            seconds, _ = _time_ours(files, detector, keypoints, ahead is not None)
             fps[name].append(len(files) / seconds)
     base = fps[MODES[0][0]]
     print(

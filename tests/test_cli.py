@@ -101,7 +101,7 @@ def test_calibrate_one_line_per_file_and_failures_in_band(tmp_path, york_urban_d
     assert np.allclose(np.linalg.norm(out[0]["directions"], axis=1), 1.0)
 
 
-def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path):
+def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path, monkeypatch):
     res = runner.invoke(app, ["demo", "--out", str(tmp_path), "--seconds", "8"])
     assert res.exit_code == 0, res.output
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -134,3 +134,11 @@ def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path):
     assert all("first_answer_deg" in frames[i] for i in revised)
     summary = json.loads(out.read_text().splitlines()[-1])
     assert summary["start_up_revised"] == len(revised)
+    # the default model paths (weights/...) name the shipped files from any folder
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    res = runner.invoke(app, ["estimate", video, "--out", "here.jsonl"])
+    assert res.exit_code == 0, res.output
+    here = (elsewhere / "here.jsonl").read_text().splitlines()
+    assert here[:-1] == out.read_text().splitlines()[:-1]  # the last line holds the timing

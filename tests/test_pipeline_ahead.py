@@ -84,18 +84,35 @@ class EveryFifthScrambled:
         self.looks_again = inner.looks_again
 
     def __call__(self, frame):
-        kp, box, n, mode = self.inner(frame)
-        if kp is not None and frame.index % 5 == 2:
-            kp = kp.copy()
-            kp[2:] = kp[np.roll(np.arange(2, 10), 3)]
-        return kp, box, n, mode
+        return scrambled(frame, self.inner(frame))
 
 
-def test_estimates_the_same_detected_ahead_as_frame_by_frame():
+def scrambled(frame, detection):
+    kp, box, n, mode = detection
+    if kp is not None and frame.index % 5 == 2:
+        kp = kp.copy()
+        kp[2:] = kp[np.roll(np.arange(2, 10), 3)]
+    return kp, box, n, mode
+
+
+def scrambled_keypoints(detector, stages: bool):
+    """The scrambled keypoints as one function (run whole a frame ahead) or as the
+    detector's two stages (its pose model a frame ahead, its refiner in the caller)."""
+    from vibrack.looks import DetectorKeypoints
+
+    class Stages(DetectorKeypoints):
+        def finish(self, frame, located):
+            return scrambled(frame, super().finish(frame, located))
+
+    return Stages(detector) if stages else EveryFifthScrambled(DetectorKeypoints(detector))
+
+
+@pytest.mark.parametrize("stages", [True, False], ids=["pose-ahead", "whole-ahead"])
+def test_estimates_the_same_detected_ahead_as_frame_by_frame(stages):
     pytest.importorskip("mujoco")
     pytest.importorskip("onnxruntime")
     from vibrack.detect.runtime import rack_detector
-    from vibrack.pipeline import AnglePipeline, detector_keypoints, run_pipeline
+    from vibrack.pipeline import AnglePipeline, run_pipeline
     from vibrack.sim.scenario import Scenario
     from vibrack.sources import SimulatorSource
 
@@ -103,8 +120,7 @@ def test_estimates_the_same_detected_ahead_as_frame_by_frame():
     rendered = list(SimulatorSource(sc))
     runs = {}
     for ahead in (False, True):
-        detector = rack_detector()
-        keypoints = EveryFifthScrambled(detector_keypoints(detector))
+        keypoints = scrambled_keypoints(rack_detector(), stages)
         pipe = AnglePipeline(keypoints, sequence="sim")
         # fresh Frame objects: the track state a detection keeps is the frame's own
         frames = [Frame(f.index, f.t_s, f.image) for f in rendered]

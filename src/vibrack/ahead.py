@@ -3,13 +3,17 @@
 The detector (ONNX Runtime, which lets go of Python's lock while it runs) and the fused
 solver (NumPy on small arrays, which mostly holds it) take turns on a frame: alone,
 each leaves a core idle part of the time.  ``detected_ahead`` runs each frame's
-detection in a worker thread while the caller solves the frame before it, so the two
-overlap.  The frames are still detected one at a time and in order, so the track (and
-with it every crop) is what it would be without the worker; a refused frame's further
-looks use the track as its own detection left it (``looks.DetectorKeypoints`` keeps it
-in ``Frame.meta``), so the estimates are the same as frame by frame (tests/
-test_pipeline_ahead.py).  Sources are read in the caller's thread: a camera or the
-simulator's renderer stays in the thread that opened it.
+detection in a worker thread while the caller handles the frame before it, so the two
+overlap.  With the shipped detector the worker runs its first stage only, the pose
+model (``looks.DetectorKeypoints.locate``: the stage the track depends on), and the
+caller refines the keypoints (``finish``) and solves: about even halves of a frame's
+work, where the whole detection in the worker left the caller idle half the time
+(stop 26; README, Pipeline: Run-time modes).  The frames are still located one at a
+time and in order, so the track (and with it every crop) is what it would be without
+the worker; a refused frame's further looks use the track as its own detection left it
+(``looks.DetectorKeypoints`` keeps it in ``Frame.meta``), so the estimates are the same
+as frame by frame (tests/test_pipeline_ahead.py).  Sources are read in the caller's
+thread: a camera or the simulator's renderer stays in the thread that opened it.
 """
 
 from __future__ import annotations

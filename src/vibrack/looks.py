@@ -29,6 +29,8 @@ RECROP_SCALES = CROP_SCALE
 
 #: where ``DetectorKeypoints`` keeps a frame's track state in ``Frame.meta``
 TRACK_STATE_KEY = "track_state"
+#: where ``DetectorKeypoints.locate`` keeps the detector's mode for ``finish``
+MODE_KEY = "detector_mode"
 
 KeypointsFn = Callable[[Frame], tuple[np.ndarray | None, np.ndarray | None, int, str | None]]
 
@@ -41,13 +43,30 @@ class DetectorKeypoints:
         self.detector = detector
 
     def __call__(self, frame: Frame):
-        det = self.detector.detect(frame.image)
+        return self.finish(frame, self.locate(frame))
+
+    def locate(self, frame: Frame):
+        """The first stage of ``__call__``: the detector's rack before refinement (a
+        detector without a refiner: its rack); ``finish`` does the rest.  The two stages
+        may run in different threads, ``locate`` on the frames in order (the track
+        follows them), ``finish`` on any of them after its ``locate``."""
+        locate = getattr(self.detector, "locate", self.detector.detect)
+        det = locate(frame.image)
         mode = getattr(self.detector, "last_mode", "full")
         track_state = getattr(self.detector, "track_state", None)
         if track_state is not None:
             # the track as this frame left it, for its further looks: the next frames
             # may be detected before this one is solved (pipeline.run_pipeline)
             frame.meta[TRACK_STATE_KEY] = (track_state(), mode)
+        frame.meta[MODE_KEY] = mode
+        return det
+
+    def finish(self, frame: Frame, located):
+        """(kp (10, 3), box, racks in view, mode) of the frame ``locate`` gave
+        ``located``: its keypoints refined (a detector with a refiner)."""
+        refine = getattr(self.detector, "refine_located", None)
+        det = located if refine is None else refine(frame.image, located)
+        mode = frame.meta[MODE_KEY]
         if det is None:
             return None, None, 0, mode
         return det.keypoints, det.box_xyxy, det.racks_in_view, mode

@@ -239,11 +239,19 @@ def run_pipeline(
     frame order once final (a camera's start-up frames after a delay, ``StartUpHold``).
 
     ``detect_ahead``: each frame is detected in a worker thread while the one before it
-    is solved (``vibrack.ahead``); the estimates are the same as without (tested), the
-    frames per second higher on two cores (README, Pipeline: speed)."""
+    is solved (``vibrack.ahead``); with the shipped detector (``DetectorKeypoints``)
+    the worker runs the pose model only (``locate``) and this thread refines its
+    keypoints (``finish``) and solves, a core each.  The estimates are the same as
+    without (tested), the frames per second higher on two cores (README, Pipeline:
+    speed)."""
     sampled = at_site_rate(frames, site_fps)
-    if detect_ahead:
-        for frame, detection in detected_ahead(sampled, pipeline.keypoints_from):
+    keypoints_from = pipeline.keypoints_from
+    if detect_ahead and isinstance(keypoints_from, DetectorKeypoints):
+        # the pose model a frame ahead; refinement and the solver in this thread
+        for frame, located in detected_ahead(sampled, keypoints_from.locate):
+            yield from pipeline.feed(frame, keypoints_from.finish(frame, located))
+    elif detect_ahead:
+        for frame, detection in detected_ahead(sampled, keypoints_from):
             yield from pipeline.feed(frame, detection)
     else:
         for frame in sampled:

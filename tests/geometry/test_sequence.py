@@ -70,33 +70,6 @@ def test_sequences_are_kept_apart():
     assert interleaved[-1].focal_px != interleaved[-2].focal_px
 
 
-def test_bounded_restart_scoring_picks_what_full_scoring_picks(monkeypatch):
-    """A restart stops scoring a candidate once it is worse than the best so far (its
-    frames taken most costly first); the answers must be exactly those of scoring every
-    candidate in full, in the frames' own order."""
-    from vibrack.geometry.restart import RestartCandidates
-
-    rng = np.random.default_rng(36)
-    frames = cab_sequence(rng, 40, 3.0, sequence="c")
-    est = AngleEstimator()
-    bounded = [est.solve(fr.obs).angle_deg for fr in frames]
-    calls = {"stopped": 0}
-    full_score = RestartCandidates._score
-
-    def score_in_full(
-        self, frames, theta_shift_deg=None, bound=float("inf"), order=None, costs_out=None
-    ):
-        cost = full_score(self, frames, theta_shift_deg, costs_out=costs_out)
-        calls["stopped"] += cost >= bound
-        return cost
-
-    monkeypatch.setattr(RestartCandidates, "_score", score_in_full)
-    est = AngleEstimator()
-    full = [est.solve(fr.obs).angle_deg for fr in frames]
-    np.testing.assert_array_equal(bounded, full)
-    assert calls["stopped"] > 0, "some candidate should have been cut short"
-
-
 def test_the_kept_mount_rotation_follows_the_state_and_cannot_be_written():
     """``SequenceSolver.mount_rotation`` is kept between calls (every local fit asks for
     it): it must follow R_b0 and s[3:6] whenever either changes, in place or not."""

@@ -70,12 +70,27 @@ DEFAULT_REFINER = (
 )
 
 
+#: the folder the shipped ``weights/`` sit in (the checkout an editable install runs from)
+SHIPPED_ROOT = Path(__file__).resolve().parents[3]
+
+
+def shipped(path: Path) -> Path:
+    """``path`` itself where it exists; a relative path that does not exist here but
+    names a shipped file (``weights/rack_pose_int8.onnx``) is that file, so the defaults
+    work from any working directory, not only the checkout's."""
+    path = Path(path)
+    if path.exists() or path.is_absolute():
+        return path
+    candidate = SHIPPED_ROOT / path
+    return candidate if candidate.is_file() else path
+
+
 def refiner_path(value: str) -> tuple[Path, ...] | None:
     """The --refiner option: stage files, comma-separated, or None for ``none``; a
     missing file is an error."""
     if value.strip().lower() == "none":
         return None
-    paths = tuple(Path(p.strip()) for p in value.split(",") if p.strip())
+    paths = tuple(shipped(Path(p.strip())) for p in value.split(",") if p.strip())
     if not paths:
         fail("--refiner: give refiner ONNX files, comma-separated, or none")
     for path in paths:

@@ -15,6 +15,7 @@ from vibrack.cli.core import (
     app,
     fail,
     refiner_path,
+    shipped,
     user_errors,
 )
 
@@ -174,7 +175,7 @@ def quantize_refiner(
     detector gives it, its output layer in float; ``detect/quantize.py``)."""
     if frames < 1:
         fail(f"--frames {frames}: give at least one calibration frame")
-    stages = refiner_path(refiner)
+    stages, pose = refiner_path(refiner), shipped(pose)
     if not stages:
         fail("--refiner none: give the stage files to quantize")
     with user_errors("quantizing needs the detector extra: pip install -e '.[detect]'"):
@@ -204,6 +205,7 @@ def evaluate_detector(
     refine_passes: Annotated[int, typer.Option(help="refiner passes (the shipped setting: 1)")] = 1,
 ) -> None:
     """AP50, AP50-95, AR, keypoint pixel error, parameters, size and latency of a model."""
+    weights = shipped(weights)
     if not weights.is_file():
         fail(f"{weights}: no such weights file (train one with vibrack train, or give --weights)")
     with user_errors("the detector needs its extra: pip install -e '.[detect]'"):

@@ -16,6 +16,7 @@ from vibrack.cli.core import (
     fail,
     placement_option,
     refiner_path,
+    shipped,
     user_errors,
 )
 from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M
@@ -56,6 +57,7 @@ def estimate(
     if method not in ("robust", "paper"):
         fail(f"unknown method {method!r}: choose robust or paper")
     placement = placement_option(camera_left_of_arm_m, placement_tolerance_m)
+    weights = shipped(weights)
     if not weights.is_file():
         fail(f"{weights}: no such model (export one with vibrack export, or give --weights)")
     with user_errors("the detector needs its extra: pip install -e '.[detect]'"):
@@ -115,7 +117,7 @@ def evaluate(
     ] = False,
 ) -> None:
     """The paper's Tables 1-2 and Figures 12, 17 on simulated runs, through the full pipeline."""
-    weights = weights or Path(DEFAULT_POSE)
+    weights = shipped(weights or Path(DEFAULT_POSE))
     if not oracle_keypoints and not weights.is_file():
         fail(
             f"{weights}: no such model (give --weights, or --oracle-keypoints for the geometry alone)"
@@ -195,6 +197,7 @@ def bench_cmd(
     ] = True,
 ) -> None:
     """End-to-end frames/s (decode -> detect -> solve) vs Ultralytics' predict; solver cost."""
+    weights, pt = shipped(weights), shipped(pt) if pt else pt
     if not weights.is_file():
         fail(f"{weights}: no such model")
     if passes < 1:

@@ -240,7 +240,19 @@ class RefinedRackDetector:
             self.detector.reset()
 
     def detect(self, image_bgr: np.ndarray) -> RackDetection | None:
-        det = self.detector.detect(image_bgr)
+        return self.refine_located(image_bgr, self.locate(image_bgr))
+
+    def locate(self, image_bgr: np.ndarray) -> RackDetection | None:
+        """The inner detector's rack (the pose model's keypoints, not yet refined): the
+        first of ``detect``'s two stages, the one the track depends on (its boxes)."""
+        return self.detector.detect(image_bgr)
+
+    def refine_located(
+        self, image_bgr: np.ndarray, det: RackDetection | None
+    ) -> RackDetection | None:
+        """``locate``'s rack with its keypoints refined (in place), or None: the second
+        stage, which needs nothing of the frames before (so it can run on one frame
+        while the next is located: ``vibrack.ahead``)."""
         if det is not None:
             det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy)
         return det

@@ -37,6 +37,14 @@ DEFAULT_REFINER: tuple[Path, ...] = (
     WEIGHTS_DIR / "rack_visibility.onnx",
 )
 
+#: the pose model's ONNX Runtime threads.  The pipeline runs the pose model a frame
+#: ahead in a worker thread while the caller's thread refines the frame before and
+#: solves it (``vibrack.ahead``); one pose thread, a core for each stage, measured the
+#: same as two within the machine's drift (benchmarks/ab_run_modes.py: 36.8 against
+#: 38.4 frames/s one camera, 26.4 against 25.9 five; README, Pipeline), and two are
+#: faster frame by frame (the vehicle terminal, a further look).
+POSE_THREADS = 2
+
 #: a refiner as callers give it: one ONNX file, stage files in order, or None (off)
 RefinerFiles = str | Path | Sequence[str | Path] | None
 
@@ -71,7 +79,7 @@ def rack_detector(
     weights: str | Path = DEFAULT_WEIGHTS,
     refiner: RefinerFiles = DEFAULT_REFINER,
     track: bool = True,
-    threads: int = 2,
+    threads: int = POSE_THREADS,
     conf: float = 0.25,
     mirror: bool = True,
     pose_spinning: bool = POSE_SPINNING,
@@ -82,6 +90,8 @@ def rack_detector(
         DetectorError: a model file that is missing or unusable (one line saying which).
 
     ``mirror``: the refiner's mirror averaging (``KeypointRefiner``); off is the ablation.
+    ``threads``: the pose model's ONNX Runtime threads (POSE_THREADS; the refiner's
+    stages run on two).
     ``pose_spinning``: the pose model's threads spin-wait after a run (POSE_SPINNING).
     """
     det = OnnxRackDetector(weights, conf=conf, threads=threads, spinning=pose_spinning)

@@ -12,10 +12,10 @@ state: ``R_b0``, ``s``, ``info``, ``lin``, the priors and the frame buffer).
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
+from vibrack.geometry.level_batch import LevelStart, level_costs
+from vibrack.geometry.robust_method import fit_rack_vanishing_points, translation_given_rotation
 from vibrack.rack import rot_z
 
 #: frames whose own single-frame fits are kept as restart candidates
@@ -37,33 +37,119 @@ class RestartCandidates:
 
         Candidates are scored by the cost of a few buffered frames fitted at each (no
         relinearisation), so a wrong local minimum found from one early frame does
-        not steer the camera for the rest of the sequence.
+        not steer the camera for the rest of the sequence.  The fits run in batches
+        (``level_batch``): the current state and its turns at once, then the frames'
+        own fits (``_best_free_state``).  The winner is the one full scores in
+        candidate order pick (tests/geometry/test_level_batch.py); one fit at a time,
+        a restart cost ~60 ms.
         """
         frees = sorted((b[2] for b in self.buffer if b[2] is not None), key=lambda f: f.rms_px)[
             :RESTART_CANDIDATES
         ]
         probe = self.buffer[:: max(1, len(self.buffer) // SCORE_FRAMES)][:SCORE_FRAMES]
         saved = self._snapshot()
-        # the current state first, in full; the other candidates then score its most
-        # costly frames first, so that a worse one passes the bound sooner (the order
-        # only decides where scoring stops: a full score is summed in buffer order)
-        first = np.zeros(len(probe))
-        best_cost = self._score(probe, -0.0, costs_out=first)
-        best, order = self._snapshot(), np.argsort(-first, kind="stable")
+        # the current state and its turns: each probe frame from its buffered fit
+        warm = [(saved, self._placement_cost(), self._probe_starts(probe, -0.0))]
         for turn in HEADING_TURNS_DEG:
             self._restore(saved)
             self._turn_mount(turn)
-            cost = self._score(probe, -turn, bound=best_cost, order=order)
-            if cost < best_cost:
-                best_cost, best = cost, self._snapshot()
+            warm.append(
+                (self._snapshot(), self._placement_cost(), self._probe_starts(probe, -turn))
+            )
+        frame_costs = self._best_start_costs([starts for _, _, frames in warm for starts in frames])
+        best, best_cost = None, float("inf")
+        current_costs = frame_costs[: len(probe)]
+        for k, (state, prior, _) in enumerate(warm):
+            costs = frame_costs[k * len(probe) : (k + 1) * len(probe)]
+            cost = prior
+            for c in costs:  # summed in the frames' own order
+                cost += c
+            if best is None or cost < best_cost:
+                best, best_cost = state, cost
+        if frees:
+            best = self._best_free_state(frees, probe, saved, current_costs, best, best_cost)
+        self._restore(best)
+        self._relinearise()
+
+    def _best_free_state(self, frees, probe, saved, current_costs, best, best_cost):
+        """The best of ``best`` (cost ``best_cost``) and the states restarted from the
+        frames' own fits ``frees``, scored on ``probe``: first on the frame the current
+        state fits worst (``current_costs``), which mostly rules a candidate out (its
+        cost reaches ``best_cost``; every frame's cost is >= 0), then the candidates
+        left on the other frames, all in one batch."""
+        states = []
         for free in frees:
             self._restore(saved)
             self._set_state(free)
-            cost = self._score(probe, bound=best_cost, order=order)
+            states.append((self._snapshot(), self._placement_cost()))
+        worst = int(np.argmax(current_costs))  # the first of equals, as a stable sort
+        rounds = ([worst], [j for j in range(len(probe)) if j != worst])
+        costs: list[dict[int, float]] = [{} for _ in frees]
+        alive = [i for i in range(len(frees)) if states[i][1] < best_cost]
+        vps = {}
+        for frames in rounds:
+            if not alive or not frames:
+                break
+            for j in frames:
+                vps.setdefault(j, fit_rack_vanishing_points(probe[j][0]))
+            chosen, chosen_vps = [probe[j] for j in frames], [vps[j] for j in frames]
+            starts, keys = [], []
+            for i in alive:
+                self._restore(states[i][0])
+                starts += self._probe_starts(chosen, vps=chosen_vps)
+                keys += [(i, j) for j in frames]
+            for (i, j), c in zip(keys, self._best_start_costs(starts), strict=True):
+                costs[i][j] = c
+            alive = [i for i in alive if states[i][1] + sum(costs[i].values()) < best_cost]
+        for i in alive:  # fully scored: compared in candidate order, as ever
+            cost = states[i][1]
+            for j in range(len(probe)):  # summed in the frames' own order
+                cost += costs[i][j]
             if cost < best_cost:
-                best_cost, best = cost, self._snapshot()
-        self._restore(best)
-        self._relinearise()
+                best, best_cost = states[i][0], cost
+        return best
+
+    def _best_start_costs(self, frames: list[list[LevelStart]]) -> list[float]:
+        """Each frame's cost at its best start (px^2), all of them fitted in one batch."""
+        flat = [start for starts in frames for start in starts]
+        costs = iter(level_costs(flat, self.dims, self.fit_loss).tolist())
+        return [min([next(costs) for _ in starts]) for starts in frames]
+
+    def _placement_cost(self) -> float:
+        """The installed camera placement's prior on the arm-plane offset at the current
+        state, in the fits' units (0 without a placement)."""
+        if self.placement is None:
+            return 0.0
+        p = self.placement
+        return ((self.s[6] - p.left_of_arm_m) / p.tolerance_m) ** 2
+
+    def _probe_starts(
+        self, frames, theta_shift_deg: float | None = None, vps=None
+    ) -> list[list[LevelStart]]:
+        """Each buffered frame's level-fit starts at the current state.
+
+        With ``theta_shift_deg`` each frame starts from its buffered fit turned by that
+        much (the state's mount axis was turned the other way); else from its own VPs
+        ``vps`` (one ``fit_rack_vanishing_points`` per frame; or a bracket), as
+        ``_solve_local`` starts a frame without a neighbour."""
+        cam, Rb, d = self.camera, self.mount_rotation, self.arm_plane_offset_m
+        out = []
+        last, self.last = self.last, None  # not from a neighbour's answer
+        try:
+            for i, (obs, fit, _) in enumerate(frames):
+                if theta_shift_deg is not None:
+                    theta0 = fit.rack_angle_deg + theta_shift_deg
+                    out.append([LevelStart(obs, cam, Rb, d, theta0, fit.t)])
+                    continue
+                starts = []
+                for theta0 in self._initial_angles(obs, cam, Rb, vps[i]):
+                    R0 = Rb @ rot_z(np.deg2rad(theta0))
+                    t0 = translation_given_rotation(obs, R0, cam, self.dims)
+                    starts.append(LevelStart(obs, cam, Rb, d, theta0, t0))
+                out.append(starts)
+        finally:
+            self.last = last
+        return out
 
     def _turn_mount(self, turn_deg: float) -> None:
         """Turn the shared mount rotation about its own up axis (a candidate state)."""
@@ -79,50 +165,6 @@ class RestartCandidates:
             self.prior_mean[6] = self.placement.left_of_arm_m
         self.info = self.prior_info.copy()
         self.lin = -self.info @ self.prior_mean
-
-    def _score(
-        self,
-        frames,
-        theta_shift_deg: float | None = None,
-        bound: float = float("inf"),
-        order=None,
-        costs_out: np.ndarray | None = None,
-    ) -> float:
-        """Robust cost (px^2) of the given buffered frames fitted at the current state.
-
-        With ``theta_shift_deg`` each frame starts from its buffered fit turned by that
-        much (the state's mount axis was turned the other way); else from its own VPs.
-        Stops at the first frame that takes the sum past ``bound`` (a better candidate's
-        cost; every term is >= 0, so the winner is the same) and returns that partial
-        sum: a restart scored all ten candidates in full and cost ~100 ms.  ``order``:
-        the frames' indices in the order to score them (default: as given); a full
-        score is the same sum either way, added up in the frames' own order.
-        ``costs_out``: filled with each frame's cost (a full score only).
-        """
-        prior, last = 0.0, self.last
-        if self.placement is not None:  # the installed offset's prior, in the same units
-            p = self.placement
-            prior = ((self.s[6] - p.left_of_arm_m) / p.tolerance_m) ** 2
-        self.last = None  # not from a neighbour's answer
-        costs, partial = [0.0] * len(frames), prior
-        for i in range(len(frames)) if order is None else order:
-            if partial >= bound:
-                self.last = last
-                return partial
-            obs, fit, _ = frames[i]
-            if theta_shift_deg is None:
-                costs[i] = self._solve_local(obs).lsq.cost
-            else:
-                warm = replace(fit, rack_angle_deg=fit.rack_angle_deg + theta_shift_deg)
-                costs[i] = self._solve_local(obs, warm).lsq.cost
-            partial += costs[i]
-        self.last = last
-        if costs_out is not None:
-            costs_out[:] = costs
-        cost = prior
-        for c in costs:  # in the frames' own order, as ever
-            cost += c
-        return cost
 
     def _snapshot(self):
         return (

@@ -39,14 +39,15 @@ import numpy as np
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
 from vibrack.geometry.frame_gates import RECENT_RMS_FRAMES, FrameGates
-from vibrack.geometry.least_squares import CauchyLoss, robust_weights, rodrigues_batch
+from vibrack.geometry.least_squares import CauchyLoss, rodrigues_batch
 from vibrack.geometry.outliers import (
     MIN_CUBOID_INLIERS,
     fit_level_without_one,
     fit_level_without_outliers,
     without_points,
 )
-from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level, rot_z_batch
+from vibrack.geometry.rack_pose import RackPoseFit, RackProjector, fit_level
+from vibrack.geometry.relinearise import Relinearisation
 from vibrack.geometry.restart import RESTART_WINDOW, RestartCandidates
 from vibrack.geometry.robust_method import (
     fit_rack_vanishing_points,
@@ -91,7 +92,7 @@ GOOD_RMS_PX = 4.0
 N_SHARED = 7
 
 
-class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions, ViewFusion):
+class SequenceSolver(FrameGates, RestartCandidates, Relinearisation, StartUpRevisions, ViewFusion):
     """Causal per-camera solver: feed one camera's frames in time order.
 
     Args:
@@ -101,6 +102,9 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions, ViewFusion
             (``CameraPlacement``); without it d comes from the images alone and a
             camera's first frames can be several degrees off.
     """
+
+    #: the local fits' robust loss (``restart`` fits its candidates with it)
+    fit_loss = FIT_LOSS
 
     def __init__(
         self,
@@ -307,11 +311,12 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions, ViewFusion
         assert best is not None
         return best
 
-    def _initial_angles(self, obs, cam, Rb) -> list[float]:
-        """Starting thetas: this frame's VPs, the previous frame, else a bracket."""
+    def _initial_angles(self, obs, cam, Rb, vps=None) -> list[float]:
+        """Starting thetas: this frame's VPs (``vps``: its ``fit_rack_vanishing_points``
+        when the caller has them), the previous frame, else a bracket."""
         u, m = Rb[:, 2], Rb[:, 0]
         starts: list[float] = []
-        vps = fit_rack_vanishing_points(obs)
+        vps = fit_rack_vanishing_points(obs) if vps is None else vps
         R = oriented_axes(obs, vps, cam.K_inv) if len(vps) >= 2 else None
         if R is not None:
             x = R[:, 0] - u * (u @ R[:, 0])
@@ -376,65 +381,3 @@ class SequenceSolver(FrameGates, RestartCandidates, StartUpRevisions, ViewFusion
         Rb = self.mount_rotation
         t = self.arm_plane_offset_m * Rb[:, 0] + a * Rb[:, 1] + b * Rb[:, 2]
         return replace(fit, R=Rb @ rot_z(np.deg2rad(theta)), t=t, rack_angle_deg=float(theta))
-
-    def _relinearise(self, iterations: int = 2, score: bool = False) -> float:
-        """Gauss-Newton on s over every buffered frame, each re-fitted at the current s.
-
-        Returns the robust cost of the buffered frames at the result (pixels^2) when
-        ``score`` (it costs one more fit per frame), else NaN.
-        """
-        for _ in range(iterations):
-            info = self.prior_info.copy()
-            grad = self.prior_info @ (self.s - self.prior_mean)
-            for i, (obs, fit, free) in enumerate(self.buffer):
-                self.buffer[i] = (obs, self._solve_local(obs, fit), free)
-            gate = self._gate_px([fit.rms_px for _, fit, _ in self.buffer])
-            used = 0
-            for obs, fit, _ in self.buffer:
-                if fit.rms_px <= gate:  # a frame fitted into a wrong minimum stays out
-                    H, g = self._marginal(obs, fit)
-                    info += H
-                    grad += g
-                    used += 1
-            self.info = info
-            self.lin = grad - info @ self.s
-            self.s = np.linalg.solve(self.info, -self.lin)
-            self.frames_fused = used
-        if not score:
-            return float("nan")
-        cost = 0.0
-        for i, (obs, fit, free) in enumerate(self.buffer):
-            fit = self._solve_local(obs, fit)
-            self.buffer[i] = (obs, fit, free)
-            cost += fit.lsq.cost
-        return cost
-
-    def _marginal(self, obs: RackObservation, fit: RackPoseFit, with_gain: bool = False):
-        """(H, g): the frame's Gauss-Newton information and gradient on s at the current
-        s, its own (theta, a, b) eliminated by the Schur complement; with ``with_gain``
-        also G = Hll^-1 Hls (3, 7), how the local parameters follow s."""
-        proj = RackProjector(self.dims, obs.xy, obs.confidence, (0.0, 0.0))
-        Rb = self.mount_rotation
-        local = [np.deg2rad(fit.rack_angle_deg), fit.t @ Rb[:, 1], fit.t @ Rb[:, 2]]
-        x0 = np.concatenate([self.s, local])
-        steps = np.array([1e-6, 1e-4, 1e-4, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6])
-        probes = np.vstack([x0, x0 + np.diag(steps)])
-        R_b = self.R_b0[None] @ rodrigues_batch(probes[:, 3:6])
-        R = R_b @ rot_z_batch(probes[:, 7])
-        t = (
-            probes[:, 6:7] * R_b[:, :, 0]
-            + probes[:, 8:9] * R_b[:, :, 1]
-            + probes[:, 9:10] * R_b[:, :, 2]
-        )
-        r_all = proj.residuals(R, t, np.exp(probes[:, 0]), R_b, probes[:, 1:3])
-        r = r_all[0]
-        J = (r_all[1:] - r[None]).T / steps[None]
-        sw = np.sqrt(robust_weights(r, FIT_LOSS))
-        Js, Jl, rw = J[:, :N_SHARED] * sw[:, None], J[:, N_SHARED:] * sw[:, None], r * sw
-        Hll_inv = np.linalg.inv(Jl.T @ Jl + 1e-12 * np.eye(Jl.shape[1]))
-        Hls = Jl.T @ Js
-        S = Hls.T @ Hll_inv
-        H, g = Js.T @ Js - S @ Hls, Js.T @ rw - S @ (Jl.T @ rw)
-        if with_gain:
-            return H, g, Hll_inv @ Hls
-        return H, g

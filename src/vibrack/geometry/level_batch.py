@@ -1,0 +1,259 @@
+"""Many level fits at once: :func:`~vibrack.geometry.rack_pose.fit_level` (theta and
+the rack origin's two arm-plane coordinates, at a known camera) for a batch of frames,
+each with its own camera, mount rotation, arm-plane offset and start, in one set of
+array operations.
+
+A sequence's camera is re-solved by re-fitting every buffered frame at each candidate
+state (``restart.RestartCandidates``) and at each relinearisation
+(``SequenceSolver._relinearise``): up to a hundred independent 3-parameter fits in a
+row, where one fit's Python overhead (~0.5 ms) is most of its cost.  Here each problem
+runs the same Levenberg-Marquardt as ``least_squares.levenberg_marquardt`` (the same
+damping, acceptance and stopping rules, each problem on its own) with the Cauchy loss
+``sequence.FIT_LOSS``; the results agree with one fit at a time to rounding
+(tests/geometry/test_level_batch.py).
+
+Shapes: B problems; every problem carries all 10 keypoints (mount points 1-2, then the
+eight cuboid points), a keypoint not seen weighing 0, so its residuals and Jacobian
+rows are zeros; residuals are (B, 20), point by point, x then y, in pixels weighted by
+sqrt(confidence).  Angles in radians inside, degrees at the interface.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from vibrack.geometry.camera import Intrinsics
+from vibrack.geometry.least_squares import CauchyLoss, LeastSquaresResult
+from vibrack.geometry.rack_pose import _BEHIND_CAMERA_PX, _MIN_DEPTH_M, RackPoseFit
+from vibrack.keypoints import RackObservation
+from vibrack.rack import RackDimensions
+
+#: as ``levenberg_marquardt``'s defaults (fit_level uses them)
+MAX_ITER = 30
+REL_TOL = 1e-4
+STEP_TOL = 1e-8
+DAMPING_TRIES = 10
+
+
+class LevelStart(NamedTuple):
+    """One level fit to run: a frame, the camera it is fitted at, and where to start.
+
+    ``mount_rotation`` (3, 3) mount -> camera rotation; ``arm_plane_offset_m`` the arm plane's
+    m . t; ``t0`` (3,) a start of the rack origin (camera frame, metres), projected
+    onto the arm plane as fit_level does; ``theta0_deg`` the start of theta."""
+
+    obs: RackObservation
+    camera: Intrinsics
+    mount_rotation: np.ndarray
+    arm_plane_offset_m: float
+    theta0_deg: float
+    t0: np.ndarray
+
+
+class _Batch:
+    """The fixed arrays of B level problems and their residuals / Jacobians."""
+
+    def __init__(self, starts: list[LevelStart], dims: RackDimensions):
+        B = len(starts)
+        self.Rb = np.stack([np.asarray(s.mount_rotation, float) for s in starts])  # (B, 3, 3)
+        self.f = np.array([s.camera.focal_px for s in starts])
+        self.c = np.array([s.camera.principal_point for s in starts], float)  # (B, 2)
+        conf = np.stack([np.asarray(s.obs.confidence, float) for s in starts])  # (B, 10)
+        self.seen = conf > 0
+        self.n_seen = self.seen.sum(axis=1)
+        self.sqrt_w = np.sqrt(np.where(self.seen, conf, 0.0))
+        xy = np.stack([np.asarray(s.obs.xy, float) for s in starts])
+        self.obs = np.where(self.seen[..., None], xy, 0.0)  # unseen: any finite value
+        half, h = dims.ref_separation_m / 2, dims.ref_height_m
+        mount = np.array([[-half, 0.0, h], [half, 0.0, h]])
+        self.cuboid = dims.cuboid_points_rack()  # (8, 3)
+        self.base = np.array([s.arm_plane_offset_m for s in starts])[:, None] * self.Rb[:, :, 0]
+        self.T = self.Rb[:, :, 1:3]  # (B, 3, 2): d t / d (a, b)
+        self.Xm = np.einsum("nj,bij->bni", mount, self.Rb)  # the mount points do not turn
+        self.x0 = np.empty((B, 3))
+        self.x0[:, 0] = np.deg2rad([s.theta0_deg for s in starts])
+        t0 = np.stack([np.asarray(s.t0, float) for s in starts])
+        self.x0[:, 1:] = np.einsum("bi,bik->bk", t0, self.T)
+
+    def points(self, x: np.ndarray, idx: np.ndarray):
+        """Camera-frame points (b, 10, 3) of problems ``idx`` at states x (b, 3), and
+        d (cuboid points) / d theta (b, 8, 3)."""
+        c, s = np.cos(x[:, 0]), np.sin(x[:, 0])
+        Rb = self.Rb[idx]
+        # Rb Rz(theta) and Rb dRz/dtheta, column by column
+        R = np.empty_like(Rb)
+        R[:, :, 0] = c[:, None] * Rb[:, :, 0] + s[:, None] * Rb[:, :, 1]
+        R[:, :, 1] = -s[:, None] * Rb[:, :, 0] + c[:, None] * Rb[:, :, 1]
+        R[:, :, 2] = Rb[:, :, 2]
+        dR = np.zeros_like(Rb)
+        dR[:, :, 0] = R[:, :, 1]
+        dR[:, :, 1] = -R[:, :, 0]
+        t = self.base[idx] + np.einsum("bik,bk->bi", self.T[idx], x[:, 1:])
+        X = np.concatenate([self.Xm[idx], np.einsum("nj,bij->bni", self.cuboid, R)], axis=1)
+        X += t[:, None, :]
+        return X, np.einsum("nj,bij->bni", self.cuboid, dR)
+
+    def residuals(self, x: np.ndarray, idx: np.ndarray, jacobian: bool = True):
+        """Weighted residuals (b, 20) of problems ``idx`` at x (b, 3), and J (b, 20, 3)."""
+        X, dXc = self.points(x, idx)
+        z = X[..., 2]
+        front = z > _MIN_DEPTH_M
+        zs = np.where(front, z, 1.0)
+        f, sw = self.f[idx], self.sqrt_w[idx]
+        rel = f[:, None, None] * X[..., :2] / zs[..., None]
+        r = (rel + self.c[idx][:, None, :] - self.obs[idx]) * sw[..., None]
+        # a seen point behind the camera gets a large residual, as in RackProjector
+        r = np.where((front | ~self.seen[idx])[..., None], r, _BEHIND_CAMERA_PX)
+        r = r.reshape(len(idx), -1)
+        if not jacobian:
+            return r, None
+        # d X / d (theta, a, b): (b, 10, 3, 3); the mount points do not turn
+        dX = np.empty(X.shape + (3,))
+        dX[:, :2, :, 0] = 0.0
+        dX[:, 2:, :, 0] = dXc
+        dX[..., 1:] = self.T[idx][:, None]
+        k = np.where(front, sw * f[:, None] / zs, 0.0)  # (b, 10)
+        proj = X[..., :2] / zs[..., None]  # (b, 10, 2)
+        J = k[..., None, None] * (dX[..., :2, :] - proj[..., None] * dX[..., 2:3, :])
+        return r, J.reshape(len(idx), -1, 3)
+
+
+def _cauchy(r: np.ndarray, loss: CauchyLoss):
+    """(weights (b, M), costs (b,)) of residual rows r (b, M) under the Cauchy loss."""
+    c2 = loss.scale_px**2
+    e2 = r[:, 0::2] ** 2 + r[:, 1::2] ** 2
+    return np.repeat(1.0 / (1.0 + e2 / c2), 2, axis=1), c2 * np.sum(np.log1p(e2 / c2), axis=1)
+
+
+def _solve(A: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(dx (b, 3) = -A^-1 g, solved (b,) bool) for a stack of 3 x 3 systems."""
+    try:
+        return -np.linalg.solve(A, g[..., None])[..., 0], np.ones(len(A), bool)
+    except np.linalg.LinAlgError:  # one singular system: the others one at a time
+        dx, ok = np.zeros_like(g), np.ones(len(A), bool)
+        for i in range(len(A)):
+            try:
+                dx[i] = -np.linalg.solve(A[i], g[i])
+            except np.linalg.LinAlgError:
+                ok[i] = False
+        return dx, ok
+
+
+def fit_level_batch(
+    starts: list[LevelStart], dims: RackDimensions, loss: CauchyLoss
+) -> list[RackPoseFit]:
+    """``fit_level(proj, mount_rotation, t0, f, theta0, arm_plane_offset_m, loss)`` for
+    each of ``starts``, in order (see the module text)."""
+    if not starts:
+        return []
+    P, x, r, J, iterations = _levenberg_marquardt(starts, dims, loss)
+    return [_fit(P, i, x[i], r[i], J[i], int(iterations[i]), loss) for i in range(len(starts))]
+
+
+def level_costs(starts: list[LevelStart], dims: RackDimensions, loss: CauchyLoss) -> np.ndarray:
+    """(B,) the robust costs (px^2) of :func:`fit_level_batch`'s fits, without the
+    fits (what a restart compares its candidates by)."""
+    if not starts:
+        return np.zeros(0)
+    _, _, r, _, _ = _levenberg_marquardt(starts, dims, loss)
+    return _cauchy(r, loss)[1]
+
+
+def _levenberg_marquardt(starts: list[LevelStart], dims: RackDimensions, loss: CauchyLoss):
+    """The batch's fits: (problems, states (B, 3), residuals (B, 20), J (B, 20, 3),
+    iterations (B,)), each problem run as ``levenberg_marquardt`` runs one."""
+    if not isinstance(loss, CauchyLoss):
+        raise TypeError("fit_level_batch runs the Cauchy loss only (sequence.FIT_LOSS)")
+    P = _Batch(starts, dims)
+    B = len(starts)
+    everyone = np.arange(B)
+    x = P.x0.copy()
+    r, J = P.residuals(x, everyone)
+    _, cost = _cauchy(r, loss)
+    lam = np.full(B, 1e-4)
+    iterations = np.zeros(B, int)
+    active = np.ones(B, bool)
+    for it in range(1, MAX_ITER + 1):
+        idx = np.flatnonzero(active)
+        if not len(idx):
+            break
+        iterations[idx] = it
+        w, _ = _cauchy(r[idx], loss)
+        Jw = J[idx] * w[..., None]
+        jtj = np.einsum("bmi,bmj->bij", Jw, J[idx])
+        g = np.einsum("bmi,bm->bi", Jw, r[idx])
+        diag = np.einsum("bii->bi", jtj) + 1e-12
+        accepted = np.zeros(len(idx), bool)
+        converged = np.zeros(len(idx), bool)
+        trying = np.ones(len(idx), bool)
+        cost_new = np.full(len(idx), np.nan)
+        for _ in range(DAMPING_TRIES):
+            k = np.flatnonzero(trying)
+            if not len(k):
+                break
+            damped = jtj[k].copy()
+            damped[:, [0, 1, 2], [0, 1, 2]] += lam[idx[k], None] * diag[k]
+            dx, solved = _solve(damped, g[k])
+            lam[idx[k[~solved]]] *= 10  # singular: damp more and try again
+            k, dx = k[solved], dx[solved]
+            predicted = -(
+                2.0 * np.sum(g[k] * dx, axis=1) + np.einsum("bi,bij,bj->b", dx, jtj[k], dx)
+            )
+            done = (predicted <= REL_TOL * np.maximum(cost[idx[k]], 1e-300)) | (
+                np.max(np.abs(dx), axis=1) < STEP_TOL
+            )
+            converged[k[done]] = True
+            trying[k[done]] = False
+            k, dx = k[~done], dx[~done]
+            if not len(k):
+                continue
+            cand = x[idx[k]] + dx
+            rn, _ = P.residuals(cand, idx[k], jacobian=False)
+            _, c_new = _cauchy(rn, loss)
+            ok = np.isfinite(c_new) & (c_new <= cost[idx[k]])
+            good = k[ok]
+            x[idx[good]] = cand[ok]
+            cost_new[good] = c_new[ok]
+            lam[idx[good]] = np.maximum(lam[idx[good]] * 0.3, 1e-10)
+            accepted[good] = True
+            trying[good] = False
+            lam[idx[k[~ok]]] *= 10
+        # stop where the step converged or no damping gave a decrease
+        active[idx[converged | ~accepted]] = False
+        moved = idx[accepted & ~converged]
+        if len(moved):
+            r[moved], J[moved] = P.residuals(x[moved], moved)
+            small = cost[moved] - cost_new[accepted & ~converged] <= REL_TOL * np.maximum(
+                cost[moved], 1e-300
+            )
+            active[moved[small]] = False
+            cost[moved] = cost_new[accepted & ~converged]
+    return P, x, r, J, iterations
+
+
+def _fit(P: _Batch, i: int, x, r_full, J_full, iterations: int, loss) -> RackPoseFit:
+    """Problem i's RackPoseFit as fit_level returns it (its residuals of seen points)."""
+    rows = np.repeat(P.seen[i], 2)
+    r, J = r_full[rows], J_full[rows]
+    w, cost = _cauchy(r[None], loss)
+    jtj = (J * w[0][:, None]).T @ J
+    lsq = LeastSquaresResult(state=x.copy(), cost=float(cost[0]), residuals=r, jtj=jtj,
+                             iterations=iterations)  # fmt: skip
+    try:
+        var_theta = np.linalg.inv(jtj)[0, 0]
+    except np.linalg.LinAlgError:
+        var_theta = np.inf
+    c, s = np.cos(x[0]), np.sin(x[0])
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return RackPoseFit(
+        R=P.Rb[i] @ Rz,
+        t=P.base[i] + P.T[i] @ x[1:],
+        focal_px=float(P.f[i]),
+        rack_angle_deg=float(np.rad2deg(x[0])),
+        rms_px=float(np.sqrt(np.sum(r**2) / max(int(P.n_seen[i]), 1))),
+        angle_std_deg=float(np.rad2deg(np.sqrt(max(var_theta, 0.0)))),
+        focal_std_px=0.0,
+        lsq=lsq,
+    )
