@@ -68,7 +68,12 @@ class _Batch:
         self.obs = np.where(self.seen[..., None], xy, 0.0)  # unseen: any finite value
         half, h = dims.ref_separation_m / 2, dims.ref_height_m
         mount = np.array([[-half, 0.0, h], [half, 0.0, h]])
-        self.cuboid = dims.cuboid_points_rack()  # (8, 3)
+        P = dims.cuboid_points_rack()  # (8, 3), rack frame
+        # Rb Rz(theta) P = cos(theta) U0 + sin(theta) U1 + W, each (B, 8, 3)
+        Rb0, Rb1, Rb2 = (self.Rb[:, None, :, k] for k in range(3))
+        self.U0 = P[None, :, 0:1] * Rb0 + P[None, :, 1:2] * Rb1
+        self.U1 = P[None, :, 0:1] * Rb1 - P[None, :, 1:2] * Rb0
+        self.W = P[None, :, 2:3] * Rb2
         self.base = np.array([s.arm_plane_offset_m for s in starts])[:, None] * self.Rb[:, :, 0]
         self.T = self.Rb[:, :, 1:3]  # (B, 3, 2): d t / d (a, b)
         self.Xm = np.einsum("nj,bij->bni", mount, self.Rb)  # the mount points do not turn
@@ -80,20 +85,14 @@ class _Batch:
     def points(self, x: np.ndarray, idx: np.ndarray):
         """Camera-frame points (b, 10, 3) of problems ``idx`` at states x (b, 3), and
         d (cuboid points) / d theta (b, 8, 3)."""
-        c, s = np.cos(x[:, 0]), np.sin(x[:, 0])
-        Rb = self.Rb[idx]
-        # Rb Rz(theta) and Rb dRz/dtheta, column by column
-        R = np.empty_like(Rb)
-        R[:, :, 0] = c[:, None] * Rb[:, :, 0] + s[:, None] * Rb[:, :, 1]
-        R[:, :, 1] = -s[:, None] * Rb[:, :, 0] + c[:, None] * Rb[:, :, 1]
-        R[:, :, 2] = Rb[:, :, 2]
-        dR = np.zeros_like(Rb)
-        dR[:, :, 0] = R[:, :, 1]
-        dR[:, :, 1] = -R[:, :, 0]
-        t = self.base[idx] + np.einsum("bik,bk->bi", self.T[idx], x[:, 1:])
-        X = np.concatenate([self.Xm[idx], np.einsum("nj,bij->bni", self.cuboid, R)], axis=1)
+        c, s = np.cos(x[:, 0])[:, None, None], np.sin(x[:, 0])[:, None, None]
+        U0, U1 = self.U0[idx], self.U1[idx]
+        t = self.base[idx] + self.Rb[idx, :, 1] * x[:, 1:2] + self.Rb[idx, :, 2] * x[:, 2:3]
+        X = np.empty((len(idx), 10, 3))
+        X[:, :2] = self.Xm[idx]
+        X[:, 2:] = c * U0 + s * U1 + self.W[idx]
         X += t[:, None, :]
-        return X, np.einsum("nj,bij->bni", self.cuboid, dR)
+        return X, c * U1 - s * U0
 
     def residuals(self, x: np.ndarray, idx: np.ndarray, jacobian: bool = True):
         """Weighted residuals (b, 20) of problems ``idx`` at x (b, 3), and J (b, 20, 3)."""
@@ -102,21 +101,22 @@ class _Batch:
         front = z > _MIN_DEPTH_M
         zs = np.where(front, z, 1.0)
         f, sw = self.f[idx], self.sqrt_w[idx]
-        rel = f[:, None, None] * X[..., :2] / zs[..., None]
-        r = (rel + self.c[idx][:, None, :] - self.obs[idx]) * sw[..., None]
+        proj = X[..., :2] / zs[..., None]  # (b, 10, 2)
+        r = (f[:, None, None] * proj + self.c[idx][:, None, :] - self.obs[idx]) * sw[..., None]
         # a seen point behind the camera gets a large residual, as in RackProjector
         r = np.where((front | ~self.seen[idx])[..., None], r, _BEHIND_CAMERA_PX)
         r = r.reshape(len(idx), -1)
         if not jacobian:
             return r, None
-        # d X / d (theta, a, b): (b, 10, 3, 3); the mount points do not turn
-        dX = np.empty(X.shape + (3,))
-        dX[:, :2, :, 0] = 0.0
-        dX[:, 2:, :, 0] = dXc
-        dX[..., 1:] = self.T[idx][:, None]
-        k = np.where(front, sw * f[:, None] / zs, 0.0)  # (b, 10)
-        proj = X[..., :2] / zs[..., None]  # (b, 10, 2)
-        J = k[..., None, None] * (dX[..., :2, :] - proj[..., None] * dX[..., 2:3, :])
+        # d r / d X = k [[1, 0, -x/z], [0, 1, -y/z]] (k = sqrt(w) f / z, 0 behind the
+        # camera), times d X / d (theta, a, b): the mount points do not turn, a and b move
+        # every point along the arm plane's axes
+        k = np.where(front, sw * f[:, None] / zs, 0.0)[..., None]  # (b, 10, 1)
+        J = np.empty((len(idx), 10, 2, 3))
+        J[:, :2, :, 0] = 0.0
+        J[:, 2:, :, 0] = k[:, 2:] * (dXc[..., :2] - proj[:, 2:] * dXc[..., 2:3])
+        for p, axis in ((1, self.Rb[idx, :, 1]), (2, self.Rb[idx, :, 2])):
+            J[..., p] = k * (axis[:, None, :2] - proj * axis[:, None, 2:3])
         return r, J.reshape(len(idx), -1, 3)
 
 
