@@ -27,9 +27,9 @@ from vibrack.sources import Frame
 #: tighter or looser crop of the same frame places them (README: Pipeline, Second look).
 RECROP_SCALES = CROP_SCALE
 
-#: where ``DetectorKeypoints`` keeps a frame's track state in ``Frame.meta``
+#: where ``DetectorKeypoints.locate`` keeps a frame's track state in ``Frame.meta``
 TRACK_STATE_KEY = "track_state"
-#: where ``DetectorKeypoints.locate`` keeps the detector's mode for ``finish``
+#: where ``DetectorKeypoints.locate`` keeps the detector's mode (full / crop) of a frame
 MODE_KEY = "detector_mode"
 
 KeypointsFn = Callable[[Frame], tuple[np.ndarray | None, np.ndarray | None, int, str | None]]
@@ -57,7 +57,7 @@ class DetectorKeypoints:
         if track_state is not None:
             # the track as this frame left it, for its further looks: the next frames
             # may be detected before this one is solved (pipeline.run_pipeline)
-            frame.meta[TRACK_STATE_KEY] = (track_state(), mode)
+            frame.meta[TRACK_STATE_KEY] = track_state()
         frame.meta[MODE_KEY] = mode
         return det
 
@@ -78,7 +78,7 @@ class DetectorKeypoints:
         look = getattr(self.detector, "detect_mirrored", None)
         if look is None:
             return None
-        state, _ = self._state(frame)
+        state = frame.meta.get(TRACK_STATE_KEY)
         det = look(frame.image) if state is None else look(frame.image, state=state)
         return self._look(frame, det, "+mirrored")
 
@@ -87,27 +87,23 @@ class DetectorKeypoints:
         then the crops of RECROP_SCALES (``detect_recropped``: the crop's side that many
         times the rack's box, as the training crops' extremes), each plain then mirrored.
         Each is (kp, box, racks in view, mode) or None (no rack, or no such look).  The
-        crops are the frame's own (its track state, kept by ``__call__``), whichever
-        frames were detected since."""
+        crops are the frame's own (its track state, kept by ``locate``), whichever
+        frames were located since."""
         yield self.second_look(frame)
         recrop = getattr(self.detector, "detect_recropped", None)
         if recrop is None:
             return
-        state, _ = self._state(frame)
+        state = frame.meta.get(TRACK_STATE_KEY)
         for scale in RECROP_SCALES:
             for mirrored in (False, True):
                 det = recrop(frame.image, scale, mirrored, state=state)
                 how = f"+recrop{scale:g}" + ("+mirrored" if mirrored else "")
                 yield self._look(frame, det, how)
 
-    def _state(self, frame: Frame) -> tuple:
-        """(track state, detector mode) the frame's detect left, or (None, None)."""
-        return frame.meta.get(TRACK_STATE_KEY, (None, None))
-
     def _look(self, frame: Frame, det, how: str):
         if det is None:
             return None
-        mode = self._state(frame)[1] or getattr(self.detector, "last_mode", "full")
+        mode = frame.meta.get(MODE_KEY) or getattr(self.detector, "last_mode", "full")
         return det.keypoints, det.box_xyxy, det.racks_in_view, mode + how
 
 

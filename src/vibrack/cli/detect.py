@@ -143,6 +143,7 @@ def quantize(
 ) -> None:
     """Write the pose model's 8-bit form (ONNX Runtime static quantization, the detect
     head kept in float; ``detect/quantize.py``); check it with vibrack evaluate-detector."""
+    weights = shipped(weights)
     if not weights.is_file():
         fail(f"{weights}: no such model file (export one with vibrack export)")
     if frames < 1:

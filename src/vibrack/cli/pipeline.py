@@ -261,6 +261,7 @@ def demo(
 
     refiner_file = SHIPPED_REFINER if refiner is None else refiner_path(refiner)
     try:
+        weights = shipped(weights) if weights is not None else None
         run_demo(out, seed=seed, seconds=seconds, weights=weights, refiner=refiner_file)
     except VibrackError as err:
         fail(str(err))

@@ -15,6 +15,7 @@ from vibrack.cli.core import (
     fail,
     placement_option,
     refiner_path,
+    shipped,
     user_errors,
 )
 
@@ -149,6 +150,7 @@ def terminal(
         fail("give one transport: --mqtt HOST:PORT or --server URL")
     if operated and server is None:
         fail("--operated fetches the panel's commands over HTTP: give --server URL")
+    weights = shipped(weights) if weights is not None else None
     if not oracle and (weights is None or not weights.is_file()):
         fail("give --weights MODEL.onnx for the camera (or --oracle on the simulator)")
     real = camera is not None

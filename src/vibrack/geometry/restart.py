@@ -74,9 +74,10 @@ class RestartCandidates:
     def _best_free_state(self, frees, probe, saved, current_costs, best, best_cost):
         """The best of ``best`` (cost ``best_cost``) and the states restarted from the
         frames' own fits ``frees``, scored on ``probe``: first on the frame the current
-        state fits worst (``current_costs``), which mostly rules a candidate out (its
-        cost reaches ``best_cost``; every frame's cost is >= 0), then the candidates
-        left on the other frames, all in one batch."""
+        state fits worst (``current_costs``), which rules out a candidate whose cost
+        there already reaches ``best_cost`` (every frame's cost is >= 0; its start-up
+        fits are the costly part), then the candidates left on the other frames, all in
+        one batch."""
         states = []
         for free in frees:
             self._restore(saved)
@@ -86,13 +87,11 @@ class RestartCandidates:
         rounds = ([worst], [j for j in range(len(probe)) if j != worst])
         costs: list[dict[int, float]] = [{} for _ in frees]
         alive = [i for i in range(len(frees)) if states[i][1] < best_cost]
-        vps = {}
-        for frames in rounds:
+        for frames in rounds:  # each frame in one round: its VPs found once
             if not alive or not frames:
                 break
-            for j in frames:
-                vps.setdefault(j, fit_rack_vanishing_points(probe[j][0]))
-            chosen, chosen_vps = [probe[j] for j in frames], [vps[j] for j in frames]
+            chosen = [probe[j] for j in frames]
+            chosen_vps = [fit_rack_vanishing_points(obs) for obs, _, _ in chosen]
             starts, keys = [], []
             for i in alive:
                 self._restore(states[i][0])
