@@ -20,7 +20,8 @@ import numpy as np
 
 from vibrack.datasets.yolo import sequence_of
 from vibrack.detect.quantize import is_quantized
-from vibrack.detect.runtime import rack_detector
+from vibrack.detect.refine import REFINER_THREADS
+from vibrack.detect.runtime import POSE_THREADS, rack_detector
 from vibrack.pipeline import AnglePipeline, detector_keypoints, run_pipeline
 from vibrack.sources import Frame
 
@@ -137,7 +138,7 @@ def bench(
     onnx_path: Path,
     pt_path: Path | None = None,
     n: int = 200,
-    threads: int = 2,
+    threads: int = POSE_THREADS,
     refiner: Path | None = None,
     passes: int = 1,
     detect_ahead: bool = True,
@@ -149,7 +150,9 @@ def bench(
 
     Returns ``ours_fps`` / ``ultralytics_predict_fps`` (the medians over the passes), the
     per-pass lists ``*_passes``, ``ours_ahead_passes`` (passes where ours was at least
-    as fast as Ultralytics'), ``solver_ms`` and the set-up.  ``detect_ahead``: ours
+    as fast as Ultralytics'), ``solver_ms`` and the set-up (``threads``: our pose
+    model's ONNX Runtime threads; Ultralytics runs torch on every core, its default).
+    ``detect_ahead``: ours
     detects each frame while it solves the one before (``vibrack.ahead``), as
     ``vibrack estimate`` does; False: frame by frame.
     """
@@ -161,8 +164,10 @@ def bench(
     detector = rack_detector(onnx_path, refiner, threads=threads)
     keypoints = detector_keypoints(detector)
     theirs_timed = None
+    # Ultralytics as it runs by default: torch's threads on every core
+    theirs_threads = os.cpu_count() or 1
     if pt_path is not None:
-        theirs_timed = _UltralyticsTimed(pt_path, detector.size, threads, files)
+        theirs_timed = _UltralyticsTimed(pt_path, detector.size, theirs_threads, files)
     ours, theirs, seen = [], [], []
     try:
         for _ in range(passes):
@@ -186,11 +191,13 @@ def bench(
         "pose_model_8bit": is_quantized(onnx_path),
         "refiner": refiner is not None,
         "threads": threads,
+        "refiner_threads": REFINER_THREADS,
         "detect_ahead": detect_ahead,
         "machine": f"{platform.machine()}, {os.cpu_count()} cores",
     }
     if theirs:
         out["ultralytics_predict_fps"] = float(np.median(theirs))
+        out["ultralytics_threads"] = theirs_threads
         out["ultralytics_predict_fps_passes"] = theirs
         out["ours_ahead_passes"] = int(sum(a >= b for a, b in zip(ours, theirs, strict=True)))
     return out

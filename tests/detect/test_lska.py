@@ -1,5 +1,6 @@
 """LSKA from its definition, and the model YAMLs built through Ultralytics' parser."""
 
+import os
 import subprocess
 import sys
 
@@ -199,6 +200,7 @@ def test_bench_reports_both_pipelines(tiny_run, tiny_dataset):
     from ultralytics import YOLO
 
     from vibrack.bench import bench
+    from vibrack.detect.runtime import POSE_THREADS
 
     best = tiny_run / "weights" / "best.pt"
     onnx = YOLO(str(best)).export(format="onnx", imgsz=160, simplify=False)
@@ -213,6 +215,8 @@ def test_bench_reports_both_pipelines(tiny_run, tiny_dataset):
     assert len(out["ours_fps_passes"]) == len(out["ultralytics_predict_fps_passes"]) == 2
     assert min(out["ours_fps_passes"]) <= out["ours_fps"] <= max(out["ours_fps_passes"])
     assert out["ours_ahead_passes"] in (0, 1, 2)
+    # ours on the pose threads asked for; Ultralytics on every core, as it runs by default
+    assert out["threads"] == POSE_THREADS and out["ultralytics_threads"] == os.cpu_count()
 
 
 def test_bench_with_an_unusable_pt_says_so_in_one_line(tiny_dataset, tmp_path):

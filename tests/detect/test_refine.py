@@ -293,3 +293,21 @@ def test_mirror_averaging_makes_the_refiner_left_right_equivariant():
         gaps[mirror] = float(np.abs(mirrored(a)[:, :2] - b[:, :2]).max())
     assert gaps[True] < 1e-3, gaps
     assert gaps[False] > 0.1, gaps
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_every_stage_and_the_pose_model_run_on_the_threads_asked_for(threads):
+    """The run-time detector's sessions get the thread counts it is given (the defaults
+    POSE_THREADS and REFINER_THREADS: one each, a core per pipeline stage)."""
+    from vibrack.detect.runtime import POSE_THREADS, REFINER_THREADS, rack_detector
+
+    det = rack_detector(threads=threads, refiner_threads=threads)
+    sessions = [det.detector.detector.session, *(s.session for s in det.refiner.stages)]
+    assert [s.get_session_options().intra_op_num_threads for s in sessions] == [threads] * 4
+    default = rack_detector()
+    assert default.detector.detector.session.get_session_options().intra_op_num_threads == (
+        POSE_THREADS
+    )
+    assert {
+        s.session.get_session_options().intra_op_num_threads for s in default.refiner.stages
+    } == {REFINER_THREADS}

@@ -98,10 +98,11 @@ def test_dropped_start_up_frames_are_not_revised_and_other_sequences_are_kept_ap
     assert not paper.start_up_pending("a") and paper.start_up_revisions("a") == []
 
 
-def start_up_from_guesses(monkeypatch=None, last_resort_max=None):
-    """(first, revised {t: result}, truth {t: deg}) of recorded fresh seed 7747, run 1, to
-    6 s (float pose model): the camera's first frame (0.5 s; at 0 s no rack) has three
-    sure points, one of them 44 px off, and is answered from guessed points."""
+def start_up_from_guesses(monkeypatch=None, last_resort_max=None, name="seed7747_run1_to6s.npz"):
+    """(first, revised {t: result}, truth {t: deg}) of a recorded camera start-up: by
+    default fresh seed 7747, run 1, to 6 s (float pose model): the camera's first frame
+    (0.5 s; at 0 s no rack) has three sure points, one of them 44 px off, and is
+    answered from guessed points."""
     from vibrack.geometry import start_up
     from vibrack.pipeline import solve_with_second_look
     from vibrack.sim.model import installed_camera_placement
@@ -112,8 +113,9 @@ def start_up_from_guesses(monkeypatch=None, last_resort_max=None):
 
     if last_resort_max is not None:
         monkeypatch.setattr(start_up, "MAX_OUTLIERS", last_resort_max)
-    rec = np.load(DATA / "seed7747_run1_to6s.npz")
-    est = AngleEstimator(placement=installed_camera_placement(load_scenario(None, seed=7747)))
+    rec = np.load(DATA / name)
+    seed = int(rec["seed"]) if "seed" in rec else 7747
+    est = AngleEstimator(placement=installed_camera_placement(load_scenario(None, seed=seed)))
     W, H = (int(v) for v in rec["size"])
     first, revised, truth = {}, {}, {}
     for i, (kp, t) in enumerate(zip(rec["kp"], rec["t"], strict=True)):
@@ -144,3 +146,30 @@ def test_without_the_last_resort_limit_the_guesses_answer_it_far_off(monkeypatch
     _, revised, truth = start_up_from_guesses(monkeypatch, last_resort_max=10)
     assert revised[0.5].ok
     assert abs(rack_angle_error_deg(revised[0.5].angle_deg, truth[0.5])) > 20.0
+
+
+FEW_SEEN_START = "seed4153_run3_to6s.npz"
+
+
+def test_a_start_up_frame_with_three_seen_points_is_revised_near_its_truth():
+    """Seed 4153, run 3 (8-bit pose model): the camera's first frame (rack at 0 deg) has
+    three sure points, all within 1 px, and is answered from guesses; its revision
+    starts from the answer the camera was found at (31 deg away), whose fit sits in a
+    wrong minimum (41 deg off, 19 px RMS); a good fit is looked for from the bracket
+    (measured 0.1 deg off).  Every revised frame within 2 deg."""
+    first, revised, truth = start_up_from_guesses(name=FEW_SEEN_START)
+    assert first[0.0].ok and sorted(revised)[0] == 0.0
+    errs = {t: abs(rack_angle_error_deg(r.angle_deg, truth[t])) for t, r in revised.items()}
+    assert all(r.ok for r in revised.values()) and max(errs.values()) < 2.0, errs
+
+
+def test_from_a_wrong_start_that_frame_is_refused_not_answered_far_off(monkeypatch):
+    """With a bracket whose one start (-60 deg) falls into the same wrong minimum, the
+    revision's fit stays there; the gate a later frame gets (too few cuboid points to
+    leave one out) refuses it rather than answer 41 deg off (so the test above can
+    fail, and the gate is tested)."""
+    from vibrack.geometry import sequence
+
+    monkeypatch.setattr(sequence, "BRACKET_DEG", (-60.0,))
+    _, revised, _ = start_up_from_guesses(name=FEW_SEEN_START)
+    assert revised[0.0].reason == "inconsistent_keypoints", revised[0.0]

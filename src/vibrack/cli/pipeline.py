@@ -219,6 +219,12 @@ def bench_cmd(
     def each(key: str) -> str:
         return " / ".join(f"{v:.1f}" for v in out[key])
 
+    theirs_threads = (
+        f"; Ultralytics {out['ultralytics_threads']} torch threads"
+        if "ultralytics_threads" in out
+        else ""
+    )
+
     typer.echo("| pipeline | frames/s (median) | each pass |\n|---|---|---|")
     typer.echo(
         f"| vibrack (decode, track-and-crop ONNX {out['pose_model']}"
@@ -237,8 +243,9 @@ def bench_cmd(
         )
     typer.echo(
         f"\n{out['frames']} frames, {out['cameras']} camera(s); "
-        f"solver alone: {out['solver_ms']:.2f} ms/frame; model input {out['model_input_px']} px, "
-        f"{out['threads']} threads; {out['machine']}"
+        f"solver alone: {out['solver_ms']:.2f} ms/frame; model input {out['model_input_px']} px; "
+        f"ONNX Runtime threads: pose model {out['threads']}, each refiner stage "
+        f"{out['refiner_threads']}{theirs_threads}; {out['machine']}"
     )
 
 

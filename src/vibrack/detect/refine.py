@@ -91,7 +91,16 @@ def to_blob(patches_bgr: np.ndarray) -> np.ndarray:
     )
 
 
-def open_refiner_session(path: Path, threads: int = 2):
+#: each refiner stage's ONNX Runtime intra-op threads.  One: a stage's run is 20 patches
+#: of 64 px (10 for the visibility stage), too small for a second thread to halve; on the
+#: 2-core EPYC a second thread took 0.2-1.7 ms off a stage's wall time for 0.8-3.5 ms
+#: more CPU (the visibility stage: no faster, twice the CPU), and the pipeline runs the
+#: refiner on one core while the pose model runs on the other (README, Pipeline:
+#: Run-time modes (stop 28))
+REFINER_THREADS = 1
+
+
+def open_refiner_session(path: Path, threads: int = REFINER_THREADS):
     """An ONNX Runtime session on a stage file, its threads sleeping between runs.
 
     Raises:
@@ -117,17 +126,14 @@ class KeypointRefiner:
         session: that file's session when the caller has opened it already.
         iterations: passes per frame.
         mirror: also refine each patch mirrored and average (see the module text).
-        threads: ONNX Runtime intra-op threads, not spin-waiting (2: with two stages
-            of twenty patches each the pipeline ran ahead of Ultralytics' predict in
-            three of four `vibrack bench` runs on two threads and in none of four on
-            one; README, Pipeline).
+        threads: ONNX Runtime intra-op threads, not spin-waiting (REFINER_THREADS).
     """
 
     def __init__(
         self,
         path: str | Path,
         iterations: int = ITERATIONS,
-        threads: int = 2,
+        threads: int = REFINER_THREADS,
         mirror: bool = True,
         session=None,
     ):
@@ -190,9 +196,16 @@ class RefinerCascade:
     Args:
         paths: the stages' ONNX files, in order (at least one).
         mirror: mirror averaging in every stage.
+        threads: each stage's ONNX Runtime intra-op threads (``runtime.REFINER_THREADS``).
     """
 
-    def __init__(self, paths, mirror: bool = True, iterations: int = ITERATIONS):
+    def __init__(
+        self,
+        paths,
+        mirror: bool = True,
+        iterations: int = ITERATIONS,
+        threads: int = REFINER_THREADS,
+    ):
         paths = [Path(p) for p in paths]
         if not paths:
             raise DetectorError("invalid_input", "a refiner needs at least one stage file")
@@ -201,7 +214,7 @@ class RefinerCascade:
 
         self.stages = []
         for p in paths:
-            session = open_refiner_session(p)
+            session = open_refiner_session(p, threads)
             if is_visibility_stage(session):
                 self.stages.append(VisibilityStage(p, session=session))
             else:

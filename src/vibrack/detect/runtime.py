@@ -18,7 +18,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vibrack.detect.onnx_detector import POSE_SPINNING, OnnxRackDetector
-from vibrack.detect.refine import ITERATIONS, RefinedRackDetector, RefinerCascade
+from vibrack.detect.refine import (
+    ITERATIONS,
+    REFINER_THREADS,
+    RefinedRackDetector,
+    RefinerCascade,
+)
 from vibrack.detect.tracker import TrackedRackDetector
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[3] / "weights"
@@ -39,11 +44,11 @@ DEFAULT_REFINER: tuple[Path, ...] = (
 
 #: the pose model's ONNX Runtime threads.  The pipeline runs the pose model a frame
 #: ahead in a worker thread while the caller's thread refines the frame before and
-#: solves it (``vibrack.ahead``); one pose thread, a core for each stage, measured the
-#: same as two within the machine's drift (benchmarks/ab_run_modes.py: 36.8 against
-#: 38.4 frames/s one camera, 26.4 against 25.9 five; README, Pipeline), and two are
-#: faster frame by frame (the vehicle terminal, a further look).
-POSE_THREADS = 2
+#: solves it (``vibrack.ahead``): a core for each.  A second pose thread took 12-25 %
+#: off the model's wall time alone for 10-40 % more CPU, which the other stage then
+#: lacks: stop 27 ran 2 (its refiner stages 2 as well), stop 28 one each (README,
+#: Pipeline: Run-time modes (stop 28); ``refine.REFINER_THREADS``).
+POSE_THREADS = 1
 
 #: a refiner as callers give it: one ONNX file, stage files in order, or None (off)
 RefinerFiles = str | Path | Sequence[str | Path] | None
@@ -64,15 +69,21 @@ def refiner_name(refiner: RefinerFiles) -> str:
 
 
 def load_refiner(
-    refiner: RefinerFiles, mirror: bool = True, iterations: int = ITERATIONS
+    refiner: RefinerFiles,
+    mirror: bool = True,
+    iterations: int = ITERATIONS,
+    threads: int = REFINER_THREADS,
 ) -> RefinerCascade | None:
-    """The refiner's stages loaded in order, or None without any.
+    """The refiner's stages loaded in order (``threads`` ONNX Runtime threads each), or
+    None without any.
 
     Raises:
         DetectorError: a stage file that is missing or not a refiner.
     """
     stages = refiner_stages(refiner)
-    return RefinerCascade(stages, mirror=mirror, iterations=iterations) if stages else None
+    if not stages:
+        return None
+    return RefinerCascade(stages, mirror=mirror, iterations=iterations, threads=threads)
 
 
 def rack_detector(
@@ -83,6 +94,7 @@ def rack_detector(
     conf: float = 0.25,
     mirror: bool = True,
     pose_spinning: bool = POSE_SPINNING,
+    refiner_threads: int = REFINER_THREADS,
 ):
     """A detector with ``detect(image_bgr) -> RackDetection | None`` and ``last_mode``.
 
@@ -90,13 +102,13 @@ def rack_detector(
         DetectorError: a model file that is missing or unusable (one line saying which).
 
     ``mirror``: the refiner's mirror averaging (``KeypointRefiner``); off is the ablation.
-    ``threads``: the pose model's ONNX Runtime threads (POSE_THREADS; the refiner's
-    stages run on two).
+    ``threads``: the pose model's ONNX Runtime threads (POSE_THREADS);
+    ``refiner_threads`` each refiner stage's (``refine.REFINER_THREADS``).
     ``pose_spinning``: the pose model's threads spin-wait after a run (POSE_SPINNING).
     """
     det = OnnxRackDetector(weights, conf=conf, threads=threads, spinning=pose_spinning)
     out = TrackedRackDetector(det) if track else det
-    cascade = load_refiner(refiner, mirror=mirror)
+    cascade = load_refiner(refiner, mirror=mirror, threads=refiner_threads)
     if cascade is not None:
         out = RefinedRackDetector(out, cascade)
     return out

@@ -31,6 +31,7 @@ from vibrack.detect.onnx_detector import DetectorError, open_session
 from vibrack.detect.refine import (
     MIN_CONFIDENCE,
     PATCH_FRACTION_KEY,
+    REFINER_THREADS,
     cut_patches,
     patch_side_px,
     to_blob,
@@ -57,10 +58,11 @@ class VisibilityStage:
 
     Args:
         path: an ONNX file written by ``train_visibility``.
+        threads: ONNX Runtime intra-op threads (``refine.REFINER_THREADS``).
         session: that file's session when the caller has opened it already.
     """
 
-    def __init__(self, path: str | Path, threads: int = 2, session=None):
+    def __init__(self, path: str | Path, threads: int = REFINER_THREADS, session=None):
         path = Path(path)
         if session is None:
             if not path.is_file():

@@ -89,6 +89,8 @@ RESTART_AT = frozenset({2, 3, 4, 5, 6, 7, 8, 16, 32, 64, 128})
 OUTLIER_CHECK_AFTER = 8
 #: a warm start from the previous frame with an RMS below this is not second-guessed
 GOOD_RMS_PX = 4.0
+#: starting thetas (deg) when neither the frame's VPs nor the last answer give a good fit
+BRACKET_DEG = (-60.0, 0.0, 60.0)
 N_SHARED = 7
 
 
@@ -295,7 +297,16 @@ class SequenceSolver(FrameGates, RestartCandidates, Relinearisation, StartUpRevi
             if first.rms_px < GOOD_RMS_PX:
                 return first
         starts = [(th, None) for th in self._initial_angles(obs, cam, Rb)]
-        return self._best_of(obs, proj, cam, Rb, starts, first)
+        best = self._best_of(obs, proj, cam, Rb, starts, first)
+        if best.rms_px >= GOOD_RMS_PX:
+            # neither the previous answer nor the frame's own VPs explain it: a rack with
+            # too few seen points for VPs, far from the last answer, can sit in a wrong
+            # minimum (seed 4153, run 3's first frame, three points seen, revised from
+            # the answer 31 deg away at start-up's end: 41 deg off at 19 px RMS; from the
+            # bracket 0.1 deg off at 0.3 px).  Only frames fitted this poorly pay for it.
+            bracket = [(th, None) for th in BRACKET_DEG]
+            best = self._best_of(obs, proj, cam, Rb, bracket, best)
+        return best
 
     def _best_of(self, obs, proj, cam, Rb, starts, best: RackPoseFit | None = None) -> RackPoseFit:
         """The lowest-cost level fit over the starts (theta deg, t or None)."""
@@ -323,7 +334,7 @@ class SequenceSolver(FrameGates, RestartCandidates, Relinearisation, StartUpRevi
             starts.append(float(np.rad2deg(np.arctan2(np.cross(m, x) @ u, m @ x))))
         if self.last is not None:
             starts.append(self.last.rack_angle_deg)
-        return starts or [-60.0, 0.0, 60.0]
+        return starts or list(BRACKET_DEG)
 
     # ---------------------------------------------------------------- fusion
     @staticmethod

@@ -112,6 +112,9 @@ class StartUpRevisions:
         dropped: tuple[int, ...] = ()
         if fit.rms_px > self.check_rms_px:
             obs, fit, dropped = self._without_outliers(obs, fit)
+            if not dropped:
+                # as ``step``: too few cuboid points to tell which are off
+                self._refuse_unchecked(obs, fit)
             self._refuse_unexplained(obs, fit)
         std = self.angle_std_with_camera_deg(obs, fit)
         return replace(fit, outliers=dropped, angle_std_deg=std)
