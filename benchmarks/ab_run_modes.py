@@ -7,7 +7,8 @@ a frame ahead of the solver (``vibrack.ahead``): the whole detection in the work
 the solver (stop 27).
 
     python benchmarks/ab_run_modes.py [--images BENCH] [--frames 300] [--rounds 5] [--weights X.onnx] \
-        [--refiner A.onnx,B.onnx,C.onnx] [--also-refiner A8.onnx,B8.onnx,C8.onnx] [--modes 3,5,6]
+        [--refiner A.onnx,B.onnx,C.onnx] [--also-refiner A8.onnx,B8.onnx,C8.onnx] [--also-weights P.onnx] [--modes 3,5,6] \
+        [--stages-in-locate 0,1]
 
 Each round runs one pass of ``vibrack bench``'s own loop (``bench._time_ours``: decode,
 track-and-crop, the shipped refiner, the fused solver, the filter; a fresh camera each
@@ -18,7 +19,10 @@ give 2 000 / that frames/s at most), and
 in how many rounds each mode beat the first (``--modes``: which of MODES, by index, the
 first the baseline; default all, the baseline the old default: spinning, frame by frame).
 ``--also-refiner``: one more mode, the stop 28 default with those refiner stages instead
-(e.g. their 8-bit forms, ``vibrack quantize-refiner``).
+(e.g. their 8-bit forms, ``vibrack quantize-refiner``); ``--also-weights``: one more, the
+stop 28 default with that pose model (e.g. another input size, ``vibrack export --imgsz``);
+``--stages-in-locate``: each pose-ahead mode once per count of refiner stages run with the
+pose model, a frame ahead (``RefinedRackDetector.stages_in_locate``).
 BENCH is ``vibrack simulate --out BENCH --scenario benchmarks/scenarios/bench_one_camera.yaml``.
 """
 
@@ -68,6 +72,15 @@ def main() -> None:
         "--refiner", default=None, help="stage files, comma-separated (default: shipped)"
     )
     ap.add_argument("--also-refiner", default=None, help="another refiner's stages, one more mode")
+    ap.add_argument(
+        "--also-weights", type=Path, default=None, help="another pose model, one more mode"
+    )
+    ap.add_argument(
+        "--stages-in-locate",
+        default="0",
+        help="refiner stages run with the pose model: counts, comma-separated, each a mode "
+        "of every pose-ahead mode (e.g. 0,1)",
+    )
     ap.add_argument("--modes", default=None, help="indices into MODES, the first the baseline")
     a = ap.parse_args()
     files = sorted(a.images.rglob("*.jpg"))[: a.frames]
@@ -82,25 +95,39 @@ def main() -> None:
     picked = [int(i) for i in a.modes.split(",")] if a.modes else range(len(MODES))
     if any(not 0 <= i < len(MODES) for i in picked):
         ap.error(f"--modes {a.modes}: indices 0-{len(MODES) - 1}")
-    modes = [(*MODES[i], refiner) for i in picked]
+    modes = [(*MODES[i], refiner, Path(weights)) for i in picked]
     if a.also_refiner:
         other = tuple(Path(p) for p in a.also_refiner.split(","))
         names = " + ".join(p.name for p in other)
-        modes.append((f"stop 28 default with {names}", False, 1, 1, "pose", other))
-    for path in (Path(weights), *(p for m in modes for p in m[5])):
+        modes.append((f"stop 28 default with {names}", False, 1, 1, "pose", other, Path(weights)))
+    if a.also_weights:
+        name = f"stop 28 default with {a.also_weights.name} ({a.also_weights})"
+        modes.append((name, False, 1, 1, "pose", refiner, a.also_weights))
+    counts = [int(n) for n in a.stages_in_locate.split(",")]
+    modes = [
+        (
+            f"{m[0]}, {n} refiner stage(s) with the pose model" if len(counts) > 1 else m[0],
+            *m[1:],
+            n,
+        )
+        for m in modes
+        for n in (counts if m[4] == "pose" else [0])
+    ]
+    for path in {p for m in modes for p in (*m[5], m[6])}:
         if not path.is_file():
             ap.error(f"{path}: no such model file")
     fps: dict[str, list[float]] = {m[0]: [] for m in modes}
     cpu_ms: dict[str, list[float]] = {m[0]: [] for m in modes}
     for _ in range(a.rounds):
-        for name, spinning, threads, refiner_threads, ahead, stages in modes:
+        for name, spinning, threads, refiner_threads, ahead, stages, pose, in_locate in modes:
             # a fresh detector per pass: its sessions' thread pools as a new process's
             detector = rack_detector(
-                weights,
+                pose,
                 stages,
                 threads=threads,
                 pose_spinning=spinning,
                 refiner_threads=refiner_threads,
+                stages_in_locate=in_locate,
             )
             keypoints = detector_keypoints(detector)
             if ahead == "whole":

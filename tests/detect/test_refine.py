@@ -311,3 +311,28 @@ def test_every_stage_and_the_pose_model_run_on_the_threads_asked_for(threads):
     assert {
         s.session.get_session_options().intra_op_num_threads for s in default.refiner.stages
     } == {REFINER_THREADS}
+
+
+def test_refiner_stages_run_with_the_pose_model_give_the_same_keypoints():
+    """``stages_in_locate`` moves refiner stages into ``locate`` (the stage run a frame
+    ahead); ``refine_located(locate(f))`` and ``detect(f)`` give the same keypoints as
+    with every stage in ``refine_located``, and ``locate`` alone differs (the coarse
+    stage did run in it)."""
+    from vibrack.detect.runtime import rack_detector
+    from vibrack.sim.scenario import Scenario
+    from vibrack.sources import SimulatorSource
+
+    frames = [f.image for f in SimulatorSource(Scenario(seed=4242, frames=4))]
+    split, whole = rack_detector(stages_in_locate=1), rack_detector(stages_in_locate=0)
+    assert split.stages_in_locate == 1 and whole.stages_in_locate == 0
+    answered = 0
+    for image in frames:
+        a_loc, b_loc = split.locate(image), whole.locate(image)
+        if a_loc is None:
+            assert b_loc is None
+            continue
+        assert not np.allclose(a_loc.keypoints[:, :2], b_loc.keypoints[:, :2], atol=1e-3)
+        a, b = split.refine_located(image, a_loc), whole.refine_located(image, b_loc)
+        np.testing.assert_allclose(a.keypoints, b.keypoints, atol=1e-4)
+        answered += 1
+    assert answered >= 3

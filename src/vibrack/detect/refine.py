@@ -225,19 +225,32 @@ class RefinerCascade:
         return " + ".join(stage.name for stage in self.stages)
 
     def refine(
-        self, image_bgr: np.ndarray, keypoints: np.ndarray, box_xyxy: np.ndarray
+        self,
+        image_bgr: np.ndarray,
+        keypoints: np.ndarray,
+        box_xyxy: np.ndarray,
+        stages: slice = slice(None),
     ) -> np.ndarray:
-        """Refined keypoints (10, 3), every stage in turn (confidences unchanged)."""
-        for stage in self.stages:
+        """Refined keypoints (10, 3), every stage in turn (confidences unchanged);
+        ``stages``: only those (a slice of the stages, in order)."""
+        for stage in self.stages[stages]:
             keypoints = stage.refine(image_bgr, keypoints, box_xyxy)
         return keypoints
 
 
 class RefinedRackDetector:
-    """A detector (plain or tracked) followed by the refiner; same ``detect`` interface."""
+    """A detector (plain or tracked) followed by the refiner; same ``detect`` interface.
 
-    def __init__(self, detector, refiner: KeypointRefiner):
+    ``stages_in_locate``: how many of the refiner's first stages run in :meth:`locate`
+    (the stage the pipeline runs a frame ahead, ``vibrack.ahead``) rather than in
+    :meth:`refine_located`; ``detect`` runs them all either way, in the same order, so
+    the keypoints are the same.  Which split keeps both cores busy depends on the pose
+    model's cost (``runtime.REFINER_STAGES_IN_LOCATE``).
+    """
+
+    def __init__(self, detector, refiner: RefinerCascade, stages_in_locate: int = 0):
         self.detector, self.refiner = detector, refiner
+        self.stages_in_locate = stages_in_locate
 
     @property
     def size(self) -> int:
@@ -256,18 +269,24 @@ class RefinedRackDetector:
         return self.refine_located(image_bgr, self.locate(image_bgr))
 
     def locate(self, image_bgr: np.ndarray) -> RackDetection | None:
-        """The inner detector's rack (the pose model's keypoints, not yet refined): the
-        first of ``detect``'s two stages, the one the track depends on (its boxes)."""
-        return self.detector.detect(image_bgr)
+        """The inner detector's rack (the pose model's keypoints, refined by the first
+        ``stages_in_locate`` refiner stages only): the first of ``detect``'s two stages,
+        the one the track depends on (its boxes)."""
+        det = self.detector.detect(image_bgr)
+        if det is not None and self.stages_in_locate:
+            ahead = slice(0, self.stages_in_locate)
+            det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy, ahead)
+        return det
 
     def refine_located(
         self, image_bgr: np.ndarray, det: RackDetection | None
     ) -> RackDetection | None:
-        """``locate``'s rack with its keypoints refined (in place), or None: the second
-        stage, which needs nothing of the frames before (so it can run on one frame
-        while the next is located: ``vibrack.ahead``)."""
+        """``locate``'s rack with its keypoints refined by the remaining stages (in
+        place), or None: the second stage, which needs nothing of the frames before (so
+        it can run on one frame while the next is located: ``vibrack.ahead``)."""
         if det is not None:
-            det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy)
+            rest = slice(self.stages_in_locate, None)
+            det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy, rest)
         return det
 
     def track_state(self):

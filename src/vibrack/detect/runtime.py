@@ -50,6 +50,11 @@ DEFAULT_REFINER: tuple[Path, ...] = (
 #: Pipeline: Run-time modes (stop 28); ``refine.REFINER_THREADS``).
 POSE_THREADS = 1
 
+#: how many refiner stages run with the pose model, a frame ahead of the rest and the
+#: solver (``RefinedRackDetector.stages_in_locate``; README, Pipeline: Run-time modes
+#: (stop 28))
+REFINER_STAGES_IN_LOCATE = 0
+
 #: a refiner as callers give it: one ONNX file, stage files in order, or None (off)
 RefinerFiles = str | Path | Sequence[str | Path] | None
 
@@ -95,6 +100,7 @@ def rack_detector(
     mirror: bool = True,
     pose_spinning: bool = POSE_SPINNING,
     refiner_threads: int = REFINER_THREADS,
+    stages_in_locate: int = REFINER_STAGES_IN_LOCATE,
 ):
     """A detector with ``detect(image_bgr) -> RackDetection | None`` and ``last_mode``.
 
@@ -104,11 +110,13 @@ def rack_detector(
     ``mirror``: the refiner's mirror averaging (``KeypointRefiner``); off is the ablation.
     ``threads``: the pose model's ONNX Runtime threads (POSE_THREADS);
     ``refiner_threads`` each refiner stage's (``refine.REFINER_THREADS``).
+    ``stages_in_locate``: the refiner stages run with the pose model
+    (REFINER_STAGES_IN_LOCATE).
     ``pose_spinning``: the pose model's threads spin-wait after a run (POSE_SPINNING).
     """
     det = OnnxRackDetector(weights, conf=conf, threads=threads, spinning=pose_spinning)
     out = TrackedRackDetector(det) if track else det
     cascade = load_refiner(refiner, mirror=mirror, threads=refiner_threads)
     if cascade is not None:
-        out = RefinedRackDetector(out, cascade)
+        out = RefinedRackDetector(out, cascade, min(stages_in_locate, len(cascade.stages)))
     return out
