@@ -129,8 +129,10 @@ def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path, monkeypatch):
     frames = [r for r in map(json.loads, out.read_text().splitlines()) if r["type"] == "frame"]
     assert [r["frame"] for r in frames] == list(range(16))
     revised = [r["frame"] for r in frames if r.get("start_up") == "revised"]
-    answered = [r["frame"] for r in frames if r["status"] == "ok"]
-    assert len(revised) >= 8 and revised == answered[: len(revised)]
+    # the clip's first frames, each answered again (some of the annotated clip's refused
+    # then: the overlays move its keypoints, and too few are left to tell which)
+    assert len(revised) >= 8 and revised == list(range(len(revised)))
+    assert sum(frames[i]["status"] == "ok" for i in revised) >= 4
     assert all("first_answer_deg" in frames[i] for i in revised)
     summary = json.loads(out.read_text().splitlines()[-1])
     assert summary["start_up_revised"] == len(revised)

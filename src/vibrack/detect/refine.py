@@ -92,11 +92,10 @@ def to_blob(patches_bgr: np.ndarray) -> np.ndarray:
 
 
 #: each refiner stage's ONNX Runtime intra-op threads.  One: a stage's run is 20 patches
-#: of 64 px (10 for the visibility stage), too small for a second thread to halve; on the
-#: 2-core EPYC a second thread took 0.2-1.7 ms off a stage's wall time for 0.8-3.5 ms
-#: more CPU (the visibility stage: no faster, twice the CPU), and the pipeline runs the
-#: refiner on one core while the pose model runs on the other (README, Pipeline:
-#: Run-time modes (stop 28))
+#: of 64 px (10 for the visibility stage); on the 2-core EPYC a second thread took
+#: 0.4-2.2 ms off a stage's wall time for 0.3-1.6 ms more CPU (``benchmarks/
+#: bench_models.py --threads 1,2``), and the pipeline runs the refiner on one core while
+#: the pose model runs on the other (README, Pipeline: Run-time modes (stop 28))
 REFINER_THREADS = 1
 
 

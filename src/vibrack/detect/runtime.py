@@ -44,10 +44,11 @@ DEFAULT_REFINER: tuple[Path, ...] = (
 
 #: the pose model's ONNX Runtime threads.  The pipeline runs the pose model a frame
 #: ahead in a worker thread while the caller's thread refines the frame before and
-#: solves it (``vibrack.ahead``): a core for each.  A second pose thread took 12-25 %
-#: off the model's wall time alone for 10-40 % more CPU, which the other stage then
-#: lacks: stop 27 ran 2 (its refiner stages 2 as well), stop 28 one each (README,
-#: Pipeline: Run-time modes (stop 28); ``refine.REFINER_THREADS``).
+#: solves it (``vibrack.ahead``): a core for each.  A second pose thread took 28 % off
+#: the model's wall time alone for 13 % more CPU, which the other stage then lacks
+#: (``benchmarks/bench_models.py --threads 1,2``); stop 27 ran two (its refiner stages
+#: two as well), stop 28 one each, ahead in 5 of 5 rounds (README, Pipeline: Run-time
+#: modes (stop 28); ``refine.REFINER_THREADS``).
 POSE_THREADS = 1
 
 #: how many refiner stages run with the pose model, a frame ahead of the rest and the
