@@ -195,7 +195,7 @@ class RefinerCascade:
     Args:
         paths: the stages' ONNX files, in order (at least one).
         mirror: mirror averaging in every stage.
-        threads: each stage's ONNX Runtime intra-op threads (``runtime.REFINER_THREADS``).
+        threads: each stage's ONNX Runtime intra-op threads (REFINER_THREADS).
     """
 
     def __init__(

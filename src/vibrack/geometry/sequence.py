@@ -304,7 +304,7 @@ class SequenceSolver(FrameGates, RestartCandidates, Relinearisation, StartUpRevi
             # minimum (seed 4153, run 3's first frame, three points seen, revised from
             # the answer 31 deg away at start-up's end: 41 deg off at 19 px RMS; from the
             # bracket 0.1 deg off at 0.3 px).  Only frames fitted this poorly pay for it.
-            bracket = [(th, None) for th in BRACKET_DEG]
+            bracket = [(th, None) for th in BRACKET_DEG if (th, None) not in starts]
             best = self._best_of(obs, proj, cam, Rb, bracket, best)
         return best
 
