@@ -35,7 +35,7 @@ def main() -> None:
     for path in a.models:
         if not path.is_file():
             ap.error(f"{path}: no such model file")
-    from vibrack.bench import _time_ours
+    from vibrack.apps.bench import _time_ours
     from vibrack.detect.runtime import DEFAULT_REFINER, rack_detector
     from vibrack.pipeline import detector_keypoints
 

@@ -2,9 +2,9 @@
 ONNX Runtime threads spin-waiting after a run or not (``onnx_detector.POSE_SPINNING``),
 how many of them (``runtime.POSE_THREADS``) and of each refiner stage's
 (``refine.REFINER_THREADS``), and each frame detected frame by frame, or
-a frame ahead of the solver (``vibrack.ahead``): the whole detection in the worker
-(stop 26), or only the pose model, its keypoints refined in the caller's thread beside
-the solver (stop 27).
+a frame ahead of the solver (``vibrack.pipeline.prefetch``): the whole detection in the worker
+(mode 2), or only the pose model, its keypoints refined in the caller's thread beside
+the solver (mode 3; the default is mode 5).
 
     python benchmarks/ab_run_modes.py [--images BENCH] [--frames 300] [--rounds 5] [--weights X.onnx] \
         [--refiner A.onnx,B.onnx,C.onnx] [--also-refiner A8.onnx,B8.onnx,C8.onnx] [--also-weights P.onnx] [--modes 3,5,6] \
@@ -18,9 +18,9 @@ median CPU milliseconds a frame (all threads of the process; the machine's two c
 give 2 000 / that frames/s at most), and
 in how many rounds each mode beat the first (``--modes``: which of MODES, by index, the
 first the baseline; default all, the baseline the old default: spinning, frame by frame).
-``--also-refiner``: one more mode, the stop 28 default with those refiner stages instead
+``--also-refiner``: one more mode, the default with those refiner stages instead
 (e.g. their 8-bit forms, ``vibrack quantize-refiner``); ``--also-weights``: one more, the
-stop 28 default with that pose model (e.g. another input size, ``vibrack export --imgsz``);
+default with that pose model (e.g. another input size, ``vibrack export --imgsz``);
 ``--stages-in-locate``: each pose-ahead mode once per count of refiner stages run with the
 pose model, a frame ahead (``RefinedRackDetector.stages_in_locate``).
 BENCH is ``vibrack simulate --out BENCH --scenario benchmarks/scenarios/bench_one_camera.yaml``.
@@ -39,12 +39,12 @@ import numpy as np
 #: (name, pose threads spin-wait, pose threads, refiner threads per stage, ahead: None
 #: frame by frame, "whole" the detection in the worker, "pose" only the pose model)
 MODES = (
-    ("spinning, 2 pose threads, frame by frame (to stop 25)", True, 2, 2, None),
+    ("spinning, 2 pose threads, frame by frame", True, 2, 2, None),
     ("not spinning, 2 pose threads, frame by frame", False, 2, 2, None),
-    ("not spinning, 2 pose threads, whole detection ahead (stop 26)", False, 2, 2, "whole"),
-    ("not spinning, 2 pose threads, pose model ahead (stop 27)", False, 2, 2, "pose"),
+    ("not spinning, 2 pose threads, whole detection ahead", False, 2, 2, "whole"),
+    ("not spinning, 2 pose threads, pose model ahead", False, 2, 2, "pose"),
     ("not spinning, 1 pose thread, pose model ahead", False, 1, 2, "pose"),
-    ("1 pose thread, 1 refiner thread, pose model ahead (stop 28 default)", False, 1, 1, "pose"),
+    ("1 pose thread, 1 refiner thread, pose model ahead (the default)", False, 1, 1, "pose"),
     ("2 pose threads, 1 refiner thread, pose model ahead", False, 2, 1, "pose"),
     ("1 pose thread, 1 refiner thread, frame by frame", False, 1, 1, None),
 )
@@ -86,7 +86,7 @@ def main() -> None:
     files = sorted(a.images.rglob("*.jpg"))[: a.frames]
     if not files:
         ap.error(f"{a.images}: no .jpg frames (make them with vibrack simulate)")
-    from vibrack.bench import _time_ours
+    from vibrack.apps.bench import _time_ours
     from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS, rack_detector
     from vibrack.pipeline import detector_keypoints
 
@@ -99,9 +99,9 @@ def main() -> None:
     if a.also_refiner:
         other = tuple(Path(p) for p in a.also_refiner.split(","))
         names = " + ".join(p.name for p in other)
-        modes.append((f"stop 28 default with {names}", False, 1, 1, "pose", other, Path(weights)))
+        modes.append((f"the default with {names}", False, 1, 1, "pose", other, Path(weights)))
     if a.also_weights:
-        name = f"stop 28 default with {a.also_weights.name} ({a.also_weights})"
+        name = f"the default with {a.also_weights.name} ({a.also_weights})"
         modes.append((name, False, 1, 1, "pose", refiner, a.also_weights))
     counts = [int(n) for n in a.stages_in_locate.split(",")]
     modes = [

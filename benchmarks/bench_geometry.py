@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 
-from vibrack.geometry.angles import rack_angle_error_deg
-from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
+from vibrack.angles import rack_angle_error_deg
+from vibrack.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
 from vibrack.geometry.evaluation import score_method
 from vibrack.geometry.robust_method import solve_single_frame
 from vibrack.geometry.sequence import SequenceSolver

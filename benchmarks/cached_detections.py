@@ -133,9 +133,9 @@ def replay(
         StartUpHold,
         solve_with_second_look,
     )
+    from vibrack.pipeline.sources import Frame
     from vibrack.sim.model import installed_camera_placement
     from vibrack.sim.scenario import load_scenario
-    from vibrack.sources import Frame
     from vibrack.track import OneEuroAngleFilter
 
     # the cache's further looks, in the order DetectorKeypoints.looks_again takes them
@@ -285,7 +285,7 @@ def print_every_hold(result) -> None:
 
 def solver_time(path: Path, rounds: int) -> list[float]:
     """CPU milliseconds per frame of the robust solver over the cache's first looks, once
-    per round (printed and returned).  The loop of ``vibrack.bench``'s solver column, kept
+    per round (printed and returned).  The loop of ``vibrack.apps.bench``'s solver column, kept
     here rather than imported so that it runs against an older ``src`` too (the version
     compared), and on CPU time rather than wall time (this machine's speed drifts)."""
     from vibrack.geometry import AngleEstimator
@@ -316,7 +316,7 @@ def solver_time(path: Path, rounds: int) -> list[float]:
 def _refused_fit(est, kp, true_kp, size, truth_deg: float, t_s: float) -> str:
     """For a refused frame: the error (deg) of its first look fitted at the camera as it
     stood, the fit's RMS, and how far its detected keypoints were from the true ones."""
-    from vibrack.geometry.angles import rack_angle_error_deg
+    from vibrack.angles import rack_angle_error_deg
     from vibrack.keypoints import RackObservation
     from vibrack.pipeline import keypoint_weights
 

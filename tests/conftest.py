@@ -20,6 +20,40 @@ with contextlib.suppress(ImportError):
 
 REPO = Path(__file__).resolve().parents[1]
 
+#: under CI a missing broker, database, browser, linter or extra is a failure, not a skip
+IN_CI = os.environ.get("CI", "").lower() not in ("", "0", "false", "no")
+#: the one skip CI allows: data sets kept outside the repository (``shared/``), which a
+#: clean clone on another machine may not have beside it
+MAY_SKIP_IN_CI = "outside the repository"
+
+
+def _skip_reason(longrepr) -> str:
+    if isinstance(longrepr, tuple) and len(longrepr) == 3:
+        return str(longrepr[2])
+    return str(longrepr)
+
+
+def _fail_skip_in_ci(report) -> None:
+    if not IN_CI or not report.skipped or hasattr(report, "wasxfail"):
+        return
+    reason = _skip_reason(report.longrepr)
+    if MAY_SKIP_IN_CI in reason:
+        return
+    report.outcome = "failed"
+    report.longrepr = f"skipped, but CI is set and nothing may be missing there: {reason}"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    _fail_skip_in_ci(outcome.get_result())
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    outcome = yield
+    _fail_skip_in_ci(outcome.get_result())
+
 
 def shared_dir() -> Path:
     return Path(os.environ.get("VIBRACK_SHARED", REPO.parent / "shared"))
@@ -29,5 +63,7 @@ def shared_dir() -> Path:
 def york_urban_dir() -> Path:
     path = shared_dir() / "datasets" / "york_urban" / "train"
     if not path.is_dir():
-        pytest.skip(f"York Urban data set not found at {path} (set VIBRACK_SHARED)")
+        pytest.skip(
+            f"York Urban data set not found at {path}, {MAY_SKIP_IN_CI} (set VIBRACK_SHARED)"
+        )
     return path

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator
-from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.pipeline import solve_with_second_look
-from vibrack.sources import Frame
+from vibrack.pipeline.sources import Frame
 
 RECORDING = Path(__file__).parent / "data" / "seed6789_run2_end_on.npz"
 HOLD_S = (10.0, 37.5)  # the end-on hold, from the simulator's phases

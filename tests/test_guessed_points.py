@@ -5,16 +5,16 @@ from dataclasses import replace
 
 import numpy as np
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator
-from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.synthetic import cab_sequence
-from vibrack.looks import (
+from vibrack.pipeline.looks import (
     GUESSED_POINT_WEIGHT,
     guessed_point_weights,
     keypoint_weights,
     solve_with_second_look,
 )
-from vibrack.sources import Frame
+from vibrack.pipeline.sources import Frame
 
 
 def test_a_point_called_hidden_is_left_out_or_taken_as_a_guess():

@@ -4,7 +4,7 @@ ONNX detector, frames without a rack, per-second means across the wrap."""
 import numpy as np
 import pytest
 
-from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry.result import AngleResult
 from vibrack.pipeline import (
     AnglePipeline,
@@ -14,13 +14,13 @@ from vibrack.pipeline import (
     run_pipeline,
     solve_with_second_look,
 )
-from vibrack.sources import Frame
+from vibrack.pipeline.sources import Frame
 
 
 def test_oracle_keypoints_on_the_simulator_give_the_angle():
     pytest.importorskip("mujoco")
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
 
     sc = Scenario(seed=31, frames=30, distractors={"people": 0, "machines": 0, "buckets": 0})
     src = SimulatorSource(sc)
@@ -93,8 +93,8 @@ class _Looks:
 @pytest.fixture(scope="module")
 def sim_sequence():
     pytest.importorskip("mujoco")
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
 
     sc = Scenario(seed=31, frames=14, distractors={"people": 0, "machines": 0, "buckets": 0})
     return list(SimulatorSource(sc))

@@ -1,4 +1,4 @@
-"""Detection a frame ahead of the solver (``vibrack.ahead``): the site-rate sampling,
+"""Detection a frame ahead of the solver (``vibrack.pipeline.prefetch``): the site-rate sampling,
 the order and the errors of ``detected_ahead``, and the pipeline's estimates the same
 with it as frame by frame, further looks at refused frames included."""
 
@@ -7,8 +7,9 @@ import threading
 import numpy as np
 import pytest
 
-from vibrack.ahead import at_site_rate, detected_ahead
-from vibrack.sources import Frame
+from vibrack.pipeline.prefetch import detected_ahead
+from vibrack.pipeline.sampling import at_site_rate
+from vibrack.pipeline.sources import Frame
 from vibrack.track import subsample_to_fps
 
 
@@ -98,7 +99,7 @@ def scrambled(frame, detection):
 def scrambled_keypoints(detector, stages: bool):
     """The scrambled keypoints as one function (run whole a frame ahead) or as the
     detector's two stages (its pose model a frame ahead, its refiner in the caller)."""
-    from vibrack.looks import DetectorKeypoints
+    from vibrack.pipeline.looks import DetectorKeypoints
 
     class Stages(DetectorKeypoints):
         def finish(self, frame, located):
@@ -113,8 +114,8 @@ def test_estimates_the_same_detected_ahead_as_frame_by_frame(stages):
     pytest.importorskip("onnxruntime")
     from vibrack.detect.runtime import rack_detector
     from vibrack.pipeline import AnglePipeline, run_pipeline
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
 
     sc = Scenario(seed=77, frames=30, distractors={"people": 0, "machines": 0, "buckets": 0})
     rendered = list(SimulatorSource(sc))

@@ -10,7 +10,7 @@ pytest.importorskip("onnxruntime")
 
 from vibrack.detect.runtime import DEFAULT_WEIGHTS  # noqa: E402
 from vibrack.pipeline import AnglePipeline, detector_keypoints  # noqa: E402
-from vibrack.sources import Frame  # noqa: E402
+from vibrack.pipeline.sources import Frame  # noqa: E402
 
 WEIGHTS = DEFAULT_WEIGHTS  # the pose model the pipeline runs by default
 pytestmark = pytest.mark.skipif(not WEIGHTS.is_file(), reason="no shipped weights")
@@ -20,8 +20,8 @@ pytestmark = pytest.mark.skipif(not WEIGHTS.is_file(), reason="no shipped weight
 def sim_frames():
     import cv2
 
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
 
     sc = Scenario(seed=77, frames=24, distractors={"people": 0, "machines": 0, "buckets": 0})
     frames = list(SimulatorSource(sc))

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from vibrack.sources import (
+from vibrack.pipeline.sources import (
     ImageFolderSource,
     SourceError,
     StreamSource,

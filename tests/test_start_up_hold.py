@@ -8,7 +8,7 @@ import numpy as np
 from vibrack.geometry.sequence import OUTLIER_CHECK_AFTER
 from vibrack.geometry.synthetic import cab_sequence
 from vibrack.pipeline import AnglePipeline, run_pipeline
-from vibrack.sources import Frame
+from vibrack.pipeline.sources import Frame
 
 
 class Synthetic:

@@ -37,7 +37,7 @@ class RackObservation:
         t: time in seconds within the sequence, or None.
         extra: any other fields of the input record.
         guessed: (10,) bool, the points taken as guesses (placed by the pose model but
-            called hidden: ``vibrack.looks.guessed_point_weights``), or None when none
+            called hidden: ``vibrack.pipeline.looks.guessed_point_weights``), or None when none
             was; a camera's start-up frames are answered again without them.
     """
 

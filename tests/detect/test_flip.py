@@ -2,8 +2,8 @@
 
 import numpy as np
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator
-from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.synthetic import random_view
 from vibrack.keypoints import RackObservation
 from vibrack.rack import FLIP_IDX

@@ -199,7 +199,7 @@ def test_estimate_a_short_video_file_end_to_end(tiny_run, tiny_dataset, tmp_path
 def test_bench_reports_both_pipelines(tiny_run, tiny_dataset):
     from ultralytics import YOLO
 
-    from vibrack.bench import bench
+    from vibrack.apps.bench import bench
     from vibrack.detect.runtime import POSE_THREADS
 
     best = tiny_run / "weights" / "best.pt"

@@ -202,8 +202,8 @@ def test_shipped_refiner_brings_keypoints_closer_on_fixed_frames():
     model's keypoints, refined, are at least 30 % closer to the truth (measured: about
     half the error) and within 5 px on average."""
     from vibrack.detect.runtime import rack_detector
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
 
     sc = Scenario(seed=4242, frames=16)
     plain, refined = rack_detector(refiner=None), rack_detector()
@@ -229,11 +229,11 @@ def test_shipped_refiner_brings_keypoints_closer_on_fixed_frames():
 def test_the_fine_stage_brings_the_coarse_stages_keypoints_closer_on_fixed_frames():
     """Accuracy regression of the second stage on seeded frames the training never saw:
     visible keypoints at least 30 % closer than after the coarse stage alone (measured
-    0.87 -> 0.48 px mean) and under 0.53 px on average (the fine stage shipped until
-    this session, 24 epochs on a quarter of the frames, gave 0.57 px: this fails on it)."""
+    0.87 -> 0.48 px mean) and under 0.53 px on average (the earlier fine stage, 24
+    epochs on a quarter of the frames, gave 0.57 px: this fails on it)."""
     from vibrack.detect.runtime import rack_detector
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
 
     coarse, both = rack_detector(refiner=SHIPPED_REFINER), rack_detector()
     errs: dict[str, list] = {"coarse": [], "both": []}
@@ -268,9 +268,9 @@ def test_mirror_averaging_makes_the_refiner_left_right_equivariant():
     """Refining a mirrored frame (keypoints mirrored and relabelled with FLIP_IDX) gives
     the mirror of the refined frame, to float precision: the network's own left-right
     bias cancels.  Without the averaging it does not (the measured bias, over 0.1 px)."""
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.rack import FLIP_IDX
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
 
     frame = next(iter(SimulatorSource(Scenario(seed=4242, frames=1))))
     lab = frame.meta["sim"].labels
@@ -319,8 +319,8 @@ def test_refiner_stages_run_with_the_pose_model_give_the_same_keypoints():
     with every stage in ``refine_located``, and ``locate`` alone differs (the coarse
     stage did run in it)."""
     from vibrack.detect.runtime import rack_detector
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
 
     frames = [f.image for f in SimulatorSource(Scenario(seed=4242, frames=4))]
     split, whole = rack_detector(stages_in_locate=1), rack_detector(stages_in_locate=0)

@@ -95,8 +95,8 @@ def test_the_shipped_stage_tells_hidden_junctions_on_fixed_frames():
     model's own confidence calls none of the hidden ones hidden)."""
     from vibrack.detect.runtime import DEFAULT_REFINER, rack_detector
     from vibrack.detect.visibility import VisibilityStage
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
 
     det = rack_detector(refiner=DEFAULT_REFINER[:2])  # the points the stage is given
     stage = VisibilityStage(SHIPPED_VISIBILITY)

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator, AngleResult
-from vibrack.geometry.angles import rack_angle_error_deg
 
 
 class CachedLooks:
@@ -29,9 +29,9 @@ def replay_recording(path: Path) -> dict[float, tuple[float | None, AngleResult]
     """{t (s, 1 decimal): (|error| deg or None when refused, the result)} of every frame
     with a rack, through ``solve_with_second_look`` (further looks included)."""
     from vibrack.pipeline import solve_with_second_look
+    from vibrack.pipeline.sources import Frame
     from vibrack.sim.model import installed_camera_placement
     from vibrack.sim.scenario import load_scenario
-    from vibrack.sources import Frame
 
     rec = np.load(path)
     placement = installed_camera_placement(load_scenario(None, seed=int(rec["seed"])))

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from vibrack.geometry.angles import (
+from vibrack.angles import (
     circular_mean_rack_angle_deg,
     rack_angle_error_deg,
     signed_angle_about_deg,

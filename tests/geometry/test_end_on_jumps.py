@@ -4,9 +4,8 @@ model), a rack at 83 deg with 2-6 of its 10 keypoints out of sight.  Before the 
 rules below, 11.0 s was answered 32.8 deg off (four seen points fitted tightly at the
 wrong theta, 0.5 s after an answer at 85 deg) and 29.0 and 29.5 s 28.7 and 28.5 deg off
 (a jump of 30 deg taken as real because its fit was clean once two points were left
-out, and the next frame's mirrored look then agreeing with it).  Since stop 28 a fit
-that neither the last answer nor the frame's VPs explain is also tried from a bracket
-of starts (``sequence.BRACKET_DEG``), and 29.0 s then fits 0.2 deg off; the clean-jump
+out, and the next frame's mirrored look then agreeing with it).  A fit that neither
+the last answer nor the frame's VPs explain is also tried from a bracket of starts (``sequence.BRACKET_DEG``), and 29.0 s then fits 0.2 deg off; the clean-jump
 rule is shown on it with the bracket's one start where its fit fell before (-60 deg)."""
 
 from pathlib import Path
@@ -46,8 +45,8 @@ def test_end_on_hold_has_no_answer_the_rotator_could_not_reach():
 
 
 def test_from_the_old_start_the_jump_at_29_s_is_refused(monkeypatch):
-    """With the bracket's one start at -60 deg 29.0 s fits in the wrong minimum, as
-    before stop 28, and the jump gates refuse it."""
+    """With the bracket's one start at -60 deg 29.0 s fits in the wrong minimum, as it
+    did before the bracket, and the jump gates refuse it."""
     answers = replay(monkeypatch, bracket=(-60.0,))
     assert answers[29.0] == (None, "implausible_jump")
 

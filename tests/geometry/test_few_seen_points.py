@@ -6,8 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator
-from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.synthetic import cab_sequence
 
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator, views
-from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.outliers import MAX_OUTLIERS, fit_level_without_outliers
 from vibrack.geometry.synthetic import cab_sequence
 from vibrack.keypoints import RackObservation
@@ -171,9 +171,9 @@ def test_a_clean_fit_after_a_wrong_answer_is_answered_when_no_second_look_does()
     ``clean_after_outliers``); the pipeline, whose mirrored second look is refused too,
     answers it from the first look."""
     from vibrack.pipeline import keypoint_weights, solve_with_second_look
+    from vibrack.pipeline.sources import Frame
     from vibrack.sim.model import installed_camera_placement
     from vibrack.sim.scenario import load_scenario
-    from vibrack.sources import Frame
 
     rec = np.load(Path(__file__).parent / "data" / "seed6868_run1_to39s.npz")
     placement = installed_camera_placement(load_scenario(None, seed=int(rec["seed"])))

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry.camera import Intrinsics
 from vibrack.geometry.paper_method import solve_paper
 from vibrack.geometry.synthetic import look_at, random_view

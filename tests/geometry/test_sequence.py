@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator
-from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.evaluation import score_method
 from vibrack.geometry.paper_method import solve_paper
 from vibrack.geometry.synthetic import CabRig, cab_sequence

@@ -7,8 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator, views
-from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.frame_gates import (
     JUMP_MEMORY_S,
     JUMP_WINDOW_S,

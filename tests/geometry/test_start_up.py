@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator
-from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.geometry.sequence import OUTLIER_CHECK_AFTER
 from vibrack.geometry.synthetic import cab_sequence
 from vibrack.keypoints import RackObservation
@@ -105,9 +105,9 @@ def start_up_from_guesses(monkeypatch=None, last_resort_max=None, name="seed7747
     answered from guessed points."""
     from vibrack.geometry import start_up
     from vibrack.pipeline import solve_with_second_look
+    from vibrack.pipeline.sources import Frame
     from vibrack.sim.model import installed_camera_placement
     from vibrack.sim.scenario import load_scenario
-    from vibrack.sources import Frame
 
     from .recorded import CachedLooks
 

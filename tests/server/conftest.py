@@ -1,4 +1,6 @@
-"""Stores on SQLite and on the loopback PostgreSQL (a throw-away database per session)."""
+"""Stores on SQLite and on the loopback PostgreSQL (a database of its own per test session,
+dropped at the end).  Under CI an unreachable PostgreSQL fails the tests that need it
+(tests/conftest.py); elsewhere they skip."""
 
 import secrets
 import socket
@@ -16,13 +18,16 @@ PG_ADMIN = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 def pg_url():
     from sqlalchemy import create_engine, text
 
+    from sqlalchemy.exc import OperationalError
+
+    admin = create_engine(PG_ADMIN, isolation_level="AUTOCOMMIT")
     try:
-        admin = create_engine(PG_ADMIN, isolation_level="AUTOCOMMIT")
-        with admin.connect() as conn:
-            name = f"vibrack_test_{secrets.token_hex(4)}"
-            conn.execute(text(f"CREATE DATABASE {name}"))
-    except Exception as err:  # noqa: BLE001 - any failure means: no PostgreSQL here
-        pytest.skip(f"PostgreSQL is not reachable on 127.0.0.1:5432 ({type(err).__name__})")
+        conn = admin.connect()
+    except OperationalError as err:  # only "not reachable" skips; any other error is one
+        pytest.skip(f"PostgreSQL is not reachable on 127.0.0.1:5432 ({err.orig!s:.80})")
+    with conn:
+        name = f"vibrack_test_{secrets.token_hex(4)}"
+        conn.execute(text(f"CREATE DATABASE {name}"))
     yield f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
     with admin.connect() as conn:
         conn.execute(text(f"DROP DATABASE IF EXISTS {name} WITH (FORCE)"))
@@ -30,24 +35,28 @@ def pg_url():
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
-def store(request, tmp_path):
+def store_url(request, tmp_path):
+    """A store's URL, each test on both back ends: a new SQLite file, or the session's
+    PostgreSQL database with everything an earlier test made dropped."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'vibrack.db'}"
+    base = request.getfixturevalue("pg_url")
+    from sqlalchemy import create_engine
+
+    from vibrack.server.store import metadata, schema_version
+
+    eng = create_engine(base)
+    metadata.drop_all(eng)
+    schema_version.drop(eng, checkfirst=True)
+    eng.dispose()
+    return base
+
+
+@pytest.fixture
+def store(store_url):
     from vibrack.server.store import Store
 
-    if request.param == "sqlite":
-        url = f"sqlite:///{tmp_path / 'vibrack.db'}"
-    else:
-        base = request.getfixturevalue("pg_url")
-        # a fresh schema per test: drop everything the previous test made
-        from sqlalchemy import create_engine
-
-        from vibrack.server.store import metadata, schema_version
-
-        eng = create_engine(base)
-        metadata.drop_all(eng)
-        schema_version.drop(eng, checkfirst=True)
-        eng.dispose()
-        url = base
-    s = Store(url)
+    s = Store(store_url)
     yield s
     s.close()
 

@@ -84,14 +84,14 @@ def cab_camera_jpeg() -> bytes | None:
 
 
 @pytest.fixture
-def server(tmp_path):
+def server(tmp_path, store_url):
     import httpx
     import uvicorn
 
     from vibrack.server.app import create_app
     from vibrack.server.store import Store
 
-    store = Store(f"sqlite:///{tmp_path / 'site.db'}")
+    store = Store(store_url)
     store.add_block("B7-L12", "block 7 lift 12", [[0, 0], [16, 0], [16, 8], [0, 8]], cell_m=0.05)
     token = store.add_vehicle("vib-1")
     store.add_operator("ana", "correct horse")

@@ -1,4 +1,4 @@
-"""End to end: server (SQLite) + the site broker + two simulated terminals working one
+"""End to end: server (SQLite and PostgreSQL) + the site broker + two simulated terminals working one
 block.  The coverage KPIs the server shows match those computed directly from the
 simulator's ground truth (exact rods, exact depths) within what the sensor noise explains:
 RTK GNSS (1.5 cm) and inclinometers (0.1 deg over ~8 m of arm, ~1.4 cm) move each rod by a
@@ -18,14 +18,14 @@ pytest.importorskip("paho.mqtt")
 
 
 @pytest.mark.skipif(not broker_up(), reason="no MQTT broker on 127.0.0.1:1883 (Mosquitto)")
-def test_two_terminals_one_block_kpis_match_the_ground_truth(tmp_path):
+def test_two_terminals_one_block_kpis_match_the_ground_truth(tmp_path, store_url):
     from vibrack.pipeline import AnglePipeline, oracle_keypoints
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.server.block_state import SiteState
     from vibrack.server.coverage import CoverageGrid, Insertion
     from vibrack.server.mqtt_ingest import MqttIngest
     from vibrack.server.store import Store
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
     from vibrack.terminal.insertions import InsertionDetector
     from vibrack.terminal.outbox import Outbox
     from vibrack.terminal.rods import MachineGeometry, rod_depth_m
@@ -33,7 +33,7 @@ def test_two_terminals_one_block_kpis_match_the_ground_truth(tmp_path):
     from vibrack.terminal.transport import MqttSender
 
     outline = [[3.4, -4.2], [9.4, -4.2], [9.4, 4.2], [3.4, 4.2]]
-    store = Store(f"sqlite:///{tmp_path / 'server.db'}")
+    store = Store(store_url)
     store.add_block("E2E", "e2e block", outline)
     tag = int(time.time() * 1000) % 1000000
     ingest = MqttIngest(store, client_id=f"ingest-e2e-{tag}")

@@ -1,6 +1,6 @@
 """Faults: the broker stops mid-run and comes back, the server is killed and restarted,
 the terminal's link is down for a while; afterwards the server holds every insertion
-exactly once.  Runs a private Mosquitto on a free loopback port (so the site broker is
+exactly once, on SQLite and on PostgreSQL.  Runs a private Mosquitto on a free loopback port (so the site broker is
 left alone) and the server as its own process."""
 
 import shutil
@@ -47,12 +47,12 @@ def start_broker(port, tmp_path):
     )
 
 
-def start_server(db, mqtt_port, http_port):
+def start_server(db, mqtt_port, http_port, log_dir):
     code = (
         "import sys; from vibrack.cli import main; sys.argv=['vibrack','serve','--db',sys.argv[1],"
         "'--port',sys.argv[2],'--mqtt','127.0.0.1:'+sys.argv[3]]; main()"
     )
-    log = open(Path(db.replace("sqlite:///", "")).with_suffix(".log"), "a")  # noqa: SIM115 - the child keeps it
+    log = open(Path(log_dir) / "server.log", "a")  # noqa: SIM115 - the child keeps it
     return subprocess.Popen(
         [sys.executable, "-c", code, db, str(http_port), str(mqtt_port)],
         stdout=log,
@@ -60,18 +60,18 @@ def start_server(db, mqtt_port, http_port):
     )
 
 
-def test_every_insertion_arrives_exactly_once_through_faults(tmp_path):
+def test_every_insertion_arrives_exactly_once_through_faults(tmp_path, store_url):
     from vibrack.server.store import Store
     from vibrack.terminal.outbox import Outbox
     from vibrack.terminal.transport import MqttSender
 
     mqtt_port, http_port = free_port(), free_port()
-    db = f"sqlite:///{tmp_path / 'server.db'}"
+    db = store_url
     store = Store(db)
     store.add_block("B1", "b", [[0, 0], [50, 0], [50, 50], [0, 50]])
     token = store.add_vehicle("vib-f")
     broker = start_broker(mqtt_port, tmp_path)
-    server = start_server(db, mqtt_port, http_port)
+    server = start_server(db, mqtt_port, http_port, tmp_path)
     box = Outbox(tmp_path / "outbox.db", "vib-f")
     sender = MqttSender(box, token, "127.0.0.1", mqtt_port)
     sender.start()
@@ -115,7 +115,7 @@ def test_every_insertion_arrives_exactly_once_through_faults(tmp_path):
         server.wait(5)  # the server dies
         produce(10)
         pump(2)
-        server = start_server(db, mqtt_port, http_port)
+        server = start_server(db, mqtt_port, http_port, tmp_path)
         time.sleep(2)
         sender.stop()  # the terminal's link is down
         produce(10)

@@ -24,13 +24,13 @@ def wait(cond, timeout=10.0):
     return False
 
 
-def test_outbox_over_mqtt_is_stored_once_and_acknowledged(tmp_path):
+def test_outbox_over_mqtt_is_stored_once_and_acknowledged(tmp_path, store_url):
     from vibrack.server.mqtt_ingest import MqttIngest
     from vibrack.server.store import Store
     from vibrack.terminal.outbox import Outbox
     from vibrack.terminal.transport import MqttSender
 
-    store = Store(f"sqlite:///{tmp_path / 's.db'}")
+    store = Store(store_url)
     store.add_block("B1", "b", [[0, 0], [10, 0], [10, 10], [0, 10]])
     machine = f"vib-{int(time.time() * 1000) % 100000}"
     token = store.add_vehicle(machine)

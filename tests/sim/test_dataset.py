@@ -18,7 +18,14 @@ def dataset(tmp_path_factory):
     sc = Scenario(
         seed=9, frames=5, sequences=2, val_fraction=0.5, camera={"width": 320, "height": 320}
     )
-    summary = simulate(sc, out, video=True, sheet=True, quiet=True)
+    summary = simulate(sc, out, video=True, quiet=True)
+    import cv2
+
+    from vibrack.viz.draw import dataset_contact_sheet
+
+    sheet = dataset_contact_sheet(out, frames=8)
+    assert sheet.shape == (2 * 320, 4 * 320, 3)  # 8 tiles of 320 px in rows of 4
+    cv2.imwrite(str(out / "contact_sheet.png"), sheet)
     return out, summary
 
 

@@ -3,7 +3,7 @@
 import mujoco
 import numpy as np
 
-from vibrack.geometry.angles import rack_angle_error_deg, signed_angle_about_deg
+from vibrack.angles import rack_angle_error_deg, signed_angle_about_deg
 from vibrack.sim.controller import PHASES
 from vibrack.sim.episode import Episode
 from vibrack.sim.labels import keypoints_world, label_rack, rod_tips_world

@@ -4,8 +4,8 @@ give the simulated angle back through the solvers."""
 import numpy as np
 import pytest
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator
-from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.keypoints import RackObservation
 from vibrack.sim.episode import Episode
 from vibrack.sim.scenario import Scenario

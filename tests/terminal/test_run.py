@@ -9,8 +9,8 @@ pytest.importorskip("mujoco")
 
 def test_terminal_loop_on_the_simulator(tmp_path):
     from vibrack.pipeline import AnglePipeline, oracle_keypoints
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
     from vibrack.terminal.outbox import Outbox
     from vibrack.terminal.rods import MachineGeometry
     from vibrack.terminal.run import TerminalConfig, TerminalLoop

@@ -91,8 +91,8 @@ def test_a_port_that_cannot_open_is_retried_not_fatal():
 def test_terminal_with_stale_sensors_sends_valid_telemetry_and_places_no_rods(tmp_path):
     import numpy as np
 
+    from vibrack.pipeline.sources import Frame
     from vibrack.server.messages import Telemetry
-    from vibrack.sources import Frame
     from vibrack.terminal.outbox import Outbox
     from vibrack.terminal.rods import MachineGeometry
     from vibrack.terminal.run import TerminalConfig, TerminalLoop

@@ -44,7 +44,7 @@ def user_errors(missing_extra: str):
 def placement_option(left_of_arm_m: float | None, tolerance_m: float | None = None):
     """The --camera-left-of-arm-m option as a ``CameraPlacement`` (None when not given);
     a value that is not metres is a one-line error."""
-    from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
+    from vibrack.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
 
     if left_of_arm_m is None:
         return None
@@ -56,8 +56,8 @@ def placement_option(left_of_arm_m: float | None, tolerance_m: float | None = No
 
 
 #: every command's default pose model, as ``vibrack.detect.runtime.DEFAULT_WEIGHTS`` (the
-#: float model it was made from, weights/rack_pose.onnx, is one --weights away: README,
-#: Detector)
+#: float model it was made from, weights/rack_pose.onnx, is one --weights away:
+#: docs/detector.md)
 DEFAULT_POSE = "weights/rack_pose_int8.onnx"
 
 #: help of every command's --refiner option

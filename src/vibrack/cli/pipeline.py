@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from vibrack.camera import PLACEMENT_TOLERANCE_M
 from vibrack.cli.core import (
     DEFAULT_POSE,
     DEFAULT_REFINER,
@@ -19,7 +20,6 @@ from vibrack.cli.core import (
     shipped,
     user_errors,
 )
-from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M
 
 
 @app.command()
@@ -61,7 +61,7 @@ def estimate(
     if not weights.is_file():
         fail(f"{weights}: no such model (export one with vibrack export, or give --weights)")
     with user_errors("the detector needs its extra: pip install -e '.[detect]'"):
-        from vibrack.estimate import estimate_source
+        from vibrack.apps.estimate import estimate_source
 
         summary = estimate_source(
             source,
@@ -177,13 +177,20 @@ def evaluate(
 @app.command("bench")
 def bench_cmd(
     images: Annotated[
-        Path, typer.Option(help="folder of frames (e.g. a simulated data set's images)")
-    ],
+        Path | None,
+        typer.Option(
+            help="folder of frames (default: simulate one camera's frames, seeded, once)"
+        ),
+    ] = None,
     weights: Annotated[Path, typer.Option(help="ONNX pose model")] = Path(DEFAULT_POSE),
     pt: Annotated[
         Path | None,
-        typer.Option(help="the same model's .pt, to time Ultralytics' predict beside ours"),
+        typer.Option(
+            help="the same model's .pt, to time Ultralytics' predict beside ours "
+            "(default: the shipped weights/rack_pose.pt; 'none' times ours alone)"
+        ),
     ] = None,
+    seed: Annotated[int, typer.Option(help="seed of the simulated frames (no --images)")] = 5100,
     frames: Annotated[int, typer.Option(help="frames to time")] = 200,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
@@ -197,13 +204,28 @@ def bench_cmd(
     ] = True,
 ) -> None:
     """End-to-end frames/s (decode -> detect -> solve) vs Ultralytics' predict; solver cost."""
-    weights, pt = shipped(weights), shipped(pt) if pt else pt
+    weights = shipped(weights)
+    if pt is None:
+        pt = shipped(Path(SHIPPED_PT))
+        pt = pt if pt.is_file() else None
+    elif str(pt).lower() == "none":
+        pt = None
+    else:
+        pt = shipped(pt)
+        if not pt.is_file():
+            fail(f"{pt}: no such model (give the .pt of the ONNX model, or --pt none)")
     if not weights.is_file():
         fail(f"{weights}: no such model")
     if passes < 1:
         fail(f"--passes {passes}: give at least 1")
+    if frames < 1:
+        fail(f"--frames {frames}: give at least 1")
     with user_errors("the benchmark needs the detect extra: pip install -e '.[detect]'"):
-        from vibrack.bench import bench
+        from vibrack.apps.bench import bench, bench_frames
+
+        if images is None:
+            with user_errors("simulating the bench's frames needs MuJoCo: pip install -e '.[sim]'"):
+                images = bench_frames(frames, seed, quiet=as_json)
 
         try:
             out = bench(
@@ -249,6 +271,10 @@ def bench_cmd(
     )
 
 
+#: Ultralytics' checkpoint of the shipped pose model (what ``bench`` times beside ours)
+SHIPPED_PT = "weights/rack_pose.pt"
+
+
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="output folder")] = Path("out/demo"),
@@ -262,7 +288,7 @@ def demo(
     ] = None,
 ) -> None:
     """The main job: simulate a vibration sequence, detect, estimate, report (no server)."""
-    from vibrack.demo import run_demo
+    from vibrack.apps.demo import run_demo
     from vibrack.detect.runtime import DEFAULT_REFINER as SHIPPED_REFINER
     from vibrack.errors import VibrackError
 

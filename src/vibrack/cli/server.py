@@ -168,9 +168,9 @@ def terminal(
         import time
 
         from vibrack.pipeline import AnglePipeline, detector_keypoints, oracle_keypoints
+        from vibrack.pipeline.sources import SimulatorSource
         from vibrack.sim.model import installed_camera_placement
         from vibrack.sim.scenario import Scenario
-        from vibrack.sources import SimulatorSource
         from vibrack.terminal.outbox import Outbox
         from vibrack.terminal.rods import MachineGeometry
         from vibrack.terminal.run import TerminalConfig, TerminalLoop
@@ -210,7 +210,7 @@ def terminal(
                 OperatedTerminal(Episode(sc, 0), loop, sender, sender.client, machine).run(seconds)
         last_flush = 0.0
         if real:
-            from vibrack.sources import open_source
+            from vibrack.pipeline.sources import open_source
             from vibrack.terminal.serial_readers import open_hub
 
             hub = open_hub(gnss_port, device_port, (lon, lat))

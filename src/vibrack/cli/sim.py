@@ -32,7 +32,13 @@ def simulate(
         sc = load_scenario(scenario, frames=frames, sequences=sequences, fps=fps, seed=seed)
         from vibrack.sim.dataset import simulate as run_simulation
 
-        summary = run_simulation(sc, out, video=video, sheet=sheet)
+        summary = run_simulation(sc, out, video=video)
+    if sheet:
+        import cv2
+
+        from vibrack.viz.draw import dataset_contact_sheet
+
+        cv2.imwrite(str(Path(out) / "contact_sheet.png"), dataset_contact_sheet(out))
     typer.echo(
         f"wrote {summary['frames']} frames ({summary['train']} train, {summary['val']} val, "
         f"{summary['racks']} labelled racks) to {out} at {summary['fps']:.1f} frames/s"

@@ -134,7 +134,7 @@ def evaluate_detector(
 
 
 #: the fixed end-on frames: (insertion angle range, degrees; scenario seed), at 0.5 fps
-#: so most frames are holds (training used seeds 1000, 1300 and 1400-1402)
+#: so most frames are holds (seeds no training data set uses: weights/MODEL_CARD.md)
 END_ON_SETS = (((75.0, 85.0), 4343), ((-85.0, -75.0), 4344))
 #: a frame with a visible point farther off than this (pixels) counts as misplaced
 FAR_OFF_PX = 15.0
@@ -151,8 +151,8 @@ def end_on_keypoint_errors(detector, frames_per_set: int = 30, mirrored: bool = 
     and "rescued_frames" counts the frames far off at the first look but not the second.
     Renders with MuJoCo (``vibrack.sim``).
     """
+    from vibrack.pipeline.sources import SimulatorSource
     from vibrack.sim.scenario import Scenario
-    from vibrack.sources import SimulatorSource
 
     looks = ("", "mirrored_") if mirrored else ("",)
     per_frame: dict[str, list[float]] = {k: [] for k in looks}

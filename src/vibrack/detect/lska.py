@@ -13,6 +13,8 @@ Shapes: input and output (B, C, H, W).
 
 from __future__ import annotations
 
+import contextlib
+
 import torch
 from torch import nn
 
@@ -76,14 +78,25 @@ class SPPF_LSKA(nn.Module):  # noqa: N801 - the paper's name
         return self.cv2(self.lska(torch.cat(y, 1)))
 
 
+_REGISTERED = False
+
+
+def register() -> None:
+    """Make ``LSKA`` and ``SPPF_LSKA`` known to Ultralytics' model parser (idempotent).
+
+    ``ultralytics.nn.tasks.parse_model`` resolves a YAML module name with ``globals()[name]``
+    in its own module, so adding the classes to that module's namespace makes them valid
+    names in model YAMLs, without editing Ultralytics' files."""
+    global _REGISTERED
+    if _REGISTERED:
+        return
+    import ultralytics.nn.tasks as tasks
+
+    tasks.LSKA = LSKA
+    tasks.SPPF_LSKA = SPPF_LSKA
+    _REGISTERED = True
+
+
 # Registering on import means a checkpoint unpickling these classes also registers them.
-def _register_on_import() -> None:
-    try:
-        from vibrack.detect.register import register
-
-        register()
-    except ImportError:  # Ultralytics absent: the modules still work in plain PyTorch
-        pass
-
-
-_register_on_import()
+with contextlib.suppress(ImportError):  # no Ultralytics: the modules work in plain PyTorch
+    register()

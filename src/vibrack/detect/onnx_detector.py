@@ -110,12 +110,12 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
     return np.array(keep, dtype=int)
 
 
-#: whether the pose model's ONNX Runtime threads spin-wait after a run.  They did until
-#: stop 26; off, the pipeline frame by frame on the 2-core EPYC ran 26.3 and 32.9 against
-#: 22.2 and 29.3 frames/s (``benchmarks/ab_run_modes.py``, two runs, medians of five
-#: alternating passes of 300 frames), and with detection a frame ahead of the solver
-#: (``vibrack.ahead``) 26.9 and 36.3 against 24.2 and 27.8 spinning: the spinning thread
-#: took the core the Python code ran on (README, Pipeline: Run-time modes)
+#: whether the pose model's ONNX Runtime threads spin-wait after a run.  Off: the pipeline
+#: frame by frame on 2 cores ran 26.3 and 32.9 against 22.2 and 29.3 frames/s spinning
+#: (``benchmarks/ab_run_modes.py``, two runs, medians of five alternating passes of 300
+#: frames), and with detection a frame ahead of the solver (``vibrack.pipeline.prefetch``)
+#: 26.9 and 36.3 against 24.2 and 27.8: a spinning thread takes the core the Python code
+#: runs on (docs/experiments/run-time-modes.md)
 POSE_SPINNING = False
 
 

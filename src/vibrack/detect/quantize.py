@@ -2,7 +2,7 @@
 
 ONNX Runtime runs a convolution network's 8-bit form (``QLinearConv``, 8-bit weights and
 activations) faster than its float form on a CPU, and most of a frame's time is the pose
-model (README, Pipeline: speed).  :func:`quantize_pose_model` makes that form of an
+model (docs/experiments/run-time-modes.md).  :func:`quantize_pose_model` makes that form of an
 exported model (``vibrack export``) with ONNX Runtime's static quantization:
 
 - weights int8 per output channel, activations uint8 per tensor, their ranges taken from
@@ -25,7 +25,7 @@ over the calibration frames, its last layer (the offsets, or the visibility logi
 left in float, its metadata (patch fraction, stage kind) kept.
 
 Which model is the default is decided by measurement, not here: the held-out keypoint
-errors and the angles of fresh seeds with both (README, Detector and Pipeline).
+errors and the angles of fresh seeds with both (docs/experiments/pose-model-8bit.md).
 Conventions: inputs (1, 3, S, S) float32 RGB in [0, 1] (``onnx_detector.input_blob``);
 a stage's (n, 3, 64, 64), one row per keypoint patch (``refine.to_blob``).
 """

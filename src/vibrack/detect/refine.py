@@ -17,12 +17,8 @@ Mirror averaging (on by default): each patch is also refined mirrored left-right
 the keypoint its mirror image shows (``rack.FLIP_IDX``, the pairing the training's
 flips use), and the two offsets are averaged, the mirrored one with its x negated.
 The part of the network's error that is not mirror symmetric cancels; a pose held
-still had the same junction ~1 px off in every frame, which no temporal filter removes.
-Measured with the previous pose model on cached detections of seeds 2024 / 5151 / 9001
-(``benchmarks/cached_detections.py``, README): mean angle error 0.50 / 0.47 / 0.81 ->
-0.41 / 0.42 / 0.76 deg, filtered hold 1.22 / 1.53 / 1.98 -> 1.01 / 1.12 / 1.62 deg
-(the worst frame rose, 3.4 / 4.5 / 3.7 -> 4.4 / 6.0 / 6.7 deg), for one more batch
-of ten 64-px patches (~1 ms).
+still had the same junction ~1 px off in every frame, which no temporal filter removes
+(its gain and cost: docs/experiments/keypoint-refiner.md).
 
 Stages (``RefinerCascade``): the shipped refiner is two networks of the same shape run
 one after the other.  The coarse stage sees a patch of 0.32 x the box side and was
@@ -42,79 +38,25 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from vibrack.detect.onnx_detector import DetectorError, RackDetection, open_session
+from vibrack.detect.onnx_detector import DetectorError, RackDetection
+from vibrack.detect.patches import (  # noqa: F401  (the refiner's names for them)
+    MIN_CONFIDENCE,
+    PATCH_FRACTION,
+    PATCH_FRACTION_KEY,
+    PATCH_PX,
+    REFINER_THREADS,
+    cut_patches,
+    open_refiner_session,
+    patch_side_px,
+    to_blob,
+)
+from vibrack.detect.visibility import VisibilityStage, is_visibility_stage
 from vibrack.rack import FLIP_IDX, NUM_KEYPOINTS
 
-#: side of the refiner's input (pixels)
-PATCH_PX = 64
-#: patch side in the image as a fraction of the rack box's larger side
-PATCH_FRACTION = 0.32
 #: passes at run time (each re-centres the patches on the last estimate)
 ITERATIONS = 1
-#: points with a lower pose-model confidence are left where they are
-MIN_CONFIDENCE = 0.05
-#: the ONNX metadata key of a stage's patch fraction
-PATCH_FRACTION_KEY = "patch_fraction"
-
-
-def patch_side_px(box_xyxy: np.ndarray, fraction: float = PATCH_FRACTION) -> float:
-    """Patch side in image pixels for a rack box (4,) xyxy: ``fraction`` of its larger
-    side (a stage's own, ``KeypointRefiner.patch_fraction``), at least 16 px."""
-    x0, y0, x1, y1 = box_xyxy
-    return max(fraction * max(x1 - x0, y1 - y0), 16.0)
-
-
-def cut_patches(image: np.ndarray, centres_xy: np.ndarray, side_px: float) -> np.ndarray:
-    """Square patches (n, PATCH_PX, PATCH_PX, 3) uint8 centred on ``centres_xy`` (n, 2).
-
-    One affine warp per patch mapping pixel centres onto pixel centres, so that patch
-    pixel (PATCH_PX - 1) / 2 is exactly the centre; outside the image is grey (114).
-    """
-    s = PATCH_PX / side_px
-    out = np.empty((len(centres_xy), PATCH_PX, PATCH_PX, 3), np.uint8)
-    for i, (cx, cy) in enumerate(centres_xy):
-        # u = (x - cx) * s + (PATCH_PX - 1) / 2
-        M = np.array([[s, 0, (PATCH_PX - 1) / 2 - cx * s], [0, s, (PATCH_PX - 1) / 2 - cy * s]])
-        out[i] = cv2.warpAffine(
-            image, M, (PATCH_PX, PATCH_PX), flags=cv2.INTER_LINEAR, borderValue=(114, 114, 114)
-        )
-    return out
-
-
-def to_blob(patches_bgr: np.ndarray) -> np.ndarray:
-    """(n, P, P, 3) uint8 BGR -> (n, 3, P, P) float32 RGB in [0, 1] (the model's input)."""
-    return (
-        np.ascontiguousarray(patches_bgr[..., ::-1].transpose(0, 3, 1, 2), dtype=np.float32) / 255.0
-    )
-
-
-#: each refiner stage's ONNX Runtime intra-op threads.  One: a stage's run is 20 patches
-#: of 64 px (10 for the visibility stage); on the 2-core EPYC a second thread took
-#: 0.4-2.2 ms off a stage's wall time for 0.3-1.6 ms more CPU (``benchmarks/
-#: bench_models.py --threads 1,2``), and the pipeline runs the refiner on one core while
-#: the pose model runs on the other (README, Pipeline: Run-time modes (stop 28))
-REFINER_THREADS = 1
-
-
-def open_refiner_session(path: Path, threads: int = REFINER_THREADS):
-    """An ONNX Runtime session on a stage file, its threads sleeping between runs.
-
-    Raises:
-        DetectorError: the file is missing.
-    """
-    if not Path(path).is_file():
-        raise DetectorError(
-            "invalid_input",
-            f"{path}: no such refiner model (train one with vibrack train-refiner)",
-        )
-    # a refiner whose pool spin-waits after a run fights the pose model's threads and
-    # the Python code for the cores (a frame took about twice as long with 2 spinning
-    # refiner threads as with one, 2-core machine), so its threads sleep between runs
-    # (the pose model's too since stop 26: onnx_detector.POSE_SPINNING)
-    return open_session(path, threads, spinning=False)
 
 
 class KeypointRefiner:
@@ -209,8 +151,6 @@ class RefinerCascade:
         if not paths:
             raise DetectorError("invalid_input", "a refiner needs at least one stage file")
         # a visibility stage (detect/visibility.py) is known by its file's metadata
-        from vibrack.detect.visibility import VisibilityStage, is_visibility_stage
-
         self.stages = []
         for p in paths:
             session = open_refiner_session(p, threads)
@@ -241,7 +181,7 @@ class RefinedRackDetector:
     """A detector (plain or tracked) followed by the refiner; same ``detect`` interface.
 
     ``stages_in_locate``: how many of the refiner's first stages run in :meth:`locate`
-    (the stage the pipeline runs a frame ahead, ``vibrack.ahead``) rather than in
+    (the stage the pipeline runs a frame ahead, ``vibrack.pipeline.prefetch``) rather than in
     :meth:`refine_located`; ``detect`` runs them all either way, in the same order, so
     the keypoints are the same.  Which split keeps both cores busy depends on the pose
     model's cost (``runtime.REFINER_STAGES_IN_LOCATE``).
@@ -282,7 +222,7 @@ class RefinedRackDetector:
     ) -> RackDetection | None:
         """``locate``'s rack with its keypoints refined by the remaining stages (in
         place), or None: the second stage, which needs nothing of the frames before (so
-        it can run on one frame while the next is located: ``vibrack.ahead``)."""
+        it can run on one frame while the next is located: ``vibrack.pipeline.prefetch``)."""
         if det is not None:
             rest = slice(self.stages_in_locate, None)
             det.keypoints = self.refiner.refine(image_bgr, det.keypoints, det.box_xyxy, rest)

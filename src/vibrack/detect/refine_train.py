@@ -23,26 +23,24 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
-import yaml
-from rich.progress import Progress
 
-from vibrack.datasets.yolo import parse_label_line
 from vibrack.detect.onnx_detector import DetectorError
-from vibrack.detect.refine import (
-    PATCH_FRACTION,
-    PATCH_FRACTION_KEY,
-    PATCH_PX,
-    cut_patches,
-    patch_side_px,
-    to_blob,
+from vibrack.detect.patch_training import (  # noqa: F401  (build_net, photometric: public here too)
+    batched_logits,
+    build_net,
+    centre_errors,
+    export_patch_net,
+    fit_patch_net,
+    flip_indices,
+    load_split,
+    photometric,
 )
+from vibrack.detect.patches import PATCH_FRACTION, cut_patches, patch_side_px, to_blob
 from vibrack.rack import NUM_KEYPOINTS
 
 ERROR_SIGMA = 0.05  # of the box side
 ERROR_DISC = 0.12
-GAUSSIAN_SHARE = 0.7
 
 
 @dataclass(frozen=True)
@@ -62,43 +60,9 @@ STAGES = {
     "fine": StageRecipe(0.16, 0.01, 0.04),
 }
 SAMPLES_PER_POINT = 4
-#: epochs of the shipped coarse stage (the shipped fine stage: 30 at 3 patches a point; README)
+#: epochs of the shipped coarse stage (the shipped fine stage: 30 at 3 patches a point;
+#: docs/detector.md)
 EPOCHS = 24
-
-
-def load_split(data_root: Path, split: str) -> list[tuple[np.ndarray, list]]:
-    """[(image BGR, [(box (4,), keypoints (10, 3)), ...]), ...] of one split."""
-    spec_path = Path(data_root) / "data.yaml"
-    if not spec_path.is_file():
-        raise DetectorError(
-            "invalid_input", f"{spec_path}: no data.yaml (make one with vibrack simulate)"
-        )
-    spec = yaml.safe_load(spec_path.read_text())
-    root = Path(spec.get("path") or data_root)
-    frames = []
-    for img_path in sorted((root / spec[split]).glob("*.jpg")):
-        label = Path(str(img_path).replace("/images/", "/labels/")).with_suffix(".txt")
-        lines = (
-            [ln for ln in label.read_text().splitlines() if ln.strip()] if label.is_file() else []
-        )
-        if not lines:
-            continue
-        image = cv2.imread(str(img_path))
-        if image is None:
-            raise DetectorError("invalid_input", f"{img_path}: unreadable image")
-        H, W = image.shape[:2]
-        frames.append((image, [parse_label_line(ln, W, H) for ln in lines]))
-    return frames
-
-
-def centre_errors(rng: np.random.Generator, n: int, sigma: float, disc: float) -> np.ndarray:
-    """(n, 2) random patch-centre errors: a Gaussian of ``sigma`` (GAUSSIAN_SHARE of them)
-    or uniform in a disc of radius ``disc`` (same units as the two)."""
-    gauss = rng.normal(0, sigma, (n, 2))
-    r = disc * np.sqrt(rng.random(n))
-    a = rng.uniform(0, 2 * np.pi, n)
-    in_disc = np.column_stack([r * np.cos(a), r * np.sin(a)])
-    return np.where((rng.random(n) < GAUSSIAN_SHARE)[:, None], gauss, in_disc)
 
 
 def make_samples(
@@ -138,49 +102,6 @@ def make_samples(
     return P, K, T, np.concatenate(halves)
 
 
-def photometric(blob: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Random gain, contrast, colour, noise on a (n, 3, P, P) float batch in [0, 1]."""
-    n = len(blob)
-    mean = blob.mean(axis=(1, 2, 3), keepdims=True)
-    contrast = rng.uniform(0.7, 1.3, (n, 1, 1, 1))
-    gain = rng.uniform(0.7, 1.3, (n, 1, 1, 1)) * rng.uniform(0.9, 1.1, (n, 3, 1, 1))
-    out = ((blob - mean) * contrast + mean) * gain + rng.uniform(-0.08, 0.08, (n, 1, 1, 1))
-    out += rng.normal(0, 1, out.shape) * rng.uniform(0, 0.025, (n, 1, 1, 1))
-    return np.clip(out, 0, 1).astype(np.float32)
-
-
-def build_net(width: int = 16, outputs: int = 2 * NUM_KEYPOINTS):
-    """The refiner network: five 3x3 conv layers, three of stride 2 (64 -> 8 px, ~8 M
-    multiply-adds a patch), then a dense head with one (dx, dy) per keypoint type.
-    Input (n, 3, 64, 64) RGB in [0, 1]; output (n, 20) = (n, 10, 2) half-patch units
-    (``outputs``: the head's width; the visibility stage's is one logit per type, 10)."""
-    import torch.nn as nn
-
-    def cbr(c_in, c_out, stride=1):
-        return [
-            nn.Conv2d(c_in, c_out, 3, stride, 1, bias=False),
-            nn.BatchNorm2d(c_out),
-            nn.ReLU(inplace=True),
-        ]
-
-    w = width
-    layers = (
-        cbr(3, w, 2)
-        + cbr(w, 2 * w, 2)
-        + cbr(2 * w, 2 * w)
-        + cbr(2 * w, 4 * w, 2)
-        + cbr(4 * w, 4 * w)
-    )
-    side = PATCH_PX // 8
-    head = [
-        nn.Flatten(),
-        nn.Linear(4 * w * side * side, 128),
-        nn.ReLU(inplace=True),
-        nn.Linear(128, outputs),
-    ]
-    return nn.Sequential(*layers, *head)
-
-
 def train_refiner(
     data: Path,
     out: Path,
@@ -212,8 +133,7 @@ def train_refiner(
     torch.set_num_threads(threads)
     rng = np.random.default_rng(seed)
     train, val = load_split(data, "train"), load_split(data, "val")  # checks data.yaml
-    spec = yaml.safe_load((Path(data) / "data.yaml").read_text())
-    flip_idx = np.array(spec.get("flip_idx", list(range(NUM_KEYPOINTS))))
+    flip_idx = flip_indices(data)
     if not train:
         raise DetectorError("invalid_input", f"{data}: no labelled training images")
     val = val or train[: max(1, len(train) // 10)]
@@ -222,40 +142,39 @@ def train_refiner(
     )
     v_blob = torch.from_numpy(to_blob(vP))
     net = build_net(width)
-    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
     steps = epochs * int(np.ceil(len(train) * NUM_KEYPOINTS * samples_per_point / batch))
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.15)
-    t0, n_train, val_err = time.perf_counter(), 0, float("nan")
     start_err = float(np.mean(np.linalg.norm(vT, axis=1) * v_half))
-    with Progress(disable=quiet) as progress:
-        task = progress.add_task("training refiner", total=epochs)
-        for epoch in range(epochs):
-            P, K, T, _ = make_samples(
-                train, rng, samples_per_point, flip_idx, augment=True, recipe=recipe
-            )
-            n_train = len(P)
-            order = rng.permutation(len(P))
-            net.train()
-            for s in range(0, len(P), batch):
-                b = order[s : s + batch]
-                if len(b) < 2:
-                    continue
-                x = torch.from_numpy(photometric(to_blob(P[b]), rng))
-                pred = net(x).view(len(b), NUM_KEYPOINTS, 2)[
-                    torch.arange(len(b)), torch.from_numpy(K[b])
-                ]
-                loss = torch.nn.functional.smooth_l1_loss(
-                    pred, torch.from_numpy(T[b]).float(), beta=0.02
-                )
-                opt.zero_grad()
-                loss.backward()
-                opt.step()
-                if sched.last_epoch + 1 < steps:
-                    sched.step()
-            val_err = _val_error(net, v_blob, vK, vT, v_half)
-            progress.update(
-                task, advance=1, description=f"refiner epoch {epoch + 1}: val {val_err:.2f} px"
-            )
+
+    def sample_epoch():
+        P, K, T, _ = make_samples(
+            train, rng, samples_per_point, flip_idx, augment=True, recipe=recipe
+        )
+        return P, K, T
+
+    def batch_loss(out, K, T):
+        pred = out.view(len(K), NUM_KEYPOINTS, 2)[torch.arange(len(K)), K]
+        return torch.nn.functional.smooth_l1_loss(pred, T.float(), beta=0.02)
+
+    def val_error(net) -> float:
+        """Mean image-pixel distance between refined and true points (one pass)."""
+        pred = batched_logits(net, v_blob).reshape(len(vK), NUM_KEYPOINTS, 2)
+        return float(np.mean(np.linalg.norm(pred[np.arange(len(vK)), vK] - vT, axis=1) * v_half))
+
+    t0 = time.perf_counter()
+    val_err, n_train = fit_patch_net(
+        net,
+        sample_epoch,
+        batch_loss,
+        val_error,
+        lambda epoch, err: f"refiner epoch {epoch + 1}: val {err:.2f} px",
+        rng,
+        epochs,
+        batch,
+        lr,
+        steps,
+        "training refiner",
+        quiet,
+    )
     export_refiner(net, out, recipe.patch_fraction)
     return {
         "epochs": epochs,
@@ -268,45 +187,7 @@ def train_refiner(
     }
 
 
-def _val_error(net, blob, K, T, half_px) -> float:
-    """Mean image-pixel distance between refined and true points (one pass)."""
-    import torch
-
-    net.eval()
-    with torch.no_grad():
-        pred = torch.cat([net(blob[s : s + 512]) for s in range(0, len(blob), 512)]).numpy()
-    pred = pred.reshape(len(K), NUM_KEYPOINTS, 2)[np.arange(len(K)), K]
-    return float(np.mean(np.linalg.norm(pred - T, axis=1) * half_px))
-
-
-def export_refiner(
-    net,
-    out: Path,
-    patch_fraction: float = PATCH_FRACTION,
-    output_name: str = "offsets",
-    metadata: dict[str, str] | None = None,
-) -> Path:
-    """ONNX export with a dynamic batch (one row per keypoint patch) and the stage's
-    patch fraction in the model's metadata (``refine.PATCH_FRACTION_KEY``), with
-    ``metadata`` besides (the visibility stage's ``stage`` key)."""
-    import onnx
-    import torch
-
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    net.eval()
-    torch.onnx.export(
-        net,
-        torch.zeros(NUM_KEYPOINTS, 3, PATCH_PX, PATCH_PX),
-        str(out),
-        input_names=["patches"],
-        output_names=[output_name],
-        dynamic_axes={"patches": {0: "n"}, output_name: {0: "n"}},
-        opset_version=17,
-        dynamo=False,
-    )
-    model = onnx.load(str(out))
-    props = {PATCH_FRACTION_KEY: repr(float(patch_fraction)), **(metadata or {})}
-    onnx.helper.set_model_props(model, props)
-    onnx.save(model, str(out))
-    return out
+def export_refiner(net, out: Path, patch_fraction: float = PATCH_FRACTION) -> Path:
+    """A refiner stage's ONNX file: patches (n, 3, 64, 64) -> offsets (n, 20), its patch
+    fraction in the metadata."""
+    return export_patch_net(net, out, patch_fraction, output_name="offsets")

@@ -1,8 +1,7 @@
-"""Registering our modules with Ultralytics' model parser, without editing its files.
+"""Ultralytics set up for our models: LSKA registered, offline, model YAMLs found.
 
-``ultralytics.nn.tasks.parse_model`` resolves a YAML module name with
-``globals()[name]`` in its own module, so adding our classes to that module's
-namespace makes ``LSKA`` and ``SPPF_LSKA`` valid names in model YAMLs.  Modules it does
+``register`` (defined beside the classes, ``vibrack.detect.lska``) makes ``LSKA`` and
+``SPPF_LSKA`` valid names in model YAMLs.  Modules Ultralytics does
 not know get their arguments as written and keep the input's channel count, so our
 YAMLs spell the channels out per scale (``models/``).  Checkpoints pickle the classes by
 their path (``vibrack.detect.lska.LSKA``), which imports this package on load.
@@ -13,22 +12,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from vibrack.detect.lska import register  # noqa: F401  (the name callers use)
+
 MODELS_DIR = Path(__file__).parent / "models"
-_DONE = False
-
-
-def register() -> None:
-    """Make ``LSKA`` and ``SPPF_LSKA`` known to Ultralytics (idempotent)."""
-    global _DONE
-    if _DONE:
-        return
-    import ultralytics.nn.tasks as tasks
-
-    from vibrack.detect.lska import LSKA, SPPF_LSKA
-
-    tasks.LSKA = LSKA
-    tasks.SPPF_LSKA = SPPF_LSKA
-    _DONE = True
 
 
 def offline_ultralytics() -> None:

@@ -3,7 +3,7 @@ track-and-crop, optional keypoint refiner.  One place, so the CLI, the demo, the
 evaluation, the benchmark and the vehicle terminal all run the same detector.
 
 The shipped defaults are ``weights/rack_pose_int8.onnx`` (the pose model's 8-bit form,
-``vibrack.detect.quantize``; the float one ``weights/rack_pose.onnx``: README, Detector)
+``vibrack.detect.quantize``; the float one ``weights/rack_pose.onnx``: docs/detector.md)
 and the two refiner stages
 ``weights/rack_refine.onnx`` (coarse) then ``weights/rack_refine_fine.onnx`` (fine;
 ``vibrack.detect.refine``, Stages), then the visibility stage
@@ -30,9 +30,9 @@ WEIGHTS_DIR = Path(__file__).resolve().parents[3] / "weights"
 #: the pose model as ``vibrack export`` writes it (float)
 FLOAT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
 #: the same trained model in 8 bits (quantize.py): about a third faster alone, the
-#: pipeline 8-22 % faster on the EPYC, its held-out keypoint error within 0.02 px of the
-#: float model's; over stop 24's 20 fresh seeds one frame over 8 deg with each model
-#: (README, Detector: The pose model in 8 bits)
+#: pipeline 8-22 % faster on 2 cores, its held-out keypoint error within 0.02 px of the
+#: float model's; over 20 fresh seeds one frame over 8 deg with each model
+#: (docs/experiments/pose-model-8bit.md)
 INT8_WEIGHTS = WEIGHTS_DIR / "rack_pose_int8.onnx"
 #: the pose model the pipeline runs by default
 DEFAULT_WEIGHTS = INT8_WEIGHTS
@@ -44,16 +44,16 @@ DEFAULT_REFINER: tuple[Path, ...] = (
 
 #: the pose model's ONNX Runtime threads.  The pipeline runs the pose model a frame
 #: ahead in a worker thread while the caller's thread refines the frame before and
-#: solves it (``vibrack.ahead``): a core for each.  A second pose thread took 28 % off
+#: solves it (``vibrack.pipeline.prefetch``): a core for each.  A second pose thread took 28 % off
 #: the model's wall time alone for 13 % more CPU, which the other stage then lacks
-#: (``benchmarks/bench_models.py --threads 1,2``); stop 27 ran two (its refiner stages
-#: two as well), stop 28 one each, ahead in 5 of 5 rounds (README, Pipeline: Run-time
-#: modes (stop 28); ``refine.REFINER_THREADS``).
+#: (``benchmarks/bench_models.py --threads 1,2``); one thread for each model ran the
+#: pipeline faster than two in 5 of 5 alternating rounds
+#: (docs/experiments/run-time-modes.md; ``refine.REFINER_THREADS``).
 POSE_THREADS = 1
 
 #: how many refiner stages run with the pose model, a frame ahead of the rest and the
-#: solver (``RefinedRackDetector.stages_in_locate``; README, Pipeline: Run-time modes
-#: (stop 28))
+#: solver (``RefinedRackDetector.stages_in_locate``): none, as one gave no measured gain
+#: (docs/experiments/run-time-modes.md)
 REFINER_STAGES_IN_LOCATE = 0
 
 #: a refiner as callers give it: one ONNX file, stage files in order, or None (off)

@@ -15,7 +15,7 @@ come back where they were, each confidence multiplied by p (at least
 is there and seen, and leaves out a point called hidden (below the pipeline's threshold,
 ``looks.MIN_KEYPOINT_CONF``) except where guesses are taken (``looks.
 guessed_point_weights``: a camera's start-up, the paper's recipe).  Training:
-``vibrack.detect.visibility_train``; measured in the README (Pipeline).
+``vibrack.detect.visibility_train``; measured in docs/experiments/keypoint-refiner.md.
 
 Conventions: keypoints (10, 3) x, y, confidence, pixel coordinates as in
 RACK_GEOMETRY.md; a point already below the refiner's ``MIN_CONFIDENCE`` is left as it is.
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from vibrack.detect.onnx_detector import DetectorError, open_session
-from vibrack.detect.refine import (
+from vibrack.detect.patches import (
     MIN_CONFIDENCE,
     PATCH_FRACTION_KEY,
     REFINER_THREADS,

@@ -13,7 +13,7 @@ coordinates), its patch of ``PATCH_FRACTION`` x the box side centred on the true
 moved by an error like the fine stage's output (a Gaussian of 1.5 % of the box side
 mixed with a disc of 5 %); target 1 for v = 2 (visible), 0 for v = 1 (occluded).
 Occluded points are a minority, so each is sampled ``OCCLUDED_REPEAT`` times as often.
-Augmentation as the refiner's (``refine_train.photometric``, left-right mirror with
+Augmentation as the refiner's (``patch_training.photometric``, left-right mirror with
 ``flip_idx``).  Scored each epoch on the val split at its natural mix: the share of
 visible points called visible and of occluded points called occluded, at p = 0.5.
 """
@@ -24,18 +24,18 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
-from rich.progress import Progress
 
 from vibrack.detect.onnx_detector import DetectorError
-from vibrack.detect.refine import cut_patches, patch_side_px, to_blob
-from vibrack.detect.refine_train import (
+from vibrack.detect.patch_training import (
+    batched_logits,
     build_net,
     centre_errors,
-    export_refiner,
+    export_patch_net,
+    fit_patch_net,
+    flip_indices,
     load_split,
-    photometric,
 )
+from vibrack.detect.patches import cut_patches, patch_side_px, to_blob
 from vibrack.detect.visibility import STAGE_KEY, VISIBILITY_STAGE
 from vibrack.rack import NUM_KEYPOINTS
 
@@ -101,8 +101,7 @@ def train_visibility(
     train, val = load_split(data, "train"), load_split(data, "val")  # checks data.yaml
     if not train:
         raise DetectorError("invalid_input", f"{data}: no labelled training images")
-    spec = yaml.safe_load((Path(data) / "data.yaml").read_text())
-    flip_idx = np.array(spec.get("flip_idx", list(range(NUM_KEYPOINTS))))
+    flip_idx = flip_indices(data)
     val = val or train[: max(1, len(train) // 10)]
     vrng = np.random.default_rng(seed + 1)
     vP, vK, vY = make_visibility_samples(val, vrng, 1, flip_idx, augment=False)
@@ -111,44 +110,38 @@ def train_visibility(
     vP, vK, vY = vP[keep], vK[keep], vY[keep]
     v_blob = torch.from_numpy(to_blob(vP))
     net = build_net(outputs=NUM_KEYPOINTS)
-    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
     # the schedule's length estimated from the first 50 frames' patches, with 10 steps an
     # epoch to spare (the schedule must not run out); it draws from ``rng``, so the
     # shipped stage's command gives the shipped stage only with it left as it is
     P0, *_ = make_visibility_samples(train[:50], rng, samples_per_point, flip_idx, augment=True)
     steps_per_epoch = int(np.ceil(len(P0) * len(train) / 50 / batch)) + 10
-    sched = torch.optim.lr_scheduler.OneCycleLR(
-        opt, max_lr=lr, total_steps=epochs * steps_per_epoch, pct_start=0.15
+
+    def batch_loss(out, K, Y):
+        logit = out[torch.arange(len(K)), K]
+        return torch.nn.functional.binary_cross_entropy_with_logits(logit, Y)
+
+    def val_scores(net) -> tuple[float, float]:
+        """(share of visible points with p >= 0.5, share of occluded points with p < 0.5)."""
+        seen = batched_logits(net, v_blob)[np.arange(len(vK)), vK] >= 0
+        return float(seen[vY == 1].mean()), float((~seen[vY == 0]).mean())
+
+    t0 = time.perf_counter()
+    scores, n_train = fit_patch_net(
+        net,
+        lambda: make_visibility_samples(train, rng, samples_per_point, flip_idx, True),
+        batch_loss,
+        val_scores,
+        lambda epoch, sc: (
+            f"visibility epoch {epoch + 1}: visible {sc[0]:.3f}, occluded {sc[1]:.3f}"
+        ),
+        rng,
+        epochs,
+        batch,
+        lr,
+        epochs * steps_per_epoch,
+        "training visibility stage",
+        quiet,
     )
-    t0, n_train, scores = time.perf_counter(), 0, (float("nan"), float("nan"))
-    with Progress(disable=quiet) as progress:
-        task = progress.add_task("training visibility stage", total=epochs)
-        for epoch in range(epochs):
-            P, K, Y = make_visibility_samples(train, rng, samples_per_point, flip_idx, True)
-            n_train = len(P)
-            order = rng.permutation(len(P))
-            net.train()
-            for s in range(0, len(P), batch):
-                b = order[s : s + batch]
-                if len(b) < 2:
-                    continue
-                x = torch.from_numpy(photometric(to_blob(P[b]), rng))
-                logit = net(x)[torch.arange(len(b)), torch.from_numpy(K[b])]
-                loss = torch.nn.functional.binary_cross_entropy_with_logits(
-                    logit, torch.from_numpy(Y[b])
-                )
-                opt.zero_grad()
-                loss.backward()
-                opt.step()
-                if sched.last_epoch + 1 < sched.total_steps:
-                    sched.step()
-            scores = _val_scores(net, v_blob, vK, vY)
-            progress.update(
-                task,
-                advance=1,
-                description=f"visibility epoch {epoch + 1}: visible {scores[0]:.3f}, "
-                f"occluded {scores[1]:.3f}",
-            )
     export_visibility(net, out)
     return {
         "epochs": epochs,
@@ -163,21 +156,10 @@ def train_visibility(
     }
 
 
-def _val_scores(net, blob, K, Y) -> tuple[float, float]:
-    """(share of visible points with p >= 0.5, share of occluded points with p < 0.5)."""
-    import torch
-
-    net.eval()
-    with torch.no_grad():
-        logit = torch.cat([net(blob[s : s + 512]) for s in range(0, len(blob), 512)]).numpy()
-    seen = logit[np.arange(len(K)), K] >= 0
-    return float(seen[Y == 1].mean()), float((~seen[Y == 0]).mean())
-
-
 def export_visibility(net, out: Path) -> Path:
     """ONNX export: patches (n, 3, 64, 64) -> logits (n, 10), with the patch fraction and
     ``stage: visibility`` in the model's metadata."""
-    return export_refiner(
+    return export_patch_net(
         net,
         out,
         PATCH_FRACTION,

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vibrack.camera import CameraPlacement
 from vibrack.evaluate.run import (
     MANUAL_MEAN_DEG,
     PAPER_HOLD_PRECISION_DEG,
@@ -23,7 +24,6 @@ from vibrack.evaluate.run import (
     table1,
     table2,
 )
-from vibrack.geometry.camera import CameraPlacement
 
 
 def _f(v, fmt="{:.2f}"):

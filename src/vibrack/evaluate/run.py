@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator, AngleResult, CameraPlacement
-from vibrack.geometry.angles import rack_angle_error_deg
 from vibrack.keypoints import RackObservation
 from vibrack.pipeline import (
     MAX_START_UP_HOLD_S,
@@ -31,8 +31,8 @@ from vibrack.pipeline import (
     oracle_keypoints,
     solve_with_second_look,
 )
+from vibrack.pipeline.sources import SimulatorSource
 from vibrack.sim.scenario import Scenario
-from vibrack.sources import SimulatorSource
 from vibrack.track import OneEuroAngleFilter, per_second_mean
 
 PAPER_TABLE1 = {"mean": 6.97, "max": 17.0, "failure_rate": 0.003}
@@ -142,7 +142,8 @@ def evaluate_runs(
 
 #: a frame whose rack has this many of its 10 keypoints out of sight (the simulator's
 #: visibility: behind a person, a machine, or out of the picture) is "mostly hidden".
-#: Behind its own rods a rack hides 2 (median) to 4 (p90) of them (seed 4242).
+#: Behind its own rods a rack hides 2 (median) to 4 (p90) of them (tests/detect/test_visibility.py's
+#: fixed frames).
 RACK_HIDDEN_AT = 6
 
 

@@ -5,7 +5,7 @@ Public API::
     from vibrack.geometry import AngleEstimator, estimate_angles, calibrate, SegmentGroups
 """
 
-from vibrack.geometry.angles import (
+from vibrack.angles import (
     circular_mean_rack_angle_deg,
     rack_angle_error_deg,
     wrap_rack_angle_deg,

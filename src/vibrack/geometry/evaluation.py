@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vibrack.geometry.angles import rack_angle_error_deg
+from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry.camera import CameraPlacement
 from vibrack.geometry.result import AngleResult
 from vibrack.geometry.solvers import AngleEstimator

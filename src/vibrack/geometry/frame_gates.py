@@ -22,37 +22,30 @@ from __future__ import annotations
 
 import numpy as np
 
+from vibrack.angles import wrap_rack_angle_deg
 from vibrack.errors import GeometryDegenerate
-from vibrack.geometry.angles import wrap_rack_angle_deg
 from vibrack.geometry.outliers import MIN_CUBOID_INLIERS
 from vibrack.geometry.rack_pose import RackPoseFit
 from vibrack.geometry.robust_method import solve_single_frame
 from vibrack.keypoints import RackObservation
 
+# The evidence behind each limit below (the frames that showed the need, the caches
+# each was chosen on, the figures before and after) is in
+# docs/experiments/solver-rules.md; each rule's frame is a regression test in
+# tests/geometry/ whose docstring tells its story.
+
 #: keypoints a frame needs (in all, on the cuboid) while the camera is being found,
 #: and once it is known: then a frame is three unknowns (theta and the rack origin's two
 #: coordinates in the arm plane), and two cuboid points leave one to check the fit
 #: with.  The mount points do not turn with theta: with them and a single cuboid point
-#: nothing checks theta, and such frames were answered 2.5 and 12.1 deg off (seed 6802,
-#: a truly hidden junction called seen, 6-24 px off).  With the visibility stage
-#: leaving out hidden points, a rack mostly hidden behind the machine often has only
-#: two or three junctions seen.  (3, 2) against the old (4, 3), on the caches of 6925,
-#: 3468, 6802 and 4711 (replayed with the stage, before the unchecked-fit gate and the
-#: last resort): refusals 2.78 / 0.83 / 1.39 / 0.83 % -> 1.67 / 0.56 / 0.56 / 0.56 %,
-#: worst frames 4.40 / 0.65 / 2.10 / 10.39 deg -> 4.47 / 0.65 / 2.10 / 3.44; (2, 2)
-#: against (3, 2): README, Pipeline (Hidden junctions).
+#: nothing checks theta (a hidden junction called seen then sets the answer).
 MIN_KEYPOINTS_NEW_CAMERA = (4, 3)
 MIN_KEYPOINTS_KNOWN_CAMERA = (2, 2)
 #: ... and for the detector's further look at a frame whose first look was refused
-#: (``vibrack.looks``), once the camera is known: four sure points, two on the cuboid.
-#: Fresh seed 4414, run 0, 42.0 s (8-bit pose model): a rack at rest, 7 of 10 out of
-#: sight, back after 1 s without a rack; its mirrored look's three sure points (one
-#: mount point, 11 px off, fixing the arm-plane offsets alone, and two junctions)
-#: fitted at 1.0 px RMS 10.9 deg off.  Of the 39 further-look answers of nine caches
-#: (1958 2069 3171 4282 4414 5393 6404 7515 8-bit, 7747 float) the two that rested on two
-#: junctions and at most one mount point were 10.9 and 7.8 deg off (7515, run 1, 10 s);
-#: with both mount points and two junctions 2 (0.64, 0.72 deg), with more points 35 (at
-#: most 1.37 deg): README, Pipeline
+#: (``vibrack.pipeline.looks``), once the camera is known: four sure points, two on the
+#: cuboid.  A further look is a second guess at a frame already found doubtful; three
+#: sure points of which one is a mount point fix the arm-plane offset and leave theta to
+#: two junctions, which fit tightly at a wrong angle as easily as at the right one.
 MIN_KEYPOINTS_FURTHER_LOOK = (4, 2)
 #: keypoints that no rigid rack explains: when even the free single-frame fit (own
 #: camera) leaves an RMS above this share of the keypoints' extent in the image, the
@@ -62,66 +55,54 @@ MIN_KEYPOINTS_FURTHER_LOOK = (4, 2)
 MAX_FREE_RMS_FRACTION = 0.06
 #: the same once the camera is known (``sequence.OUTLIER_CHECK_AFTER``), when
 #: MAX_ANSWER_RMS_FRACTION and the jump gate also guard: the rack seen end-on (theta ~ 80
-#: deg) came out at 0.062-0.064 (seeds 9001, 6262), answered then 2.7-3.9 deg off.
-#: Chosen with MAX_ANSWER_RMS_FRACTION on cached detections of ten seeds (2024 ... 9001;
-#: README, Pipeline): refused frames with the rack in sight 6 -> 2 of 3 600 after the
-#: second look, worst answer unchanged.
-#: Not on a camera's first frames: there 0.07 answered one home-pose frame 47 deg off.
+#: deg) fits a free camera less tightly (0.062-0.064 measured) and is still answered
+#: right.  Not on a camera's first frames, where nothing else guards.
 MAX_FREE_RMS_FRACTION_KNOWN_CAMERA = 0.07
 #: a fused fit with an RMS above this (pixels) is "doubtful": checked for outliers,
 #: against MAX_FREE_RMS_FRACTION and by the jump gate ...
 CHECK_RMS_PX = 4.0
 #: ... or above CHECK_RMS_FACTOR x the median RMS of the camera's last RECENT_RMS_FRAMES
-#: answers, if that is more than CHECK_RMS_MIN_PX.  With the fine refiner stage fits
-#: leave ~0.7-1 px, and a hidden face 4-13 px off left one at 3.9 px, 3.3 deg off and
-#: unchecked (seed 2718, 29 s); a fixed 3 px instead refused 2 % of the frames of
-#: 2 px-noise synthetic sequences as jumps (tests/geometry/test_sequence.py)
+#: answers, if that is more than CHECK_RMS_MIN_PX: the doubt follows the camera's own
+#: detections (fits leave ~0.7-1 px after the fine refiner stage, so a hidden face
+#: 4-13 px off can leave 3.9 px), while a fixed 3 px would refuse 2 % of the frames of
+#: 2 px-noise synthetic sequences (tests/geometry/test_sequence.py)
 CHECK_RMS_FACTOR = 3.0
 CHECK_RMS_MIN_PX = 2.0
 RECENT_RMS_FRAMES = 30
 #: once the camera is known (``sequence.OUTLIER_CHECK_AFTER``), a frame whose best fit
 #: still leaves an RMS above this share of the keypoints' extent is refused: measured p99
-#: 0.050, max 0.078 over 957 answered held-out frames (seeds 5000-7000, shipped detector);
-#: 0.15-0.2 on a reacquired rack whose points were half on the wrong rods (47 deg off);
-#: end-on frames answered 0.04 deg off reached 0.1004 (seed 8181)
+#: 0.050, max 0.078 over 957 answered held-out frames (shipped detector); 0.15-0.2 on a
+#: reacquired rack whose points were half on the wrong rods; end-on frames answered
+#: right reach 0.10
 MAX_ANSWER_RMS_FRACTION = 0.11
 #: a doubtful frame (see CHECK_RMS_PX) whose theta is more than this (deg) from
 #: the previous answer, less than JUMP_WINDOW_S earlier, is refused (``implausible_jump``)
 #: and not fused: the rotator turns at most ~12 deg/s, and what jumps is a rack hidden on
-#: both sides whose points were guessed onto the occluders (seed 3131: 19.9 and 8.6 deg
-#: off at RMS 18 and 7 px).  Over cached detections of seeds 2024, 4242, 5151, 8181, 9001
-#: and 3131 it refused those two frames and no other.
+#: both sides whose points were guessed onto the occluders.
 MAX_DOUBTFUL_JUMP_DEG = 8.0
 JUMP_WINDOW_S = 0.5
 #: after a gap (frames refused or without a rack) the allowance grows at the rotator's
 #: top speed with margin, up to JUMP_MEMORY_S after the last answer: 8 deg + 15 deg/s
-#: beyond JUMP_WINDOW_S (the sim's rotator turns up to 12.5 deg/s).  Before, frames more
-#: than 1 s after the last answer were not checked, and a rack hidden for 2 s came back
-#: answered 54 deg off from its second look at RMS 18 px (fresh seed 9753, run 2, 10 s)
+#: beyond JUMP_WINDOW_S (the simulated rotator turns up to 12.5 deg/s), so a rack that
+#: comes back after being hidden is checked against where it can have turned to
 MAX_TURN_RATE_DEG_S = 15.0
 JUMP_MEMORY_S = 5.0
 #: a frame with at most this many seen keypoints goes through the jump gate even when
-#: its fit is tight: few points fit tightly at more than one theta (fresh seed 4170,
-#: run 2, a rack end-on at 83 deg with 6 of 10 keypoints out of sight: four seen points
-#: fitted at RMS below the doubt threshold at -64 deg, 0.5 s after an answer at 85)
+#: its fit is tight: few points fit tightly at more than one theta (four seen points of
+#: a rack end-on can fit below the doubt threshold 30 deg and more from the truth)
 FEW_SEEN_FOR_JUMP_GATE = 5
 #: a jump answered as real once its far-off points are left out (``clean_after_outliers``)
 #: may be at most this much (deg) beyond the allowance
 CLEAN_JUMP_MAX_EXTRA_DEG = 12.0
 #: an answer from the detector's further look at a frame (its first look refused:
-#: ``vibrack.looks``) must follow the rack's motion: within this (deg) of the angle the
-#: camera's last two answers predict at their rate, when both are less than JUMP_MEMORY_S
-#: old.  Fresh seed 9625, run 1, 5 s (the 8-bit pose model): a rack mostly hidden, the
-#: mirrored look put one edge on the wrong rod and four points of one face fitted
-#: 16.4 deg off, 6.9 deg from the last answer (within the jump allowance) but 18.9 deg
-#: from the prediction; on four other caches (6392, 3069, 7403, 4170) the rule changes
-#: no figure of the replay (README, Pipeline).
+#: ``vibrack.pipeline.looks``) must follow the rack's motion: within this (deg) of the
+#: angle the camera's last two answers predict at their rate, when both are less than
+#: JUMP_MEMORY_S old.  A mirrored look can put one edge on the wrong rod and fit one face
+#: within the jump allowance of the last answer but far from where the rack is turning.
 MAX_LOOK_OFF_MOTION_DEG = 8.0
 #: ... checked only while the last two answers say the rack is turning at least this
-#: fast (deg/s): a rate from two answers 0.5 s apart is known to a few deg/s only (4170,
-#: run 2, a rack held end-on at 83 deg: answers 1-3 deg apart gave "rates" of 3-5
-#: deg/s, and two right further looks 1.5 s on were 8-12 deg from that prediction);
-#: at 9625 it turned at 12 deg/s
+#: fast (deg/s): a rate from two answers 0.5 s apart is known to a few deg/s only (a
+#: rack held still reads as turning at 3-5 deg/s)
 MIN_TURN_RATE_FOR_LOOK_CHECK_DEG_S = 8.0
 
 
@@ -150,10 +131,10 @@ class FrameGates:
 
         ``clean_after_outliers`` (the fit left points out and the rest fit as usual) is
         set on the error when the jump is at most CLEAN_JUMP_MAX_EXTRA_DEG beyond the
-        allowance: the last answer may be the wrong one (seed 6868, run 1, 38.5 s: a rack
-        with 8 of 10 junctions hidden answered 8 deg off, and the next frame, 0.3 deg off
-        once two hidden points were left out, was refused as a jump from it).  ``basis``:
-        what the message says the answer rests on."""
+        allowance: the last answer may be the wrong one (a rack mostly hidden answered
+        off, then a clean frame refused as a jump from it:
+        tests/geometry/test_end_on_jumps.py).  ``basis``: what the message says the
+        answer rests on."""
         if self.last is None or obs.t is None or self.last_t is None:
             return
         dt = obs.t - self.last_t
@@ -238,10 +219,8 @@ class FrameGates:
         ``outliers.MIN_CUBOID_INLIERS``) and no single point whose removal alone cleans
         the fit (``outliers.fit_level_without_one``): its far-off points cannot be told
         from the rest.  Such frames are racks mostly hidden, their hidden points left out
-        by the visibility stage (seed 3614, 52.5 s: four points, two of them 18 px off, a fit
-        leaving 7 px RMS answered 7.6 deg off; README, Pipeline).  Refusing only fits
-        over 1.5 x or 3 x the doubt threshold was tried on six caches: nearly the same
-        figures at 1.5 x, the 7.6 deg frame answered at 3 x."""
+        by the visibility stage: four points, two of them far off, fit at a wrong angle
+        as readily as at the right one (docs/experiments/solver-rules.md)."""
         if obs.visible[2:].sum() <= MIN_CUBOID_INLIERS:
             raise GeometryDegenerate(
                 "inconsistent_keypoints",

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -83,6 +83,173 @@ class LeastSquaresResult:
     iterations: int
 
 
+def loss_rows(r: np.ndarray, loss: Loss) -> tuple[np.ndarray, np.ndarray]:
+    """(IRLS weights (b, M), robust costs (b,)) of b residual rows r (b, M) under ``loss``."""
+    if isinstance(loss, CauchyLoss):
+        if r.shape[1] % 2:
+            raise ValueError(f"CauchyLoss needs (x, y) residual pairs, got {r.shape[1]} residuals")
+        c2 = loss.scale_px**2
+        e2 = r[:, 0::2] ** 2 + r[:, 1::2] ** 2
+        return np.repeat(1.0 / (1.0 + e2 / c2), 2, axis=1), c2 * np.log1p(e2 / c2).sum(axis=1)
+    w = huber_weights(r, loss)
+    return w, (w * r * r).sum(axis=1)
+
+
+def loss_costs(r: np.ndarray, loss: Loss) -> np.ndarray:
+    """The robust costs (b,) of residual rows r (b, M) under ``loss`` (as ``loss_rows``)."""
+    if isinstance(loss, CauchyLoss):
+        c2 = loss.scale_px**2
+        return c2 * np.log1p((r[:, 0::2] ** 2 + r[:, 1::2] ** 2) / c2).sum(axis=1)
+    return loss_rows(r, loss)[1]
+
+
+class BatchProblem(Protocol):
+    """B least-squares problems of the same shape (M residuals, P parameters), each with
+    its own state, solved side by side by :func:`levenberg_marquardt_batch`."""
+
+    def evaluate(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r (b, M), J (b, M, P)) at the current states of problems ``idx`` (b,)."""
+
+    def propose(self, idx: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """r (b, M) at each problem's state moved by dx (b, P); kept as its candidate."""
+
+    def accept(self, idx: np.ndarray) -> None:
+        """The candidates of problems ``idx`` become their states."""
+
+
+class BatchResult(NamedTuple):
+    """What :func:`levenberg_marquardt_batch` ends with: residuals (B, M) and Jacobians
+    (B, M, P) at each problem's final state, and the iterations each ran (B,)."""
+
+    residuals: np.ndarray
+    jacobians: np.ndarray
+    iterations: np.ndarray
+
+
+def _solve_damped(A: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(dx (b, P, 1) = -A^-1 g, solved (b,) bool) for stacks A (b, P, P), g (b, P, 1)."""
+    try:
+        if len(A) == 1:  # NumPy's stacked solve costs more per call than one 2-D solve
+            return -np.linalg.solve(A[0], g[0])[None], None
+        return -np.linalg.solve(A, g), None
+    except np.linalg.LinAlgError:  # one singular system: the others one at a time
+        dx, ok = np.zeros_like(g), np.ones(len(A), bool)
+        for i in range(len(A)):
+            try:
+                dx[i] = -np.linalg.solve(A[i], g[i])
+            except np.linalg.LinAlgError:
+                ok[i] = False
+        return dx, ok
+
+
+def levenberg_marquardt_batch(
+    problem: BatchProblem,
+    n_problems: int,
+    loss: Loss = None,
+    max_iter: int = 30,
+    rel_tol: float = 1e-4,
+    step_tol: float = 1e-8,
+    damping_tries: int = 10,
+) -> BatchResult:
+    """Minimise each problem's robust cost (``loss``; plain squares when None), every
+    problem on its own schedule but all in one set of array operations.
+
+    The one Levenberg-Marquardt of the project (Madsen, Nielsen & Tingleff 2004, sec. 3.2):
+    IRLS weights w from ``loss`` at the current residuals; the step solves (J^T W J + lam
+    diag(J^T W J)) dx = -J^T W r; a problem has converged when the decrease the local
+    quadratic model promises is below ``rel_tol`` of its cost or max |dx| < ``step_tol``;
+    otherwise the step is tried and kept if the cost does not rise (lam x 0.3), else lam
+    x 10 and up to ``damping_tries`` tries; a problem stops when it converged, no damping
+    gave a decrease, or an accepted step lowered its cost by less than ``rel_tol``.
+    Written for small problems (P <= 8, M <= 40) where NumPy's per-call cost dominates:
+    whole arrays where every problem takes part, index subsets only where some do not.
+    """
+    r, J = problem.evaluate(np.arange(n_problems))
+    r, J = np.array(r, float), np.array(J, float)
+    cost = loss_costs(r, loss)
+    eye = np.eye(J.shape[2])
+    lam = np.full(n_problems, 1e-4)
+    iterations = np.zeros(n_problems, int)
+    active = np.ones(n_problems, bool)
+    for it in range(1, max_iter + 1):
+        idx = np.flatnonzero(active)
+        if not idx.size:
+            break
+        iterations[idx] = it
+        rI, JI = (r, J) if idx.size == n_problems else (r[idx], J[idx])
+        w, _ = loss_rows(rI, loss)
+        JwT = (JI * w[..., None]).transpose(0, 2, 1)
+        jtj = JwT @ JI
+        g = JwT @ rI[..., None]  # (b, P, 1)
+        scaled = (np.einsum("bii->bi", jtj) + 1e-12)[..., None] * eye  # diag(J^T W J)
+        cost_i = cost[idx]
+        floor = rel_tol * np.maximum(cost_i, 1e-300)
+        accepted = np.zeros(idx.size, bool)
+        trying = np.ones(idx.size, bool)  # neither converged, accepted nor out of tries
+        cost_new = cost_i.copy()
+        for _ in range(damping_tries):
+            k = np.flatnonzero(trying)
+            if not k.size:
+                break
+            every = k.size == idx.size
+            jk, gk = (jtj, g) if every else (jtj[k], g[k])
+            lam_k = lam[idx[k]]
+            dx, solved = _solve_damped(
+                jk + lam_k[:, None, None] * (scaled if every else scaled[k]), gk
+            )
+            if solved is not None:  # a singular system: damp it more and try again
+                lam[idx[k[~solved]]] *= 10
+                k, dx, jk, gk = k[solved], dx[solved], jk[solved], gk[solved]
+            # the decrease the local quadratic model promises: when it is negligible
+            # the fit has converged, and testing the step would only cost evaluations
+            predicted = -(2.0 * (gk * dx).sum(axis=(1, 2)) + (dx * (jk @ dx)).sum(axis=(1, 2)))
+            done = (predicted <= floor[k]) | (np.abs(dx).max(axis=(1, 2)) < step_tol)
+            if done.any():
+                trying[k[done]] = False
+                k, dx = k[~done], dx[~done]
+                if not k.size:
+                    continue
+            c_new = loss_costs(problem.propose(idx[k], dx[..., 0]), loss)
+            ok = np.isfinite(c_new) & (c_new <= cost_i[k])
+            good = k[ok]
+            if good.size:
+                problem.accept(idx[good])
+                cost_new[good] = c_new[ok]
+                lam[idx[good]] = np.maximum(lam[idx[good]] * 0.3, 1e-10)
+                accepted[good] = True
+                trying[good] = False
+            if not ok.all():
+                lam[idx[k[~ok]]] *= 10
+        # a problem goes on only where a step was accepted (a converged one took none)
+        active[idx[~accepted]] = False
+        moved = idx[accepted]
+        if moved.size:
+            r[moved], J[moved] = problem.evaluate(moved)  # where the accepted steps went
+            small = cost[moved] - cost_new[accepted] <= floor[accepted]
+            active[moved[small]] = False
+            cost[moved] = cost_new[accepted]
+    return BatchResult(r, J, iterations)
+
+
+class _OneProblem:
+    """One problem with any state type, as a batch of one (``levenberg_marquardt``)."""
+
+    def __init__(self, evaluate, residual, plus, state0):
+        self._evaluate, self._residual, self._plus = evaluate, residual, plus
+        self.state, self._candidate = state0, None
+
+    def evaluate(self, idx):
+        r, J = self._evaluate(self.state)
+        return r[None], J[None]
+
+    def propose(self, idx, dx):
+        self._candidate = self._plus(self.state, dx[0])
+        return self._residual(self._candidate)[None]
+
+    def accept(self, idx):
+        self.state = self._candidate
+
+
 def levenberg_marquardt(
     evaluate: Callable[[Any], tuple[np.ndarray, np.ndarray]],
     residual: Callable[[Any], np.ndarray],
@@ -93,65 +260,27 @@ def levenberg_marquardt(
     rel_tol: float = 1e-4,
     step_tol: float = 1e-8,
 ) -> LeastSquaresResult:
-    """Minimise the robust cost of r(state) (``loss``; plain squares when None).
+    """Minimise the robust cost of r(state) (``loss``; plain squares when None): one
+    problem through :func:`levenberg_marquardt_batch`.
 
     Args:
         evaluate: state -> (r (M,), J (M, P)).
         residual: state -> r (M,), the cheap call used to test a step.
-        plus: (state, dx (P,)) -> new state.
+        plus: (state, dx (P,)) -> new state (a retraction: rotations on the manifold).
         state0: the start.
         loss: a Huber threshold in residual units, a CauchyLoss, or None.
         rel_tol: stop when the relative cost decrease falls below this.
         step_tol: stop when max |dx| falls below this.
     """
-    state = state0
-    r, J = evaluate(state)
-    lam = 1e-4
-    it = 0
-    cost = robust_cost(r, loss)
-    on_diagonal = np.diag_indices(J.shape[1])
-    for it in range(1, max_iter + 1):  # noqa: B007 - `it` is reported
-        w = robust_weights(r, loss)
-        Jw = J * w[:, None]
-        jtj = Jw.T @ J
-        g = Jw.T @ r
-        diag = jtj.diagonal() + 1e-12
-        accepted = converged = False
-        for _ in range(10):
-            damped = jtj.copy()  # jtj + lam diag(diag), the damping added in place
-            damped[on_diagonal] += lam * diag
-            try:
-                dx = -np.linalg.solve(damped, g)
-            except np.linalg.LinAlgError:
-                lam *= 10
-                continue
-            # the decrease the local quadratic model promises: when it is negligible
-            # the fit has converged, and testing the step would only cost evaluations
-            predicted = -(2.0 * g @ dx + dx @ jtj @ dx)
-            if predicted <= rel_tol * max(cost, 1e-300) or np.max(np.abs(dx)) < step_tol:
-                converged = True
-                break
-            cand = plus(state, dx)
-            rn = residual(cand)
-            cost_new = robust_cost(rn, loss)
-            if np.isfinite(cost_new) and cost_new <= cost:
-                state, accepted = cand, True
-                lam = max(lam * 0.3, 1e-10)
-                break
-            lam *= 10
-        if converged or not accepted:
-            break
-        r, J = evaluate(state)  # the residuals the accepted step was tested on
-        if cost - cost_new <= rel_tol * max(cost, 1e-300):
-            break
-        cost = cost_new
-    w = robust_weights(r, loss)
+    one = _OneProblem(evaluate, residual, plus, state0)
+    r, J, iterations = levenberg_marquardt_batch(one, 1, loss, max_iter, rel_tol, step_tol)
+    w, cost = loss_rows(r, loss)
     return LeastSquaresResult(
-        state=state,
-        cost=robust_cost(r, loss),
-        residuals=r,
-        jtj=(J * w[:, None]).T @ J,
-        iterations=it,
+        state=one.state,
+        cost=float(cost[0]),
+        residuals=r[0],
+        jtj=(J[0] * w[0][:, None]).T @ J[0],
+        iterations=int(iterations[0]),
     )
 
 

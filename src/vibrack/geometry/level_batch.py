@@ -6,10 +6,10 @@ array operations.
 A sequence's camera is re-solved by re-fitting every buffered frame at each candidate
 state (``restart.RestartCandidates``) and at each relinearisation
 (``SequenceSolver._relinearise``): up to a hundred independent 3-parameter fits in a
-row, where one fit's Python overhead (~0.5 ms) is most of its cost.  Here each problem
-runs the same Levenberg-Marquardt as ``least_squares.levenberg_marquardt`` (the same
-damping, acceptance and stopping rules, each problem on its own) with the Cauchy loss
-``sequence.FIT_LOSS``; the results agree with one fit at a time to rounding
+row, where one fit's Python overhead (~0.5 ms) is most of its cost.  Here the problems
+run through ``least_squares.levenberg_marquardt_batch``, the solver every fit uses, each
+on its own schedule, with the Cauchy loss ``sequence.FIT_LOSS``; the results agree with
+one fit at a time to rounding
 (tests/geometry/test_level_batch.py).
 
 Shapes: B problems; every problem carries all 10 keypoints (mount points 1-2, then the
@@ -25,12 +25,17 @@ from typing import NamedTuple
 import numpy as np
 
 from vibrack.geometry.camera import Intrinsics
-from vibrack.geometry.least_squares import CauchyLoss, LeastSquaresResult
+from vibrack.geometry.least_squares import (
+    CauchyLoss,
+    LeastSquaresResult,
+    levenberg_marquardt_batch,
+    loss_rows,
+)
 from vibrack.geometry.rack_pose import _BEHIND_CAMERA_PX, _MIN_DEPTH_M, RackPoseFit
 from vibrack.keypoints import RackObservation
 from vibrack.rack import RackDimensions
 
-#: as ``levenberg_marquardt``'s defaults (fit_level uses them)
+#: ``levenberg_marquardt``'s defaults (fit_level uses them)
 MAX_ITER = 30
 REL_TOL = 1e-4
 STEP_TOL = 1e-8
@@ -81,6 +86,19 @@ class _Batch:
         self.x0[:, 0] = np.deg2rad([s.theta0_deg for s in starts])
         t0 = np.stack([np.asarray(s.t0, float) for s in starts])
         self.x0[:, 1:] = np.einsum("bi,bik->bk", t0, self.T)
+        self.x = self.x0.copy()  # the states (theta rad, a m, b m), moved by the solver
+        self._candidate = np.empty_like(self.x)
+
+    # the least_squares.BatchProblem protocol
+    def evaluate(self, idx: np.ndarray):
+        return self.residuals(self.x[idx], idx)
+
+    def propose(self, idx: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        self._candidate[idx] = self.x[idx] + dx
+        return self.residuals(self._candidate[idx], idx, jacobian=False)[0]
+
+    def accept(self, idx: np.ndarray) -> None:
+        self.x[idx] = self._candidate[idx]
 
     def points(self, x: np.ndarray, idx: np.ndarray):
         """Camera-frame points (b, 10, 3) of problems ``idx`` at states x (b, 3), and
@@ -120,27 +138,6 @@ class _Batch:
         return r, J.reshape(len(idx), -1, 3)
 
 
-def _cauchy(r: np.ndarray, loss: CauchyLoss):
-    """(weights (b, M), costs (b,)) of residual rows r (b, M) under the Cauchy loss."""
-    c2 = loss.scale_px**2
-    e2 = r[:, 0::2] ** 2 + r[:, 1::2] ** 2
-    return np.repeat(1.0 / (1.0 + e2 / c2), 2, axis=1), c2 * np.sum(np.log1p(e2 / c2), axis=1)
-
-
-def _solve(A: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(dx (b, 3) = -A^-1 g, solved (b,) bool) for a stack of 3 x 3 systems."""
-    try:
-        return -np.linalg.solve(A, g[..., None])[..., 0], np.ones(len(A), bool)
-    except np.linalg.LinAlgError:  # one singular system: the others one at a time
-        dx, ok = np.zeros_like(g), np.ones(len(A), bool)
-        for i in range(len(A)):
-            try:
-                dx[i] = -np.linalg.solve(A[i], g[i])
-            except np.linalg.LinAlgError:
-                ok[i] = False
-        return dx, ok
-
-
 def fit_level_batch(
     starts: list[LevelStart], dims: RackDimensions, loss: CauchyLoss
 ) -> list[RackPoseFit]:
@@ -158,86 +155,26 @@ def level_costs(starts: list[LevelStart], dims: RackDimensions, loss: CauchyLoss
     if not starts:
         return np.zeros(0)
     _, _, r, _, _ = _levenberg_marquardt(starts, dims, loss)
-    return _cauchy(r, loss)[1]
+    return loss_rows(r, loss)[1]
 
 
 def _levenberg_marquardt(starts: list[LevelStart], dims: RackDimensions, loss: CauchyLoss):
     """The batch's fits: (problems, states (B, 3), residuals (B, 20), J (B, 20, 3),
-    iterations (B,)), each problem run as ``levenberg_marquardt`` runs one."""
+    iterations (B,)), through ``least_squares.levenberg_marquardt_batch``."""
     if not isinstance(loss, CauchyLoss):
         raise TypeError("fit_level_batch runs the Cauchy loss only (sequence.FIT_LOSS)")
     P = _Batch(starts, dims)
-    B = len(starts)
-    everyone = np.arange(B)
-    x = P.x0.copy()
-    r, J = P.residuals(x, everyone)
-    _, cost = _cauchy(r, loss)
-    lam = np.full(B, 1e-4)
-    iterations = np.zeros(B, int)
-    active = np.ones(B, bool)
-    for it in range(1, MAX_ITER + 1):
-        idx = np.flatnonzero(active)
-        if not len(idx):
-            break
-        iterations[idx] = it
-        w, _ = _cauchy(r[idx], loss)
-        Jw = J[idx] * w[..., None]
-        jtj = np.einsum("bmi,bmj->bij", Jw, J[idx])
-        g = np.einsum("bmi,bm->bi", Jw, r[idx])
-        diag = np.einsum("bii->bi", jtj) + 1e-12
-        accepted = np.zeros(len(idx), bool)
-        converged = np.zeros(len(idx), bool)
-        trying = np.ones(len(idx), bool)
-        cost_new = np.full(len(idx), np.nan)
-        for _ in range(DAMPING_TRIES):
-            k = np.flatnonzero(trying)
-            if not len(k):
-                break
-            damped = jtj[k].copy()
-            damped[:, [0, 1, 2], [0, 1, 2]] += lam[idx[k], None] * diag[k]
-            dx, solved = _solve(damped, g[k])
-            lam[idx[k[~solved]]] *= 10  # singular: damp more and try again
-            k, dx = k[solved], dx[solved]
-            predicted = -(
-                2.0 * np.sum(g[k] * dx, axis=1) + np.einsum("bi,bij,bj->b", dx, jtj[k], dx)
-            )
-            done = (predicted <= REL_TOL * np.maximum(cost[idx[k]], 1e-300)) | (
-                np.max(np.abs(dx), axis=1) < STEP_TOL
-            )
-            converged[k[done]] = True
-            trying[k[done]] = False
-            k, dx = k[~done], dx[~done]
-            if not len(k):
-                continue
-            cand = x[idx[k]] + dx
-            rn, _ = P.residuals(cand, idx[k], jacobian=False)
-            _, c_new = _cauchy(rn, loss)
-            ok = np.isfinite(c_new) & (c_new <= cost[idx[k]])
-            good = k[ok]
-            x[idx[good]] = cand[ok]
-            cost_new[good] = c_new[ok]
-            lam[idx[good]] = np.maximum(lam[idx[good]] * 0.3, 1e-10)
-            accepted[good] = True
-            trying[good] = False
-            lam[idx[k[~ok]]] *= 10
-        # stop where the step converged or no damping gave a decrease
-        active[idx[converged | ~accepted]] = False
-        moved = idx[accepted & ~converged]
-        if len(moved):
-            r[moved], J[moved] = P.residuals(x[moved], moved)
-            small = cost[moved] - cost_new[accepted & ~converged] <= REL_TOL * np.maximum(
-                cost[moved], 1e-300
-            )
-            active[moved[small]] = False
-            cost[moved] = cost_new[accepted & ~converged]
-    return P, x, r, J, iterations
+    r, J, iterations = levenberg_marquardt_batch(
+        P, len(starts), loss, MAX_ITER, REL_TOL, STEP_TOL, DAMPING_TRIES
+    )
+    return P, P.x, r, J, iterations
 
 
 def _fit(P: _Batch, i: int, x, r_full, J_full, iterations: int, loss) -> RackPoseFit:
     """Problem i's RackPoseFit as fit_level returns it (its residuals of seen points)."""
     rows = np.repeat(P.seen[i], 2)
     r, J = r_full[rows], J_full[rows]
-    w, cost = _cauchy(r[None], loss)
+    w, cost = loss_rows(r[None], loss)
     jtj = (J * w[0][:, None]).T @ J
     lsq = LeastSquaresResult(state=x.copy(), cost=float(cost[0]), residuals=r, jtj=jtj,
                              iterations=iterations)  # fmt: skip

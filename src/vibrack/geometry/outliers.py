@@ -51,10 +51,9 @@ FACES = (
 #: residual cap of the score that compares fits over different point sets (pixels):
 #: a truncated quadratic over every point, so leaving a point out is not free, but a
 #: point costs no more than this however far off it is.  Twice the fit's Cauchy scale:
-#: at 12 px four hidden junctions 4-14 px off scored better spread over all ten points
-#: (3.5-4.3 deg off) than left out (the other six at 0.7 px, 0.4 deg off; seed 2718,
-#: 29 s); over six cached seeds 3-4 px gave the same answers elsewhere, and 2 px lost
-#: that frame again
+#: with a cap as wide as 12 px, four hidden junctions 4-14 px off scored better spread
+#: over all ten points than left out; 3-4 px keep the choice honest, 2 px start to score
+#: a clean fit's own noise as outliers (docs/experiments/solver-rules.md)
 SCORE_CAP_PX = 3.0
 #: leaving points out must cut the score to this share of the all-points fit's
 MAX_SCORE_RATIO = 0.8
@@ -90,8 +89,8 @@ def _drop_outliers(obs, dims, cam, mount_R, d, fit, loss) -> tuple[RackPoseFit, 
 
     The first round drops every far-off point at once: the hypothesis fit left them out
     (a face), so their residuals are honest; dropped one at a time, the refit takes the
-    others back in and spreads their error again (seed 2718 at 29 s with the fine
-    refiner: a hidden face 4-13 px off, the face fit 0.5 deg off, one-at-a-time 3.3)."""
+    others back in and spreads their error again (a hidden face 4-13 px off: the face's
+    fit 0.5 deg off, one point at a time 3.3 deg: tests/geometry/test_outliers.py)."""
     proj = RackProjector(dims, obs.xy, obs.confidence, cam.principal_point)
     visible = np.flatnonzero(obs.visible)
     drop: list[int] = []

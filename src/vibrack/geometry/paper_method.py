@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vibrack.angles import signed_angle_about_deg, wrap_rack_angle_deg
 from vibrack.errors import GeometryDegenerate
-from vibrack.geometry.angles import signed_angle_about_deg, wrap_rack_angle_deg
 from vibrack.geometry.camera import Intrinsics, orient_direction
 from vibrack.geometry.homogeneous import intersect, line_through
 from vibrack.geometry.intrinsics import altitude_foot, focal_squared_paper, orthocentre

@@ -71,10 +71,9 @@ ARM_PLANE_PRIOR_SIGMA_M = 2.0
 #: robust loss of the fused fits, per keypoint.  The shipped detector's errors are
 #: heavy-tailed: median 0.8-1.0 px on visible keypoints, 3-4 px (p90 9-15) on the ~18 %
 #: hidden behind the rack's own rods or a passer-by, with no lower confidence to tell
-#: them apart (seeds 2024, 4242, 5151, 9001).  Huber at 1.5 px (against 3 px: mean
-#: error 0.57 -> 0.50 deg on seed 2024) still lets four hidden points 4-6 px off pull a
-#: held rack 3.5 deg (seed 2718, 29 s); Cauchy at the same scale gives them less say the
-#: further off they are (README, Pipeline: Cauchy loss).
+#: them apart.  Huber's influence stays constant beyond its threshold, so four hidden
+#: points 4-6 px off still pull a held rack degrees; Cauchy at the same scale gives them
+#: less say the further off they are (docs/experiments/solver-rules.md: Cauchy loss).
 FIT_LOSS = CauchyLoss(1.5)
 #: buffer sizes at which all buffered frames are relinearised: every frame up to 8
 #: (the first frames decide f; at the home pose f and theta are coupled and one frame
@@ -301,9 +300,9 @@ class SequenceSolver(FrameGates, RestartCandidates, Relinearisation, StartUpRevi
         if best.rms_px >= GOOD_RMS_PX:
             # neither the previous answer nor the frame's own VPs explain it: a rack with
             # too few seen points for VPs, far from the last answer, can sit in a wrong
-            # minimum (seed 4153, run 3's first frame, three points seen, revised from
-            # the answer 31 deg away at start-up's end: 41 deg off at 19 px RMS; from the
-            # bracket 0.1 deg off at 0.3 px).  Only frames fitted this poorly pay for it.
+            # minimum (tests/geometry/test_start_up.py: three points seen, started from an
+            # answer 31 deg away, it fitted 41 deg off at 19 px RMS; from the bracket
+            # 0.1 deg off at 0.3 px).  Only frames fitted this poorly pay for it.
             bracket = [(th, None) for th in BRACKET_DEG if (th, None) not in starts]
             best = self._best_of(obs, proj, cam, Rb, bracket, best)
         return best

@@ -19,8 +19,8 @@ from collections.abc import Iterable, Iterator
 
 import numpy as np
 
+from vibrack.angles import wrap_rack_angle_deg
 from vibrack.errors import GeometryDegenerate, VibrackError
-from vibrack.geometry.angles import wrap_rack_angle_deg
 from vibrack.geometry.camera import CameraPlacement, Intrinsics
 from vibrack.geometry.homogeneous import VanishingPointFit
 from vibrack.geometry.paper_method import solve_paper

@@ -6,8 +6,8 @@ answered with the camera as the frames so far have it, and a frame cannot be tol
 from a poor camera, so its far-off keypoints cannot be left out.  A camera that starts
 with the rack half hidden (the rack at its home pose behind its own rods, a passer-by
 in front) is found from frames whose hidden junctions are 5-23 px off, and those frames
-are answered 5-15 deg off (fresh seeds 3345 run 2 at 0.5 s: 15.1 deg; 5567 run 1 at
-0-1.5 s: 2.9-8.4 deg).  Once eight frames have been fused the camera is good enough:
+are answered 5-15 deg off (tests/test_start_up_hold.py).  Once eight frames have been
+fused the camera is good enough:
 the same frames answered again at it, far-off points left out as for any later frame,
 come out 0.1-1.4 deg off.
 
@@ -20,14 +20,12 @@ those frames and gives the revised answers; a live caller keeps the first ones.
 
 A camera's first frame may have too few sure points to find a camera from (the mount
 points and two vanishing-point groups are needed), and is then solved with the points
-the visibility stage called hidden taken as guesses (``vibrack.looks``).  Its revision
+the visibility stage called hidden taken as guesses (``vibrack.pipeline.looks``).  Its revision
 leaves those out again: it is answered from its sure points, as a later frame would be,
-and from the guesses only where ``vibrack.looks``' last resort would take them (the sure
+and from the guesses only where ``vibrack.pipeline.looks``' last resort would take them (the sure
 points refused as ``inconsistent_keypoints``, at most ``outliers.MAX_OUTLIERS``
-guessed).  Fresh seed 7747, run 1 (float pose model): a camera whose first frame had
-three sure points, one of them 44 px off, and seven guessed, was answered 18 deg off
-and, revised from the same guesses, 36 deg off; its sure points alone do not fit the
-known camera, so it is refused now.
+guessed): a first frame with three sure points, one of them far off, and seven guessed
+is refused rather than revised from the same guesses (tests/geometry/test_start_up.py).
 
 A mixin of :class:`~vibrack.geometry.sequence.SequenceSolver` (it uses ``camera_known``,
 ``_solve_local``, the outlier refit and the gates).
@@ -88,7 +86,7 @@ class StartUpRevisions:
         (it was fused when it came) and without the jump gate (its neighbours are being
         answered again too).  A frame the camera was found with guessed points
         (``RackObservation.guessed``) is answered as a later frame would be: from its
-        sure points, and from the guesses only as ``vibrack.looks``' last resort (the
+        sure points, and from the guesses only as ``vibrack.pipeline.looks``' last resort (the
         sure points refused as ``inconsistent_keypoints``, at most MAX_OUTLIERS
         guessed); see the module text.
 

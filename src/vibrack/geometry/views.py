@@ -17,19 +17,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from vibrack.geometry.angles import wrap_rack_angle_deg
+from vibrack.angles import wrap_rack_angle_deg
 from vibrack.geometry.rack_pose import RackPoseFit
 
 #: once the camera is known, a view (the rack within SAME_VIEW_DEG of theta and
 #: SAME_VIEW_M of its origin where the view's first answer had it) is fused at most
 #: SAME_VIEW_MAX_FUSED times; later frames of it are answered, not fused.  A rack at rest
-#: is seen again with the same detection errors, not new evidence.  Fresh seed 2486, run 0
-#: (8-bit pose model): a hold at 57.3 deg from 11.5 s (the camera's 24th frame) drifted
-#: 0.7 -> 1.6 deg off over 16 s as its frames were fused one by one (0.6-0.7 deg with the
-#: rule: tests/geometry/test_same_view.py).  Fused once per view, a synthetic camera with
-#: independent noise was left too weak to find a hidden face's points (test_outliers.py,
-#: 7.4 deg off); twice, it does.  On ten caches (README, Pipeline): the worst hold 1.56 ->
-#: 0.85 deg, holds better on six and worse on three (by at most 0.05 deg)
+#: is seen again with the same detection errors, not new evidence: fused frame after
+#: frame, a hold's bias is counted as if it were many independent measurements and the
+#: camera drifts toward it (tests/geometry/test_same_view.py).  Fused once per view, a
+#: synthetic camera with independent noise was left too weak to find a hidden face's
+#: points (test_outliers.py); twice, it does (docs/experiments/solver-rules.md)
 SAME_VIEW_DEG = 1.0
 SAME_VIEW_M = 0.05
 SAME_VIEW_MAX_FUSED = 2

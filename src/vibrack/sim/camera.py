@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from vibrack.geometry.camera import Intrinsics
+from vibrack.camera import Intrinsics
 
 _FLIP = np.diag([1.0, -1.0, -1.0])
 

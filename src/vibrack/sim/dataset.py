@@ -1,10 +1,10 @@
 """``vibrack simulate``: run episodes and write a labelled data set with ground truth.
 
-Writes (see the README's simulator section)::
+Writes (docs/simulator.md lists every field)::
 
     DIR/data.yaml, DIR/images/{train,val}/*.jpg, DIR/labels/{train,val}/*.txt,
     DIR/annotations.json (COCO keypoints), DIR/ground_truth.jsonl,
-    DIR/video.mp4 (with --video), DIR/contact_sheet.png (with --contact-sheet),
+    DIR/video.mp4 (with --video),
     DIR/scenario.yaml (the settings used, for provenance)
 
 Split: with several sequences the last ``val_fraction`` of them are validation
@@ -19,17 +19,13 @@ import math
 from pathlib import Path
 
 import cv2
-import numpy as np
 import yaml
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from vibrack.datasets.coco import CocoWriter
 from vibrack.datasets.yolo import label_line, write_data_yaml
-from vibrack.draw import RackAnnotator, contact_sheet
 from vibrack.sim.episode import Episode, SimFrame
 from vibrack.sim.scenario import Scenario
-
-CONTACT_SHEET_FRAMES = 16
 
 
 def split_of(scenario: Scenario, sequence: int, frame: int) -> str:
@@ -68,9 +64,7 @@ def ground_truth_record(fr: SimFrame, image_rel: str, split: str) -> dict:
     }
 
 
-def simulate(
-    scenario: Scenario, out: Path, video: bool = False, sheet: bool = False, quiet: bool = False
-) -> dict:
+def simulate(scenario: Scenario, out: Path, video: bool = False, quiet: bool = False) -> dict:
     """Run ``scenario.sequences`` episodes of ``scenario.frames`` frames into ``out``.
 
     Returns a summary: frames per split, labelled racks, seconds, frames per second.
@@ -85,10 +79,7 @@ def simulate(
         yaml.safe_dump(scenario.model_dump(mode="json"), sort_keys=False)
     )
     coco = CocoWriter()
-    annot = RackAnnotator()
     total = scenario.sequences * scenario.frames
-    sheet_at = set(np.linspace(0, total - 1, CONTACT_SHEET_FRAMES).round().astype(int).tolist())
-    sheet_images: list[np.ndarray] = []
     counts = {"train": 0, "val": 0, "racks": 0}
     writer = None
     t0 = time.perf_counter()
@@ -127,11 +118,6 @@ def simulate(
                                 (W, H),
                             )
                         writer.write(bgr)
-                    if sheet and n in sheet_at:
-                        text = f"{fr.sequence} t={fr.t_s:.1f}s {fr.phase} theta={fr.angle_deg:.1f}"
-                        sheet_images.append(
-                            annot.annotate(bgr, lab.keypoints_2d, lab.box_xyxy, text)
-                        )
                     n += 1
                     progress.advance(task)
             finally:
@@ -140,8 +126,6 @@ def simulate(
         writer.release()
     coco.write(out / "annotations.json")
     write_data_yaml(out)
-    if sheet and sheet_images:
-        cv2.imwrite(str(out / "contact_sheet.png"), contact_sheet(sheet_images))
     seconds = time.perf_counter() - t0
     return {
         **counts,

@@ -37,7 +37,7 @@ except (ImportError, AttributeError, OSError) as err:  # a GL backend that canno
     ) from None
 import numpy as np  # noqa: E402
 
-from vibrack.geometry.angles import wrap_rack_angle_deg  # noqa: E402
+from vibrack.angles import wrap_rack_angle_deg  # noqa: E402
 from vibrack.sim.camera import CameraPose, camera_pose  # noqa: E402
 from vibrack.sim.controller import CycleTrajectory, JointPID, plan_block  # noqa: E402
 from vibrack.sim.kinematics import JOINTS, Arm, pin_height_for_tip  # noqa: E402

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vibrack.angles import wrap_rack_angle_deg
 from vibrack.errors import VibrackError
-from vibrack.geometry.angles import wrap_rack_angle_deg
 from vibrack.sim.model import BOOM_FOOT_X_M, BOOM_FOOT_Z_M, RACK_DROP_M, UPPER_Z_M
 
 JOINTS = ("swing", "boom_pitch", "stick_pitch", "mount_pitch", "rack_rotate")

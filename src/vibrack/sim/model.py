@@ -15,7 +15,7 @@ from string import Template
 
 import numpy as np
 
-from vibrack.geometry.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
+from vibrack.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
 from vibrack.rack import EDGES_A, EDGES_B, EDGES_C, RackDimensions
 from vibrack.sim.scenario import Scenario
 

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
-from vibrack.geometry.angles import wrap_rack_angle_deg
+from vibrack.angles import wrap_rack_angle_deg
 from vibrack.sim.scenario import SensorNoise
 
 FIX_RTK, FIX_FLOAT = 4, 5

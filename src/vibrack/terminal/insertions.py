@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vibrack.geometry.angles import circular_mean_rack_angle_deg
+from vibrack.angles import circular_mean_rack_angle_deg
 
 
 @dataclass

@@ -16,8 +16,8 @@ import time
 
 import cv2
 
+from vibrack.pipeline.sources import Frame
 from vibrack.sim.operated import CommandRejected, operate
-from vibrack.sources import Frame
 
 log = logging.getLogger(__name__)
 CAMERA_SIDE_PX = 480

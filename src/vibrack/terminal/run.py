@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vibrack.pipeline import AnglePipeline
-from vibrack.sources import Frame
+from vibrack.pipeline.sources import Frame
 from vibrack.terminal.insertions import InsertionDetector
 from vibrack.terminal.outbox import Outbox
 from vibrack.terminal.rods import MachineGeometry, place_rods, rod_depth_m

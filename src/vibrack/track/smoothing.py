@@ -16,7 +16,7 @@ A frame without an angle (refused, or no rack) gets the filter's last value carr
 only while that is still good: within MAX_CARRY_S of the last measured frame and while
 the rack's filtered speed times that age stays within MAX_CARRY_DRIFT_DEG.  In a turn
 the carried value goes stale at the rotator's speed (12 deg/s: 13.6 deg off 1 s after
-the last answer, fresh seed 7403: README, Pipeline) and the rods would be placed with
+the last answer: docs/experiments/solver-rules.md) and the rods would be placed with
 it, so there the frame has no filtered angle either (None).
 Convention: angles in degrees, outputs in (-90, 90], times in seconds.
 """
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vibrack.geometry.angles import circular_mean_rack_angle_deg, wrap_rack_angle_deg
+from vibrack.angles import circular_mean_rack_angle_deg, wrap_rack_angle_deg
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Frames for the pipeline: sampled at the site rate, and detected a frame ahead.
+"""Detection a frame ahead: each frame's detection runs while the caller solves the last.
 
 The detector (ONNX Runtime, which lets go of Python's lock while it runs) and the fused
 solver (NumPy on small arrays, which mostly holds it) take turns on a frame: alone,
@@ -7,8 +7,7 @@ detection in a worker thread while the caller handles the frame before it, so th
 overlap.  With the shipped detector the worker runs its first stage only, the pose
 model (``looks.DetectorKeypoints.locate``: the stage the track depends on), and the
 caller refines the keypoints (``finish``) and solves: about even halves of a frame's
-work, where the whole detection in the worker left the caller idle half the time
-(stop 26; README, Pipeline: Run-time modes).  The frames are still located one at a
+work (docs/experiments/run-time-modes.md).  The frames are still located one at a
 time and in order, so the track (and with it every crop) is what it would be without
 the worker; a refused frame's further looks use the track as its own detection left it
 (``looks.DetectorKeypoints`` keeps it in ``Frame.meta``), so the estimates are the same
@@ -21,27 +20,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 
-import numpy as np
-
-from vibrack.sources import Frame
-
-#: a tolerance (s) on frame times against the site rate's ticks
-TICK_TOLERANCE_S = 1e-9
-
-
-def at_site_rate(frames: Iterable[Frame], site_fps: float | None) -> Iterator[Frame]:
-    """The frames a camera sampled at ``site_fps`` would keep: the first frame at or after
-    each tick k / site_fps (all frames when ``site_fps`` is None or 0)."""
-    next_tick = None
-    for frame in frames:
-        if site_fps:
-            if next_tick is None:
-                next_tick = np.ceil(frame.t_s * site_fps - TICK_TOLERANCE_S) / site_fps
-            if frame.t_s + TICK_TOLERANCE_S < next_tick:
-                continue
-            while next_tick <= frame.t_s + TICK_TOLERANCE_S:
-                next_tick += 1.0 / site_fps
-        yield frame
+from vibrack.pipeline.sources import Frame
 
 
 def detected_ahead(

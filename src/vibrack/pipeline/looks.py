@@ -1,6 +1,6 @@
 """Looking at a frame again: the detector's keypoints for the pipeline, and the further
-looks at a frame the geometry refused (mirrored, then other crops; README: Pipeline,
-Second look).
+looks at a frame the geometry refused (mirrored, then other crops;
+docs/experiments/solver-rules.md, Further looks).
 
 ``DetectorKeypoints`` turns a (tracked, refined) detector into the pipeline's keypoint
 function ``frame -> (keypoints (10, 3) image px, box xyxy, racks in view, mode)`` with
@@ -19,12 +19,12 @@ from vibrack.datasets.crops import CROP_SCALE
 from vibrack.geometry import AngleEstimator, AngleResult
 from vibrack.geometry.outliers import MAX_OUTLIERS
 from vibrack.keypoints import RackObservation
-from vibrack.sources import Frame
+from vibrack.pipeline.sources import Frame
 
 #: crop scales of the further looks at a refused frame (``DetectorKeypoints.looks_again``):
 #: the training crops' extremes.  Seen end-on (|theta| > 80 deg) the pose model's points
 #: at the tracker's middle crop (1.4) are sometimes pulled onto the wrong rods where a
-#: tighter or looser crop of the same frame places them (README: Pipeline, Second look).
+#: tighter or looser crop of the same frame places them (docs/experiments/solver-rules.md).
 RECROP_SCALES = CROP_SCALE
 
 #: where ``DetectorKeypoints.locate`` keeps a frame's track state in ``Frame.meta``
@@ -125,7 +125,7 @@ def keypoint_weights(kp: np.ndarray, min_conf: float = MIN_KEYPOINT_CONF) -> np.
 #: the weight of a point the detector placed but is not sure it sees (the visibility
 #: stage called it hidden: a guess), where guesses are taken (``guessed_point_weights``):
 #: as the pose model's own confidence in it would have it (0.91-1.0 on the fixed frames
-#: of seed 4242; 0.35 instead refused more of seed 1593's end-on frames: README, Pipeline)
+#: of tests/detect/test_visibility.py; 0.35 instead refused more end-on frames)
 GUESSED_POINT_WEIGHT = 1.0
 #: a point below this confidence was not placed at all (the visibility stage leaves a
 #: point it calls hidden at least refine.MIN_CONFIDENCE x visibility.MIN_VISIBLE_PROB)
@@ -150,8 +150,8 @@ def guessed_point_weights(kp: np.ndarray, min_conf: float = MIN_KEYPOINT_CONF) -
 #: refusals a further look at the frame may undo: keypoints no rigid rack explains, or
 #: that jump (the pose model pulled cuboid points onto the wrong rods), or too few sure
 #: points of a rack that was found (a look through a crop closer to it may be surer: a
-#: camera's first frame is looked at whole); not a missing rack.  Measured in the README
-#: (Pipeline, Second look).
+#: camera's first frame is looked at whole); not a missing rack.  Measured in
+#: docs/experiments/solver-rules.md (Further looks).
 SECOND_LOOK_REASONS = frozenset({"inconsistent_keypoints", "implausible_jump", "missing_keypoints"})
 #: refusals that get the looks after the mirrored one (once the camera is known)
 MORE_LOOKS_REASONS = frozenset({"inconsistent_keypoints", "missing_keypoints"})
@@ -229,7 +229,7 @@ def solve_with_second_look(
     looked_at = False
     # Only the first further look (the mirrored one) is tried before the camera is known
     # (the gates cannot tell a bad look from a poor camera) and for a jump (a rack hidden
-    # on both sides, whose guessed points another crop guesses again): README, Second look
+    # on both sides, whose guessed points another crop guesses again)
     more = estimator.camera_known(sequence) and result.reason in MORE_LOOKS_REASONS
     tries = None if more else 1
     for looked in islice(_looks_again(keypoints_from, frame), tries):
@@ -248,9 +248,9 @@ def solve_with_second_look(
         # hidden for the outlier step to leave them all out again, so the frame is
         # solved from every point.  Seen end-on the visibility stage calls the far
         # face's junctions hidden behind the near rods, and the seen rest cannot show
-        # which of them the pose model pulled onto the wrong rod (seed 1593, 10-17 s);
-        # with more called hidden the guesses answered racks mostly hidden many degrees
-        # off (6925, 4711): README, Pipeline
+        # which of them the pose model pulled onto the wrong rod; with more called hidden
+        # the guesses answered racks mostly hidden many degrees off
+        # (docs/experiments/solver-rules.md: hidden junctions)
         guessed = solve(kp, guesses=True)
         if guessed.ok:
             guessed.extra["guessed_points"] = guesses

@@ -22,9 +22,8 @@ import cv2
 import numpy as np
 from rich.progress import Progress
 
+from vibrack.camera import CameraPlacement
 from vibrack.detect.runtime import rack_detector
-from vibrack.draw import RackAnnotator
-from vibrack.geometry.camera import CameraPlacement
 from vibrack.pipeline import (
     AnglePipeline,
     FrameEstimate,
@@ -32,8 +31,9 @@ from vibrack.pipeline import (
     per_second,
     run_pipeline,
 )
+from vibrack.pipeline.sources import open_source
 from vibrack.rack import EDGE_GROUPS
-from vibrack.sources import open_source
+from vibrack.viz.draw import RackAnnotator
 
 VP_COLOURS = {"B": (60, 60, 255), "A": (60, 200, 60), "C": (255, 120, 40)}
 

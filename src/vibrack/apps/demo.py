@@ -32,7 +32,7 @@ MANUAL_MEAN_ERROR_DEG = 8.32  # people guessing from the cab camera, Table 4
 
 
 def _clip_writer(path: Path, fps: float):
-    from vibrack.draw import RackAnnotator
+    from vibrack.viz.draw import RackAnnotator
 
     state = {"writer": None}
     annotator = RackAnnotator()

@@ -18,9 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vibrack.ahead import at_site_rate, detected_ahead
 from vibrack.geometry import AngleEstimator, AngleResult, CameraPlacement
-from vibrack.looks import (
+from vibrack.pipeline.looks import (
     MIN_KEYPOINT_CONF,
     MORE_LOOKS_REASONS,
     RECROP_SCALES,
@@ -32,7 +31,9 @@ from vibrack.looks import (
     keypoint_weights,
     solve_with_second_look,
 )
-from vibrack.sources import Frame
+from vibrack.pipeline.prefetch import detected_ahead
+from vibrack.pipeline.sampling import at_site_rate
+from vibrack.pipeline.sources import Frame
 from vibrack.track import FILTERS, per_second_mean, subsample_to_fps
 
 
@@ -239,11 +240,11 @@ def run_pipeline(
     frame order once final (a camera's start-up frames after a delay, ``StartUpHold``).
 
     ``detect_ahead``: each frame is detected in a worker thread while the one before it
-    is solved (``vibrack.ahead``); with the shipped detector (``DetectorKeypoints``)
+    is solved (``vibrack.pipeline.prefetch``); with the shipped detector (``DetectorKeypoints``)
     the worker runs the pose model only (``locate``) and this thread refines its
     keypoints (``finish``) and solves, a core each.  The estimates are the same as
-    without (tested), the frames per second higher on two cores (README, Pipeline:
-    speed)."""
+    without (tested), the frames per second higher on two cores
+    (docs/experiments/run-time-modes.md)."""
     sampled = at_site_rate(frames, site_fps)
     keypoints_from = pipeline.keypoints_from
     if detect_ahead and isinstance(keypoints_from, DetectorKeypoints):

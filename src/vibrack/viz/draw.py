@@ -83,3 +83,37 @@ def contact_sheet(images: list[np.ndarray], columns: int = 4, tile_px: int = 320
         tiles.append(np.zeros_like(tiles[0]))
     rows = [np.hstack(tiles[i : i + columns]) for i in range(0, len(tiles), columns)]
     return np.vstack(rows)
+
+
+#: frames a data set's contact sheet shows, spread evenly over all its frames
+CONTACT_SHEET_FRAMES = 16
+
+
+def dataset_contact_sheet(dataset_dir, frames: int = CONTACT_SHEET_FRAMES) -> np.ndarray:
+    """A contact sheet (BGR) of ``frames`` frames spread evenly over a data set written by
+    ``vibrack simulate``, each with its labels drawn (green visible, orange occluded) and
+    its sequence, time, phase and rack angle written on it.
+
+    Reads ``DIR/ground_truth.jsonl`` and the images it names; raises FileNotFoundError
+    naming the file when the folder is not such a data set."""
+    import json
+    from pathlib import Path
+
+    root = Path(dataset_dir)
+    gt_path = root / "ground_truth.jsonl"
+    if not gt_path.is_file():
+        raise FileNotFoundError(f"{gt_path}: not a data set of vibrack simulate")
+    records = [json.loads(line) for line in gt_path.read_text().splitlines() if line.strip()]
+    if not records:
+        raise FileNotFoundError(f"{gt_path}: no frames")
+    at = np.unique(np.linspace(0, len(records) - 1, frames).round().astype(int))
+    annot = RackAnnotator()
+    images = []
+    for i in at:
+        rec = records[i]
+        image = cv2.imread(str(root / rec["image"]))
+        if image is None:
+            raise FileNotFoundError(f"{root / rec['image']}: image missing or unreadable")
+        text = f"{rec['sequence']} t={rec['t']:.1f}s {rec['phase']} theta={rec['angle_deg']:.1f}"
+        images.append(annot.annotate(image, rec["keypoints_2d"], rec["box_xyxy"], text))
+    return contact_sheet(images)

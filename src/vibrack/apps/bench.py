@@ -5,7 +5,10 @@ solver's cost alone.  Frames: the JPEGs of a folder (decoded each time, as a cam
 stream would be), processed in order; a simulated data set's ``<sequence>_<frame>`` names
 start a new camera (its own fused solver and track) at each new sequence.  The fused
 solver's start-up (its first 8 frames re-solve the camera, then relinearisations at 16,
-32, 64, 128 frames) is front-loaded: a long single-camera sequence shows the running cost."""
+32, 64, 128 frames) is front-loaded: a long single-camera sequence shows the running cost.
+
+Without a folder the bench simulates its own frames (``bench_frames``: one camera, the
+seed of ``benchmarks/scenarios/bench_one_camera.yaml``), once, into a cache folder."""
 
 from __future__ import annotations
 
@@ -23,7 +26,34 @@ from vibrack.detect.quantize import is_quantized
 from vibrack.detect.refine import REFINER_THREADS
 from vibrack.detect.runtime import POSE_THREADS, rack_detector
 from vibrack.pipeline import AnglePipeline, detector_keypoints, run_pipeline
-from vibrack.sources import Frame
+from vibrack.pipeline.sources import Frame
+
+
+#: the seed of the bench's own frames (benchmarks/scenarios/bench_one_camera.yaml's)
+BENCH_SEED = 5100
+
+
+def bench_cache_dir() -> Path:
+    """Where simulated bench frames are kept: $VIBRACK_CACHE, else $XDG_CACHE_HOME/vibrack,
+    else ~/.cache/vibrack."""
+    root = os.environ.get("VIBRACK_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "vibrack"
+    )
+    return Path(root) / "bench"
+
+
+def bench_frames(n: int, seed: int = BENCH_SEED, quiet: bool = False) -> Path:
+    """A folder of ``n`` simulated frames of one cab camera at 2 frames/s (seeded), made
+    once and reused: the frames the bench times when it is given none.  Needs MuJoCo."""
+    from vibrack.sim.dataset import simulate
+    from vibrack.sim.scenario import Scenario
+
+    out = bench_cache_dir() / f"seed{seed}_{n}"
+    done = out / "complete"
+    if not done.is_file():
+        simulate(Scenario(seed=seed, frames=n, sequences=1, val_fraction=1.0), out, quiet=quiet)
+        done.write_text(f"{n} frames, seed {seed}\n")
+    return out / "images"
 
 
 def _time_ours(
@@ -153,7 +183,7 @@ def bench(
     as fast as Ultralytics'), ``solver_ms`` and the set-up (``threads``: our pose
     model's ONNX Runtime threads; Ultralytics runs torch on every core, its default).
     ``detect_ahead``: ours
-    detects each frame while it solves the one before (``vibrack.ahead``), as
+    detects each frame while it solves the one before (``vibrack.pipeline.prefetch``), as
     ``vibrack estimate`` does; False: frame by frame.
     """
     files = sorted(Path(images_dir).rglob("*.jpg"))[:n]

@@ -1,0 +1,1 @@
+"""Pictures: racks and keypoints drawn on frames, contact sheets of data sets."""
