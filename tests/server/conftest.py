@@ -17,7 +17,6 @@ PG_ADMIN = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 @pytest.fixture(scope="session")
 def pg_url():
     from sqlalchemy import create_engine, text
-
     from sqlalchemy.exc import OperationalError
 
     admin = create_engine(PG_ADMIN, isolation_level="AUTOCOMMIT")

@@ -28,7 +28,6 @@ from vibrack.detect.runtime import POSE_THREADS, rack_detector
 from vibrack.pipeline import AnglePipeline, detector_keypoints, run_pipeline
 from vibrack.pipeline.sources import Frame
 
-
 #: the seed of the bench's own frames (benchmarks/scenarios/bench_one_camera.yaml's)
 BENCH_SEED = 5100
 

@@ -178,9 +178,7 @@ def evaluate(
 def bench_cmd(
     images: Annotated[
         Path | None,
-        typer.Option(
-            help="folder of frames (default: simulate one camera's frames, seeded, once)"
-        ),
+        typer.Option(help="folder of frames (default: simulate one camera's frames, seeded, once)"),
     ] = None,
     weights: Annotated[Path, typer.Option(help="ONNX pose model")] = Path(DEFAULT_POSE),
     pt: Annotated[
