@@ -102,11 +102,17 @@ def test_calibrate_one_line_per_file_and_failures_in_band(tmp_path, york_urban_d
 
 
 def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path, monkeypatch):
+    """The main job on 8 s of its default seed, accuracy included.  ``vibrack demo
+    --seconds 8 --seed S`` for S = 7..11 measured a mean error of 0.08-0.40 deg, a worst
+    frame of 0.29-1.32 deg and no refusal with the rack in sight; the limits are about
+    3 x those."""
     res = runner.invoke(app, ["demo", "--out", str(tmp_path), "--seconds", "8"])
     assert res.exit_code == 0, res.output
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["frames"] == 16 and summary["fps_end_to_end"] > 0
-    assert summary["angle_mean_abs_err_deg"] is not None  # the detector found the rack
+    assert summary["angle_mean_abs_err_deg"] < 1.0, summary["angle_mean_abs_err_deg"]
+    assert summary["angle_max_abs_err_deg"] < 4.0, summary["angle_max_abs_err_deg"]
+    assert summary["failure_rate_in_sight"] <= 1 / 16, summary["failure_rate_in_sight"]
     assert "people from the cab" in res.output
     assert (tmp_path / "demo.mp4").stat().st_size > 10_000
     assert {"report.md", "errors.png", "fps.png"} <= {p.name for p in tmp_path.iterdir()}

@@ -1,5 +1,6 @@
 """LSKA from its definition, and the model YAMLs built through Ultralytics' parser."""
 
+import json
 import os
 import subprocess
 import sys
@@ -228,3 +229,22 @@ def test_bench_with_an_unusable_pt_says_so_in_one_line(tiny_dataset, tmp_path):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode != 0
     assert "bad.pt" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr[-2000:]
+
+
+def test_bench_alone_simulates_its_frames_and_times_both_pipelines(tmp_path):
+    """``vibrack bench --json`` with no folder and no .pt: it simulates one camera's
+    frames (seeded, once, into the cache) and times the shipped models, ours and
+    Ultralytics' predict of the shipped .pt, in one JSON object."""
+    from vibrack.detect.runtime import WEIGHTS_DIR
+
+    if not (WEIGHTS_DIR / "rack_pose.pt").is_file():
+        pytest.skip("no shipped weights/rack_pose.pt")
+    env = {**os.environ, "VIBRACK_CACHE": str(tmp_path / "cache")}
+    cmd = [sys.executable, "-m", "vibrack.cli", "bench", "--json", "--frames", "6"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout)
+    assert out["frames"] == 6 and out["cameras"] == 1
+    assert out["ours_fps"] > 0 and out["ultralytics_predict_fps"] > 0
+    frames = list((tmp_path / "cache" / "bench").rglob("*.jpg"))
+    assert len(frames) == 6  # simulated once, kept for the next run
