@@ -168,4 +168,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results import recorded
+
+    with recorded("bench_detector" + (f"_{sys.argv[1]}" if len(sys.argv) > 1 else "")):
+        main()

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -397,4 +398,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from results import recorded
+
+    with recorded("cached_detections" + (f"_{sys.argv[1]}" if len(sys.argv) > 1 else "")):
+        main()

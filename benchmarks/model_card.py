@@ -215,4 +215,7 @@ Made by `python benchmarks/model_card.py --pt {a.pt} --imgsz {imgsz} --refiner {
 
 
 if __name__ == "__main__":
-    main()
+    from results import recorded
+
+    with recorded("model_card"):
+        main()
