@@ -21,20 +21,14 @@ import numpy as np
 from vibrack.geometry import AngleEstimator, AngleResult, CameraPlacement
 from vibrack.pipeline.looks import (
     MIN_KEYPOINT_CONF,
-    MORE_LOOKS_REASONS,
-    RECROP_SCALES,
-    SECOND_LOOK_REASONS,
     DetectorKeypoints,
     KeypointsFn,
-    detector_keypoints,
-    guessed_point_weights,
-    keypoint_weights,
     solve_with_second_look,
 )
 from vibrack.pipeline.prefetch import detected_ahead
 from vibrack.pipeline.sampling import at_site_rate
 from vibrack.pipeline.sources import Frame
-from vibrack.track import FILTERS, per_second_mean, subsample_to_fps
+from vibrack.track import FILTERS, per_second_mean
 
 
 @dataclass
@@ -275,26 +269,3 @@ def per_second(estimates: list[FrameEstimate]) -> list[SecondEstimate]:
         )
         for s in raw
     ]
-
-
-__all__ = [
-    "MAX_START_UP_HOLD_S",
-    "MIN_KEYPOINT_CONF",
-    "MORE_LOOKS_REASONS",
-    "RECROP_SCALES",
-    "SECOND_LOOK_REASONS",
-    "AnglePipeline",
-    "DetectorKeypoints",
-    "FrameEstimate",
-    "KeypointsFn",
-    "SecondEstimate",
-    "StartUpHold",
-    "detector_keypoints",
-    "guessed_point_weights",
-    "keypoint_weights",
-    "oracle_keypoints",
-    "per_second",
-    "run_pipeline",
-    "solve_with_second_look",
-    "subsample_to_fps",
-]
