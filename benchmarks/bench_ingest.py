@@ -24,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import uuid
 import time
 from pathlib import Path
 
@@ -73,6 +74,7 @@ class Vehicle:
         import paho.mqtt.client as mqtt
 
         self.name, self.token, self.seq = name, token, 0
+        self.outbox_id = uuid.uuid4().hex  # each simulated terminal an outbox of its own
         self.sent_at: dict[str, float] = {}  # message id -> first publish (monotonic)
         self.last_try: dict[str, tuple[float, str, str]] = {}
         self.latency_ms: list[float] = []
@@ -97,7 +99,7 @@ class Vehicle:
 
     def send(self, block_id: str) -> None:
         self.seq += 1
-        mid = f"{self.name}:{self.seq}"
+        mid = f"{self.name}:{self.outbox_id}:{self.seq}"
         now = time.time()
         if self.seq % 60 == 0:
             topic = "insertions"
@@ -126,7 +128,14 @@ class Vehicle:
                 "angle_quality": 0.5,
             }
         payload = json.dumps(
-            {"message_id": mid, "machine": self.name, "seq": self.seq, "token": self.token, **body}
+            {
+                "message_id": mid,
+                "machine": self.name,
+                "outbox_id": self.outbox_id,
+                "seq": self.seq,
+                "token": self.token,
+                **body,
+            }
         )
         with self.lock:
             self.sent_at[mid] = time.monotonic()

@@ -7,6 +7,7 @@ import pytest
 fastapi = pytest.importorskip("fastapi")
 from fastapi.testclient import TestClient  # noqa: E402
 
+from tests.server.wire import NOW, ids  # noqa: E402
 from vibrack.server.app import MAX_BODY_BYTES, create_app  # noqa: E402
 
 
@@ -21,12 +22,10 @@ def client(store):
 
 def body(seq, **kw):
     b = {
-        "message_id": f"vib-1:{seq}",
-        "machine": "vib-1",
-        "seq": seq,
+        **ids("vib-1", seq),
         "block_id": "B7",
-        "start_s": 100.0 * seq,
-        "end_s": 100.0 * seq + 25,
+        "start_s": NOW + 100.0 * seq,
+        "end_s": NOW + 100.0 * seq + 25,
         "dwell_s": 20.0,
         "rods_xy_m": [[2.0, 2.0], [2.8, 2.0]],
         "depth_ok": [True, True],
@@ -39,7 +38,10 @@ def body(seq, **kw):
 def test_ingest_is_idempotent_and_feeds_coverage(client):
     c, store = client
     r = c.post("/api/v1/insertions", json=body(1))
-    assert r.status_code == 200 and r.json() == {"ack": "vib-1:1", "duplicate": False}
+    assert r.status_code == 200 and r.json() == {
+        "ack": ids("vib-1", 1)["message_id"],
+        "duplicate": False,
+    }
     assert c.post("/api/v1/insertions", json=body(1)).json()["duplicate"] is True
     cov = c.get("/api/v1/blocks/B7/coverage").json()
     assert cov["kpis"]["insertions"] == 1 and cov["kpis"]["covered_pct"] > 0
@@ -66,7 +68,7 @@ def test_unauthenticated_is_401_and_stores_nothing(client, headers, status, reas
         (b"{not json", 422, "invalid_json"),
         (json.dumps(body(1, dwell_s="long")).encode(), 422, "invalid_body"),
         (json.dumps(body(1, block_id="B99")).encode(), 422, "unknown_block"),
-        (json.dumps(body(1, machine="vib-2", message_id="vib-2:1")).encode(), 403, "wrong_vehicle"),
+        (json.dumps({**body(1), **ids("vib-2", 1)}).encode(), 403, "wrong_vehicle"),
         (b" " * (MAX_BODY_BYTES + 1), 413, "too_large"),
     ],
 )
@@ -97,8 +99,8 @@ def test_http_sender_drains_the_outbox_and_survives_a_dead_link(client, tmp_path
             "insertion",
             {
                 "block_id": "B7",
-                "start_s": 10.0 * k,
-                "end_s": 10.0 * k + 5,
+                "start_s": NOW + 10.0 * k,
+                "end_s": NOW + 10.0 * k + 5,
                 "dwell_s": 4.0,
                 "rods_xy_m": [[1.0, 2.0]],
                 "depth_ok": [True],

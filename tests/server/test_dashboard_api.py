@@ -10,6 +10,7 @@ import pytest
 fastapi = pytest.importorskip("fastapi")
 from fastapi.testclient import TestClient  # noqa: E402
 
+from tests.server.wire import NOW, ids  # noqa: E402
 from vibrack.server.app import create_app  # noqa: E402
 from vibrack.server.live import LiveFeed  # noqa: E402
 
@@ -26,12 +27,10 @@ def site(store):
 
 def insertion(seq, x=3.0, dwell=20.0, deep=True):
     return {
-        "message_id": f"vib-1:{seq}",
-        "machine": "vib-1",
-        "seq": seq,
+        **ids("vib-1", seq),
         "block_id": "B7",
-        "start_s": 1000.0 + 60 * seq,
-        "end_s": 1000.0 + 60 * seq + dwell + 5,
+        "start_s": NOW + 60 * seq,
+        "end_s": NOW + 60 * seq + dwell + 5,
         "dwell_s": dwell,
         "rods_xy_m": [[x, 2.0], [x + 0.8, 2.0], [x, 2.6], [x + 0.8, 2.6]],
         "depth_ok": [deep] * 4,
@@ -41,10 +40,8 @@ def insertion(seq, x=3.0, dwell=20.0, deep=True):
 
 def telemetry(seq, simulated=True):
     return {
-        "message_id": f"vib-1:{seq}",
-        "machine": "vib-1",
-        "seq": seq,
-        "t_s": 1000.0 + seq,
+        **ids("vib-1", seq),
+        "t_s": NOW + seq,
         "position_m": [0.0, 0.0, 0.0],
         "gnss_fix": 4,
         "heading_deg": 10.0,
@@ -177,5 +174,7 @@ def test_a_version_1_database_is_migrated(tmp_path):
     with eng.begin() as conn:
         conn.execute(insert(store_mod.schema_version).values(version=1))
     s = store_mod.Store(url)
-    assert s.migrate() == 2 and "alarms" in inspect(s.engine).get_table_names()
+    assert (
+        s.migrate() == max(store_mod.MIGRATIONS) and "alarms" in inspect(s.engine).get_table_names()
+    )
     s.close()

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.server.wire import NOW, ids  # noqa: E402
+
 pytest.importorskip("fastapi")
 sync_api = pytest.importorskip("playwright.sync_api", reason="pip install -e '.[test]'")
 CHROMIUM = Path("/usr/bin/chromium")
@@ -26,12 +28,10 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def insertion(seq, x, y, dwell=20.0, deep=True, t0=1.7e9):
+def insertion(seq, x, y, dwell=20.0, deep=True, t0=NOW):
     rods = [[x + dx, y + dy] for dx in (0.0, 0.8, 1.6) for dy in (0.0, 0.6)]
     return {
-        "message_id": f"vib-1:{seq}",
-        "machine": "vib-1",
-        "seq": seq,
+        **ids("vib-1", seq),
         "block_id": "B7-L12",
         "start_s": t0 + 40 * seq,
         "end_s": t0 + 40 * seq + dwell + 6,
@@ -44,11 +44,9 @@ def insertion(seq, x, y, dwell=20.0, deep=True, t0=1.7e9):
     }
 
 
-def telemetry(seq, rods, t0=1.7e9):
+def telemetry(seq, rods, t0=NOW):
     return {
-        "message_id": f"vib-1:{seq}",
-        "machine": "vib-1",
-        "seq": seq,
+        **ids("vib-1", seq),
         "t_s": t0 + seq,
         "position_m": [0.0, 0.0, 0.0],
         "gnss_fix": 4,
@@ -147,7 +145,8 @@ def test_dashboard_shows_an_insertion_live_and_an_operator_acknowledges_an_alarm
         r = client.post("/api/v1/insertions", json=insertion(seq + 1, 12.25, 4.5, dwell=42.0))
         assert r.status_code == 200
         expect(page.locator("#insertion-count")).to_have_text(str(seq + 1), timeout=10000)
-        expect(page.locator(f'#insertions tr[data-id="vib-1:{seq + 1}"] td').nth(4)).to_have_text(
+        row = ids("vib-1", seq + 1)["message_id"]
+        expect(page.locator(f'#insertions tr[data-id="{row}"] td').nth(4)).to_have_text(
             "long"
         )
         # its dwell-too-long alarm arrives live; only a logged-in operator can acknowledge

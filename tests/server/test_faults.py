@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.server.wire import NOW
+
 pytest.importorskip("paho.mqtt")
 MOSQUITTO = shutil.which("mosquitto") or (
     "/usr/sbin/mosquitto" if Path("/usr/sbin/mosquitto").exists() else None
@@ -84,8 +86,8 @@ def test_every_insertion_arrives_exactly_once_through_faults(tmp_path, store_url
                 "insertion",
                 {
                     "block_id": "B1",
-                    "start_s": 10.0 * n,
-                    "end_s": 10.0 * n + 5,
+                    "start_s": NOW + 10.0 * n,
+                    "end_s": NOW + 10.0 * n + 5,
                     "dwell_s": 4.0,
                     "rods_xy_m": [[1.0 + (n % 40), 2.0 + n // 40]],
                     "depth_ok": [True],

@@ -6,6 +6,7 @@ import time
 import pytest
 
 from tests.server.conftest import broker_up
+from tests.server.wire import NOW
 
 pytest.importorskip("paho.mqtt")
 
@@ -42,8 +43,8 @@ def test_outbox_over_mqtt_is_stored_once_and_acknowledged(tmp_path, store_url):
             "insertion",
             {
                 "block_id": "B1",
-                "start_s": 10.0 * k,
-                "end_s": 10.0 * k + 5,
+                "start_s": NOW + 10.0 * k,
+                "end_s": NOW + 10.0 * k + 5,
                 "dwell_s": 4.0,
                 "rods_xy_m": [[1.0 + k * 0.3, 2.0]],
                 "depth_ok": [True],
@@ -70,8 +71,8 @@ def test_outbox_over_mqtt_is_stored_once_and_acknowledged(tmp_path, store_url):
             "insertion",
             {
                 "block_id": "B1",
-                "start_s": 1.0,
-                "end_s": 2.0,
+                "start_s": NOW + 1.0,
+                "end_s": NOW + 2.0,
                 "dwell_s": 1.0,
                 "rods_xy_m": [[1.0, 1.0]],
                 "depth_ok": [True],

@@ -8,19 +8,20 @@ pytest.importorskip("fastapi")
 from fastapi.testclient import TestClient  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
+from tests.server.wire import ids  # noqa: E402
 from vibrack.cli import app as cli  # noqa: E402
 from vibrack.server.app import create_app  # noqa: E402
 from vibrack.server.report import build_report, day_window  # noqa: E402
 
-DAY = "2026-12-14"
-T0 = dt.datetime(2026, 12, 14, 8, tzinfo=dt.UTC).timestamp()
+# yesterday (UTC), 08:00: within the ingest's window of a week, whatever the date
+_YESTERDAY = dt.datetime.now(dt.UTC).date() - dt.timedelta(days=1)
+DAY = _YESTERDAY.isoformat()
+T0 = dt.datetime(_YESTERDAY.year, _YESTERDAY.month, _YESTERDAY.day, 8, tzinfo=dt.UTC).timestamp()
 
 
 def insertion(seq, x, t, dwell=20.0):
     return {
-        "message_id": f"vib-1:{seq}",
-        "machine": "vib-1",
-        "seq": seq,
+        **ids("vib-1", seq),
         "block_id": "B7",
         "start_s": t,
         "end_s": t + dwell + 5,
@@ -35,9 +36,7 @@ def insertion(seq, x, t, dwell=20.0):
 
 def telemetry(seq, t, fix=4):
     return {
-        "message_id": f"vib-1:{seq}",
-        "machine": "vib-1",
-        "seq": seq,
+        **ids("vib-1", seq),
         "t_s": t,
         "position_m": [0, 0, 0],
         "gnss_fix": fix,
@@ -49,7 +48,9 @@ def telemetry(seq, t, fix=4):
 
 @pytest.fixture
 def filled(store):
-    store.add_block("B7", "block 7", [[0, 0], [10, 0], [10, 3], [0, 3]], layer=12)
+    store.add_block(
+        "B7", "block 7", [[0, 0], [10, 0], [10, 3], [0, 3]], layer=12, created_s=T0 - 3 * 86400
+    )
     c = TestClient(create_app(store))
     c.headers["Authorization"] = f"Bearer {store.add_vehicle('vib-1')}"
     c.post("/api/v1/insertions", json=insertion(1, 1.0, T0 - 86400))  # the day before
@@ -64,12 +65,14 @@ def filled(store):
 def test_report_of_a_day_counts_that_day_and_the_block_up_to_its_end(filled):
     _, store = filled
     rep = build_report(store, "B7", DAY)
-    assert [r["message_id"] for r in rep["insertions"]] == ["vib-1:2", "vib-1:3"]
+    assert [r["message_id"] for r in rep["insertions"]] == [
+        ids("vib-1", k)["message_id"] for k in (2, 3)
+    ]
     assert rep["kpis"]["insertions"] == 3  # the block's state includes the day before
     q = rep["quality"]["machines"]["vib-1"]
     assert q == {"telemetry": 10, "rtk_fixed_pct": 80.0, "gaps": 1, "longest_gap_s": 31.0}
     assert [a["kind"] for a in rep["alarms"]] == ["dwell_short", "left_under"]
-    before = build_report(store, "B7", "2026-12-13")
+    before = build_report(store, "B7", (_YESTERDAY - dt.timedelta(days=1)).isoformat())
     assert before["kpis"]["insertions"] == 1 and before["alarms"] == []
     with pytest.raises(ValueError, match="YYYY-MM-DD"):
         day_window("14.12.2026")

@@ -3,14 +3,13 @@
 import pytest
 from pydantic import ValidationError
 
+from tests.server.wire import ids  # noqa: E402
 from vibrack.server.messages import InsertionMessage, Telemetry
 
 
 def insertion(seq, start, machine="vib-1", **kw):
     body = {
-        "message_id": f"{machine}:{seq}",
-        "machine": machine,
-        "seq": seq,
+        **ids(machine, seq),
         "block_id": "B7",
         "start_s": start,
         "end_s": start + 25.0,
@@ -29,7 +28,7 @@ def test_duplicates_are_ignored_and_order_follows_the_timestamps(store):
     assert store.add_insertion(insertion(1, 1000.0))  # arrived late
     assert not store.add_insertion(insertion(2, 2000.0))  # a resend
     rows = store.insertions("B7")
-    assert [r["message_id"] for r in rows] == ["vib-1:1", "vib-1:2"]
+    assert [r["message_id"] for r in rows] == [ids("vib-1", k)["message_id"] for k in (1, 2)]
     assert rows[0]["rods_xy_m"] == [[1.0, 2.0], [1.8, 2.0]] and rows[0]["depth_ok"] == [True, True]
     assert store.counts().insertions == 2
 
@@ -60,9 +59,7 @@ def test_rejections_are_counted(store):
 def test_telemetry_is_idempotent_too(store):
     t = Telemetry.model_validate(
         {
-            "message_id": "vib-1:9",
-            "machine": "vib-1",
-            "seq": 9,
+            **ids("vib-1", 9),
             "t_s": 5.0,
             "position_m": [1, 2, 3],
             "gnss_fix": 4,
@@ -84,7 +81,13 @@ def test_migrations_are_recorded_and_rerun_safely(store):
 @pytest.mark.parametrize(
     "change, message",
     [
-        ({"message_id": "vib-1:99"}, "message_id must be"),
+        ({"message_id": ids("vib-1", 99)["message_id"]}, "message_id must be"),
+        ({"message_id": "vib-1:99"}, "at least 36 characters"),
+        ({"message_id": f"vib-1:{'0' * 32}:{2**63}", "seq": 2**63}, "less than or equal to 9223"),
+        ({"seq": True}, "valid integer"),
+        ({"start_s": "1000"}, "valid number"),
+        ({"rods_xy_m": [[True, 2.0], [1.8, 2.0]]}, "valid number"),
+        ({"block_id": "B7/../x"}, "should match pattern"),
         ({"depth_ok": [True]}, "2 rods but 1 depth_ok"),
         ({"dwell_s": -1}, "greater than or equal"),
         ({"rods_xy_m": [[0.0, 0.0]] * 30, "depth_ok": [True] * 30}, "at most 24"),
@@ -94,8 +97,9 @@ def test_migrations_are_recorded_and_rerun_safely(store):
     ],
 )
 def test_bad_messages_are_rejected_with_the_field_named(change, message):
+    """Strict: no coercion of strings or booleans into numbers; 64-bit sequence numbers."""
     with pytest.raises(ValidationError, match=message):
-        insertion(1, 1000.0, **change)
+        InsertionMessage.model_validate({**insertion(1, 1000.0).model_dump(), **change})
 
 
 def test_tokens_from_an_older_release_still_verify(store):

@@ -38,14 +38,9 @@ def vehicles_add(
     if not re.fullmatch(r"[A-Za-z0-9_.\-]{1,64}", name):
         fail(f"{name!r}: a vehicle name is 1-64 letters, digits, '_', '.' or '-'")
     with user_errors("the server needs its extra: pip install -e '.[server]'"):
-        from sqlalchemy.exc import IntegrityError
-
         from vibrack.server.store import Store
 
-        try:
-            token = Store(db).add_vehicle(name)
-        except IntegrityError:
-            fail(f"vehicle {name!r} exists already: choose another name")
+        token = Store(db).add_vehicle(name)  # an existing name: one error line
     typer.echo(token)
 
 
@@ -74,13 +69,31 @@ def serve(
     mqtt_group: Annotated[
         str | None, typer.Option(help="shared-subscription group, for several ingest workers")
     ] = None,
+    mqtt_client_id: Annotated[
+        str | None, typer.Option(help="this worker's MQTT client id (default: unique per process)")
+    ] = None,
+    max_age_days: Annotated[
+        float, typer.Option(help="refuse messages older than this, by the server's clock")
+    ] = 7.0,
+    max_ahead_s: Annotated[
+        float, typer.Option(help="refuse messages stamped more than this after the server's clock")
+    ] = 300.0,
+    outside_margin_m: Annotated[
+        float, typer.Option(help="refuse insertions with a rod farther outside the block")
+    ] = 2.0,
 ) -> None:
     """The monitoring server: HTTP ingest + API (and MQTT ingest with --mqtt)."""
     with user_errors("the server needs its extra: pip install -e '.[server]'"):
         import uvicorn
 
         from vibrack.server.app import create_app
+        from vibrack.server.ingest_rules import IngestPolicy
         from vibrack.server.store import Store
+
+        try:
+            policy = IngestPolicy(max_age_days * 86400.0, max_ahead_s, outside_margin_m)
+        except ValueError as err:
+            fail(f"--max-age-days / --max-ahead-s / --outside-margin-m: {err}")
 
         broker = None
         if mqtt:
@@ -89,7 +102,10 @@ def serve(
                 fail(f"--mqtt {mqtt!r}: give HOST:PORT")
             broker = (h, int(p))
         uvicorn.run(
-            create_app(Store(db), broker, mqtt_group), host=host, port=port, log_level="info"
+            create_app(Store(db), broker, mqtt_group, policy, mqtt_client_id),
+            host=host,
+            port=port,
+            log_level="info",
         )
 
 
@@ -98,8 +114,10 @@ def terminal(
     machine: Annotated[
         str, typer.Option(help="this machine's name (as registered with vibrack vehicles add)")
     ],
-    token: Annotated[str, typer.Option(help="the machine's token", envvar="VIBRACK_TOKEN")],
-    block: Annotated[str, typer.Option(help="the pour block being worked")],
+    token: Annotated[
+        str | None, typer.Option(help="the machine's token", envvar="VIBRACK_TOKEN")
+    ] = None,
+    block: Annotated[str | None, typer.Option(help="the pour block being worked")] = None,
     server: Annotated[
         str | None, typer.Option(help="HTTP server URL, e.g. http://127.0.0.1:8000")
     ] = None,
@@ -115,7 +133,16 @@ def terminal(
         float, typer.Option(help="seconds to run (simulated, or wall on a real machine)")
     ] = 120.0,
     seed: Annotated[int, typer.Option(help="simulator seed")] = 0,
-    outbox: Annotated[Path, typer.Option(help="the durable outbox file")] = Path("outbox.db"),
+    outbox: Annotated[
+        Path | None,
+        typer.Option(
+            help="the durable outbox file (default: outbox-MACHINE.db in the user's data folder)"
+        ),
+    ] = None,
+    status: Annotated[
+        bool,
+        typer.Option("--status", help="print the outbox's counts and dead letters, then exit"),
+    ] = False,
     camera: Annotated[
         str | None,
         typer.Option(help="a real machine: its camera (RTSP URL, device index, video file)"),
@@ -146,6 +173,11 @@ def terminal(
 ) -> None:
     """The vehicle terminal: camera + sensors -> insertions -> server (simulated machine by
     default; a real one with --camera and the serial ports)."""
+    if status:
+        outbox_status(machine, outbox)
+        return
+    if token is None or block is None:
+        fail("give --token (or VIBRACK_TOKEN) and --block")
     if (server is None) == (mqtt is None):
         fail("give one transport: --mqtt HOST:PORT or --server URL")
     if operated and server is None:
@@ -238,8 +270,27 @@ def terminal(
     c = box.counts()
     typer.echo(
         f"{machine}: {loop.stats['insertions']} insertions, {loop.stats['telemetry']} telemetry; "
-        f"{c['acked']} acknowledged, {c['pending']} still in the outbox ({outbox})"
+        f"{c['acked']} acknowledged, {c['pending']} still in the outbox, {c['dead']} refused "
+        f"by the server ({box.path}; vibrack terminal --machine {machine} --status lists them)"
     )
+
+
+def outbox_status(machine: str, path: Path | None) -> None:
+    """``vibrack terminal --status``: the outbox's counts and every dead letter."""
+    from vibrack.terminal.outbox import Outbox, default_outbox_path
+
+    path = path or default_outbox_path(machine)
+    if not path.is_file():
+        fail(f"{path}: no outbox for {machine!r} (give --outbox FILE)")
+    box = Outbox(path, machine)
+    c = box.counts()
+    typer.echo(
+        f"{machine}: outbox {path} ({box.outbox_id}): {c['total']} messages, {c['acked']} "
+        f"acknowledged, {c['pending']} to send, {c['dead']} refused by the server"
+    )
+    for d in box.dead_letters():
+        typer.echo(f"  refused {d.message_id} ({d.kind}): {d.reason}")
+    box.close()
 
 
 blocks_app = typer.Typer(help="Pour blocks on the monitoring server.", no_args_is_help=True)

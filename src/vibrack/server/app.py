@@ -2,15 +2,18 @@
 
 Ingest needs a vehicle's bearer token (``vibrack vehicles add NAME`` makes one);
 without a valid one it is 401.  A body that fails validation is 422 with the field
-named, a body over ``MAX_BODY_BYTES`` is 413; each rejection is counted by reason and
-nothing of it is stored.  A resent message (same ``message_id``) is acknowledged again
-and stored once.  Coverage is computed from the stored insertions of a block
+named (types strict: no coercion), a body over ``MAX_BODY_BYTES`` is 413, a message
+the ingest rules refuse (its times, its block, a rod outside it:
+:mod:`vibrack.server.ingest_rules`) is 422 with the reason; each rejection is counted by
+reason and nothing of it is stored.  A resent message (same ``message_id``, same
+content) is acknowledged again and stored once; the same id with other content is 409.  Coverage is computed from the stored insertions of a block
 (:mod:`vibrack.server.coverage`) and kept incrementally per block.
 """
 
 from __future__ import annotations
 
 import json
+import time
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -25,6 +28,7 @@ from vibrack.server.coverage import display_raster, insertion_status
 from vibrack.server.dashboard_api import bearer_vehicle
 from vibrack.server.dashboard_api import router as dashboard_router
 from vibrack.server.geojson import coverage_geojson
+from vibrack.server.ingest_rules import IngestPolicy, Refused, check_message
 from vibrack.server.messages import InsertionMessage, Telemetry
 from vibrack.server.store import Store
 
@@ -43,10 +47,16 @@ def plotly_bundle() -> Path:
 
 
 def create_app(
-    store: Store, mqtt_broker: tuple[str, int] | None = None, mqtt_group: str | None = None
+    store: Store,
+    mqtt_broker: tuple[str, int] | None = None,
+    mqtt_group: str | None = None,
+    policy: IngestPolicy | None = None,
+    mqtt_client_id: str | None = None,
 ) -> FastAPI:
     """The app over ``store``; with ``mqtt_broker`` (host, port) an MQTT ingest subscriber
-    runs for the app's lifetime (``mqtt_group``: a shared-subscription group)."""
+    runs for the app's lifetime (``mqtt_group``: a shared-subscription group);
+    ``policy``: the ingest rules' limits (defaults: ``IngestPolicy()``)."""
+    policy = policy or IngestPolicy()
 
     @asynccontextmanager
     async def lifespan(app_: FastAPI):
@@ -54,7 +64,10 @@ def create_app(
         if mqtt_broker is not None:
             from vibrack.server.mqtt_ingest import MqttIngest
 
-            ingest = MqttIngest(store, *mqtt_broker, shared_group=mqtt_group)
+            ingest = MqttIngest(
+                store, *mqtt_broker, shared_group=mqtt_group, client_id=mqtt_client_id,
+                policy=policy,
+            )  # fmt: skip
             ingest.start()
         app_.state.mqtt = ingest
         yield
@@ -84,15 +97,31 @@ def create_app(
             store.count_rejection("too_large")
             raise HTTPException(413, f"body of {len(body)} bytes; the limit is {MAX_BODY_BYTES}")
         try:
-            return model.model_validate(json.loads(body))
+            json.loads(body)
         except (json.JSONDecodeError, UnicodeDecodeError):
             store.count_rejection("invalid_json")
             raise HTTPException(422, "the body is not JSON") from None
+        try:
+            return model.model_validate_json(body)  # JSON mode, strict: no coercion
         except ValidationError as err:
             store.count_rejection("invalid_body")
             first = err.errors()[0]
             where = ".".join(str(p) for p in first["loc"]) or "body"
             raise HTTPException(422, f"{where}: {first['msg']}") from None
+
+    def store_one(msg) -> dict:
+        block = store.block(msg.block_id) if isinstance(msg, InsertionMessage) else None
+        try:
+            check_message(msg, block, time.time(), policy)
+        except Refused as err:
+            store.count_rejection(err.reason)
+            raise HTTPException(422, f"{err.reason}: {err}") from None
+        result = store.store_batch([msg])
+        if msg.message_id in result.conflicts:
+            raise HTTPException(
+                409, f"conflict: {msg.message_id} was stored before with other content"
+            )
+        return {"ack": msg.message_id, "duplicate": msg.message_id in result.duplicates}
 
     def same_vehicle(name: str, msg) -> None:
         if msg.machine != name:
@@ -109,6 +138,8 @@ def create_app(
             "mqtt": None
             if ingest is None
             else ("subscribed" if ingest.subscribed else "connecting"),
+            "mqtt_stored": None if ingest is None else ingest.stored,
+            "mqtt_client_id": None if ingest is None else ingest.client_id,
             "version": __version__,
             "insertions": c.insertions,
             "telemetry": c.telemetry,
@@ -119,18 +150,13 @@ def create_app(
     async def post_telemetry(request: Request, name: str = Depends(vehicle)):
         msg = await parse(request, Telemetry)
         same_vehicle(name, msg)
-        new = store.add_telemetry(msg)
-        return {"ack": msg.message_id, "duplicate": not new}
+        return store_one(msg)
 
     @app.post("/api/v1/insertions")
     async def post_insertion(request: Request, name: str = Depends(vehicle)):
         msg = await parse(request, InsertionMessage)
         same_vehicle(name, msg)
-        if not store.has_block(msg.block_id):
-            store.count_rejection("unknown_block")
-            raise HTTPException(422, f"block_id: no block {msg.block_id!r}")
-        new = store.add_insertion(msg)
-        return {"ack": msg.message_id, "duplicate": not new}
+        return store_one(msg)
 
     @app.get("/api/v1/blocks")
     def get_blocks():

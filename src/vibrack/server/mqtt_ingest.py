@@ -7,10 +7,18 @@ Topics (``<m>`` = machine):
 
 A message is acknowledged on ``acks`` only once it is stored (or recognised as a
 duplicate), so the terminal's outbox drops it only then; the broker's own QoS 1
-PUBACK only says the broker has it.  Every message must carry its vehicle's token
-(``"token"`` field) because MQTT topics are not authenticated per vehicle here; a bad
-one is counted and dropped without an ack.  For several ingest workers behind one
-broker cluster, subscribe with a shared subscription (``$share/ingest/vibrack/+/...``).
+PUBACK only says the broker has it.  A message the server refuses for good (its
+fields, the ingest rules, a conflicting resend) is answered on ``acks`` too, as
+``{"rejected": {id: reason}}``, so the terminal keeps it as a dead letter instead of
+resending it forever.  Every message must carry its vehicle's token (``"token"`` field)
+because MQTT topics are not authenticated per vehicle here; a bad one is counted and
+dropped without an answer.
+
+Several workers: each connects over MQTT 5 with a client id of its own (the broker drops
+a client when another connects with the same id) and subscribes with a shared
+subscription (``$share/<group>/vibrack/+/...``), so the broker deals each message to one
+of them; a message a dying worker took but never acknowledged is resent by the
+terminal's outbox.
 
 Throughput: the network thread only parses, authenticates and validates; a writer
 thread stores what has queued up in one transaction per batch (up to ``BATCH`` messages,
@@ -22,13 +30,18 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import queue
+import secrets
+import socket
 import threading
+import time
 from collections import defaultdict
 
 import paho.mqtt.client as mqtt
 from pydantic import ValidationError
 
+from vibrack.server.ingest_rules import IngestPolicy, Refused, check_message
 from vibrack.server.messages import InsertionMessage, Telemetry
 from vibrack.server.store import Store
 
@@ -44,6 +57,8 @@ class MqttIngest:
         store: the server's store.
         host, port: the broker.
         shared_group: a shared-subscription group name (several workers), or None.
+        client_id: the MQTT client id (default: unique to this process, ``worker_id()``).
+        policy: the ingest rules' limits.
     """
 
     def __init__(
@@ -52,14 +67,17 @@ class MqttIngest:
         host: str = "127.0.0.1",
         port: int = 1883,
         shared_group: str | None = None,
-        client_id: str = "vibrack-ingest",
+        client_id: str | None = None,
+        policy: IngestPolicy | None = None,
     ):
         self.store = store
+        self.policy = policy or IngestPolicy()
         self.host, self.port = host, port
         prefix = f"$share/{shared_group}/" if shared_group else ""
         self.topics = [f"{prefix}vibrack/+/{kind}" for kind in KINDS]
+        self.client_id = client_id or worker_id()
         self.client = mqtt.Client(
-            mqtt.CallbackAPIVersion.VERSION2, client_id=client_id, clean_session=False
+            mqtt.CallbackAPIVersion.VERSION2, client_id=self.client_id, protocol=mqtt.MQTTv5
         )
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
@@ -75,7 +93,7 @@ class MqttIngest:
 
     def start(self) -> None:
         self._writer.start()
-        self.client.connect(self.host, self.port, keepalive=30)
+        self.client.connect(self.host, self.port, keepalive=30, clean_start=True)
         self.client.loop_start()
 
     def stop(self) -> None:
@@ -100,16 +118,26 @@ class MqttIngest:
                     break
                 batch.append(item)
             try:
-                new = self.store.add_batch(batch)
+                result = self.store.store_batch(batch)
             except Exception:  # noqa: BLE001 - database down: no ack, terminals resend
                 log.exception("storing a batch of %d failed; it will be resent", len(batch))
                 continue
-            self.stored += len(new)
-            acks = defaultdict(list)
+            self.stored += len(result.new)
+            answers = defaultdict(lambda: {"ack": [], "rejected": {}})
             for msg in batch:
-                acks[msg.machine].append(msg.message_id)
-            for machine, ids in acks.items():
-                self.client.publish(f"vibrack/{machine}/acks", json.dumps({"ack": ids}), qos=1)
+                if msg.message_id in result.conflicts:
+                    answers[msg.machine]["rejected"][msg.message_id] = (
+                        "conflict: stored before with other content"
+                    )
+                else:
+                    answers[msg.machine]["ack"].append(msg.message_id)
+            for machine, answer in answers.items():
+                self._answer(machine, answer)
+
+    def _answer(self, machine: str, answer: dict) -> None:
+        if not answer.get("rejected"):
+            answer = {"ack": answer["ack"]}
+        self.client.publish(f"vibrack/{machine}/acks", json.dumps(answer), qos=1)
 
     def _on_subscribe(self, _client, _userdata, _mid, _reasons, _props=None):
         self.subscribed = True
@@ -127,17 +155,44 @@ class MqttIngest:
         try:
             _, machine, kind = message.topic.split("/")[-3:]
             raw = json.loads(message.payload)
-            token = raw.pop("token", None)
-            if not isinstance(token, str) or self.store.vehicle_for_token(token) != machine:
-                self.store.count_rejection("unauthenticated")
-                return
-            msg = KINDS[kind].model_validate(raw)
-            if msg.machine != machine:
-                self.store.count_rejection("wrong_vehicle")
-                return
-            if kind == "insertions" and not self.store.has_block(msg.block_id):
-                self.store.count_rejection("unknown_block")
-                return
-            self.queue.put(msg)
-        except (ValueError, KeyError, ValidationError, json.JSONDecodeError):
+            token = raw.pop("token", None) if isinstance(raw, dict) else None
+        except (ValueError, UnicodeDecodeError):
+            self.store.count_rejection("invalid_json")
+            return
+        if not isinstance(token, str) or self.store.vehicle_for_token(token) != machine:
+            self.store.count_rejection("unauthenticated")
+            return
+        message_id = raw.get("message_id") if isinstance(raw.get("message_id"), str) else None
+        try:
+            msg = KINDS[kind].model_validate_json(json.dumps(raw))  # strict, as over HTTP
+        except (KeyError, ValidationError) as err:
             self.store.count_rejection("invalid_body")
+            self._refuse(machine, message_id, "invalid_body", err)
+            return
+        if msg.machine != machine:
+            self.store.count_rejection("wrong_vehicle")
+            self._refuse(machine, message_id, "wrong_vehicle", "sent on another machine's topic")
+            return
+        block = self.store.block(msg.block_id) if isinstance(msg, InsertionMessage) else None
+        try:
+            check_message(msg, block, time.time(), self.policy)
+        except Refused as err:
+            self.store.count_rejection(err.reason)
+            self._refuse(machine, message_id, err.reason, err)
+            return
+        self.queue.put(msg)
+
+    def _refuse(self, machine: str, message_id: str | None, reason: str, detail) -> None:
+        """Tell an authenticated terminal its message is refused for good (when it has an
+        id to name it by)."""
+        if message_id is None:
+            return
+        if isinstance(detail, ValidationError):
+            first = detail.errors()[0]
+            detail = f"{'.'.join(str(p) for p in first['loc']) or 'body'}: {first['msg']}"
+        self._answer(machine, {"ack": [], "rejected": {message_id: f"{reason}: {detail}"}})
+
+
+def worker_id() -> str:
+    """An MQTT client id unique to this process: host, pid and a random suffix."""
+    return f"vibrack-ingest-{socket.gethostname()[:24]}-{os.getpid()}-{secrets.token_hex(3)}"

@@ -1,7 +1,8 @@
 """Storage through SQLAlchemy 2: SQLite (WAL) embedded by default, PostgreSQL by URL.
 
-Tables: vehicles (token hashes), blocks (outline, layer, elevation), insertions and
-telemetry (unique ``message_id``: a resend is recognised and ignored), rejections
+Tables: vehicles (token hashes), blocks (outline, layer, elevation, creation time),
+insertions and telemetry (unique ``message_id``: a resend is recognised and ignored, and
+a resend with other content, told by its ``digest``, is a conflict), rejections
 (counted by reason).  Schema versions are applied in order by :func:`migrate`
 (``schema_version`` records the last), so a database made by an older release is
 brought up to date on start.  Tokens are shown once, when made, and stored as salted
@@ -13,12 +14,15 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
+import re
 import secrets
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
     Boolean,
     Column,
     Float,
@@ -29,13 +33,15 @@ from sqlalchemy import (
     event,
     func,
     insert,
+    inspect,
     select,
+    text,
     update,
 )
 from sqlalchemy.exc import IntegrityError
 
 from vibrack.errors import VibrackError
-from vibrack.server.messages import InsertionMessage, Telemetry
+from vibrack.server.messages import SLUG, InsertionMessage, Telemetry
 from vibrack.server.site_records import (
     SiteRecords,
     alarms,
@@ -65,6 +71,7 @@ blocks = Table(
     Column("elevation_m", Float, nullable=True),
     Column("cell_m", Float, nullable=False, default=0.05),
     Column("origin_lonlat", JSON, nullable=True),  # WGS-84 of plan (0, 0), for GeoJSON
+    Column("created_s", Float, nullable=True),  # null: made before blocks kept it
 )
 insertions = Table(
     "insertions",
@@ -72,7 +79,7 @@ insertions = Table(
     Column("id", Integer, primary_key=True, autoincrement=True),
     Column("message_id", String(96), unique=True, nullable=False),
     Column("machine", String(64), nullable=False, index=True),
-    Column("seq", Integer, nullable=False),
+    Column("seq", BigInteger, nullable=False),
     Column("block_id", String(64), nullable=False, index=True),
     Column("start_s", Float, nullable=False, index=True),
     Column("end_s", Float, nullable=False),
@@ -83,6 +90,7 @@ insertions = Table(
     Column("rack_angle_deg", Float, nullable=True),
     Column("angle_quality", Float, nullable=True),
     Column("received_s", Float, nullable=False),
+    Column("digest", String(64), nullable=True),  # of the content: a resend must match it
 )
 telemetry = Table(
     "telemetry",
@@ -92,6 +100,7 @@ telemetry = Table(
     Column("machine", String(64), nullable=False, index=True),
     Column("t_s", Float, nullable=False, index=True),
     Column("body", JSON, nullable=False),
+    Column("digest", String(64), nullable=True),
 )
 rejections = Table(
     "rejections",
@@ -100,11 +109,49 @@ rejections = Table(
     Column("count", Integer, nullable=False, default=0),
 )
 
-#: version -> tables it introduced (applied in order; never edit a released version)
-MIGRATIONS: dict[int, tuple[Table, ...]] = {
+
+def _add_columns(conn) -> None:
+    """Version 3: content digests (conflicting resends), blocks' creation times, 64-bit
+    sequence numbers.  Tables made by this release already have them (``create``)."""
+    have = {t: {c["name"] for c in inspect(conn).get_columns(t)} for t in ("insertions",
+            "telemetry", "blocks")}  # fmt: skip
+    for table, column, kind in (
+        ("insertions", "digest", "VARCHAR(64)"),
+        ("telemetry", "digest", "VARCHAR(64)"),
+        ("blocks", "created_s", "FLOAT"),
+    ):
+        if column not in have[table]:
+            conn.execute(text(f"ALTER TABLE {table} ADD COLUMN {column} {kind}"))
+    if conn.dialect.name == "postgresql":  # SQLite's INTEGER is 64-bit already
+        conn.execute(text("ALTER TABLE insertions ALTER COLUMN seq TYPE BIGINT"))
+
+
+#: version -> tables it introduced, or a step to run (applied in order; never edit a
+#: released version)
+MIGRATIONS: dict[int, tuple[Table, ...] | Callable] = {
     1: (vehicles, blocks, insertions, telemetry, rejections),
     2: (operators, alarms, commands),
+    3: _add_columns,
 }
+#: how long a verified token is trusted before its vehicle's revocation is read again:
+#: a revoked vehicle is refused within this many seconds by every worker
+REVOCATION_CHECK_S = 2.0
+
+
+@dataclass(frozen=True)
+class StoredBatch:
+    """What became of a batch of messages: ids stored now, ids stored before with the
+    same content (resends), ids stored before with other content (conflicts, refused)."""
+
+    new: set[str] = field(default_factory=set)
+    duplicates: set[str] = field(default_factory=set)
+    conflicts: set[str] = field(default_factory=set)
+
+
+def content_digest(msg: InsertionMessage | Telemetry) -> str:
+    """SHA-256 of a message's content as canonical JSON (sorted keys)."""
+    body = json.dumps(msg.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(body.encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -136,7 +183,7 @@ class Store(SiteRecords):
 
     def __init__(self, url: str = "sqlite:///vibrack.db"):
         self.url = url
-        self._verified: dict[str, str] = {}
+        self._verified: dict[str, tuple[str, float]] = {}  # token sha256 -> (name, checked s)
         #: called as fn(kind, row) after a new insertion / telemetry / alarm is stored
         #: (from whichever thread stored it: HTTP handler or MQTT ingest)
         self.listeners: list = []
@@ -166,8 +213,12 @@ class Store(SiteRecords):
         with self.engine.begin() as conn:
             current = conn.execute(select(func.max(schema_version.c.version))).scalar() or 0
             for version in sorted(v for v in MIGRATIONS if v > current):
-                for table in MIGRATIONS[version]:
-                    table.create(conn, checkfirst=True)
+                step = MIGRATIONS[version]
+                if callable(step):
+                    step(conn)
+                else:
+                    for table in step:
+                        table.create(conn, checkfirst=True)
                 conn.execute(insert(schema_version).values(version=version))
                 current = version
         return current
@@ -175,29 +226,55 @@ class Store(SiteRecords):
     # ------------------------------------------------------------------ vehicles
     def add_vehicle(self, name: str) -> str:
         """Register a vehicle; returns its token ``<name>.<secret>`` (shown once; only its
-        salted digest is kept)."""
+        salted digest is kept).
+
+        Raises:
+            VibrackError: ``invalid_input`` for a name that is not a slug, ``exists`` for
+                a vehicle registered before."""
+        if not re.fullmatch(SLUG, name or ""):
+            raise VibrackError(
+                "invalid_input", f"vehicle name {name!r}: use letters, digits, '.', '_', '-'"
+            )
         token = f"{name}.{secrets.token_urlsafe(32)}"
         salt = secrets.token_hex(16)
-        with self.engine.begin() as conn:
-            conn.execute(
-                insert(vehicles).values(
-                    name=name,
-                    token_salt=salt,
-                    token_hash=token_digest(token, salt),
-                    revoked=False,
-                    created_s=time.time(),
+        try:
+            with self.engine.begin() as conn:
+                conn.execute(
+                    insert(vehicles).values(
+                        name=name,
+                        token_salt=salt,
+                        token_hash=token_digest(token, salt),
+                        revoked=False,
+                        created_s=time.time(),
+                    )
                 )
-            )
+        except IntegrityError:
+            raise VibrackError("exists", f"vehicle {name!r} is registered already") from None
         return token
 
     def vehicle_for_token(self, token: str) -> str | None:
         """The vehicle a valid, unrevoked token belongs to.
 
-        The token names its vehicle (``<name>.<secret>``), so one digest is checked,
-        and a verified token is remembered (by its SHA-256) until it is revoked."""
+        The token names its vehicle (``<name>.<secret>``), so one digest is checked. A
+        verified token is remembered (by its SHA-256) for ``REVOCATION_CHECK_S``; after
+        that its vehicle's revoked flag is read again, so a vehicle revoked by any
+        process (``vibrack vehicles revoke``) is refused by every worker within seconds."""
         digest = hashlib.sha256(token.encode()).hexdigest()
-        if digest in self._verified:
-            return self._verified[digest]
+        now = time.monotonic()
+        known = self._verified.get(digest)
+        if known is not None:
+            name, checked = known
+            if now - checked < REVOCATION_CHECK_S:
+                return name
+            with self.engine.connect() as conn:
+                revoked = conn.execute(
+                    select(vehicles.c.revoked).where(vehicles.c.name == name)
+                ).scalar()
+            if revoked is False:
+                self._verified[digest] = (name, now)
+                return name
+            self._verified.pop(digest, None)
+            return None
         name = token.split(".", 1)[0]
         with self.engine.connect() as conn:
             row = conn.execute(
@@ -207,11 +284,11 @@ class Store(SiteRecords):
             token_digest(token, row.token_salt, stored=row.token_hash), row.token_hash
         ):
             return None
-        self._verified[digest] = name
+        self._verified[digest] = (name, now)
         return name
 
     def revoke(self, name: str) -> bool:
-        self._verified = {d: n for d, n in self._verified.items() if n != name}
+        self._verified = {d: v for d, v in self._verified.items() if v[0] != name}
         with self.engine.begin() as conn:
             return (
                 conn.execute(
@@ -230,21 +307,41 @@ class Store(SiteRecords):
         elevation_m: float | None = None,
         cell_m: float = 0.05,
         origin_lonlat: tuple[float, float] | None = None,
+        created_s: float | None = None,
     ) -> None:
         """A pour block: outline (plan metres), layer, elevation, raster cell, and the
-        WGS-84 lon / lat of plan (0, 0) when the site grid is tied to it."""
-        with self.engine.begin() as conn:
-            conn.execute(
-                insert(blocks).values(
-                    id=block_id,
-                    name=name,
-                    outline_xy_m=[list(map(float, p)) for p in outline_xy_m],
-                    layer=layer,
-                    elevation_m=elevation_m,
-                    cell_m=cell_m,
-                    origin_lonlat=list(origin_lonlat) if origin_lonlat else None,
-                )
+        WGS-84 lon / lat of plan (0, 0) when the site grid is tied to it; ``created_s``
+        when the block was set out (default: now; insertions ending before it are refused).
+
+        Raises:
+            VibrackError: ``invalid_input`` for an id that is not a slug or an outline
+                that is not a simple polygon (``block_outline``); ``exists`` for an id
+                used before."""
+        from vibrack.server.ingest_rules import block_outline
+
+        if not re.fullmatch(SLUG, block_id or ""):
+            raise VibrackError(
+                "invalid_input",
+                f"block id {block_id!r}: use 1-64 letters, digits, '.', '_' or '-'",
             )
+        ring = block_outline(outline_xy_m)
+        try:
+            with self.engine.begin() as conn:
+                conn.execute(
+                    insert(blocks).values(
+                        id=block_id,
+                        name=name,
+                        outline_xy_m=ring,
+                        layer=layer,
+                        elevation_m=elevation_m,
+                        cell_m=cell_m,
+                        origin_lonlat=list(origin_lonlat) if origin_lonlat else None,
+                        created_s=time.time() if created_s is None else created_s,
+                    )
+                )
+        except IntegrityError:
+            raise VibrackError("exists", f"block {block_id!r} exists already") from None
+        self._blocks_cache = None
 
     def blocks(self) -> list[dict]:
         with self.engine.connect() as conn:
@@ -255,9 +352,16 @@ class Store(SiteRecords):
     def has_block(self, block_id: str) -> bool:
         """Whether the block exists (cached; re-read when an id is not known yet, so a
         block added by another process is found)."""
-        if self._blocks_cache is not None and any(b["id"] == block_id for b in self._blocks_cache):
-            return True
-        return any(b["id"] == block_id for b in self.blocks())
+        return self.block(block_id) is not None
+
+    def block(self, block_id: str) -> dict | None:
+        """The block's row, or None (cached as ``has_block``)."""
+        for rows in (self._blocks_cache or [], None):
+            rows = self.blocks() if rows is None else rows
+            found = next((b for b in rows if b["id"] == block_id), None)
+            if found is not None:
+                return found
+        return None
 
     # ------------------------------------------------------------------ messages
     def add_insertion(self, msg: InsertionMessage) -> bool:
@@ -269,19 +373,25 @@ class Store(SiteRecords):
         return msg.message_id in self.add_batch([msg])
 
     def add_batch(self, msgs: list[InsertionMessage | Telemetry]) -> set[str]:
+        """``store_batch``'s new ids."""
+        return self.store_batch(msgs).new
+
+    def store_batch(self, msgs: list[InsertionMessage | Telemetry]) -> StoredBatch:
         """Store many messages in one transaction (the MQTT ingest's batches: one commit
-        per batch, not per message); returns the ids that were new.  A resend, in this
-        batch or stored before, is skipped by ``ON CONFLICT DO NOTHING`` on message_id."""
+        per batch, not per message).  A resend, in this batch or stored before, is
+        skipped by ``ON CONFLICT DO NOTHING`` on message_id; one whose content differs
+        from what was stored under its id (its ``digest``) is a conflict: not stored,
+        counted as the rejection ``conflict``, and returned so the sender is told."""
         now = time.time()
-        ins_rows, tel_rows, seen = [], [], set()
+        ins_rows, tel_rows, digests = [], [], {}
         for msg in msgs:
-            if msg.message_id in seen:
+            digest = content_digest(msg)
+            if msg.message_id in digests:
                 continue
-            seen.add(msg.message_id)
+            digests[msg.message_id] = digest
             if isinstance(msg, InsertionMessage):
-                values = msg.model_dump()
-                values["rods_xy_m"] = [list(p) for p in msg.rods_xy_m]
-                values["received_s"] = now
+                values = msg.model_dump(exclude={"outbox_id"})
+                values.update(received_s=now, digest=digest)
                 ins_rows.append(values)
             else:
                 body = json.loads(msg.model_dump_json())
@@ -291,18 +401,31 @@ class Store(SiteRecords):
                         "machine": msg.machine,
                         "t_s": msg.t_s,
                         "body": body,
+                        "digest": digest,
                     }
                 )
         with self.engine.begin() as conn:
             new_ins = self._insert_new(conn, insertions, ins_rows)
             new_tel = self._insert_new(conn, telemetry, tel_rows)
+            old = set(digests) - new_ins - new_tel
+            stored = {}
+            for table in (insertions, telemetry):
+                if old:
+                    q = select(table.c.message_id, table.c.digest).where(
+                        table.c.message_id.in_(sorted(old))
+                    )
+                    stored.update({r[0]: r[1] for r in conn.execute(q)})
+        # a row stored before digests were kept (null) is taken as the same content
+        conflicts = {m for m in old if stored.get(m) not in (None, digests[m])}
+        for _ in conflicts:
+            self.count_rejection("conflict")
         for row in ins_rows:
             if row["message_id"] in new_ins:
                 self._notify("insertion", row)
         for row in tel_rows:
             if row["message_id"] in new_tel:
                 self._notify("telemetry", row["body"])
-        return new_ins | new_tel
+        return StoredBatch(new_ins | new_tel, old - conflicts, conflicts)
 
     def _insert_new(self, conn, table: Table, rows: list[dict]) -> set[str]:
         if not rows:

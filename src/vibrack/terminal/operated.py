@@ -38,7 +38,6 @@ class OperatedTerminal:
         self.log: list[str] = []
         self.t_next_s = 0.0  # simulated time of the next frame (runs continue)
         self.frame_index = 0
-        self.t_epoch = time.time()  # message times: wall clock at simulated t = 0
 
     def poll_commands(self, t_s: float) -> None:
         import httpx
@@ -86,7 +85,8 @@ class OperatedTerminal:
         next_poll = sim0
         for fr in self.episode.frames(n, start_s=sim0):
             image = cv2.cvtColor(fr.image, cv2.COLOR_RGB2BGR)
-            frame = Frame(self.frame_index, self.t_epoch + fr.t_s, image, {"sim": fr})
+            # simulated time; the loop stamps messages from its wall-clock origin
+            frame = Frame(self.frame_index, fr.t_s, image, {"sim": fr})
             self.loop.step(frame, fr.sensors, fr.phase)
             self.frame_index += 1
             self.t_next_s = fr.t_s + 1.0 / fps

@@ -15,6 +15,7 @@ real machine, a camera with serial sensor readers (not built yet).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,10 @@ class TerminalConfig:
     telemetry_period_s: float = 1.0
     #: a simulated machine (its telemetry says so: the dashboard offers the operator panel)
     simulated: bool = False
+    #: the wall-clock time (s since the epoch) of frame time 0: messages are stamped
+    #: ``clock_origin_s + frame.t_s``, the frames' times being from their source's start
+    #: (None: the loop's start)
+    clock_origin_s: float | None = None
 
 
 def _finite(v: float, missing=None):
@@ -52,6 +57,9 @@ class TerminalLoop:
         self.pipeline = pipeline
         self.outbox = outbox
         self.detector = InsertionDetector(required_depth_m=config.required_depth_m)
+        self.clock_origin_s = (
+            time.time() if config.clock_origin_s is None else config.clock_origin_s
+        )
         self.next_telemetry_s = 0.0
         self.last_rods: np.ndarray | None = None
         self.stats = {
@@ -107,8 +115,8 @@ class TerminalLoop:
                 "insertion",
                 {
                     "block_id": self.cfg.block_id,
-                    "start_s": rec.start_s,
-                    "end_s": rec.end_s,
+                    "start_s": self.clock_origin_s + rec.start_s,
+                    "end_s": self.clock_origin_s + rec.end_s,
                     "dwell_s": rec.dwell_s,
                     "rods_xy_m": np.round(rec.rods_xy_m, 4).tolist(),
                     "depth_ok": [rec.depth_ok] * len(rec.rods_xy_m),
@@ -123,7 +131,8 @@ class TerminalLoop:
             self.outbox.put(
                 "telemetry",
                 {
-                    "t_s": frame.t_s,
+                    "t_s": self.clock_origin_s + frame.t_s,
+                    "dead_letters": self.outbox.counts()["dead"],
                     "position_m": (
                         [float(v) for v in sensors.gnss_m]
                         if all(math.isfinite(v) for v in sensors.gnss_m)

@@ -3,7 +3,9 @@
 Both send the pending messages oldest first and mark them acknowledged only on the
 server's word (the MQTT ``acks`` topic, or a 200 answer), so a dropped link, a broker
 restart or a server restart loses nothing: the outbox still holds the message and the
-next :meth:`flush` sends it again (the server ignores the duplicate).
+next :meth:`flush` sends it again (the server ignores the duplicate).  A message the
+server refuses for good (its content, not the link or the token) becomes a dead letter
+in the outbox with the server's reason, and the messages behind it go on.
 """
 
 from __future__ import annotations
@@ -15,6 +17,10 @@ import time
 from vibrack.terminal.outbox import Outbox
 
 TOPIC_FOR_KIND = {"insertion": "insertions", "telemetry": "telemetry"}
+#: HTTP answers that refuse a message for good: a conflicting resend (409), too large
+#: (413), invalid for the server (422: a field, the block, the time window, a rod
+#: outside the block).  401 (our token) and 5xx are not the message's fault: retried.
+PERMANENT_HTTP = frozenset({409, 413, 422})
 
 
 class MqttSender:
@@ -61,12 +67,19 @@ class MqttSender:
         self.inflight.clear()  # after a reconnect, send whatever is still pending
 
     def _on_ack(self, _client, _userdata, message) -> None:
+        """``{"ack": [ids], "rejected": {id: reason}}`` from the server's ingest."""
         try:
-            ids = [i for i in json.loads(message.payload)["ack"] if isinstance(i, str)]
-        except (ValueError, KeyError, TypeError):
+            answer = json.loads(message.payload)
+            ids = [i for i in answer.get("ack", []) if isinstance(i, str)]
+            rejected = {
+                i: str(r) for i, r in (answer.get("rejected") or {}).items() if isinstance(i, str)
+            }
+        except (ValueError, AttributeError, TypeError):
             return
         self.outbox.ack(ids)
-        for i in ids:
+        for i, reason in rejected.items():
+            self.outbox.reject(i, reason)
+        for i in [*ids, *rejected]:
             self.inflight.pop(i, None)
         self.acked.set()
 
@@ -103,7 +116,9 @@ class HttpSender:
         self.client.headers["Authorization"] = f"Bearer {token}"
 
     def flush(self, limit: int = 200) -> int:
-        """Send pending messages until one fails; returns how many the server acknowledged."""
+        """Send pending messages until the link or the server fails; returns how many the
+        server acknowledged.  A message refused for good (``PERMANENT_HTTP``, or 403: sent
+        for another machine) is kept as a dead letter and the next one is sent."""
         import httpx
 
         sent = 0
@@ -117,8 +132,15 @@ class HttpSender:
             if r.status_code == 200:
                 self.outbox.ack([msg.message_id])
                 sent += 1
-            elif r.status_code in (401, 403):
-                break  # our token is refused: nothing else will pass either
+            elif r.status_code in PERMANENT_HTTP or r.status_code == 403:
+                self.outbox.reject(msg.message_id, f"HTTP {r.status_code}: {_detail(r)}")
             else:
-                break  # 422 / 5xx: keep it, and say so in the terminal's log
+                break  # 401 (our token) or 5xx: nothing behind it would pass either
         return sent
+
+
+def _detail(response) -> str:
+    try:
+        return str(response.json().get("detail", response.text))[:300]
+    except ValueError:
+        return response.text[:300]
