@@ -146,9 +146,7 @@ def test_dashboard_shows_an_insertion_live_and_an_operator_acknowledges_an_alarm
         assert r.status_code == 200
         expect(page.locator("#insertion-count")).to_have_text(str(seq + 1), timeout=10000)
         row = ids("vib-1", seq + 1)["message_id"]
-        expect(page.locator(f'#insertions tr[data-id="{row}"] td').nth(4)).to_have_text(
-            "long"
-        )
+        expect(page.locator(f'#insertions tr[data-id="{row}"] td').nth(4)).to_have_text("long")
         # its dwell-too-long alarm arrives live; only a logged-in operator can acknowledge
         alarm = page.locator("#alarms li", has_text="above 30 s")
         expect(alarm).to_have_count(1, timeout=10000)
