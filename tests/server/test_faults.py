@@ -49,17 +49,14 @@ def start_broker(port, tmp_path):
     )
 
 
-def start_server(db, mqtt_port, http_port, log_dir):
-    code = (
-        "import sys; from vibrack.cli import main; sys.argv=['vibrack','serve','--db',sys.argv[1],"
-        "'--port',sys.argv[2],'--mqtt','127.0.0.1:'+sys.argv[3]]; main()"
-    )
-    log = open(Path(log_dir) / "server.log", "a")  # noqa: SIM115 - the child keeps it
-    return subprocess.Popen(
-        [sys.executable, "-c", code, db, str(http_port), str(mqtt_port)],
-        stdout=log,
-        stderr=log,
-    )
+def start_server(db, mqtt_port, http_port, log_dir, *extra):
+    """``vibrack serve`` as its own process, ingesting from the private broker; ``extra``:
+    more command-line options (``--mqtt-group``)."""
+    args = ["vibrack", "serve", "--db", db, "--port", str(http_port)]
+    args += ["--mqtt", f"127.0.0.1:{mqtt_port}", *extra]
+    code = f"import sys; from vibrack.cli import main; sys.argv={args!r}; main()"
+    log = open(Path(log_dir) / f"server-{http_port}.log", "a")  # noqa: SIM115 - the child keeps it
+    return subprocess.Popen([sys.executable, "-c", code], stdout=log, stderr=log)
 
 
 def test_every_insertion_arrives_exactly_once_through_faults(tmp_path, store_url):

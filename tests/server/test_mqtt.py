@@ -88,3 +88,49 @@ def test_outbox_over_mqtt_is_stored_once_and_acknowledged(tmp_path, store_url):
     finally:
         sender.stop()
         ingest.stop()
+
+
+def test_a_refused_message_comes_back_as_a_dead_letter_and_the_rest_go_on(tmp_path, store_url):
+    """Over MQTT the ingest answers a message it refuses for good (here: no such block, a
+    rod 1 000 km away) with its reason; the terminal keeps it as a dead letter instead of
+    resending it forever, and the messages behind it are stored."""
+    from vibrack.server.mqtt_ingest import MqttIngest
+    from vibrack.server.store import Store
+    from vibrack.terminal.outbox import Outbox
+    from vibrack.terminal.transport import MqttSender
+
+    store = Store(store_url)
+    store.add_block("B1", "b", [[0, 0], [10, 0], [10, 10], [0, 10]])
+    machine = f"vib-d{int(time.time() * 1000) % 100000}"
+    token = store.add_vehicle(machine)
+    ingest = MqttIngest(store)
+    ingest.start()
+    box = Outbox(tmp_path / "o.db", machine)
+    for k, (block, x) in enumerate([("B9", 1.0), ("B1", 1e6), ("B1", 1.0), ("B1", 2.0)]):
+        box.put(
+            "insertion",
+            {
+                "block_id": block,
+                "start_s": NOW + 10.0 * k,
+                "end_s": NOW + 10.0 * k + 5,
+                "dwell_s": 4.0,
+                "rods_xy_m": [[x, 2.0]],
+                "depth_ok": [True],
+                "max_depth_m": 0.6,
+            },
+        )
+    sender = MqttSender(box, token)
+    sender.start()
+    try:
+        assert wait(lambda: sender.client.is_connected() and ingest.subscribed)
+        time.sleep(0.3)
+        sender.flush()
+        assert wait(lambda: box.counts()["pending"] == 0), box.counts()
+        assert box.counts() == {"total": 4, "pending": 0, "acked": 2, "dead": 2}
+        reasons = sorted(d.reason.split(":")[0] for d in box.dead_letters())
+        assert reasons == ["outside_block", "unknown_block"]
+        assert store.counts().insertions == 2
+    finally:
+        sender.stop()
+        ingest.stop()
+        store.close()

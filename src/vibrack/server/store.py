@@ -1,12 +1,10 @@
 """Storage through SQLAlchemy 2: SQLite (WAL) embedded by default, PostgreSQL by URL.
 
-Tables: vehicles (token hashes), blocks (outline, layer, elevation, creation time),
-insertions and telemetry (unique ``message_id``: a resend is recognised and ignored, and
-a resend with other content, told by its ``digest``, is a conflict), rejections
-(counted by reason).  Schema versions are applied in order by :func:`migrate`
-(``schema_version`` records the last), so a database made by an older release is
-brought up to date on start.  Tokens are shown once, when made, and stored as salted
-keyed hashes (:func:`token_digest`).
+The tables and their migrations are ``vibrack.server.schema``; a database made by an
+older release is brought up to date on start (:meth:`Store.migrate`).  A resent message
+(same ``message_id``) is recognised and ignored, one with other content (its
+``digest``) is a conflict.  Tokens are shown once, when made, and stored as salted keyed
+hashes (``schema.token_digest``).
 """
 
 from __future__ import annotations
@@ -17,122 +15,26 @@ import json
 import re
 import secrets
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from sqlalchemy import (
-    JSON,
-    BigInteger,
-    Boolean,
-    Column,
-    Float,
-    Integer,
-    String,
-    Table,
-    create_engine,
-    event,
-    func,
-    insert,
-    inspect,
-    select,
-    text,
-    update,
-)
+from sqlalchemy import Table, create_engine, event, func, insert, select, update
 from sqlalchemy.exc import IntegrityError
 
 from vibrack.errors import VibrackError
 from vibrack.server.messages import SLUG, InsertionMessage, Telemetry
-from vibrack.server.site_records import (
-    SiteRecords,
-    alarms,
-    commands,
+from vibrack.server.schema import (  # noqa: F401  (the store's tables, as callers name them)
+    MIGRATIONS,
+    blocks,
+    insertions,
     metadata,
-    operators,
-    secret_hash,
+    rejections,
+    schema_version,
+    telemetry,
+    token_digest,
+    vehicles,
 )
+from vibrack.server.site_records import SiteRecords
 
-schema_version = Table("schema_version", metadata, Column("version", Integer, primary_key=True))
-vehicles = Table(
-    "vehicles",
-    metadata,
-    Column("name", String(64), primary_key=True),
-    Column("token_salt", String(64), nullable=False),
-    Column("token_hash", String(128), nullable=False),
-    Column("revoked", Boolean, nullable=False, default=False),
-    Column("created_s", Float, nullable=False),
-)
-blocks = Table(
-    "blocks",
-    metadata,
-    Column("id", String(64), primary_key=True),
-    Column("name", String(128), nullable=False),
-    Column("outline_xy_m", JSON, nullable=False),
-    Column("layer", Integer, nullable=False, default=1),
-    Column("elevation_m", Float, nullable=True),
-    Column("cell_m", Float, nullable=False, default=0.05),
-    Column("origin_lonlat", JSON, nullable=True),  # WGS-84 of plan (0, 0), for GeoJSON
-    Column("created_s", Float, nullable=True),  # null: made before blocks kept it
-)
-insertions = Table(
-    "insertions",
-    metadata,
-    Column("id", Integer, primary_key=True, autoincrement=True),
-    Column("message_id", String(96), unique=True, nullable=False),
-    Column("machine", String(64), nullable=False, index=True),
-    Column("seq", BigInteger, nullable=False),
-    Column("block_id", String(64), nullable=False, index=True),
-    Column("start_s", Float, nullable=False, index=True),
-    Column("end_s", Float, nullable=False),
-    Column("dwell_s", Float, nullable=False),
-    Column("rods_xy_m", JSON, nullable=False),
-    Column("depth_ok", JSON, nullable=False),
-    Column("max_depth_m", Float, nullable=False),
-    Column("rack_angle_deg", Float, nullable=True),
-    Column("angle_quality", Float, nullable=True),
-    Column("received_s", Float, nullable=False),
-    Column("digest", String(64), nullable=True),  # of the content: a resend must match it
-)
-telemetry = Table(
-    "telemetry",
-    metadata,
-    Column("id", Integer, primary_key=True, autoincrement=True),
-    Column("message_id", String(96), unique=True, nullable=False),
-    Column("machine", String(64), nullable=False, index=True),
-    Column("t_s", Float, nullable=False, index=True),
-    Column("body", JSON, nullable=False),
-    Column("digest", String(64), nullable=True),
-)
-rejections = Table(
-    "rejections",
-    metadata,
-    Column("reason", String(64), primary_key=True),
-    Column("count", Integer, nullable=False, default=0),
-)
-
-
-def _add_columns(conn) -> None:
-    """Version 3: content digests (conflicting resends), blocks' creation times, 64-bit
-    sequence numbers.  Tables made by this release already have them (``create``)."""
-    have = {t: {c["name"] for c in inspect(conn).get_columns(t)} for t in ("insertions",
-            "telemetry", "blocks")}  # fmt: skip
-    for table, column, kind in (
-        ("insertions", "digest", "VARCHAR(64)"),
-        ("telemetry", "digest", "VARCHAR(64)"),
-        ("blocks", "created_s", "FLOAT"),
-    ):
-        if column not in have[table]:
-            conn.execute(text(f"ALTER TABLE {table} ADD COLUMN {column} {kind}"))
-    if conn.dialect.name == "postgresql":  # SQLite's INTEGER is 64-bit already
-        conn.execute(text("ALTER TABLE insertions ALTER COLUMN seq TYPE BIGINT"))
-
-
-#: version -> tables it introduced, or a step to run (applied in order; never edit a
-#: released version)
-MIGRATIONS: dict[int, tuple[Table, ...] | Callable] = {
-    1: (vehicles, blocks, insertions, telemetry, rejections),
-    2: (operators, alarms, commands),
-    3: _add_columns,
-}
 #: how long a verified token is trusted before its vehicle's revocation is read again:
 #: a revoked vehicle is refused within this many seconds by every worker
 REVOCATION_CHECK_S = 2.0
@@ -159,19 +61,6 @@ class StoreCounts:
     insertions: int
     telemetry: int
     rejected: dict[str, int]
-
-
-def token_digest(token: str, salt: str, stored: str = "") -> str:
-    """What is stored of a vehicle token: HMAC-SHA256 with a per-vehicle salt.
-
-    Tokens are 256-bit random secrets, so a fast keyed hash is as safe as a slow one
-    (slow hashes protect guessable passwords; operators' passwords keep scrypt) and a
-    fleet reconnecting at once does not stall ingest on 100 scrypt checks.  Given the
-    ``stored`` hash it is checked against, one by an earlier release (scrypt, without
-    the prefix) is recomputed as scrypt."""
-    if stored and not stored.startswith("sha256$"):
-        return secret_hash(token, salt)
-    return "sha256$" + hmac.new(bytes.fromhex(salt), token.encode(), hashlib.sha256).hexdigest()
 
 
 class Store(SiteRecords):
