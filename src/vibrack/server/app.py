@@ -77,7 +77,6 @@ def create_app(
     app = FastAPI(title="vibrack monitoring server", version=__version__, lifespan=lifespan)
     app.state.store = store
     app.state.site = SiteState(store)
-    app.state.sessions = {}  # operator session token -> (name, expiry s)
     app.state.camera = {}  # machine -> (latest JPEG, received s)
     app.include_router(dashboard_router)
 

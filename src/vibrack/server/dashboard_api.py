@@ -3,14 +3,14 @@
 Reading is open on the site network (the dashboard is a monitoring screen); every
 write action (acknowledging an alarm, commanding a simulated machine) needs an
 operator session: ``POST /api/v1/login`` with a name and password made by ``vibrack
-operators add`` sets an HttpOnly, SameSite=Strict cookie.  Sessions live in the
-server's memory (a restart asks operators to log in again).  A terminal fetches its
-commands and uploads its latest camera frame with its vehicle token.
+operators add`` sets an HttpOnly, SameSite=Strict cookie.  Sessions are kept in the store
+(``vibrack.server.sessions``: a restart keeps them, every worker shares them), and
+logins are throttled per name (5 wrong passwords lock it for 5 minutes: 429).  A
+terminal fetches its commands and uploads its latest camera frame with its vehicle token.
 """
 
 from __future__ import annotations
 
-import secrets
 import time
 from typing import Literal
 
@@ -18,8 +18,9 @@ from fastapi import APIRouter, Cookie, Depends, Header, HTTPException, Request, 
 from fastapi.responses import StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
+from vibrack.server.sessions import SESSION_S
+
 SESSION_COOKIE = "vibrack_session"
-SESSION_S = 12 * 3600  # a shift
 MAX_JPEG_BYTES = 512 * 1024
 
 router = APIRouter()
@@ -44,12 +45,10 @@ class Command(BaseModel):
 
 def operator(request: Request, session: str | None = Cookie(default=None, alias=SESSION_COOKIE)):
     """The logged-in operator's name, else 401."""
-    sessions = request.app.state.sessions
-    entry = sessions.get(session or "")
-    if entry is None or entry[1] < time.time():
-        sessions.pop(session or "", None)
+    name = request.app.state.store.session_operator(session)
+    if name is None:
         raise HTTPException(401, "log in as an operator first (POST /api/v1/login)")
-    return entry[0]
+    return name
 
 
 def bearer_vehicle(store, authorization: str | None) -> str:
@@ -74,12 +73,21 @@ def vehicle_named(request: Request, machine: str, authorization: str | None = He
 
 @router.post("/api/v1/login")
 def login(request: Request, response: Response, body: Login):
-    if not request.app.state.store.check_operator(body.name, body.password):
+    store = request.app.state.store
+    wait_s = store.login_locked_s(body.name)
+    if wait_s > 0:
+        raise HTTPException(
+            429,
+            f"too many wrong passwords for {body.name!r}: try again in {wait_s:.0f} s",
+            headers={"Retry-After": str(int(wait_s) + 1)},
+        )
+    ok = store.check_operator(body.name, body.password)
+    store.record_login(body.name, ok, request.client.host if request.client else "?")
+    if not ok:
         raise HTTPException(401, "wrong operator name or password")
-    token = secrets.token_urlsafe(32)
-    request.app.state.sessions[token] = (body.name, time.time() + SESSION_S)
+    token = store.open_session(body.name)
     response.set_cookie(
-        SESSION_COOKIE, token, max_age=SESSION_S, httponly=True, samesite="strict", path="/"
+        SESSION_COOKIE, token, max_age=int(SESSION_S), httponly=True, samesite="strict", path="/"
     )
     return {"operator": body.name}
 
@@ -88,7 +96,7 @@ def login(request: Request, response: Response, body: Login):
 def logout(
     request: Request, response: Response, session: str | None = Cookie(None, alias=SESSION_COOKIE)
 ):
-    request.app.state.sessions.pop(session or "", None)
+    request.app.state.store.close_session(session)
     response.delete_cookie(SESSION_COOKIE, path="/")
     return {"operator": None}
 

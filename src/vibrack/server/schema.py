@@ -27,6 +27,7 @@ from sqlalchemy import (
     text,
 )
 
+from vibrack.server.sessions import login_failures, sessions
 from vibrack.server.site_records import alarms, commands, metadata, operators, secret_hash
 
 schema_version = Table("schema_version", metadata, Column("version", Integer, primary_key=True))
@@ -110,6 +111,7 @@ MIGRATIONS: dict[int, tuple[Table, ...] | Callable] = {
     1: (vehicles, blocks, insertions, telemetry, rejections),
     2: (operators, alarms, commands),
     3: _add_columns,
+    4: (sessions, login_failures),
 }
 
 

@@ -33,6 +33,7 @@ from vibrack.server.schema import (  # noqa: F401  (the store's tables, as calle
     token_digest,
     vehicles,
 )
+from vibrack.server.sessions import OperatorSessions
 from vibrack.server.site_records import SiteRecords
 
 #: how long a verified token is trusted before its vehicle's revocation is read again:
@@ -63,7 +64,7 @@ class StoreCounts:
     rejected: dict[str, int]
 
 
-class Store(SiteRecords):
+class Store(SiteRecords, OperatorSessions):
     """The server's database.
 
     Args:
