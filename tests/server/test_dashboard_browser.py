@@ -93,10 +93,12 @@ def server(tmp_path, store_url):
     store.add_block("B7-L12", "block 7 lift 12", [[0, 0], [16, 0], [16, 8], [0, 8]], cell_m=0.05)
     token = store.add_vehicle("vib-1")
     store.add_operator("ana", "correct horse")
-    port = free_port()
-    srv = uvicorn.Server(
-        uvicorn.Config(create_app(store), host="127.0.0.1", port=port, log_level="warning")
+    store.add_block(
+        "Z9.x_odd-1", "a block id with every allowed odd character", [[0, 0], [4, 0], [4, 4]]
     )
+    port = free_port()
+    app = create_app(store)
+    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=srv.run, daemon=True)
     thread.start()
     url = f"http://127.0.0.1:{port}"
@@ -118,7 +120,7 @@ def server(tmp_path, store_url):
                 "/api/v1/insertions", json=insertion(seq, x, y, 9.0 if seq == 4 else 20.0)
             )
             assert r.status_code == 200, r.text
-    yield url, client, store, seq
+    yield url, client, store, seq, app
     client.close()
     srv.should_exit = True
     thread.join(timeout=10)
@@ -126,7 +128,7 @@ def server(tmp_path, store_url):
 
 
 def test_dashboard_shows_an_insertion_live_and_an_operator_acknowledges_an_alarm(server, tmp_path):
-    url, client, store, seq = server
+    url, client, store, seq, _ = server
     shots = Path(os.environ.get("VIBRACK_SCREENSHOT_DIR") or tmp_path)
     with sync_api.sync_playwright() as p:
         browser = p.chromium.launch(
@@ -177,3 +179,40 @@ def test_dashboard_shows_an_insertion_live_and_an_operator_acknowledges_an_alarm
         browser.close()
     assert not errors, errors
     assert (shots / "dashboard.png").stat().st_size > 20_000
+
+
+def test_the_angle_chart_has_points_and_an_offline_machine_is_shown_offline(server):
+    """Before: the angle chart drew one point per machine as a line, so it stayed empty,
+    and a machine whose terminal had stopped still showed RTK "fixed" with no age."""
+    url, client, store, seq, app = server
+    recent = time.time() - 20
+    for k in range(5):  # the last seconds of vib-1's angles
+        client.post("/api/v1/telemetry", json=telemetry(seq + 10 + k, [], t0=recent + k - seq - 10))
+    token2 = store.add_vehicle("vib-2")
+    t2 = {**telemetry(1, [], t0=recent - 1), **ids("vib-2", 1)}
+    r = client.post("/api/v1/telemetry", json=t2, headers={"Authorization": f"Bearer {token2}"})
+    assert r.status_code == 200, r.text
+    app.state.site.feed.machines["vib-2"]["received_s"] -= 600  # its terminal stopped
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(
+            executable_path=str(CHROMIUM), args=["--no-sandbox", "--disable-background-networking"]
+        )
+        page = browser.new_page(viewport={"width": 1400, "height": 1500})
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(url)
+        expect = sync_api.expect
+        expect(page.locator("#live")).to_have_text("live", timeout=15000)
+        expect(page.locator('#machines tr[data-machine="vib-2"] td').nth(1)).to_have_text("offline")
+        expect(page.locator('#machines tr[data-machine="vib-2"] td').nth(5)).to_contain_text(
+            "min ago"
+        )
+        expect(page.locator('#machines tr[data-machine="vib-1"] td').nth(1)).to_have_text("fixed")
+        points = page.locator("#angle-chart .scatterlayer path.point")
+        expect(points.first).to_be_visible(timeout=10000)
+        assert points.count() >= 5, points.count()
+        # a block id with odd (allowed) characters selects and draws like any other
+        page.select_option("#block", "Z9.x_odd-1")
+        expect(page.locator("#insertion-count")).to_have_text("0", timeout=10000)
+        browser.close()
+    assert not errors, errors

@@ -81,6 +81,9 @@ def serve(
     outside_margin_m: Annotated[
         float, typer.Option(help="refuse insertions with a rod farther outside the block")
     ] = 2.0,
+    offline_after_s: Annotated[
+        float, typer.Option(help="a machine silent this long is offline (an alarm, no commands)")
+    ] = 30.0,
 ) -> None:
     """The monitoring server: HTTP ingest + API (and MQTT ingest with --mqtt)."""
     with user_errors("the server needs its extra: pip install -e '.[server]'"):
@@ -94,6 +97,8 @@ def serve(
             policy = IngestPolicy(max_age_days * 86400.0, max_ahead_s, outside_margin_m)
         except ValueError as err:
             fail(f"--max-age-days / --max-ahead-s / --outside-margin-m: {err}")
+        if not offline_after_s > 0:
+            fail(f"--offline-after-s {offline_after_s}: give seconds > 0")
 
         broker = None
         if mqtt:
@@ -102,7 +107,7 @@ def serve(
                 fail(f"--mqtt {mqtt!r}: give HOST:PORT")
             broker = (h, int(p))
         uvicorn.run(
-            create_app(Store(db), broker, mqtt_group, policy, mqtt_client_id),
+            create_app(Store(db), broker, mqtt_group, policy, mqtt_client_id, offline_after_s),
             host=host,
             port=port,
             log_level="info",

@@ -12,7 +12,9 @@ content) is acknowledged again and stored once; the same id with other content i
 
 from __future__ import annotations
 
+import asyncio
 import json
+import logging
 import time
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -30,9 +32,25 @@ from vibrack.server.dashboard_api import router as dashboard_router
 from vibrack.server.geojson import coverage_geojson
 from vibrack.server.ingest_rules import IngestPolicy, Refused, check_message
 from vibrack.server.messages import InsertionMessage, Telemetry
+from vibrack.server.presence import OFFLINE_AFTER_S, Presence
 from vibrack.server.store import Store
 
 MAX_BODY_BYTES = 64 * 1024
+#: how often the server looks for machines gone silent (s)
+PRESENCE_CHECK_S = 2.0
+log = logging.getLogger(__name__)
+
+
+async def _watch_presence(presence: Presence) -> None:
+    """Raise ``offline`` alarms while the app runs (the store's calls in a thread)."""
+    while True:
+        await asyncio.sleep(PRESENCE_CHECK_S)
+        try:
+            await asyncio.to_thread(presence.check)
+        except Exception:  # noqa: BLE001 - a database hiccup must not end the watch
+            log.exception("checking the machines' presence failed; trying again")
+
+
 STATIC = Path(__file__).parent / "static"
 
 
@@ -52,10 +70,12 @@ def create_app(
     mqtt_group: str | None = None,
     policy: IngestPolicy | None = None,
     mqtt_client_id: str | None = None,
+    offline_after_s: float = OFFLINE_AFTER_S,
 ) -> FastAPI:
     """The app over ``store``; with ``mqtt_broker`` (host, port) an MQTT ingest subscriber
     runs for the app's lifetime (``mqtt_group``: a shared-subscription group);
-    ``policy``: the ingest rules' limits (defaults: ``IngestPolicy()``)."""
+    ``policy``: the ingest rules' limits (defaults: ``IngestPolicy()``); a machine silent
+    for ``offline_after_s`` is offline (``vibrack.server.presence``)."""
     policy = policy or IngestPolicy()
 
     @asynccontextmanager
@@ -70,13 +90,16 @@ def create_app(
             )  # fmt: skip
             ingest.start()
         app_.state.mqtt = ingest
+        watch = asyncio.create_task(_watch_presence(app_.state.presence))
         yield
+        watch.cancel()
         if ingest is not None:
             ingest.stop()
 
     app = FastAPI(title="vibrack monitoring server", version=__version__, lifespan=lifespan)
     app.state.store = store
     app.state.site = SiteState(store)
+    app.state.presence = Presence(store, app.state.site.feed, offline_after_s)
     app.state.camera = {}  # machine -> (latest JPEG, received s)
     app.include_router(dashboard_router)
 

@@ -123,14 +123,31 @@ async def events(request: Request, last_event_id: str | None = Header(default=No
 
 @router.get("/api/v1/machines")
 def machines(request: Request):
-    """Each machine's latest telemetry (since this server started) and its age."""
+    """Each machine's latest telemetry (since this server started), the age of its last
+    message and whether it is online (``presence.OFFLINE_AFTER_S``)."""
     now = time.time()
+    presence = request.app.state.presence
     out = []
     for name, t in sorted(request.app.state.site.feed.machines.items()):
         out.append(
-            {**t, "age_s": now - t["received_s"], "has_camera": name in request.app.state.camera}
+            {
+                **t,
+                "age_s": now - t["received_s"],
+                "online": presence.online(name, now),
+                "offline_after_s": presence.offline_after_s,
+                "has_camera": name in request.app.state.camera,
+            }
         )
     return out
+
+
+@router.get("/api/v1/angles")
+def angles(request: Request, minutes: float = 10.0):
+    """{machine: [[t_s, rack_angle_deg], ...]}: the last ``minutes`` of each machine's
+    per-second angles (the angle chart's history; live events add to it)."""
+    if not 0 < minutes <= 24 * 60:
+        raise HTTPException(422, "minutes: give 0 < minutes <= 1440")
+    return request.app.state.store.rack_angles(time.time() - 60.0 * minutes)
 
 
 @router.get("/api/v1/alarms")
@@ -150,6 +167,13 @@ def post_command(request: Request, machine: str, cmd: Command, who: str = Depend
     t = request.app.state.site.feed.machines.get(machine)
     if t is None or not t.get("simulated"):
         raise HTTPException(409, f"{machine!r} is not a simulated machine reporting now")
+    presence = request.app.state.presence
+    if not presence.online(machine):
+        raise HTTPException(
+            409,
+            f"{machine!r} is offline: no message for {presence.age_s(machine):.0f} s "
+            "(a command would wait for a machine that may not be there)",
+        )
     if cmd.action == "goto" and (cmd.x_m is None or cmd.y_m is None):
         raise HTTPException(422, "goto needs x_m and y_m (rack centre, machine frame, m)")
     cid = request.app.state.store.add_command(machine, cmd.model_dump(), who)

@@ -367,6 +367,33 @@ class Store(SiteRecords, OperatorSessions):
         with self.engine.connect() as conn:
             return [dict(r._mapping) for r in conn.execute(q)]
 
+    def last_block_of(self, machine: str) -> str | None:
+        """The block of the machine's latest insertion (None: it made none)."""
+        q = (
+            select(insertions.c.block_id)
+            .where(insertions.c.machine == machine)
+            .order_by(insertions.c.end_s.desc())
+            .limit(1)
+        )
+        with self.engine.connect() as conn:
+            return conn.execute(q).scalar()
+
+    def rack_angles(self, t0_s: float) -> dict[str, list[list[float]]]:
+        """{machine: [[t_s, rack_angle_deg], ...]} of the telemetry since ``t0_s`` with an
+        angle, in time order (the dashboard's angle chart)."""
+        q = (
+            select(telemetry.c.machine, telemetry.c.t_s, telemetry.c.body)
+            .where(telemetry.c.t_s >= t0_s)
+            .order_by(telemetry.c.t_s)
+        )
+        out: dict[str, list[list[float]]] = {}
+        with self.engine.connect() as conn:
+            for machine, t, body in conn.execute(q):
+                angle = (body or {}).get("rack_angle_deg")
+                if angle is not None:
+                    out.setdefault(machine, []).append([t, angle])
+        return out
+
     def telemetry(self, machine: str, t0_s: float = 0.0, t1_s: float = float("inf")) -> list[dict]:
         """A machine's telemetry with t0 <= t_s < t1, in time order (rows: t_s, body)."""
         q = select(telemetry.c.t_s, telemetry.c.body).where(

@@ -43,6 +43,7 @@ function el(tag, text, cls) {
 
 function deg(v) { return v === null || v === undefined ? "–" : `${v.toFixed(1)}°`; }
 function clock(t_s) { return new Date(t_s * 1000).toLocaleTimeString(); }
+function ago(s) { return s < 90 ? `${Math.round(s)} s ago` : s < 5400 ? `${Math.round(s / 60)} min ago` : `${(s / 3600).toFixed(1)} h ago`; }
 
 // ------------------------------------------------------------------ plan map
 let rasterTimer = null, refetchRaster = false;
@@ -138,7 +139,9 @@ function addAlarm(a) {
 }
 
 // ------------------------------------------------------------------ machines
-function showMachine(t) {
+// t: a telemetry message (live: online now) or a /api/v1/machines row (online, age_s)
+function showMachine(t, addPoint = true) {
+  if (t.online === undefined) { t.online = true; t.age_s = 0; }
   state.machines[t.machine] = t;
   const rows = $("machines").tBodies[0];
   let tr = rows.querySelector(`tr[data-machine="${CSS.escape(t.machine)}"]`);
@@ -151,23 +154,31 @@ function showMachine(t) {
   }
   const cells = tr.children;
   cells[0].textContent = t.machine + (t.simulated ? " (sim)" : "");
-  cells[1].textContent = t.gnss_fix === 4 ? "fixed" : `fix ${t.gnss_fix}`;
-  cells[1].className = t.gnss_fix === 4 ? "status-ok" : "status-shallow";
+  tr.classList.toggle("offline", !t.online);
+  // an offline machine's last fix and angle are history: say offline, not "fixed"
+  cells[1].textContent = !t.online ? "offline" : t.gnss_fix === 4 ? "fixed" : `fix ${t.gnss_fix}`;
+  cells[1].className = t.online && t.gnss_fix === 4 ? "status-ok" : "status-shallow";
   cells[2].textContent = t.rack_angle_deg === null ? "–" : `${t.rack_angle_deg.toFixed(1)}°`;
   cells[3].textContent = t.angle_quality === null ? "" : t.angle_quality.toFixed(1);
   cells[4].textContent = t.phase || "";
-  cells[5].textContent = clock(t.t_s);
-  const series = (state.angles[t.machine] = state.angles[t.machine] || { x: [], y: [] });
-  series.x.push(new Date(t.t_s * 1000));
-  series.y.push(t.rack_angle_deg);
-  if (series.x.length > 600) { series.x.shift(); series.y.shift(); }
+  cells[5].textContent = `${clock(t.t_s)} (${ago(t.age_s)})`;
+  if (addPoint) addAngle(t.machine, t.t_s, t.rack_angle_deg);
   if (t.simulated && !state.opMachine) selectOperated(t.machine);
   if (state.opMachine === t.machine) showSensors(t);
 }
 
+function addAngle(machine, t_s, angle) {
+  const series = (state.angles[machine] = state.angles[machine] || { x: [], y: [] });
+  series.x.push(new Date(t_s * 1000));
+  series.y.push(angle);
+  if (series.x.length > 1200) { series.x.shift(); series.y.shift(); }
+}
+
 let angleTimer = null;
 function drawAngles() {
-  const traces = Object.entries(state.angles).map(([name, s]) => ({ type: "scatter", mode: "lines", name, x: s.x, y: s.y }));
+  // markers too: a machine with one second so far is a point, not an empty line
+  const traces = Object.entries(state.angles).map(([name, s]) => ({ type: "scatter", mode: "lines+markers",
+    marker: { size: 4 }, name, x: s.x, y: s.y }));
   Plotly.react("angle-chart", traces, { margin: { l: 40, r: 10, t: 10, b: 30 }, yaxis: { title: "θ °", range: [-90, 90] } },
     { displaylogo: false, responsive: true });
 }
@@ -253,8 +264,12 @@ async function main() {
   const blocks = await api("/api/v1/blocks");
   for (const b of blocks) $("block").append(new Option(`${b.name} (${b.id})`, b.id));
   $("block").onchange = () => loadBlock($("block").value);
-  for (const t of await api("/api/v1/machines")) showMachine(t);
+  const history = await api("/api/v1/angles?minutes=10");
+  for (const [machine, points] of Object.entries(history)) for (const [t, a] of points) addAngle(machine, t, a);
+  for (const t of await api("/api/v1/machines")) showMachine(t, !history[t.machine]);
   drawAngles();
+  // ages and offline machines, also when nothing arrives
+  setInterval(async () => { for (const t of await api("/api/v1/machines")) showMachine(t, false); }, 5000);
   await showLogin();
   if (blocks.length) await loadBlock(blocks[0].id);
   connect();
