@@ -137,3 +137,28 @@ def test_coverage_geojson_is_rfc7946(store):
     )
     area2 = sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(ring, ring[1:], strict=False))
     assert area2 > 0  # counter-clockwise exterior ring
+
+
+def test_geojson_zones_have_holes_and_every_status_is_exported(client):
+    """Before: missed zones were outer outlines only, so an ok insertion in the middle of
+    a block sat inside a "missed" polygon; under and over zones were not exported."""
+    from shapely.geometry import Point, shape
+
+    c, _ = client
+    ok = body(1, rods_xy_m=[[5.0, 3.0], [5.8, 3.0]], depth_ok=[True, True])
+    short = body(2, rods_xy_m=[[1.5, 1.5]], depth_ok=[True], dwell_s=5.0, end_s=NOW + 230)
+    long_ = body(3, rods_xy_m=[[8.5, 1.5]], depth_ok=[True], dwell_s=80.0, end_s=NOW + 390)
+    for b in (ok, short, long_):
+        assert c.post("/api/v1/insertions", json=b).status_code == 200, b
+    features = c.get("/api/v1/blocks/B7/coverage.geojson").json()["features"]
+    kinds = {f["properties"]["kind"] for f in features}
+    assert {"missed_zone", "under_zone", "over_zone"} <= kinds
+    missed = [shape(f["geometry"]) for f in features if f["properties"]["kind"] == "missed_zone"]
+    assert all(z.is_valid for z in missed)
+    assert any(
+        f["properties"]["holes"] >= 1 for f in features if f["properties"]["kind"] == "missed_zone"
+    )
+    for x, y in ok["rods_xy_m"]:
+        assert not any(z.contains(Point(x, y)) for z in missed), (x, y)
+    under = [shape(f["geometry"]) for f in features if f["properties"]["kind"] == "under_zone"]
+    assert any(z.contains(Point(1.5, 1.5)) for z in under)
