@@ -41,6 +41,10 @@ PRESENCE_CHECK_S = 2.0
 log = logging.getLogger(__name__)
 
 
+def _attachment(block_id: str, what: str) -> dict:
+    return {"Content-Disposition": f'attachment; filename="{block_id}-{what}.csv"'}
+
+
 async def _watch_presence(presence: Presence) -> None:
     """Raise ``offline`` alarms while the app runs (the store's calls in a thread)."""
     while True:
@@ -210,6 +214,29 @@ def create_app(
         for r in rows:
             r["status"] = insertion_status(as_insertion(r), g.rules)
         return rows
+
+    @app.get("/api/v1/blocks/{block_id}/insertions.csv")
+    def get_insertions_csv(block_id: str):
+        """The block's insertions as CSV (``vibrack.server.export``)."""
+        from vibrack.server.export import insertions_csv
+
+        if not store.has_block(block_id):
+            raise HTTPException(404, f"no block {block_id!r}")
+        body = insertions_csv(store, app.state.site.grid(block_id), block_id)
+        return Response(
+            body, media_type="text/csv; charset=utf-8", headers=_attachment(block_id, "insertions")
+        )
+
+    @app.get("/api/v1/blocks/{block_id}/kpis.csv")
+    def get_kpis_csv(block_id: str):
+        from vibrack.server.export import kpis_csv
+
+        if not store.has_block(block_id):
+            raise HTTPException(404, f"no block {block_id!r}")
+        body = kpis_csv(app.state.site.grid(block_id), block_id)
+        return Response(
+            body, media_type="text/csv; charset=utf-8", headers=_attachment(block_id, "kpis")
+        )
 
     @app.get("/api/v1/blocks/{block_id}/report")
     def get_report(block_id: str, day: str | None = None, format: str = "html"):

@@ -83,6 +83,37 @@ class SiteRecords:
                 )
             )
 
+    def operators(self) -> list[dict]:
+        """[{name, created_s}] in name order (no password hash)."""
+        q = select(operators.c.name, operators.c.created_s).order_by(operators.c.name)
+        with self.engine.connect() as conn:
+            return [dict(r._mapping) for r in conn.execute(q)]
+
+    def set_operator_password(self, name: str, password: str) -> bool:
+        """A new password; the operator's open sessions end. False: no such operator."""
+        if len(password) < 8:
+            raise ValueError("an operator password needs at least 8 characters")
+        salt = secrets.token_hex(16)
+        with self.engine.begin() as conn:
+            done = conn.execute(
+                update(operators)
+                .where(operators.c.name == name)
+                .values(password_salt=salt, password_hash=secret_hash(password, salt))
+            ).rowcount
+        if done:
+            self.close_sessions_of(name)
+        return bool(done)
+
+    def remove_operator(self, name: str) -> bool:
+        """Remove an operator and end their sessions. False: no such operator."""
+        from sqlalchemy import delete
+
+        with self.engine.begin() as conn:
+            done = conn.execute(delete(operators).where(operators.c.name == name)).rowcount
+        if done:
+            self.close_sessions_of(name)
+        return bool(done)
+
     def check_operator(self, name: str, password: str) -> bool:
         with self.engine.connect() as conn:
             row = conn.execute(select(operators).where(operators.c.name == name)).first()

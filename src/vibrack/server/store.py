@@ -10,10 +10,8 @@ hashes (``schema.token_digest``).
 from __future__ import annotations
 
 import hashlib
-import hmac
 import json
 import re
-import secrets
 import time
 from dataclasses import dataclass, field
 
@@ -35,10 +33,7 @@ from vibrack.server.schema import (  # noqa: F401  (the store's tables, as calle
 )
 from vibrack.server.sessions import OperatorSessions
 from vibrack.server.site_records import SiteRecords
-
-#: how long a verified token is trusted before its vehicle's revocation is read again:
-#: a revoked vehicle is refused within this many seconds by every worker
-REVOCATION_CHECK_S = 2.0
+from vibrack.server.vehicles import REVOCATION_CHECK_S, VehicleTokens  # noqa: F401
 
 
 @dataclass(frozen=True)
@@ -64,7 +59,7 @@ class StoreCounts:
     rejected: dict[str, int]
 
 
-class Store(SiteRecords, OperatorSessions):
+class Store(SiteRecords, OperatorSessions, VehicleTokens):
     """The server's database.
 
     Args:
@@ -73,7 +68,7 @@ class Store(SiteRecords, OperatorSessions):
 
     def __init__(self, url: str = "sqlite:///vibrack.db"):
         self.url = url
-        self._verified: dict[str, tuple[str, float]] = {}  # token sha256 -> (name, checked s)
+        self._verified: dict[str, tuple[str, float]] = {}  # VehicleTokens' cache
         #: called as fn(kind, row) after a new insertion / telemetry / alarm is stored
         #: (from whichever thread stored it: HTTP handler or MQTT ingest)
         self.listeners: list = []
@@ -114,79 +109,6 @@ class Store(SiteRecords, OperatorSessions):
         return current
 
     # ------------------------------------------------------------------ vehicles
-    def add_vehicle(self, name: str) -> str:
-        """Register a vehicle; returns its token ``<name>.<secret>`` (shown once; only its
-        salted digest is kept).
-
-        Raises:
-            VibrackError: ``invalid_input`` for a name that is not a slug, ``exists`` for
-                a vehicle registered before."""
-        if not re.fullmatch(SLUG, name or ""):
-            raise VibrackError(
-                "invalid_input", f"vehicle name {name!r}: use letters, digits, '.', '_', '-'"
-            )
-        token = f"{name}.{secrets.token_urlsafe(32)}"
-        salt = secrets.token_hex(16)
-        try:
-            with self.engine.begin() as conn:
-                conn.execute(
-                    insert(vehicles).values(
-                        name=name,
-                        token_salt=salt,
-                        token_hash=token_digest(token, salt),
-                        revoked=False,
-                        created_s=time.time(),
-                    )
-                )
-        except IntegrityError:
-            raise VibrackError("exists", f"vehicle {name!r} is registered already") from None
-        return token
-
-    def vehicle_for_token(self, token: str) -> str | None:
-        """The vehicle a valid, unrevoked token belongs to.
-
-        The token names its vehicle (``<name>.<secret>``), so one digest is checked. A
-        verified token is remembered (by its SHA-256) for ``REVOCATION_CHECK_S``; after
-        that its vehicle's revoked flag is read again, so a vehicle revoked by any
-        process (``vibrack vehicles revoke``) is refused by every worker within seconds."""
-        digest = hashlib.sha256(token.encode()).hexdigest()
-        now = time.monotonic()
-        known = self._verified.get(digest)
-        if known is not None:
-            name, checked = known
-            if now - checked < REVOCATION_CHECK_S:
-                return name
-            with self.engine.connect() as conn:
-                revoked = conn.execute(
-                    select(vehicles.c.revoked).where(vehicles.c.name == name)
-                ).scalar()
-            if revoked is False:
-                self._verified[digest] = (name, now)
-                return name
-            self._verified.pop(digest, None)
-            return None
-        name = token.split(".", 1)[0]
-        with self.engine.connect() as conn:
-            row = conn.execute(
-                select(vehicles).where(vehicles.c.name == name, vehicles.c.revoked.is_(False))
-            ).first()
-        if row is None or not hmac.compare_digest(
-            token_digest(token, row.token_salt, stored=row.token_hash), row.token_hash
-        ):
-            return None
-        self._verified[digest] = (name, now)
-        return name
-
-    def revoke(self, name: str) -> bool:
-        self._verified = {d: v for d, v in self._verified.items() if v[0] != name}
-        with self.engine.begin() as conn:
-            return (
-                conn.execute(
-                    update(vehicles).where(vehicles.c.name == name).values(revoked=True)
-                ).rowcount
-                > 0
-            )
-
     # -------------------------------------------------------------------- blocks
     def add_block(
         self,
@@ -232,6 +154,33 @@ class Store(SiteRecords, OperatorSessions):
         except IntegrityError:
             raise VibrackError("exists", f"block {block_id!r} exists already") from None
         self._blocks_cache = None
+
+    def remove_block(self, block_id: str, with_data: bool = False) -> int:
+        """Remove a block; returns how many of its insertions went with it.
+
+        Raises:
+            VibrackError: ``not_found``; ``has_data`` when it has insertions and not
+                ``with_data`` (a block's record is the site's evidence: remove it on purpose)."""
+        from sqlalchemy import delete
+
+        with self.engine.begin() as conn:
+            if conn.execute(select(blocks.c.id).where(blocks.c.id == block_id)).first() is None:
+                raise VibrackError("not_found", f"no block {block_id!r} (vibrack blocks list)")
+            n = conn.execute(
+                select(func.count())
+                .select_from(insertions)
+                .where(insertions.c.block_id == block_id)
+            ).scalar()
+            if n and not with_data:
+                raise VibrackError(
+                    "has_data",
+                    f"block {block_id!r} has {n} insertions: back up first (vibrack backup), "
+                    "then remove it with --with-data",
+                )
+            conn.execute(delete(insertions).where(insertions.c.block_id == block_id))
+            conn.execute(delete(blocks).where(blocks.c.id == block_id))
+        self._blocks_cache = None
+        return int(n)
 
     def blocks(self) -> list[dict]:
         with self.engine.connect() as conn:
