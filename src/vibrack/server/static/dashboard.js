@@ -264,7 +264,8 @@ async function main() {
   const blocks = await api("/api/v1/blocks");
   for (const b of blocks) $("block").append(new Option(`${b.name} (${b.id})`, b.id));
   $("block").onchange = () => loadBlock($("block").value);
-  const history = await api("/api/v1/angles?minutes=10");
+  let history = {};  // the chart's last minutes; without them the live feed still runs
+  try { history = await api("/api/v1/angles?minutes=10"); } catch (err) { console.warn(err.message); }
   for (const [machine, points] of Object.entries(history)) for (const [t, a] of points) addAngle(machine, t, a);
   for (const t of await api("/api/v1/machines")) showMachine(t, !history[t.machine]);
   drawAngles();
