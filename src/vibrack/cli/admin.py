@@ -149,3 +149,19 @@ def backup_cmd(
 
         path = backup(db, out)
     typer.echo(f"backed up {db.split('@')[-1]} to {path} ({path.stat().st_size} bytes)")
+
+
+@app.command("broker-acl")
+def broker_acl(
+    out: Annotated[Path, typer.Option(help="the ACL file for Mosquitto's acl_file")],
+    server_user: Annotated[
+        str, typer.Option(help="the server's broker account")
+    ] = "vibrack-server",
+) -> None:
+    """Write the broker ACL: each vehicle's account writes only vibrack/<its name>/...;
+    the server's reads them all and writes their acks (docs/monitoring.md)."""
+    from vibrack.server.broker import acl_text
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(acl_text(server_user))
+    typer.echo(f"wrote {out}: set each account's password with mosquitto_passwd")

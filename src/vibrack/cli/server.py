@@ -22,6 +22,9 @@ from vibrack.cli.core import (
 vehicles_app = typer.Typer(help="Vehicle tokens for the monitoring server.", no_args_is_help=True)
 app.add_typer(vehicles_app, name="vehicles")
 
+TLS_CA_OPTION = typer.Option(help="the CA certificate of the broker's TLS listener (PEM)")
+MQTT_USER_OPTION = typer.Option(help="this client's broker account")
+MQTT_PASSWORD_OPTION = typer.Option(help="a file whose first line is the account's password")
 DB_OPTION = typer.Option(
     help="SQLAlchemy URL of the server's store (default: SQLite file vibrack.db)"
 )
@@ -84,6 +87,17 @@ def serve(
     offline_after_s: Annotated[
         float, typer.Option(help="a machine silent this long is offline (an alarm, no commands)")
     ] = 30.0,
+    mqtt_tls_ca: Annotated[Path | None, TLS_CA_OPTION] = None,
+    mqtt_user: Annotated[str | None, MQTT_USER_OPTION] = None,
+    mqtt_password_file: Annotated[Path | None, MQTT_PASSWORD_OPTION] = None,
+    mqtt_broker_acl: Annotated[
+        bool,
+        typer.Option(
+            "--mqtt-broker-acl",
+            help="the broker authenticates each vehicle and its ACL (vibrack broker-acl) "
+            "limits it to its own topics: no tokens in MQTT payloads",
+        ),
+    ] = False,
 ) -> None:
     """The monitoring server: HTTP ingest + API (and MQTT ingest with --mqtt)."""
     with user_errors("the server needs its extra: pip install -e '.[server]'"):
@@ -99,6 +113,11 @@ def serve(
             fail(f"--max-age-days / --max-ahead-s / --outside-margin-m: {err}")
         if not offline_after_s > 0:
             fail(f"--offline-after-s {offline_after_s}: give seconds > 0")
+        from vibrack.server.broker import BrokerAccess
+
+        access = BrokerAccess.from_options(
+            mqtt_tls_ca, mqtt_user, mqtt_password_file, mqtt_broker_acl
+        )
 
         broker = None
         if mqtt:
@@ -107,7 +126,9 @@ def serve(
                 fail(f"--mqtt {mqtt!r}: give HOST:PORT")
             broker = (h, int(p))
         uvicorn.run(
-            create_app(Store(db), broker, mqtt_group, policy, mqtt_client_id, offline_after_s),
+            create_app(
+                Store(db), broker, mqtt_group, policy, mqtt_client_id, offline_after_s, access
+            ),
             host=host,
             port=port,
             log_level="info",
@@ -175,14 +196,22 @@ def terminal(
             "plane, metres (negative: right); the simulator's is known"
         ),
     ] = None,
+    mqtt_tls_ca: Annotated[Path | None, TLS_CA_OPTION] = None,
+    mqtt_user: Annotated[
+        str | None,
+        typer.Option(help="the machine's broker account (then no token travels over MQTT)"),
+    ] = None,
+    mqtt_password_file: Annotated[Path | None, MQTT_PASSWORD_OPTION] = None,
 ) -> None:
     """The vehicle terminal: camera + sensors -> insertions -> server (simulated machine by
     default; a real one with --camera and the serial ports)."""
     if status:
         outbox_status(machine, outbox)
         return
-    if token is None or block is None:
-        fail("give --token (or VIBRACK_TOKEN) and --block")
+    if block is None:
+        fail("give --block")
+    if token is None and not (mqtt and mqtt_user):
+        fail("give --token (or VIBRACK_TOKEN), or --mqtt with the machine's --mqtt-user")
     if (server is None) == (mqtt is None):
         fail("give one transport: --mqtt HOST:PORT or --server URL")
     if operated and server is None:
@@ -224,10 +253,12 @@ def terminal(
             keypoints = detector_keypoints(rack_detector(weights, refiner_path(refiner)))
         box = Outbox(outbox, machine)
         if mqtt:
+            from vibrack.server.broker import BrokerAccess
             from vibrack.terminal.transport import MqttSender
 
             h, _, p = mqtt.rpartition(":")
-            sender = MqttSender(box, token, h, int(p))
+            access = BrokerAccess.from_options(mqtt_tls_ca, mqtt_user, mqtt_password_file)
+            sender = MqttSender(box, token, h, int(p), access=access)
             sender.start()
         else:
             from vibrack.terminal.transport import HttpSender

@@ -75,11 +75,14 @@ def create_app(
     policy: IngestPolicy | None = None,
     mqtt_client_id: str | None = None,
     offline_after_s: float = OFFLINE_AFTER_S,
+    mqtt_access=None,
 ) -> FastAPI:
     """The app over ``store``; with ``mqtt_broker`` (host, port) an MQTT ingest subscriber
     runs for the app's lifetime (``mqtt_group``: a shared-subscription group);
     ``policy``: the ingest rules' limits (defaults: ``IngestPolicy()``); a machine silent
-    for ``offline_after_s`` is offline (``vibrack.server.presence``)."""
+    for ``offline_after_s`` is offline (``vibrack.server.presence``); ``mqtt_access``: TLS,
+    the server's broker account, and whether the broker vouches for vehicles
+    (``vibrack.server.broker.BrokerAccess``)."""
     policy = policy or IngestPolicy()
 
     @asynccontextmanager
@@ -90,7 +93,7 @@ def create_app(
 
             ingest = MqttIngest(
                 store, *mqtt_broker, shared_group=mqtt_group, client_id=mqtt_client_id,
-                policy=policy,
+                policy=policy, access=mqtt_access,
             )  # fmt: skip
             ingest.start()
         app_.state.mqtt = ingest

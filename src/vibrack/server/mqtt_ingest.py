@@ -10,9 +10,14 @@ duplicate), so the terminal's outbox drops it only then; the broker's own QoS 1
 PUBACK only says the broker has it.  A message the server refuses for good (its
 fields, the ingest rules, a conflicting resend) is answered on ``acks`` too, as
 ``{"rejected": {id: reason}}``, so the terminal keeps it as a dead letter instead of
-resending it forever.  Every message must carry its vehicle's token (``"token"`` field)
-because MQTT topics are not authenticated per vehicle here; a bad one is counted and
-dropped without an answer.
+resending it forever.
+
+Who sent a message: with ``BrokerAccess.broker_acl`` the broker authenticates each
+vehicle (its own account, TLS) and its ACL lets it publish only under
+``vibrack/<its name>/`` (``server.broker``), so the topic names the sender and no token
+travels; the vehicle must still be registered and not revoked here.  Without it every
+message must carry its vehicle's token (``"token"``); a bad one is counted and dropped
+without an answer.
 
 Several workers: each connects over MQTT 5 with a client id of its own (the broker drops
 a client when another connects with the same id) and subscribes with a shared
@@ -41,6 +46,7 @@ from collections import defaultdict
 import paho.mqtt.client as mqtt
 from pydantic import ValidationError
 
+from vibrack.server.broker import BrokerAccess
 from vibrack.server.ingest_rules import IngestPolicy, Refused, check_message
 from vibrack.server.messages import InsertionMessage, Telemetry
 from vibrack.server.store import Store
@@ -69,8 +75,10 @@ class MqttIngest:
         shared_group: str | None = None,
         client_id: str | None = None,
         policy: IngestPolicy | None = None,
+        access: BrokerAccess | None = None,
     ):
         self.store = store
+        self.access = access or BrokerAccess()
         self.policy = policy or IngestPolicy()
         self.host, self.port = host, port
         prefix = f"$share/{shared_group}/" if shared_group else ""
@@ -79,6 +87,7 @@ class MqttIngest:
         self.client = mqtt.Client(
             mqtt.CallbackAPIVersion.VERSION2, client_id=self.client_id, protocol=mqtt.MQTTv5
         )
+        self.access.apply(self.client)
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
         self.client.on_subscribe = self._on_subscribe
@@ -159,7 +168,11 @@ class MqttIngest:
         except (ValueError, UnicodeDecodeError):
             self.store.count_rejection("invalid_json")
             return
-        if not isinstance(token, str) or self.store.vehicle_for_token(token) != machine:
+        if self.access.broker_acl:  # the broker vouched for the topic's machine
+            if not self.store.vehicle_active(machine):
+                self.store.count_rejection("unauthenticated")
+                return
+        elif not isinstance(token, str) or self.store.vehicle_for_token(token) != machine:
             self.store.count_rejection("unauthenticated")
             return
         message_id = raw.get("message_id") if isinstance(raw.get("message_id"), str) else None

@@ -136,3 +136,21 @@ class VehicleTokens:
                 ).rowcount
                 > 0
             )
+
+    def vehicle_active(self, name: str) -> bool:
+        """Whether a vehicle is registered and not revoked (read again after
+        ``REVOCATION_CHECK_S``): the check when the broker vouches for who sent a message."""
+        now = time.monotonic()
+        key = f"name:{name}"
+        known = self._verified.get(key)
+        if known is not None and now - known[1] < REVOCATION_CHECK_S:
+            return True
+        with self.engine.connect() as conn:
+            revoked = conn.execute(
+                select(vehicles.c.revoked).where(vehicles.c.name == name)
+            ).scalar()
+        if revoked is False:
+            self._verified[key] = (name, now)
+            return True
+        self._verified.pop(key, None)
+        return False

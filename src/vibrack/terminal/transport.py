@@ -24,24 +24,35 @@ PERMANENT_HTTP = frozenset({409, 413, 422})
 
 
 class MqttSender:
-    """Publishes the outbox to ``vibrack/<machine>/<kind>`` and listens for acks."""
+    """Publishes the outbox to ``vibrack/<machine>/<kind>`` and listens for acks.
+
+    ``access`` (``server.broker.BrokerAccess``): TLS and the vehicle's broker account.
+    With an account the broker vouches for the topic, and the token is left out of every
+    payload (the server runs with ``--mqtt-broker-acl``); without one each message
+    carries ``token``."""
 
     def __init__(
         self,
         outbox: Outbox,
-        token: str,
+        token: str | None,
         host: str = "127.0.0.1",
         port: int = 1883,
         resend_after_s: float = 15.0,
+        access=None,
     ):
         import paho.mqtt.client as mqtt
 
-        self.outbox, self.token = outbox, token
+        if token is None and (access is None or access.username is None):
+            raise ValueError("give the vehicle's token, or a broker account (access)")
+        self.outbox = outbox
+        self.token = None if access is not None and access.username else token
         m = outbox.machine
         self.client = mqtt.Client(
             mqtt.CallbackAPIVersion.VERSION2, client_id=f"vibrack-terminal-{m}", clean_session=False
         )
         self.client.will_set(f"vibrack/{m}/status", "offline", qos=1, retain=True)
+        if access is not None:
+            access.apply(self.client)
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_ack
         self.client.reconnect_delay_set(min_delay=1, max_delay=16)
@@ -95,7 +106,7 @@ class MqttSender:
         ]
         for msg in pending:
             self.inflight[msg.message_id] = now
-            body = {**msg.body, "token": self.token}
+            body = msg.body if self.token is None else {**msg.body, "token": self.token}
             self.client.publish(
                 f"vibrack/{self.outbox.machine}/{TOPIC_FOR_KIND[msg.kind]}", json.dumps(body), qos=1
             )
