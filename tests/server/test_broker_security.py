@@ -181,3 +181,38 @@ def test_over_tls_with_accounts_no_token_travels_and_a_revoked_vehicle_is_refuse
         ingest.stop()
         sniffer.loop_stop()
         store.close()
+
+
+def test_the_server_speaks_https(tmp_path):
+    """``vibrack serve --ssl-certfile --ssl-keyfile``: the dashboard and the HTTP ingest
+    over TLS, verified against the site's CA."""
+    import sys
+
+    import httpx
+
+    ca = make_ca_and_certificate(tmp_path)
+    port = free_port()
+    args = ["vibrack", "serve", "--db", f"sqlite:///{tmp_path / 's.db'}", "--port", str(port),
+            "--ssl-certfile", str(tmp_path / "server.pem"), "--ssl-keyfile", str(tmp_path / "server.key")]  # fmt: skip
+    code = f"import sys; from vibrack.cli import main; sys.argv={args!r}; main()"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    try:
+
+        def up():
+            try:
+                return (
+                    httpx.get(
+                        f"https://127.0.0.1:{port}/api/health", verify=str(ca), timeout=2
+                    ).status_code
+                    == 200
+                )
+            except httpx.HTTPError:
+                return False
+
+        assert wait(up, 30)
+        with pytest.raises(httpx.HTTPError):  # plain HTTP on the TLS port gets no answer
+            httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=2).raise_for_status()
+    finally:
+        proc.kill()

@@ -98,6 +98,10 @@ def serve(
             "limits it to its own topics: no tokens in MQTT payloads",
         ),
     ] = False,
+    ssl_certfile: Annotated[
+        Path | None, typer.Option(help="serve HTTPS with this certificate (PEM)")
+    ] = None,
+    ssl_keyfile: Annotated[Path | None, typer.Option(help="... and this key (PEM)")] = None,
 ) -> None:
     """The monitoring server: HTTP ingest + API (and MQTT ingest with --mqtt)."""
     with user_errors("the server needs its extra: pip install -e '.[server]'"):
@@ -118,6 +122,11 @@ def serve(
         access = BrokerAccess.from_options(
             mqtt_tls_ca, mqtt_user, mqtt_password_file, mqtt_broker_acl
         )
+        if (ssl_certfile is None) != (ssl_keyfile is None):
+            fail("HTTPS needs both --ssl-certfile and --ssl-keyfile")
+        for f in (ssl_certfile, ssl_keyfile):
+            if f is not None and not f.is_file():
+                fail(f"{f}: no such file")
 
         broker = None
         if mqtt:
@@ -132,6 +141,8 @@ def serve(
             host=host,
             port=port,
             log_level="info",
+            ssl_certfile=None if ssl_certfile is None else str(ssl_certfile),
+            ssl_keyfile=None if ssl_keyfile is None else str(ssl_keyfile),
         )
 
 
