@@ -24,10 +24,10 @@ run = CliRunner().invoke
 
 @pytest.fixture
 def site(store):
+    """test_ingest_rules' site with two insertions stored."""
     store.add_block("B7", "block 7", [[0, 0], [40, 0], [40, 20], [0, 20]])
-    token = store.add_vehicle("vib-1")
     c = TestClient(create_app(store))
-    c.headers["Authorization"] = f"Bearer {token}"
+    c.headers["Authorization"] = f"Bearer {store.add_vehicle('vib-1')}"
     for seq in (1, 2):
         assert c.post("/api/v1/insertions", json=insertion(seq)).status_code == 200
     return c, store

@@ -127,19 +127,25 @@ def server(tmp_path, store_url):
     store.close()
 
 
+def open_dashboard(p, url):
+    """(browser, page, page errors) with the dashboard loaded and its live feed on."""
+    browser = p.chromium.launch(
+        executable_path=str(CHROMIUM), args=["--no-sandbox", "--disable-background-networking"]
+    )
+    page = browser.new_page(viewport={"width": 1400, "height": 1500})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(url)
+    sync_api.expect(page.locator("#live")).to_have_text("live", timeout=15000)
+    return browser, page, errors
+
+
 def test_dashboard_shows_an_insertion_live_and_an_operator_acknowledges_an_alarm(server, tmp_path):
     url, client, store, seq, _ = server
     shots = Path(os.environ.get("VIBRACK_SCREENSHOT_DIR") or tmp_path)
     with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=str(CHROMIUM), args=["--no-sandbox", "--disable-background-networking"]
-        )
-        page = browser.new_page(viewport={"width": 1400, "height": 1500})
-        errors = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(url)
+        browser, page, errors = open_dashboard(p, url)
         expect = sync_api.expect
-        expect(page.locator("#live")).to_have_text("live", timeout=15000)
         expect(page.locator("#insertion-count")).to_have_text(str(seq))
         assert page.locator("#plan-map .main-svg").count() > 0  # Plotly drew the plan
 
@@ -194,15 +200,8 @@ def test_the_angle_chart_has_points_and_an_offline_machine_is_shown_offline(serv
     assert r.status_code == 200, r.text
     app.state.site.feed.machines["vib-2"]["received_s"] -= 600  # its terminal stopped
     with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=str(CHROMIUM), args=["--no-sandbox", "--disable-background-networking"]
-        )
-        page = browser.new_page(viewport={"width": 1400, "height": 1500})
-        errors = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(url)
+        browser, page, errors = open_dashboard(p, url)
         expect = sync_api.expect
-        expect(page.locator("#live")).to_have_text("live", timeout=15000)
         expect(page.locator('#machines tr[data-machine="vib-2"] td').nth(1)).to_have_text("offline")
         expect(page.locator('#machines tr[data-machine="vib-2"] td').nth(5)).to_contain_text(
             "min ago"

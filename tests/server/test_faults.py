@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.server.wire import NOW
+from tests.server.wire import outbox_insertion
 
 pytest.importorskip("paho.mqtt")
 MOSQUITTO = shutil.which("mosquitto") or (
@@ -79,18 +79,7 @@ def test_every_insertion_arrives_exactly_once_through_faults(tmp_path, store_url
     def produce(k):
         nonlocal n
         for _ in range(k):
-            box.put(
-                "insertion",
-                {
-                    "block_id": "B1",
-                    "start_s": NOW + 10.0 * n,
-                    "end_s": NOW + 10.0 * n + 5,
-                    "dwell_s": 4.0,
-                    "rods_xy_m": [[1.0 + (n % 40), 2.0 + n // 40]],
-                    "depth_ok": [True],
-                    "max_depth_m": 0.6,
-                },
-            )
+            box.put("insertion", outbox_insertion(n))
             n += 1
 
     def pump(seconds):

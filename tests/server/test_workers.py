@@ -8,7 +8,7 @@ again (46 times in 40 s)."""
 import pytest
 
 from tests.server.test_faults import MOSQUITTO, free_port, start_broker, start_server, wait
-from tests.server.wire import NOW
+from tests.server.wire import outbox_insertion
 
 pytest.importorskip("paho.mqtt")
 httpx = pytest.importorskip("httpx")
@@ -45,18 +45,7 @@ def test_two_workers_share_the_messages_and_lose_none_when_one_dies(tmp_path, st
     def produce(k):
         nonlocal n
         for _ in range(k):
-            box.put(
-                "insertion",
-                {
-                    "block_id": "B1",
-                    "start_s": NOW + 10.0 * n,
-                    "end_s": NOW + 10.0 * n + 5,
-                    "dwell_s": 4.0,
-                    "rods_xy_m": [[1.0 + (n % 40), 2.0 + n // 40]],
-                    "depth_ok": [True],
-                    "max_depth_m": 0.6,
-                },
-            )
+            box.put("insertion", outbox_insertion(n))
             n += 1
 
     def drained(timeout):

@@ -17,3 +17,17 @@ def ids(machine: str, seq: int, outbox: str = OUTBOX) -> dict:
         "outbox_id": outbox,
         "seq": seq,
     }
+
+
+def outbox_insertion(n: int, block_id: str = "B1") -> dict:
+    """The body of the ``n``-th insertion a test terminal queues: times within the
+    ingest's window, rods on a 1 m grid inside a 50 m block."""
+    return {
+        "block_id": block_id,
+        "start_s": NOW + 10.0 * n,
+        "end_s": NOW + 10.0 * n + 5,
+        "dwell_s": 4.0,
+        "rods_xy_m": [[1.0 + (n % 40), 2.0 + n // 40]],
+        "depth_ok": [True],
+        "max_depth_m": 0.6,
+    }
