@@ -61,3 +61,20 @@ def test_the_angle_history_serves_the_chart(site):
     history = c.get("/api/v1/angles?minutes=1").json()
     assert [a for _, a in history["vib-1"]] == [5.0, 5.0, 5.0]
     assert c.get("/api/v1/angles?minutes=0").status_code == 422
+
+
+def test_over_vibration_that_builds_up_across_insertions_raises_an_alarm(site):
+    """Three insertions on the same spot, each within the dwell window (25 s), add up to
+    75 s there, past the cell limit (60 s): an ``over_vibrated`` alarm, once.  Before:
+    3 750 over-vibrated cells and no alarm."""
+    from tests.server.test_ingest_rules import insertion
+
+    c, app, store, vib1 = site
+    for seq in (1, 2, 3):
+        body = {**insertion(seq), "block_id": "B7", "rods_xy_m": [[5.0, 3.0], [5.8, 3.0]]}
+        body.update(
+            start_s=body["start_s"] + 100 * seq, end_s=body["end_s"] + 100 * seq, dwell_s=25.0
+        )
+        assert c.post("/api/v1/insertions", json=body, headers=vib1).status_code == 200
+    kinds = [a["kind"] for a in c.get("/api/v1/alarms?block_id=B7").json()]
+    assert kinds.count("over_vibrated") == 1 and "dwell_long" not in kinds, kinds
