@@ -117,3 +117,22 @@ def test_operators_add_from_the_cli(store):
     )
     assert r.exit_code == 0 and store.check_operator("ana", "correct horse")
     assert not store.check_operator("ana", "wrong")
+
+
+def test_a_day_is_the_sites_day_in_its_time_zone(store):
+    """``--site-tz``: the report's day runs midnight to midnight on the site's clock and
+    its times are shown in it.  Before: reports used UTC days, the screen the browser's."""
+    start, end, _ = day_window("2026-12-14", "Asia/Shanghai")
+    assert start == dt.datetime(2026, 12, 13, 16, tzinfo=dt.UTC).timestamp()
+    assert end - start == 86400.0
+    start, end, _ = day_window("2026-03-29", "Europe/Berlin")  # clocks go forward: 23 h
+    assert end - start == 23 * 3600.0
+    with pytest.raises(ValueError, match="IANA name"):
+        day_window("2026-12-14", "Mars/Olympus")
+    store.add_block("B1", "b", [[0, 0], [10, 0], [10, 3]], created_s=T0 - 86400)
+    c = TestClient(create_app(store, site_tz="Asia/Shanghai"))
+    assert c.get("/api/health").json()["site_tz"] == "Asia/Shanghai"
+    page = c.get(f"/api/v1/blocks/B1/report?day={DAY}").text
+    assert "(Asia/Shanghai)" in page
+    out = CliRunner().invoke(cli, ["report", "B1", "--site-tz", "Nowhere/Town", "--db", store.url])
+    assert out.exit_code == 2 and "IANA" in out.output

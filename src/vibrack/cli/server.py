@@ -25,6 +25,9 @@ app.add_typer(vehicles_app, name="vehicles")
 TLS_CA_OPTION = typer.Option(help="the CA certificate of the broker's TLS listener (PEM)")
 MQTT_USER_OPTION = typer.Option(help="this client's broker account")
 MQTT_PASSWORD_OPTION = typer.Option(help="a file whose first line is the account's password")
+SITE_TZ_OPTION = typer.Option(
+    help="the site's time zone, e.g. Asia/Shanghai: reports' days and the dashboard's clock"
+)
 DB_OPTION = typer.Option(
     help="SQLAlchemy URL of the server's store (default: SQLite file vibrack.db)"
 )
@@ -102,6 +105,7 @@ def serve(
         Path | None, typer.Option(help="serve HTTPS with this certificate (PEM)")
     ] = None,
     ssl_keyfile: Annotated[Path | None, typer.Option(help="... and this key (PEM)")] = None,
+    site_tz: Annotated[str | None, SITE_TZ_OPTION] = None,
 ) -> None:
     """The monitoring server: HTTP ingest + API (and MQTT ingest with --mqtt)."""
     with user_errors("the server needs its extra: pip install -e '.[server]'"):
@@ -122,6 +126,12 @@ def serve(
         access = BrokerAccess.from_options(
             mqtt_tls_ca, mqtt_user, mqtt_password_file, mqtt_broker_acl
         )
+        from vibrack.server.report import site_zone
+
+        try:
+            site_zone(site_tz)
+        except ValueError as err:
+            fail(f"--site-tz: {err}")
         if (ssl_certfile is None) != (ssl_keyfile is None):
             fail("HTTPS needs both --ssl-certfile and --ssl-keyfile")
         for f in (ssl_certfile, ssl_keyfile):
@@ -136,8 +146,15 @@ def serve(
             broker = (h, int(p))
         uvicorn.run(
             create_app(
-                Store(db), broker, mqtt_group, policy, mqtt_client_id, offline_after_s, access
-            ),
+                Store(db),
+                broker,
+                mqtt_group,
+                policy,
+                mqtt_client_id,
+                offline_after_s,
+                access,
+                site_tz,
+            ),  # fmt: skip
             host=host,
             port=port,
             log_level="info",

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from vibrack.cli.core import app, fail, user_errors
-from vibrack.cli.server import DB_OPTION
+from vibrack.cli.server import DB_OPTION, SITE_TZ_OPTION
 
 operators_app = typer.Typer(help="Operator logins for the dashboard.", no_args_is_help=True)
 app.add_typer(operators_app, name="operators")
@@ -47,8 +47,9 @@ def report(
         "out/report"
     ),
     day: Annotated[
-        str | None, typer.Option(help="UTC day YYYY-MM-DD (default: all to date)")
+        str | None, typer.Option(help="the site's day YYYY-MM-DD (default: all to date)")
     ] = None,
+    site_tz: Annotated[str | None, SITE_TZ_OPTION] = None,
     db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
 ) -> None:
     """The day's report of a pour block: plan map, KPIs, alarm log, data quality, sign-off."""
@@ -57,7 +58,7 @@ def report(
         from vibrack.server.store import Store
 
         try:
-            rep = build_report(Store(db), block, day)
+            rep = build_report(Store(db), block, day, site_tz)
         except KeyError as err:
             fail(f"{err.args[0]}: list the blocks with the API (GET /api/v1/blocks)")
         except ValueError as err:

@@ -76,13 +76,15 @@ def create_app(
     mqtt_client_id: str | None = None,
     offline_after_s: float = OFFLINE_AFTER_S,
     mqtt_access=None,
+    site_tz: str | None = None,
 ) -> FastAPI:
     """The app over ``store``; with ``mqtt_broker`` (host, port) an MQTT ingest subscriber
     runs for the app's lifetime (``mqtt_group``: a shared-subscription group);
     ``policy``: the ingest rules' limits (defaults: ``IngestPolicy()``); a machine silent
     for ``offline_after_s`` is offline (``vibrack.server.presence``); ``mqtt_access``: TLS,
     the server's broker account, and whether the broker vouches for vehicles
-    (``vibrack.server.broker.BrokerAccess``)."""
+    (``vibrack.server.broker.BrokerAccess``); ``site_tz``: the site's time zone (IANA name)
+    of reports' days and the dashboard's clock (None: UTC)."""
     policy = policy or IngestPolicy()
 
     @asynccontextmanager
@@ -104,6 +106,10 @@ def create_app(
             ingest.stop()
 
     app = FastAPI(title="vibrack monitoring server", version=__version__, lifespan=lifespan)
+    from vibrack.server.report import site_zone
+
+    site_zone(site_tz)  # an unknown zone fails here, at start, not in a report
+    app.state.site_tz = site_tz or "UTC"
     app.state.store = store
     app.state.site = SiteState(store)
     app.state.presence = Presence(store, app.state.site.feed, offline_after_s)
@@ -170,6 +176,7 @@ def create_app(
             "mqtt_stored": None if ingest is None else ingest.stored,
             "mqtt_client_id": None if ingest is None else ingest.client_id,
             "version": __version__,
+            "site_tz": app.state.site_tz,
             "insertions": c.insertions,
             "telemetry": c.telemetry,
             "rejected": c.rejected,
@@ -250,7 +257,7 @@ def create_app(
         if format not in ("html", "pdf", "png"):
             raise HTTPException(422, f"format {format!r}: use html, pdf or png")
         try:
-            rep = build_report(store, block_id, day)
+            rep = build_report(store, block_id, day, app.state.site_tz)
         except KeyError as err:
             raise HTTPException(404, str(err.args[0])) from None
         except ValueError as err:

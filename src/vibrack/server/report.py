@@ -27,21 +27,42 @@ MARKERS = {"ok": ("o", "#1b5e20"), "short": ("^", "#c0392b"), "long": ("v", "#c0
 MARKERS["shallow"] = ("s", "#c0392b")
 
 
-def day_window(day: str | None) -> tuple[float, float, str]:
-    """(start s, end s, label) of a UTC day 'YYYY-MM-DD'; None = everything so far."""
+def site_zone(tz: str | None):
+    """The site's time zone (an IANA name, e.g. ``Asia/Shanghai``; None: UTC).
+
+    Raises:
+        ValueError: an unknown zone, named."""
+    if tz is None or tz.upper() == "UTC":
+        return dt.UTC
+    from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
+    try:
+        return ZoneInfo(tz)
+    except (ZoneInfoNotFoundError, ValueError):
+        raise ValueError(f"time zone {tz!r}: give an IANA name such as Asia/Shanghai") from None
+
+
+def day_window(day: str | None, tz: str | None = None) -> tuple[float, float, str]:
+    """(start s, end s, label) of the day 'YYYY-MM-DD' in the site's time zone ``tz``
+    (midnight to midnight, 23 or 25 h on a daylight-saving change); None = all so far."""
     if day is None:
         return 0.0, float("inf"), "all records to date"
     try:
         d = dt.date.fromisoformat(day)
     except ValueError:
         raise ValueError(f"day {day!r}: give it as YYYY-MM-DD") from None
-    start = dt.datetime(d.year, d.month, d.day, tzinfo=dt.UTC).timestamp()
-    return start, start + 86400.0, d.isoformat()
+    zone = site_zone(tz)
+    start = dt.datetime(d.year, d.month, d.day, tzinfo=zone).timestamp()
+    nxt = d + dt.timedelta(days=1)
+    end = dt.datetime(nxt.year, nxt.month, nxt.day, tzinfo=zone).timestamp()
+    return start, end, d.isoformat()
 
 
-def build_report(store, block_id: str, day: str | None = None) -> dict:
-    """Everything the report shows, as plain data (also the JSON of the API)."""
-    t0, t1, label = day_window(day)
+def build_report(store, block_id: str, day: str | None = None, tz: str | None = None) -> dict:
+    """Everything the report shows, as plain data (also the JSON of the API); ``day`` and
+    every time shown are in the site's time zone ``tz`` (None: UTC)."""
+    site_zone(tz)  # an unknown zone is an error even for a report of all days
+    t0, t1, label = day_window(day, tz)
     block = next((b for b in store.blocks() if b["id"] == block_id), None)
     if block is None:
         raise KeyError(f"no block {block_id!r}")
@@ -58,6 +79,7 @@ def build_report(store, block_id: str, day: str | None = None) -> dict:
     return {
         "block": block,
         "day": label,
+        "tz": tz or "UTC",
         "grid": grid,
         "kpis": grid.kpis(),
         "insertions": today,
@@ -159,8 +181,8 @@ def kpi_rows(k: dict) -> list[tuple[str, str]]:
     ]
 
 
-def _utc(t_s: float) -> str:
-    return dt.datetime.fromtimestamp(t_s, dt.UTC).strftime("%Y-%m-%d %H:%M:%S")
+def _local(t_s: float, tz: str | None) -> str:
+    return dt.datetime.fromtimestamp(t_s, site_zone(tz)).strftime("%Y-%m-%d %H:%M:%S")
 
 
 def report_html(report: dict) -> str:
@@ -171,7 +193,7 @@ def report_html(report: dict) -> str:
     kpis = "".join(f"<tr><th>{e(a)}</th><td>{e(v)}</td></tr>" for a, v in kpi_rows(report["kpis"]))
     alarms = (
         "".join(
-            f"<tr><td>{_utc(a['t_s'])}</td><td>{e(a['machine'])}</td><td>{e(a['kind'])}</td>"
+            f"<tr><td>{_local(a['t_s'], report.get('tz'))}</td><td>{e(a['machine'])}</td><td>{e(a['kind'])}</td>"
             f"<td>{e(a['message'])}</td><td>{e(a['ack_by'] or 'open')}</td></tr>"
             for a in report["alarms"]
         )
@@ -191,10 +213,10 @@ def report_html(report: dict) -> str:
 th,td{{border:1px solid #ccc;padding:.2rem .5rem;text-align:left}}img{{max-width:100%}}.sign td{{height:2.2rem;min-width:14rem}}</style>
 </head><body>
 <h1>Vibration-quality report: {e(b["name"])} ({e(b["id"])}, layer {b["layer"]})</h1>
-<p>Day: {e(report["day"])} (UTC) · insertions that day: {len(report["insertions"])} · made by vibrack</p>
+<p>Day: {e(report["day"])} ({e(report.get("tz") or "UTC")}) · insertions that day: {len(report["insertions"])} · made by vibrack</p>
 <h2>Plan map</h2><img alt="plan map" src="data:image/png;base64,{png}">
 <h2>KPIs (block state at the end of the day)</h2><table>{kpis}</table>
-<h2>Alarm log</h2><table><tr><th>time (UTC)</th><th>machine</th><th>kind</th><th>message</th><th>acknowledged</th></tr>{alarms}</table>
+<h2>Alarm log</h2><table><tr><th>time ({e(report.get("tz") or "UTC")})</th><th>machine</th><th>kind</th><th>message</th><th>acknowledged</th></tr>{alarms}</table>
 <h2>Data quality</h2><table><tr><th>machine</th><th>telemetry</th><th>RTK fixed</th><th>gaps &gt; {GAP_S:.0f} s</th><th>longest gap</th></tr>{mq}</table>
 <p>Insertions with a rack angle: {_fmt(q["insertions_with_angle_pct"], "{:.0f} %")} ·
 angle standard deviation median {_fmt(q["angle_std_deg_median"], "{:.2f}°")}, 95th percentile {_fmt(q["angle_std_deg_p95"], "{:.2f}°")}</p>
@@ -227,8 +249,8 @@ def report_pdf(report: dict) -> bytes:
         fig = plt.figure(figsize=(8.27, 11.69))
         ax = fig.add_axes((0.05, 0.05, 0.9, 0.9))
         ax.axis("off")
-        lines = ["Alarm log (UTC)"] + [
-            f"{_utc(a['t_s'])}  {a['machine']}  {a['kind']}: {a['message']}  [{a['ack_by'] or 'open'}]"
+        lines = [f"Alarm log ({report.get('tz') or 'UTC'})"] + [
+            f"{_local(a['t_s'], report.get('tz'))}  {a['machine']}  {a['kind']}: {a['message']}  [{a['ack_by'] or 'open'}]"
             for a in report["alarms"][:60]
         ]
         if len(report["alarms"]) > 60:

@@ -21,7 +21,7 @@ const KPI_LABELS = {
   spacing_ok_pct: ["spacing ≤ 1.5 R", (v) => v.toFixed(0) + " %"],
 };
 
-const state = { block: null, insertions: [], machines: {}, angles: {}, operator: null, opMachine: null };
+const state = { siteTz: "UTC", block: null, insertions: [], machines: {}, angles: {}, operator: null, opMachine: null };
 const $ = (id) => document.getElementById(id);
 
 async function api(path, options = {}) {
@@ -42,7 +42,8 @@ function el(tag, text, cls) {
 }
 
 function deg(v) { return v === null || v === undefined ? "–" : `${v.toFixed(1)}°`; }
-function clock(t_s) { return new Date(t_s * 1000).toLocaleTimeString(); }
+// the site's clock (vibrack serve --site-tz), not the browser's
+function clock(t_s) { return new Date(t_s * 1000).toLocaleTimeString(undefined, { timeZone: state.siteTz }); }
 function ago(s) { return s < 90 ? `${Math.round(s)} s ago` : s < 5400 ? `${Math.round(s / 60)} min ago` : `${(s / 3600).toFixed(1)} h ago`; }
 
 // ------------------------------------------------------------------ plan map
@@ -261,6 +262,10 @@ async function main() {
   };
   $("cycle").onclick = () => command({ action: "cycle", dwell_s: +$("goto-dwell").value,
     angle_deg: +$("goto-angle").value });
+  try {
+    state.siteTz = (await api("/api/health")).site_tz || "UTC";
+    $("site-tz").textContent = state.siteTz;
+  } catch (err) { console.warn(err.message); }
   const blocks = await api("/api/v1/blocks");
   for (const b of blocks) $("block").append(new Option(`${b.name} (${b.id})`, b.id));
   $("block").onchange = () => loadBlock($("block").value);
