@@ -26,7 +26,7 @@ run = CliRunner().invoke
 def site(store):
     """test_ingest_rules' site with two insertions stored."""
     store.add_block("B7", "block 7", [[0, 0], [40, 0], [40, 20], [0, 20]])
-    c = TestClient(create_app(store))
+    c = TestClient(create_app(store, public_read=True))
     c.headers["Authorization"] = f"Bearer {store.add_vehicle('vib-1')}"
     for seq in (1, 2):
         assert c.post("/api/v1/insertions", json=insertion(seq)).status_code == 200
@@ -88,7 +88,7 @@ def test_a_rotated_token_replaces_the_old_and_a_revoked_name_comes_back(site, st
 def test_operators_are_listed_their_passwords_changed_and_removed(site, store_url, monkeypatch):
     c, store = site
     store.add_operator("ana", "correct horse")
-    browser = TestClient(create_app(store))
+    browser = TestClient(create_app(store, public_read=True))
     assert (
         browser.post("/api/v1/login", json={"name": "ana", "password": "correct horse"}).status_code
         == 200

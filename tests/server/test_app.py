@@ -15,7 +15,7 @@ from vibrack.server.app import MAX_BODY_BYTES, create_app  # noqa: E402
 def client(store):
     store.add_block("B7", "block 7, lift 12", [[0, 0], [10, 0], [10, 6], [0, 6]], layer=12)
     token = store.add_vehicle("vib-1")
-    c = TestClient(create_app(store))
+    c = TestClient(create_app(store, public_read=True))
     c.headers.update({"Authorization": f"Bearer {token}"})
     return c, store
 
@@ -122,7 +122,7 @@ def test_http_sender_drains_the_outbox_and_survives_a_dead_link(client, tmp_path
 def test_coverage_geojson_is_rfc7946(store):
     store.add_block("G1", "geo", [[0, 0], [8, 0], [8, 4], [0, 4]], origin_lonlat=(102.5, 26.9))
     token = store.add_vehicle("vib-1")
-    c = TestClient(create_app(store))
+    c = TestClient(create_app(store, public_read=True))
     c.headers.update({"Authorization": f"Bearer {token}"})
     assert c.post("/api/v1/insertions", json=body(1, block_id="G1")).status_code == 200
     r = c.get("/api/v1/blocks/G1/coverage.geojson")

@@ -21,7 +21,7 @@ def site(store):
     token = store.add_vehicle("vib-1")
     other = store.add_vehicle("vib-2")
     store.add_operator("ana", "correct horse")
-    c = TestClient(create_app(store))
+    c = TestClient(create_app(store, public_read=True))
     return c, store, {"Authorization": f"Bearer {token}"}, {"Authorization": f"Bearer {other}"}
 
 
@@ -82,11 +82,11 @@ def test_alarms_raised_once_and_acknowledged_only_by_a_logged_in_operator(site):
     alarm = c.get("/api/v1/alarms").json()[0]
     assert c.post(f"/api/v1/alarms/{alarm['id']}/ack").status_code == 401
     assert login(c, "wrong password").status_code == 401
-    assert login(c).status_code == 200 and c.get("/api/v1/me").json() == {"operator": "ana"}
+    assert login(c).status_code == 200 and c.get("/api/v1/me").json()["operator"] == "ana"
     assert c.post(f"/api/v1/alarms/{alarm['id']}/ack").json()["ack_by"] == "ana"
     assert c.post(f"/api/v1/alarms/{alarm['id']}/ack").status_code == 404  # already
     c.post("/api/v1/logout")
-    assert c.get("/api/v1/me").json() == {"operator": None}
+    assert c.get("/api/v1/me").json()["operator"] is None
 
 
 def test_a_short_dwell_left_behind_is_an_under_vibrated_spot(site):

@@ -97,7 +97,7 @@ def server(tmp_path, store_url):
         "Z9.x_odd-1", "a block id with every allowed odd character", [[0, 0], [4, 0], [4, 4]]
     )
     port = free_port()
-    app = create_app(store)
+    app = create_app(store, public_read=True)  # a screen on the site network
     srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=srv.run, daemon=True)
     thread.start()
@@ -215,3 +215,67 @@ def test_the_angle_chart_has_points_and_an_offline_machine_is_shown_offline(serv
         expect(page.locator("#insertion-count")).to_have_text("0", timeout=10000)
         browser.close()
     assert not errors, errors
+
+
+def test_without_public_read_the_page_asks_for_a_login_first(store_url):
+    """A site that does not serve its dashboard openly: the page shows nothing of the
+    site until someone logs in; a viewer then sees it, with no acknowledge buttons."""
+    import httpx
+    import uvicorn
+
+    from vibrack.server.app import create_app
+    from vibrack.server.store import Store
+
+    store = Store(store_url)
+    store.add_block("B7-L12", "block 7 lift 12", [[0, 0], [16, 0], [16, 8], [0, 8]])
+    vib1 = {"Authorization": f"Bearer {store.add_vehicle('vib-1')}"}
+    store.add_operator("vic", "correct horse", "viewer")
+    port = free_port()
+    srv = uvicorn.Server(
+        uvicorn.Config(create_app(store), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=srv.run, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    try:
+        assert wait_up(url)
+        r = httpx.post(
+            f"{url}/api/v1/insertions", json=insertion(1, 0.5, 0.6, dwell=45.0), headers=vib1
+        )
+        assert r.status_code == 200, r.text
+        with sync_api.sync_playwright() as p:
+            browser = p.chromium.launch(
+                executable_path=str(CHROMIUM),
+                args=["--no-sandbox", "--disable-background-networking"],
+            )
+            page = browser.new_page()
+            page.goto(url)
+            expect = sync_api.expect
+            expect(page.locator("#live")).to_have_text("log in to see the site", timeout=15000)
+            assert page.locator("#block option").count() == 0
+            page.fill("#login-name", "vic")
+            page.fill("#login-password", "correct horse")
+            page.click("#login button")
+            expect(page.locator("#who-name")).to_have_text("viewer vic")
+            expect(page.locator("#live")).to_have_text("live", timeout=15000)
+            expect(page.locator("#insertion-count")).to_have_text("1")
+            expect(page.locator("#alarms li", has_text="above 30 s")).to_have_count(1)
+            expect(page.locator("#alarms li button")).to_have_count(0)  # a viewer only reads
+            browser.close()
+    finally:
+        srv.should_exit = True
+        thread.join(timeout=10)
+        store.close()
+
+
+def wait_up(url, timeout=20.0):
+    import httpx
+
+    end = time.time() + timeout
+    while time.time() < end:
+        try:
+            if httpx.get(f"{url}/api/health").status_code == 200:
+                return True
+        except httpx.TransportError:
+            time.sleep(0.1)
+    return False

@@ -191,10 +191,10 @@ def test_a_version_2_database_gains_digests_and_64_bit_sequence_numbers(store_ur
             conn.execute(text(f"ALTER TABLE {table} DROP COLUMN {column}"))
         if conn.dialect.name == "postgresql":
             conn.execute(text("ALTER TABLE insertions ALTER COLUMN seq TYPE INTEGER"))
-        conn.execute(text("DELETE FROM schema_version WHERE version = 3"))
+        conn.execute(text("DELETE FROM schema_version WHERE version >= 3"))
     eng.dispose()
     s = store_mod.Store(store_url)
-    assert s.migrate() == 3
+    assert s.migrate() == max(store_mod.MIGRATIONS)
     cols = {c["name"] for c in inspect(s.engine).get_columns("insertions")}
     assert "digest" in cols
     s.add_block("B1", "b", [[0, 0], [10, 0], [10, 10]])

@@ -16,7 +16,7 @@ def site(store):
     store.add_block("B7", "block 7", [[0, 0], [20, 0], [20, 6], [0, 6]])
     vib1 = {"Authorization": f"Bearer {store.add_vehicle('vib-1')}"}
     store.add_operator("ana", "correct horse")
-    app = create_app(store, offline_after_s=30.0)
+    app = create_app(store, offline_after_s=30.0, public_read=True)
     return TestClient(app), app, store, vib1
 
 

@@ -51,7 +51,7 @@ def filled(store):
     store.add_block(
         "B7", "block 7", [[0, 0], [10, 0], [10, 3], [0, 3]], layer=12, created_s=T0 - 3 * 86400
     )
-    c = TestClient(create_app(store))
+    c = TestClient(create_app(store, public_read=True))
     c.headers["Authorization"] = f"Bearer {store.add_vehicle('vib-1')}"
     c.post("/api/v1/insertions", json=insertion(1, 1.0, T0 - 86400))  # the day before
     c.post("/api/v1/insertions", json=insertion(2, 3.0, T0, dwell=8.0))
@@ -130,7 +130,7 @@ def test_a_day_is_the_sites_day_in_its_time_zone(store):
     with pytest.raises(ValueError, match="IANA name"):
         day_window("2026-12-14", "Mars/Olympus")
     store.add_block("B1", "b", [[0, 0], [10, 0], [10, 3]], created_s=T0 - 86400)
-    c = TestClient(create_app(store, site_tz="Asia/Shanghai"))
+    c = TestClient(create_app(store, site_tz="Asia/Shanghai", public_read=True))
     assert c.get("/api/health").json()["site_tz"] == "Asia/Shanghai"
     page = c.get(f"/api/v1/blocks/B1/report?day={DAY}").text
     assert "(Asia/Shanghai)" in page

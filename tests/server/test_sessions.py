@@ -29,7 +29,7 @@ def test_a_session_survives_a_restart_and_is_known_to_every_worker(store, store_
     assert cookie and rows and all(cookie not in map(str, r) for r in rows)
     other = Store(store_url)  # another worker, or the server restarted
     second = TestClient(create_app(other), cookies={"vibrack_session": cookie})
-    assert second.get("/api/v1/me").json() == {"operator": "ana"}
+    assert second.get("/api/v1/me").json()["operator"] == "ana"
     second.post("/api/v1/logout")  # logging out on one worker ends it on all
     assert first.get("/api/v1/me").json()["operator"] is None
     other.close()

@@ -77,7 +77,7 @@ def operators_list(db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db") -> No
     """Every operator and when they were added."""
     with user_errors(NEEDS_SERVER):
         for o in _store(db).operators():
-            typer.echo(f"{o['name']}\t{_when(o['created_s'])}")
+            typer.echo(f"{o['name']}\t{o['role'] or 'operator'}\t{_when(o['created_s'])}")
 
 
 @operators_app.command("passwd")
@@ -100,6 +100,23 @@ def operators_passwd(
     if not done:
         fail(f"no operator {name!r} (vibrack operators list)")
     typer.echo(f"password of {name} changed; their sessions ended")
+
+
+@operators_app.command("role")
+def operators_role(
+    name: Annotated[str, typer.Argument(help="operator name")],
+    role: Annotated[str, typer.Argument(help="viewer, operator or admin")],
+    db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
+) -> None:
+    """Change what someone may do on the dashboard."""
+    with user_errors(NEEDS_SERVER):
+        try:
+            done = _store(db).set_operator_role(name, role)
+        except ValueError as err:
+            fail(str(err))
+    if not done:
+        fail(f"no operator {name!r} (vibrack operators list)")
+    typer.echo(f"{name} is now {role}")
 
 
 @operators_app.command("remove")

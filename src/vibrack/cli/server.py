@@ -106,6 +106,13 @@ def serve(
     ] = None,
     ssl_keyfile: Annotated[Path | None, typer.Option(help="... and this key (PEM)")] = None,
     site_tz: Annotated[str | None, SITE_TZ_OPTION] = None,
+    public_read: Annotated[
+        bool,
+        typer.Option(
+            "--public-read",
+            help="anyone on the network may read the dashboard (else a viewer's login)",
+        ),
+    ] = False,
 ) -> None:
     """The monitoring server: HTTP ingest + API (and MQTT ingest with --mqtt)."""
     with user_errors("the server needs its extra: pip install -e '.[server]'"):

@@ -23,21 +23,24 @@ def operators_add(
             prompt=True, hide_input=True, confirmation_prompt=True, envvar="VIBRACK_PASSWORD"
         ),
     ],
+    role: Annotated[
+        str, typer.Option(help="viewer (reads), operator (also acknowledges and commands), admin")
+    ] = "operator",
     db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
 ) -> None:
-    """Add an operator who may log in to the dashboard's write actions."""
+    """Add someone who may log in to the dashboard, with a role."""
     with user_errors("the server needs its extra: pip install -e '.[server]'"):
         from sqlalchemy.exc import IntegrityError
 
         from vibrack.server.store import Store
 
         try:
-            Store(db).add_operator(name, password)
+            Store(db).add_operator(name, password, role)
         except IntegrityError:
             fail(f"operator {name!r} exists already")
         except ValueError as err:
             fail(str(err))
-    typer.echo(f"added operator {name}")
+    typer.echo(f"added {role} {name}")
 
 
 @app.command()

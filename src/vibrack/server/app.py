@@ -27,7 +27,7 @@ from pydantic import ValidationError
 from vibrack import __version__
 from vibrack.server.block_state import SiteState, as_insertion
 from vibrack.server.coverage import display_raster, insertion_status
-from vibrack.server.dashboard_api import bearer_vehicle
+from vibrack.server.dashboard_api import bearer_vehicle, reader
 from vibrack.server.dashboard_api import router as dashboard_router
 from vibrack.server.geojson import coverage_geojson
 from vibrack.server.ingest_rules import IngestPolicy, Refused, check_message
@@ -77,6 +77,7 @@ def create_app(
     offline_after_s: float = OFFLINE_AFTER_S,
     mqtt_access=None,
     site_tz: str | None = None,
+    public_read: bool = False,
 ) -> FastAPI:
     """The app over ``store``; with ``mqtt_broker`` (host, port) an MQTT ingest subscriber
     runs for the app's lifetime (``mqtt_group``: a shared-subscription group);
@@ -84,7 +85,8 @@ def create_app(
     for ``offline_after_s`` is offline (``vibrack.server.presence``); ``mqtt_access``: TLS,
     the server's broker account, and whether the broker vouches for vehicles
     (``vibrack.server.broker.BrokerAccess``); ``site_tz``: the site's time zone (IANA name)
-    of reports' days and the dashboard's clock (None: UTC)."""
+    of reports' days and the dashboard's clock (None: UTC); ``public_read``: anyone on the
+    network may read the dashboard's data (else a viewer's login)."""
     policy = policy or IngestPolicy()
 
     @asynccontextmanager
@@ -110,6 +112,7 @@ def create_app(
 
     site_zone(site_tz)  # an unknown zone fails here, at start, not in a report
     app.state.site_tz = site_tz or "UTC"
+    app.state.public_read = public_read
     app.state.store = store
     app.state.site = SiteState(store)
     app.state.presence = Presence(store, app.state.site.feed, offline_after_s)
@@ -194,11 +197,11 @@ def create_app(
         same_vehicle(name, msg)
         return store_one(msg)
 
-    @app.get("/api/v1/blocks")
+    @app.get("/api/v1/blocks", dependencies=[Depends(reader)])
     def get_blocks():
         return store.blocks()
 
-    @app.get("/api/v1/blocks/{block_id}/coverage")
+    @app.get("/api/v1/blocks/{block_id}/coverage", dependencies=[Depends(reader)])
     def get_coverage(block_id: str, raster: bool = False, max_side: int | None = None):
         """KPIs; with ``raster`` the cell statuses (-1 outside, 0 missed, 1 under, 2 ok,
         3 over), thinned to ``max_side`` cells a side when given (the dashboard's map)."""
@@ -216,7 +219,7 @@ def create_app(
             out.update(status=s.tolist(), raster_cell_m=cell)
         return JSONResponse(out)
 
-    @app.get("/api/v1/blocks/{block_id}/insertions")
+    @app.get("/api/v1/blocks/{block_id}/insertions", dependencies=[Depends(reader)])
     def get_insertions(block_id: str):
         """The block's insertions in time order, each with its marker status."""
         g = app.state.site.grid(block_id)
@@ -225,7 +228,7 @@ def create_app(
             r["status"] = insertion_status(as_insertion(r), g.rules)
         return rows
 
-    @app.get("/api/v1/blocks/{block_id}/insertions.csv")
+    @app.get("/api/v1/blocks/{block_id}/insertions.csv", dependencies=[Depends(reader)])
     def get_insertions_csv(block_id: str):
         """The block's insertions as CSV (``vibrack.server.export``)."""
         from vibrack.server.export import insertions_csv
@@ -237,7 +240,7 @@ def create_app(
             body, media_type="text/csv; charset=utf-8", headers=_attachment(block_id, "insertions")
         )
 
-    @app.get("/api/v1/blocks/{block_id}/kpis.csv")
+    @app.get("/api/v1/blocks/{block_id}/kpis.csv", dependencies=[Depends(reader)])
     def get_kpis_csv(block_id: str):
         from vibrack.server.export import kpis_csv
 
@@ -248,7 +251,7 @@ def create_app(
             body, media_type="text/csv; charset=utf-8", headers=_attachment(block_id, "kpis")
         )
 
-    @app.get("/api/v1/blocks/{block_id}/report")
+    @app.get("/api/v1/blocks/{block_id}/report", dependencies=[Depends(reader)])
     def get_report(block_id: str, day: str | None = None, format: str = "html"):
         """The day's report (UTC day YYYY-MM-DD; all to date without it): plan map, KPIs,
         alarm log, data quality, sign-off; ``format`` html, pdf or png (the map)."""
@@ -272,7 +275,7 @@ def create_app(
     def dashboard():
         return FileResponse(STATIC / "dashboard.html")
 
-    @app.get("/api/v1/blocks/{block_id}/coverage.geojson")
+    @app.get("/api/v1/blocks/{block_id}/coverage.geojson", dependencies=[Depends(reader)])
     def get_coverage_geojson(block_id: str):
         g = app.state.site.grid(block_id)
         block = next(b for b in store.blocks() if b["id"] == block_id)

@@ -1,8 +1,9 @@
 """The dashboard's API: operator login, live events, machines, alarms, commands, camera.
 
-Reading is open on the site network (the dashboard is a monitoring screen); every
-write action (acknowledging an alarm, commanding a simulated machine) needs an
-operator session: ``POST /api/v1/login`` with a name and password made by ``vibrack
+Reading (the dashboard's data, the reports, the live feed) needs a session of at least
+the ``viewer`` role, unless the site serves it openly (``vibrack serve --public-read``,
+a monitoring screen on a closed network); write actions (acknowledging an alarm,
+commanding a simulated machine) need ``operator`` or ``admin``.  A session comes from ``POST /api/v1/login`` with a name and password made by ``vibrack
 operators add`` sets an HttpOnly, SameSite=Strict cookie.  Sessions are kept in the store
 (``vibrack.server.sessions``: a restart keeps them, every worker shares them), and
 logins are throttled per name (5 wrong passwords lock it for 5 minutes: 429).  A
@@ -19,6 +20,7 @@ from fastapi.responses import StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from vibrack.server.sessions import SESSION_S
+from vibrack.server.site_records import role_at_least
 
 SESSION_COOKIE = "vibrack_session"
 MAX_JPEG_BYTES = 512 * 1024
@@ -43,12 +45,26 @@ class Command(BaseModel):
     dwell_s: float = Field(default=20.0, ge=1, le=600)
 
 
-def operator(request: Request, session: str | None = Cookie(default=None, alias=SESSION_COOKIE)):
-    """The logged-in operator's name, else 401."""
-    name = request.app.state.store.session_operator(session)
+def _session_role(request: Request, session: str | None, needed: str) -> str:
+    store = request.app.state.store
+    name = store.session_operator(session)
     if name is None:
-        raise HTTPException(401, "log in as an operator first (POST /api/v1/login)")
+        raise HTTPException(401, "log in first (POST /api/v1/login)")
+    if not role_at_least(store.operator_role(name), needed):
+        raise HTTPException(403, f"{name!r} may not do this: it needs the {needed} role")
     return name
+
+
+def operator(request: Request, session: str | None = Cookie(default=None, alias=SESSION_COOKIE)):
+    """The logged-in operator's name (role operator or admin), else 401 / 403."""
+    return _session_role(request, session, "operator")
+
+
+def reader(request: Request, session: str | None = Cookie(default=None, alias=SESSION_COOKIE)):
+    """Who may read: anyone with ``--public-read``, else a session of at least viewer."""
+    if request.app.state.public_read:
+        return None
+    return _session_role(request, session, "viewer")
 
 
 def bearer_vehicle(store, authorization: str | None) -> str:
@@ -103,13 +119,14 @@ def logout(
 
 @router.get("/api/v1/me")
 def me(request: Request, session: str | None = Cookie(None, alias=SESSION_COOKIE)):
-    try:
-        return {"operator": operator(request, session)}
-    except HTTPException:
-        return {"operator": None}
+    """Who is logged in, their role, and whether reading needs a login."""
+    store = request.app.state.store
+    name = store.session_operator(session)
+    role = None if name is None else store.operator_role(name)
+    return {"operator": name, "role": role, "public_read": request.app.state.public_read}
 
 
-@router.get("/api/v1/events")
+@router.get("/api/v1/events", dependencies=[Depends(reader)])
 async def events(request: Request, last_event_id: str | None = Header(default=None)):
     """Server-Sent Events: insertion, telemetry, alarm, alarm_ack, command."""
     feed = request.app.state.site.feed
@@ -121,7 +138,7 @@ async def events(request: Request, last_event_id: str | None = Header(default=No
     )
 
 
-@router.get("/api/v1/machines")
+@router.get("/api/v1/machines", dependencies=[Depends(reader)])
 def machines(request: Request):
     """Each machine's latest telemetry (since this server started), the age of its last
     message and whether it is online (``presence.OFFLINE_AFTER_S``)."""
@@ -141,7 +158,7 @@ def machines(request: Request):
     return out
 
 
-@router.get("/api/v1/angles")
+@router.get("/api/v1/angles", dependencies=[Depends(reader)])
 def angles(request: Request, minutes: float = 10.0):
     """{machine: [[t_s, rack_angle_deg], ...]}: the last ``minutes`` of each machine's
     per-second angles (the angle chart's history; live events add to it)."""
@@ -150,7 +167,7 @@ def angles(request: Request, minutes: float = 10.0):
     return request.app.state.store.rack_angles(time.time() - 60.0 * minutes)
 
 
-@router.get("/api/v1/alarms")
+@router.get("/api/v1/alarms", dependencies=[Depends(reader)])
 def alarms(request: Request, block_id: str | None = None):
     return request.app.state.store.alarms(block_id)
 
@@ -195,7 +212,7 @@ async def put_camera(request: Request, machine: str, _: str = Depends(vehicle_na
     return {"bytes": len(jpeg)}
 
 
-@router.get("/api/v1/machines/{machine}/camera.jpg")
+@router.get("/api/v1/machines/{machine}/camera.jpg", dependencies=[Depends(reader)])
 def get_camera(request: Request, machine: str):
     frame = request.app.state.camera.get(machine)
     if frame is None:

@@ -89,6 +89,12 @@ rejections = Table(
 )
 
 
+def _add_column(conn, table: str, column: str, kind: str) -> None:
+    """Add a column unless the table has it (made by a release that already knew it)."""
+    if column not in {c["name"] for c in inspect(conn).get_columns(table)}:
+        conn.execute(text(f"ALTER TABLE {table} ADD COLUMN {column} {kind}"))
+
+
 def _add_columns(conn) -> None:
     """Version 3: content digests (conflicting resends), blocks' creation times, 64-bit
     sequence numbers.  Tables made by this release already have them (``create``)."""
@@ -112,6 +118,7 @@ MIGRATIONS: dict[int, tuple[Table, ...] | Callable] = {
     2: (operators, alarms, commands),
     3: _add_columns,
     4: (sessions, login_failures),
+    5: lambda conn: _add_column(conn, "operators", "role", "VARCHAR(16)"),
 }
 
 

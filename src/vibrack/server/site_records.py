@@ -2,8 +2,10 @@
 
 Schema version 2 of the store (:mod:`vibrack.server.store` applies it):
 
-- ``operators``: people who may use the dashboard's write actions (acknowledge an
-  alarm, command a simulated machine); passwords kept as salted scrypt hashes.
+- ``operators``: people who log in to the dashboard, each with a role (``ROLES``:
+  ``viewer`` reads, ``operator`` also acknowledges alarms and commands simulated
+  machines, ``admin`` everything; schema version 5 added it); passwords kept as salted
+  scrypt hashes.
 - ``alarms``: one row per cause (``key`` is unique, so a cause re-detected after a
   restart or a resent insertion is not a second alarm), acknowledged by an operator.
 - ``commands``: what an operator asked a machine to do (the simulated machine's
@@ -31,6 +33,7 @@ operators = Table(
     Column("password_salt", String(64), nullable=False),
     Column("password_hash", String(128), nullable=False),
     Column("created_s", Float, nullable=False),
+    Column("role", String(16), nullable=True),  # null: made before roles, an operator
 )
 alarms = Table(
     "alarms",
@@ -58,6 +61,21 @@ commands = Table(
 )
 
 
+#: dashboard roles, each allowed what the ones before it are
+ROLES = ("viewer", "operator", "admin")
+
+
+def role_at_least(role: str | None, needed: str) -> bool:
+    """Whether ``role`` (None: an operator from before roles) allows ``needed``."""
+    return ROLES.index(role or "operator") >= ROLES.index(needed)
+
+
+def _check_role(role: str) -> str:
+    if role not in ROLES:
+        raise ValueError(f"role {role!r}: choose one of {', '.join(ROLES)}")
+    return role
+
+
 def secret_hash(secret: str, salt: str) -> str:
     """Salted scrypt of a token or password (hex)."""
     return hashlib.scrypt(secret.encode(), salt=bytes.fromhex(salt), n=2**14, r=8, p=1).hex()
@@ -68,8 +86,9 @@ class SiteRecords:
     (needs its ``engine`` and ``_notify``)."""
 
     # ----------------------------------------------------------------- operators
-    def add_operator(self, name: str, password: str) -> None:
-        """An operator who may log in to the dashboard's write actions."""
+    def add_operator(self, name: str, password: str, role: str = "operator") -> None:
+        """Someone who may log in to the dashboard, with a role (``ROLES``)."""
+        _check_role(role)
         if len(password) < 8:
             raise ValueError("an operator password needs at least 8 characters")
         salt = secrets.token_hex(16)
@@ -80,12 +99,28 @@ class SiteRecords:
                     password_salt=salt,
                     password_hash=secret_hash(password, salt),
                     created_s=time.time(),
+                    role=role,
                 )
             )
 
+    def operator_role(self, name: str) -> str | None:
+        """The operator's role, or None for no such operator."""
+        with self.engine.connect() as conn:
+            row = conn.execute(select(operators.c.role).where(operators.c.name == name)).first()
+        return None if row is None else (row.role or "operator")
+
+    def set_operator_role(self, name: str, role: str) -> bool:
+        """Change an operator's role (their sessions carry on with it). False: no such one."""
+        _check_role(role)
+        with self.engine.begin() as conn:
+            q = update(operators).where(operators.c.name == name).values(role=role)
+            return conn.execute(q).rowcount > 0
+
     def operators(self) -> list[dict]:
-        """[{name, created_s}] in name order (no password hash)."""
-        q = select(operators.c.name, operators.c.created_s).order_by(operators.c.name)
+        """[{name, role, created_s}] in name order (no password hash)."""
+        q = select(operators.c.name, operators.c.role, operators.c.created_s).order_by(
+            operators.c.name
+        )
         with self.engine.connect() as conn:
             return [dict(r._mapping) for r in conn.execute(q)]
 

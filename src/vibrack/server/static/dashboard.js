@@ -130,7 +130,7 @@ function addAlarm(a) {
   const li = el("li", `${clock(a.t_s)} · ${a.kind} · ${a.message}`, a.ack_by ? "acked" : "");
   li.id = `alarm-${a.id}`;
   if (a.ack_by) li.append(el("small", ` (acknowledged by ${a.ack_by})`));
-  else if (state.operator) {
+  else if (state.canWrite) {
     const b = el("button", "acknowledge");
     b.onclick = () => api(`/api/v1/alarms/${a.id}/ack`, { method: "POST" }).catch((e) => alert(e.message));
     li.append(b);
@@ -215,12 +215,18 @@ async function command(body) {
 }
 
 // -------------------------------------------------------------------- login
+// who is logged in; reading needs a login unless the site serves it openly (--public-read)
 async function showLogin() {
-  state.operator = (await api("/api/v1/me")).operator;
+  const me = await api("/api/v1/me");
+  state.operator = me.operator;
+  state.canRead = me.public_read || !!me.operator;
+  state.canWrite = me.role === "operator" || me.role === "admin";
   $("login").hidden = !!state.operator;
   $("who").hidden = !state.operator;
-  $("who-name").textContent = state.operator ? `operator ${state.operator}` : "";
-  if (state.block) loadBlock(state.block);
+  $("who-name").textContent = state.operator ? `${me.role} ${state.operator}` : "";
+  $("live").textContent = state.canRead ? $("live").textContent : "log in to see the site";
+  if (state.canRead && !state.loaded) await loadSite();
+  else if (state.block) loadBlock(state.block);
 }
 
 // ---------------------------------------------------------------------- live
@@ -266,6 +272,11 @@ async function main() {
     state.siteTz = (await api("/api/health")).site_tz || "UTC";
     $("site-tz").textContent = state.siteTz;
   } catch (err) { console.warn(err.message); }
+  await showLogin();  // loads the site once it may be read
+}
+
+async function loadSite() {
+  state.loaded = true;
   const blocks = await api("/api/v1/blocks");
   for (const b of blocks) $("block").append(new Option(`${b.name} (${b.id})`, b.id));
   $("block").onchange = () => loadBlock($("block").value);
@@ -276,7 +287,6 @@ async function main() {
   drawAngles();
   // ages and offline machines, also when nothing arrives
   setInterval(async () => { for (const t of await api("/api/v1/machines")) showMachine(t, false); }, 5000);
-  await showLogin();
   if (blocks.length) await loadBlock(blocks[0].id);
   connect();
 }
