@@ -1,7 +1,7 @@
 """Load on one monitoring server: N simulated vehicles x R messages/s for T seconds over
 MQTT (the site's transport), against SQLite and PostgreSQL.
 
-    python benchmarks/bench_ingest.py --vehicles 100 --rate 4 --seconds 300 --db both
+    python benchmarks/bench_ingest.py --vehicles 100 --rate 4 --seconds 300 --db both [--secure]
 
 The server is a real ``vibrack serve --mqtt`` process (its CPU is measured with psutil);
 the vehicles are paho clients in this process, each with its own token, publishing at
@@ -10,6 +10,10 @@ server's ack on ``vibrack/<m>/acks`` as a terminal does; a message without an ac
 15 s is resent (as the terminal's outbox does).  Latency = publish -> ack.  Lost = sent
 and never stored (counted in the database by message id after the run).  Needs
 Mosquitto on 127.0.0.1:1883 and, for PostgreSQL, the loopback server (trust auth).
+
+``--secure``: as a secured site runs (docs/monitoring.md, "Securing the broker"): a
+private Mosquitto with TLS, an account per vehicle and the ACL of ``vibrack broker-acl``
+(``secure_broker.py``), the server on ``--mqtt-broker-acl``, and no token in any payload.
 """
 
 from __future__ import annotations
@@ -70,7 +74,7 @@ def wait_subscribed(health_url: str, timeout_s: float = 60.0) -> None:
 class Vehicle:
     """One simulated terminal: a paho client, its token, its unacknowledged messages."""
 
-    def __init__(self, name: str, token: str, stats: dict):
+    def __init__(self, name: str, token: str, stats: dict, port: int = 1883, access=None):
         import paho.mqtt.client as mqtt
 
         self.name, self.token, self.seq = name, token, 0
@@ -81,11 +85,14 @@ class Vehicle:
         self.lock = threading.Lock()
         self.stats = stats
         self.c = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=f"bench-{name}")
+        if access is not None:  # TLS and its own account: the topic names it, no token
+            access.apply(self.c)
+            self.token = None
         self.ready = threading.Event()  # subscribed to its acks
         self.c.on_connect = lambda c, *_: c.subscribe(f"vibrack/{name}/acks", qos=1)
         self.c.on_subscribe = lambda *_: self.ready.set()
         self.c.on_message = self._ack
-        self.c.connect("127.0.0.1", 1883, keepalive=30)
+        self.c.connect("127.0.0.1", port, keepalive=30)
         self.c.loop_start()
 
     def _ack(self, _c, _u, msg) -> None:
@@ -133,7 +140,7 @@ class Vehicle:
                 "machine": self.name,
                 "outbox_id": self.outbox_id,
                 "seq": self.seq,
-                "token": self.token,
+                **({} if self.token is None else {"token": self.token}),
                 **body,
             }
         )
@@ -158,9 +165,10 @@ class Vehicle:
         self.c.disconnect()
 
 
-def run(kind: str, vehicles: int, rate_hz: float, seconds: float) -> dict:
+def run(kind: str, vehicles: int, rate_hz: float, seconds: float, secure: bool = False) -> dict:
     import psutil
 
+    from vibrack.server.broker import SERVER_USER, BrokerAccess
     from vibrack.server.store import Store
 
     tmp = Path(tempfile.mkdtemp(prefix="vibrack-bench-"))
@@ -170,13 +178,30 @@ def run(kind: str, vehicles: int, rate_hz: float, seconds: float) -> dict:
     tokens = {f"v{k:03d}": store.add_vehicle(f"v{k:03d}") for k in range(vehicles)}
     port = free_port()
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    broker, mqtt_port, access = None, 1883, {}
+    if secure:
+        from secure_broker import SecureBroker
+
+        accounts = {
+            SERVER_USER: secrets.token_hex(12),
+            **{n: secrets.token_hex(12) for n in tokens},
+        }
+        broker = SecureBroker(tmp, accounts)
+        broker.start()
+        mqtt_port = broker.port
+        access = {
+            n: BrokerAccess.from_options(broker.ca, n, broker.password_file(n)) for n in tokens
+        }
     cmd = [sys.executable, "-m", "vibrack.cli", "serve", "--db", url, "--port", str(port)]
-    cmd += ["--mqtt", "127.0.0.1:1883", "--mqtt-group", f"bench{secrets.token_hex(3)}"]
+    cmd += ["--mqtt", f"127.0.0.1:{mqtt_port}", "--mqtt-group", f"bench{secrets.token_hex(3)}"]
+    if secure:
+        cmd += ["--mqtt-tls-ca", str(broker.ca), "--mqtt-user", SERVER_USER, "--mqtt-broker-acl",
+                "--mqtt-password-file", str(broker.password_file(SERVER_USER))]  # fmt: skip
     server = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     proc = psutil.Process(server.pid)
     wait_subscribed(f"http://127.0.0.1:{port}/api/health")
     stats = {"sent": 0, "resent": 0}
-    fleet = [Vehicle(n, t, stats) for n, t in tokens.items()]
+    fleet = [Vehicle(n, t, stats, mqtt_port, access.get(n)) for n, t in tokens.items()]
     for v in fleet:
         if not v.ready.wait(30):
             raise SystemExit(f"{v.name} did not subscribe to its acks")
@@ -206,12 +231,14 @@ def run(kind: str, vehicles: int, rate_hz: float, seconds: float) -> dict:
         v.close()
     server.terminate()
     server.wait(timeout=20)
+    if broker is not None:
+        broker.stop()
     counts = store.counts()
     stored = counts.insertions + counts.telemetry
     lat = np.concatenate([np.asarray(v.latency_ms) for v in fleet])
     store.close()
     return {
-        "db": kind,
+        "db": kind + (" (TLS, accounts, ACL)" if secure else ""),
         "vehicles": vehicles,
         "rate_hz": rate_hz,
         "seconds": seconds,
@@ -234,9 +261,10 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=300.0)
     ap.add_argument("--db", choices=["sqlite", "postgresql", "both"], default="both")
     ap.add_argument("--json", type=Path, help="also write the rows here")
+    ap.add_argument("--secure", action="store_true", help="TLS, an account per vehicle, the ACL")
     a = ap.parse_args()
     kinds = ["sqlite", "postgresql"] if a.db == "both" else [a.db]
-    rows = [run(k, a.vehicles, a.rate, a.seconds) for k in kinds]
+    rows = [run(k, a.vehicles, a.rate, a.seconds, a.secure) for k in kinds]
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
     print(
         "| store | vehicles x msg/s | seconds | sent | stored | lost | resent | p50 ms | p99 ms "

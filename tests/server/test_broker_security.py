@@ -6,63 +6,40 @@ message carried its vehicle's token in clear text, and anyone on the network cou
 subscribe to ``vibrack/#`` and read them."""
 
 import json
-import shutil
 import subprocess
+import sys
 import threading
 import time
 
 import pytest
 
-from tests.server.test_faults import MOSQUITTO, free_port, wait
+from tests.conftest import REPO
+from tests.server.test_faults import free_port, wait
 from tests.server.wire import NOW
 
+sys.path.insert(0, str(REPO / "benchmarks"))
+from secure_broker import (  # noqa: E402
+    MOSQUITTO,
+    MOSQUITTO_PASSWD,
+    OPENSSL,
+    SecureBroker,
+    make_ca_and_certificate,
+)
+
 mqtt = pytest.importorskip("paho.mqtt.client")
-OPENSSL, PASSWD = shutil.which("openssl"), shutil.which("mosquitto_passwd")
 pytestmark = pytest.mark.skipif(
-    None in (MOSQUITTO, OPENSSL, PASSWD),
+    None in (MOSQUITTO, OPENSSL, MOSQUITTO_PASSWD),
     reason="needs mosquitto, mosquitto_passwd and openssl (Debian: mosquitto, openssl)",
 )
 ACCOUNTS = {"vibrack-server": "server-secret-1", "vib-1": "vib-1-secret", "vib-2": "vib-2-secret"}
 
 
-def make_ca_and_certificate(d):
-    """A CA and a broker certificate for 127.0.0.1 signed by it (PEM files in ``d``)."""
-    run = lambda *a: subprocess.run([OPENSSL, *a], cwd=d, check=True, capture_output=True)  # noqa: E731
-    run("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2", "-subj", "/CN=test-ca",
-        "-keyout", "ca.key", "-out", "ca.pem")  # fmt: skip
-    run("req", "-newkey", "rsa:2048", "-nodes", "-subj", "/CN=127.0.0.1",
-        "-keyout", "server.key", "-out", "server.csr")  # fmt: skip
-    (d / "san.cnf").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n")
-    run("x509", "-req", "-in", "server.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
-        "-CAcreateserial", "-days", "2", "-extfile", "san.cnf", "-out", "server.pem")  # fmt: skip
-    return d / "ca.pem"
-
-
 @pytest.fixture
 def secure_broker(tmp_path):
-    from vibrack.server.broker import acl_text
-
-    ca = make_ca_and_certificate(tmp_path)
-    passwd = tmp_path / "passwd"
-    for i, (user, password) in enumerate(ACCOUNTS.items()):
-        flags = ["-c"] if i == 0 else []
-        subprocess.run([PASSWD, "-b", *flags, str(passwd), user, password], check=True)
-        (tmp_path / f"{user}.password").write_text(password + "\n")
-    (tmp_path / "acl").write_text(acl_text())
-    port = free_port()
-    conf = tmp_path / "mosquitto.conf"
-    conf.write_text(
-        f"user root\nlistener {port} 127.0.0.1\ncafile {ca}\ncertfile {tmp_path / 'server.pem'}\n"
-        f"keyfile {tmp_path / 'server.key'}\nallow_anonymous false\npassword_file {passwd}\n"
-        f"acl_file {tmp_path / 'acl'}\npersistence false\n"
-    )
-    proc = subprocess.Popen(
-        [MOSQUITTO, "-c", str(conf)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT
-    )
-    time.sleep(0.5)
-    yield port, ca, tmp_path
-    proc.terminate()
-    proc.wait(5)
+    broker = SecureBroker(tmp_path, ACCOUNTS)
+    broker.start()
+    yield broker.port, broker.ca, tmp_path
+    broker.stop()
 
 
 def client(port, ca, user=None, password=None, tls=True):
