@@ -1,6 +1,6 @@
 """Faults: the broker stops mid-run and comes back, the server is killed and restarted,
-the terminal's link is down for a while; afterwards the server holds every insertion
-exactly once, on SQLite and on PostgreSQL.  Runs a private Mosquitto on a free loopback port (so the site broker is
+the terminal's link is down for a while, then it restarts on a fresh outbox; afterwards the
+server holds every insertion exactly once, on SQLite and on PostgreSQL.  Runs a private Mosquitto on a free loopback port (so the site broker is
 left alone) and the server as its own process."""
 
 import shutil
@@ -117,6 +117,19 @@ def test_every_insertion_arrives_exactly_once_through_faults(tmp_path, store_url
         rows = Store(db).insertions("B1")
         ids = [r["message_id"] for r in rows]
         assert len(ids) == 40 and len(set(ids)) == 40
+        # the terminal restarted on a fresh outbox (a replaced disk): it numbers from 1
+        # again, under a new identity, and its messages are stored, not taken for resends
+        sender.stop()
+        box = Outbox(tmp_path / "fresh-outbox.db", "vib-f")
+        for k in range(5):
+            box.put("insertion", outbox_insertion(40 + k))
+        assert box.pending()[0].message_id.endswith(":1")
+        sender = MqttSender(box, token, "127.0.0.1", mqtt_port)
+        sender.start()
+        assert wait(sender.client.is_connected)
+        assert wait(lambda: (sender.flush() or True) and box.counts()["pending"] == 0, timeout=40)
+        ids = [r["message_id"] for r in Store(db).insertions("B1")]
+        assert len(ids) == 45 and len(set(ids)) == 45
     finally:
         sender.stop()
         server.kill()
