@@ -31,36 +31,19 @@ class CauchyLoss:
 
     scale_px: float
 
-    def _sq_norms(self, r: np.ndarray) -> np.ndarray:
-        if r.size % 2:
-            raise ValueError(f"CauchyLoss needs (x, y) residual pairs, got {r.size} residuals")
-        return r[0::2] ** 2 + r[1::2] ** 2
-
-    def weights(self, r: np.ndarray) -> np.ndarray:
-        """(M,) IRLS weights rho'(e^2): 1 / (1 + e^2/c^2), the same for x and y."""
-        return np.repeat(1.0 / (1.0 + self._sq_norms(r) / self.scale_px**2), 2)
-
-    def cost(self, r: np.ndarray) -> float:
-        c2 = self.scale_px**2
-        return float(c2 * np.sum(np.log1p(self._sq_norms(r) / c2)))
-
 
 #: a robust loss: a Huber threshold (residual units), a CauchyLoss, or None (squares)
 Loss = float | CauchyLoss | None
 
 
 def robust_weights(r: np.ndarray, loss: Loss) -> np.ndarray:
-    """(M,) IRLS weights of the residuals r (M,) under ``loss``."""
-    if isinstance(loss, CauchyLoss):
-        return loss.weights(r)
-    return huber_weights(r, loss)
+    """(M,) IRLS weights of the residuals r (M,) under ``loss`` (``loss_rows``)."""
+    return loss_rows(np.asarray(r, float)[None], loss)[0][0]
 
 
 def robust_cost(r: np.ndarray, loss: Loss) -> float:
-    """The robust cost of r under ``loss`` (for Huber the re-weighted squares w r^2)."""
-    if isinstance(loss, CauchyLoss):
-        return loss.cost(r)
-    return float(huber_weights(r, loss) @ r**2)
+    """The robust cost of r (M,) under ``loss`` (for Huber the re-weighted squares w r^2)."""
+    return float(loss_rows(np.asarray(r, float)[None], loss)[1][0])
 
 
 @dataclass(frozen=True)
@@ -84,7 +67,9 @@ class LeastSquaresResult:
 
 
 def loss_rows(r: np.ndarray, loss: Loss) -> tuple[np.ndarray, np.ndarray]:
-    """(IRLS weights (b, M), robust costs (b,)) of b residual rows r (b, M) under ``loss``."""
+    """(IRLS weights (b, M), robust costs (b,)) of b residual rows r (b, M) under ``loss``:
+    Cauchy on each (x, y) pair, rho(e) = c^2 log(1 + e^2/c^2), weight 1 / (1 + e^2/c^2) for
+    x and y alike; Huber on each residual, weight 1 inside, threshold / |r| outside."""
     if isinstance(loss, CauchyLoss):
         if r.shape[1] % 2:
             raise ValueError(f"CauchyLoss needs (x, y) residual pairs, got {r.shape[1]} residuals")
@@ -93,14 +78,6 @@ def loss_rows(r: np.ndarray, loss: Loss) -> tuple[np.ndarray, np.ndarray]:
         return np.repeat(1.0 / (1.0 + e2 / c2), 2, axis=1), c2 * np.log1p(e2 / c2).sum(axis=1)
     w = huber_weights(r, loss)
     return w, (w * r * r).sum(axis=1)
-
-
-def loss_costs(r: np.ndarray, loss: Loss) -> np.ndarray:
-    """The robust costs (b,) of residual rows r (b, M) under ``loss`` (as ``loss_rows``)."""
-    if isinstance(loss, CauchyLoss):
-        c2 = loss.scale_px**2
-        return c2 * np.log1p((r[:, 0::2] ** 2 + r[:, 1::2] ** 2) / c2).sum(axis=1)
-    return loss_rows(r, loss)[1]
 
 
 class BatchProblem(Protocol):
@@ -166,7 +143,7 @@ def levenberg_marquardt_batch(
     """
     r, J = problem.evaluate(np.arange(n_problems))
     r, J = np.array(r, float), np.array(J, float)
-    cost = loss_costs(r, loss)
+    cost = loss_rows(r, loss)[1]
     eye = np.eye(J.shape[2])
     lam = np.full(n_problems, 1e-4)
     iterations = np.zeros(n_problems, int)
@@ -209,7 +186,7 @@ def levenberg_marquardt_batch(
                 k, dx = k[~done], dx[~done]
                 if not k.size:
                     continue
-            c_new = loss_costs(problem.propose(idx[k], dx[..., 0]), loss)
+            c_new = loss_rows(problem.propose(idx[k], dx[..., 0]), loss)[1]
             ok = np.isfinite(c_new) & (c_new <= cost_i[k])
             good = k[ok]
             if good.size:

@@ -35,12 +35,6 @@ from vibrack.geometry.rack_pose import _BEHIND_CAMERA_PX, _MIN_DEPTH_M, RackPose
 from vibrack.keypoints import RackObservation
 from vibrack.rack import RackDimensions
 
-#: ``levenberg_marquardt``'s defaults (fit_level uses them)
-MAX_ITER = 30
-REL_TOL = 1e-4
-STEP_TOL = 1e-8
-DAMPING_TRIES = 10
-
 
 class LevelStart(NamedTuple):
     """One level fit to run: a frame, the camera it is fitted at, and where to start.
@@ -164,9 +158,8 @@ def _levenberg_marquardt(starts: list[LevelStart], dims: RackDimensions, loss: C
     if not isinstance(loss, CauchyLoss):
         raise TypeError("fit_level_batch runs the Cauchy loss only (sequence.FIT_LOSS)")
     P = _Batch(starts, dims)
-    r, J, iterations = levenberg_marquardt_batch(
-        P, len(starts), loss, MAX_ITER, REL_TOL, STEP_TOL, DAMPING_TRIES
-    )
+    # the solver's defaults, as fit_level's single fits use them
+    r, J, iterations = levenberg_marquardt_batch(P, len(starts), loss)
     return P, P.x, r, J, iterations
 
 
