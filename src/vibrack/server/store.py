@@ -68,7 +68,8 @@ class Store(SiteRecords, OperatorSessions, VehicleTokens):
 
     def __init__(self, url: str = "sqlite:///vibrack.db"):
         self.url = url
-        self._verified: dict[str, tuple[str, float]] = {}  # VehicleTokens' cache
+        self._verified: dict[str, tuple[str, float]] = {}  # VehicleTokens' caches
+        self._active: dict[str, float] = {}
         #: called as fn(kind, row) after a new insertion / telemetry / alarm is stored
         #: (from whichever thread stored it: HTTP handler or MQTT ingest)
         self.listeners: list = []

@@ -28,7 +28,8 @@ REVOCATION_CHECK_S = 2.0
 
 
 class VehicleTokens:
-    """Mixed into :class:`vibrack.server.store.Store` (needs ``engine`` and ``_verified``)."""
+    """Mixed into :class:`vibrack.server.store.Store` (needs ``engine``, and the caches
+    ``_verified`` {token sha256: (name, checked s)} and ``_active`` {name: checked s})."""
 
     def add_vehicle(self, name: str) -> str:
         """Register a vehicle, or a revoked one again; returns its token ``<name>.<secret>``
@@ -72,7 +73,7 @@ class VehicleTokens:
             ).rowcount
         if not done:
             raise VibrackError("not_found", f"no vehicle {name!r} (vibrack vehicles list)")
-        self._verified = {d: v for d, v in self._verified.items() if v[0] != name}
+        self._forget(name)
         return token
 
     def vehicles(self) -> list[dict]:
@@ -93,42 +94,30 @@ class VehicleTokens:
         digest = hashlib.sha256(token.encode()).hexdigest()
         now = time.monotonic()
         known = self._verified.get(digest)
-        if known is not None:
-            name, checked = known
-            if now - checked < REVOCATION_CHECK_S:
-                return name
-            with self.engine.connect() as conn:
-                row = conn.execute(
-                    select(vehicles.c.revoked, vehicles.c.token_salt, vehicles.c.token_hash).where(
-                        vehicles.c.name == name
-                    )
-                ).first()
-            # revoked, removed, or rotated (the row's digest is another token's now)
-            if (
-                row is not None
-                and not row.revoked
-                and hmac.compare_digest(
-                    token_digest(token, row.token_salt, stored=row.token_hash), row.token_hash
-                )
-            ):
-                self._verified[digest] = (name, now)
-                return name
-            self._verified.pop(digest, None)
-            return None
+        if known is not None and now - known[1] < REVOCATION_CHECK_S:
+            return known[0]
         name = token.split(".", 1)[0]
         with self.engine.connect() as conn:
             row = conn.execute(
-                select(vehicles).where(vehicles.c.name == name, vehicles.c.revoked.is_(False))
+                select(vehicles.c.revoked, vehicles.c.token_salt, vehicles.c.token_hash).where(
+                    vehicles.c.name == name
+                )
             ).first()
-        if row is None or not hmac.compare_digest(
-            token_digest(token, row.token_salt, stored=row.token_hash), row.token_hash
+        # unknown, revoked, or rotated (the row's digest is another token's now)
+        if (
+            row is None
+            or row.revoked
+            or not hmac.compare_digest(
+                token_digest(token, row.token_salt, stored=row.token_hash), row.token_hash
+            )
         ):
+            self._verified.pop(digest, None)
             return None
         self._verified[digest] = (name, now)
         return name
 
     def revoke(self, name: str) -> bool:
-        self._verified = {d: v for d, v in self._verified.items() if v[0] != name}
+        self._forget(name)
         with self.engine.begin() as conn:
             return (
                 conn.execute(
@@ -141,16 +130,19 @@ class VehicleTokens:
         """Whether a vehicle is registered and not revoked (read again after
         ``REVOCATION_CHECK_S``): the check when the broker vouches for who sent a message."""
         now = time.monotonic()
-        key = f"name:{name}"
-        known = self._verified.get(key)
-        if known is not None and now - known[1] < REVOCATION_CHECK_S:
+        checked = self._active.get(name)
+        if checked is not None and now - checked < REVOCATION_CHECK_S:
             return True
         with self.engine.connect() as conn:
-            revoked = conn.execute(
-                select(vehicles.c.revoked).where(vehicles.c.name == name)
-            ).scalar()
-        if revoked is False:
-            self._verified[key] = (name, now)
-            return True
-        self._verified.pop(key, None)
-        return False
+            q = select(vehicles.c.revoked).where(vehicles.c.name == name)
+            row = conn.execute(q).first()
+        if row is None or row.revoked:
+            self._active.pop(name, None)
+            return False
+        self._active[name] = now
+        return True
+
+    def _forget(self, name: str) -> None:
+        """Drop what this process remembers of a vehicle (it was revoked or rotated here)."""
+        self._verified = {d: v for d, v in self._verified.items() if v[0] != name}
+        self._active.pop(name, None)
