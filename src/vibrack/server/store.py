@@ -46,10 +46,10 @@ class StoredBatch:
     conflicts: set[str] = field(default_factory=set)
 
 
-def content_digest(msg: InsertionMessage | Telemetry) -> str:
-    """SHA-256 of a message's content as canonical JSON (sorted keys)."""
-    body = json.dumps(msg.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(body.encode()).hexdigest()
+def content_digest(body: dict) -> str:
+    """SHA-256 of a message's content (its JSON-mode dump) as canonical JSON (sorted keys)."""
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -223,49 +223,44 @@ class Store(SiteRecords, OperatorSessions, VehicleTokens):
         from what was stored under its id (its ``digest``) is a conflict: not stored,
         counted as the rejection ``conflict``, and returned so the sender is told."""
         now = time.time()
-        ins_rows, tel_rows, digests = [], [], {}
+        rows: dict = {insertions: [], telemetry: []}
+        digests: dict[str, str] = {}
         for msg in msgs:
-            digest = content_digest(msg)
             if msg.message_id in digests:
                 continue
-            digests[msg.message_id] = digest
+            body = msg.model_dump(mode="json")  # once: the digest and the row come from it
+            digest = digests[msg.message_id] = content_digest(body)
             if isinstance(msg, InsertionMessage):
-                values = msg.model_dump(exclude={"outbox_id"})
-                values.update(received_s=now, digest=digest)
-                ins_rows.append(values)
+                values = {k: v for k, v in body.items() if k != "outbox_id"}
+                rows[insertions].append({**values, "received_s": now, "digest": digest})
             else:
-                body = json.loads(msg.model_dump_json())
-                tel_rows.append(
-                    {
-                        "message_id": msg.message_id,
-                        "machine": msg.machine,
-                        "t_s": msg.t_s,
-                        "body": body,
-                        "digest": digest,
-                    }
-                )
+                rows[telemetry].append(
+                    {"message_id": msg.message_id, "machine": msg.machine, "t_s": msg.t_s,
+                     "body": body, "digest": digest}
+                )  # fmt: skip
+        new, stored = set(), {}
         with self.engine.begin() as conn:
-            new_ins = self._insert_new(conn, insertions, ins_rows)
-            new_tel = self._insert_new(conn, telemetry, tel_rows)
-            old = set(digests) - new_ins - new_tel
-            stored = {}
-            for table in (insertions, telemetry):
-                if old:
+            for table, table_rows in rows.items():
+                fresh = self._insert_new(conn, table, table_rows)
+                new |= fresh
+                old = sorted({r["message_id"] for r in table_rows} - fresh)
+                if old:  # stored before: with the same content?
                     q = select(table.c.message_id, table.c.digest).where(
-                        table.c.message_id.in_(sorted(old))
+                        table.c.message_id.in_(old)
                     )
                     stored.update({r[0]: r[1] for r in conn.execute(q)})
+        old = set(digests) - new
         # a row stored before digests were kept (null) is taken as the same content
         conflicts = {m for m in old if stored.get(m) not in (None, digests[m])}
         for _ in conflicts:
             self.count_rejection("conflict")
-        for row in ins_rows:
-            if row["message_id"] in new_ins:
+        for row in rows[insertions]:
+            if row["message_id"] in new:
                 self._notify("insertion", row)
-        for row in tel_rows:
-            if row["message_id"] in new_tel:
+        for row in rows[telemetry]:
+            if row["message_id"] in new:
                 self._notify("telemetry", row["body"])
-        return StoredBatch(new_ins | new_tel, old - conflicts, conflicts)
+        return StoredBatch(new, old - conflicts, conflicts)
 
     def _insert_new(self, conn, table: Table, rows: list[dict]) -> set[str]:
         if not rows:
