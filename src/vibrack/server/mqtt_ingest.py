@@ -164,10 +164,12 @@ class MqttIngest:
         try:
             _, machine, kind = message.topic.split("/")[-3:]
             raw = json.loads(message.payload)
-            token = raw.pop("token", None) if isinstance(raw, dict) else None
         except (ValueError, UnicodeDecodeError):
+            raw = None
+        if not isinstance(raw, dict):
             self.store.count_rejection("invalid_json")
             return
+        token = raw.pop("token", None)
         if self.access.broker_acl:  # the broker vouched for the topic's machine
             if not self.store.vehicle_active(machine):
                 self.store.count_rejection("unauthenticated")
@@ -177,27 +179,25 @@ class MqttIngest:
             return
         message_id = raw.get("message_id") if isinstance(raw.get("message_id"), str) else None
         try:
-            msg = KINDS[kind].model_validate_json(json.dumps(raw))  # strict, as over HTTP
+            msg = KINDS[kind].model_validate(raw)  # strict (the models' config), as over HTTP
         except (KeyError, ValidationError) as err:
-            self.store.count_rejection("invalid_body")
             self._refuse(machine, message_id, "invalid_body", err)
             return
         if msg.machine != machine:
-            self.store.count_rejection("wrong_vehicle")
             self._refuse(machine, message_id, "wrong_vehicle", "sent on another machine's topic")
             return
         block = self.store.block(msg.block_id) if isinstance(msg, InsertionMessage) else None
         try:
             check_message(msg, block, time.time(), self.policy)
         except Refused as err:
-            self.store.count_rejection(err.reason)
             self._refuse(machine, message_id, err.reason, err)
             return
         self.queue.put(msg)
 
     def _refuse(self, machine: str, message_id: str | None, reason: str, detail) -> None:
-        """Tell an authenticated terminal its message is refused for good (when it has an
-        id to name it by)."""
+        """Count a refusal and tell the authenticated terminal its message is refused for
+        good (when it has an id to name it by)."""
+        self.store.count_rejection(reason)
         if message_id is None:
             return
         if isinstance(detail, ValidationError):
