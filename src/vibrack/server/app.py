@@ -6,14 +6,14 @@ named (types strict: no coercion), a body over ``MAX_BODY_BYTES`` is 413, a mess
 the ingest rules refuse (its times, its block, a rod outside it:
 :mod:`vibrack.server.ingest_rules`) is 422 with the reason; each rejection is counted by
 reason and nothing of it is stored.  A resent message (same ``message_id``, same
-content) is acknowledged again and stored once; the same id with other content is 409.  Coverage is computed from the stored insertions of a block
+content) is acknowledged again and stored once; the same id with other content is 409.
+Coverage is computed from the stored insertions of a block
 (:mod:`vibrack.server.coverage`) and kept incrementally per block.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 import logging
 import time
 from contextlib import asynccontextmanager
@@ -135,15 +135,13 @@ def create_app(
             store.count_rejection("too_large")
             raise HTTPException(413, f"body of {len(body)} bytes; the limit is {MAX_BODY_BYTES}")
         try:
-            json.loads(body)
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            store.count_rejection("invalid_json")
-            raise HTTPException(422, "the body is not JSON") from None
-        try:
             return model.model_validate_json(body)  # JSON mode, strict: no coercion
         except ValidationError as err:
-            store.count_rejection("invalid_body")
             first = err.errors()[0]
+            if first["type"] == "json_invalid":
+                store.count_rejection("invalid_json")
+                raise HTTPException(422, "the body is not JSON") from None
+            store.count_rejection("invalid_body")
             where = ".".join(str(p) for p in first["loc"]) or "body"
             raise HTTPException(422, f"{where}: {first['msg']}") from None
 
