@@ -12,7 +12,7 @@ import typer
 
 from vibrack.cli.core import app, fail, user_errors
 from vibrack.cli.server import DB_OPTION, blocks_app, vehicles_app
-from vibrack.cli.site import operators_app
+from vibrack.cli.site import PASSWORD_OPTION, operators_app
 
 NEEDS_SERVER = "the server needs its extra: pip install -e '.[server]'"
 
@@ -80,26 +80,29 @@ def operators_list(db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db") -> No
             typer.echo(f"{o['name']}\t{o['role'] or 'operator'}\t{_when(o['created_s'])}")
 
 
+def _change_operator(name: str, change, done: str, db: str) -> None:
+    """Run ``change(store)`` (False: no such operator; ValueError: a bad value), one line."""
+    with user_errors(NEEDS_SERVER):
+        try:
+            found = change(_store(db))
+        except ValueError as err:
+            fail(str(err))
+    if not found:
+        fail(f"no operator {name!r} (vibrack operators list)")
+    typer.echo(done)
+
+
 @operators_app.command("passwd")
 def operators_passwd(
     name: Annotated[str, typer.Argument(help="operator name")],
-    password: Annotated[
-        str,
-        typer.Option(
-            prompt=True, hide_input=True, confirmation_prompt=True, envvar="VIBRACK_PASSWORD"
-        ),
-    ],
+    password: Annotated[str, PASSWORD_OPTION],
     db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
 ) -> None:
     """Set an operator's password; their open sessions end."""
-    with user_errors(NEEDS_SERVER):
-        try:
-            done = _store(db).set_operator_password(name, password)
-        except ValueError as err:
-            fail(str(err))
-    if not done:
-        fail(f"no operator {name!r} (vibrack operators list)")
-    typer.echo(f"password of {name} changed; their sessions ended")
+    _change_operator(
+        name, lambda s: s.set_operator_password(name, password),
+        f"password of {name} changed; their sessions ended", db,
+    )  # fmt: skip
 
 
 @operators_app.command("role")
@@ -109,14 +112,7 @@ def operators_role(
     db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
 ) -> None:
     """Change what someone may do on the dashboard."""
-    with user_errors(NEEDS_SERVER):
-        try:
-            done = _store(db).set_operator_role(name, role)
-        except ValueError as err:
-            fail(str(err))
-    if not done:
-        fail(f"no operator {name!r} (vibrack operators list)")
-    typer.echo(f"{name} is now {role}")
+    _change_operator(name, lambda s: s.set_operator_role(name, role), f"{name} is now {role}", db)
 
 
 @operators_app.command("remove")
@@ -125,10 +121,7 @@ def operators_remove(
     db: Annotated[str, DB_OPTION] = "sqlite:///vibrack.db",
 ) -> None:
     """Remove an operator; their open sessions end."""
-    with user_errors(NEEDS_SERVER):
-        if not _store(db).remove_operator(name):
-            fail(f"no operator {name!r} (vibrack operators list)")
-    typer.echo(f"removed operator {name}")
+    _change_operator(name, lambda s: s.remove_operator(name), f"removed operator {name}", db)
 
 
 @app.command("export")

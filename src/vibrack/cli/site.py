@@ -10,6 +10,10 @@ import typer
 from vibrack.cli.core import app, fail, user_errors
 from vibrack.cli.server import DB_OPTION, SITE_TZ_OPTION
 
+#: an operator's password: asked twice, never echoed (or $VIBRACK_PASSWORD, for scripts)
+PASSWORD_OPTION = typer.Option(
+    prompt=True, hide_input=True, confirmation_prompt=True, envvar="VIBRACK_PASSWORD"
+)
 operators_app = typer.Typer(help="Operator logins for the dashboard.", no_args_is_help=True)
 app.add_typer(operators_app, name="operators")
 
@@ -17,12 +21,7 @@ app.add_typer(operators_app, name="operators")
 @operators_app.command("add")
 def operators_add(
     name: Annotated[str, typer.Argument(help="operator name")],
-    password: Annotated[
-        str,
-        typer.Option(
-            prompt=True, hide_input=True, confirmation_prompt=True, envvar="VIBRACK_PASSWORD"
-        ),
-    ],
+    password: Annotated[str, PASSWORD_OPTION],
     role: Annotated[
         str, typer.Option(help="viewer (reads), operator (also acknowledges and commands), admin")
     ] = "operator",
