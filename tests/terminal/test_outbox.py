@@ -48,6 +48,7 @@ def test_a_refused_message_is_a_dead_letter_and_does_not_block_the_rest(tmp_path
     (dead,) = box.dead_letters()
     assert dead.message_id == ids[0] and "unknown_block" in dead.reason
     assert box.counts() == {"total": 3, "pending": 2, "acked": 0, "dead": 1}
+    assert box.dead_count() == 1
 
 
 def test_an_outbox_file_from_before_identities_is_taken_over(tmp_path):

@@ -189,6 +189,14 @@ class Outbox:
             ).fetchall()
         return [DeadLetter(*r) for r in rows]
 
+    def dead_count(self) -> int:
+        """How many messages the server refused for good (a dead letter is never acked, so
+        the pending index answers this without reading the acknowledged history)."""
+        with self._lock:
+            return self._db.execute(
+                "SELECT COUNT(*) FROM outbox WHERE acked_s IS NULL AND rejected_s IS NOT NULL"
+            ).fetchone()[0]
+
     def counts(self) -> dict[str, int]:
         """total, pending (to send), acked, dead (refused for good)."""
         with self._lock:

@@ -132,7 +132,7 @@ class TerminalLoop:
                 "telemetry",
                 {
                     "t_s": self.clock_origin_s + frame.t_s,
-                    "dead_letters": self.outbox.counts()["dead"],
+                    "dead_letters": self.outbox.dead_count(),
                     "position_m": (
                         [float(v) for v in sensors.gnss_m]
                         if all(math.isfinite(v) for v in sensors.gnss_m)
