@@ -23,6 +23,7 @@ class Presence:
         if not offline_after_s > 0:
             raise ValueError(f"offline_after_s = {offline_after_s}: give seconds > 0")
         self.store, self.feed, self.offline_after_s = store, feed, offline_after_s
+        self._alarmed: set[str] = set()  # silences alarmed by this process (their keys)
 
     def age_s(self, machine: str, now_s: float | None = None) -> float | None:
         """Seconds since the machine's last message reached this server (None: never)."""
@@ -40,11 +41,13 @@ class Presence:
         raised = []
         for machine, t in list(self.feed.machines.items()):
             age = now_s - t["received_s"]
-            if age <= self.offline_after_s:
+            key = f"offline:{machine}:{t['received_s']:.3f}"
+            if age <= self.offline_after_s or key in self._alarmed:
                 continue
+            self._alarmed.add(key)  # the store's unique key keeps it once across workers
             position = t.get("position_m")
             alarm = self.store.add_alarm(
-                f"offline:{machine}:{t['received_s']:.3f}",
+                key,
                 self._block_of(machine),
                 machine,
                 "offline",
