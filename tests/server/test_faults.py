@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.server.wire import outbox_insertion
+from tests.server.wire import queue_insertions
 
 pytest.importorskip("paho.mqtt")
 MOSQUITTO = shutil.which("mosquitto") or (
@@ -74,13 +74,6 @@ def test_every_insertion_arrives_exactly_once_through_faults(tmp_path, store_url
     box = Outbox(tmp_path / "outbox.db", "vib-f")
     sender = MqttSender(box, token, "127.0.0.1", mqtt_port)
     sender.start()
-    n = 0
-
-    def produce(k):
-        nonlocal n
-        for _ in range(k):
-            box.put("insertion", outbox_insertion(n))
-            n += 1
 
     def pump(seconds):
         end = time.time() + seconds
@@ -91,22 +84,22 @@ def test_every_insertion_arrives_exactly_once_through_faults(tmp_path, store_url
     try:
         assert wait(sender.client.is_connected)
         time.sleep(1.5)  # the server's subscriber comes up
-        produce(10)
+        queue_insertions(box, 10)
         pump(2)
         broker.terminate()
         broker.wait(5)  # the broker stops mid-run
-        produce(10)
+        queue_insertions(box, 10)
         pump(2)
         broker = start_broker(mqtt_port, tmp_path)
         pump(4)
         server.kill()
         server.wait(5)  # the server dies
-        produce(10)
+        queue_insertions(box, 10)
         pump(2)
         server = start_server(db, mqtt_port, http_port, tmp_path)
         time.sleep(2)
         sender.stop()  # the terminal's link is down
-        produce(10)
+        queue_insertions(box, 10)
         time.sleep(2)
         sender = MqttSender(box, token, "127.0.0.1", mqtt_port)
         sender.start()
@@ -121,8 +114,7 @@ def test_every_insertion_arrives_exactly_once_through_faults(tmp_path, store_url
         # again, under a new identity, and its messages are stored, not taken for resends
         sender.stop()
         box = Outbox(tmp_path / "fresh-outbox.db", "vib-f")
-        for k in range(5):
-            box.put("insertion", outbox_insertion(40 + k))
+        queue_insertions(box, 5, first=40)  # other rods than the first outbox's
         assert box.pending()[0].message_id.endswith(":1")
         sender = MqttSender(box, token, "127.0.0.1", mqtt_port)
         sender.start()

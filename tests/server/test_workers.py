@@ -8,7 +8,7 @@ again (46 times in 40 s)."""
 import pytest
 
 from tests.server.test_faults import MOSQUITTO, free_port, start_broker, start_server, wait
-from tests.server.wire import outbox_insertion
+from tests.server.wire import queue_insertions
 
 pytest.importorskip("paho.mqtt")
 httpx = pytest.importorskip("httpx")
@@ -40,13 +40,6 @@ def test_two_workers_share_the_messages_and_lose_none_when_one_dies(tmp_path, st
     ]
     box = Outbox(tmp_path / "outbox.db", "vib-w")
     sender = MqttSender(box, token, "127.0.0.1", mqtt_port, resend_after_s=3.0)
-    n = 0
-
-    def produce(k):
-        nonlocal n
-        for _ in range(k):
-            box.put("insertion", outbox_insertion(n))
-            n += 1
 
     def drained(timeout):
         return wait(lambda: (sender.flush() or True) and box.counts()["pending"] == 0, timeout)
@@ -57,7 +50,7 @@ def test_two_workers_share_the_messages_and_lose_none_when_one_dies(tmp_path, st
         assert len(ids) == 2  # a client id each
         sender.start()
         assert wait(sender.client.is_connected)
-        produce(40)
+        queue_insertions(box, 40)
         assert drained(30), box.counts()
         stored = [health(p)["mqtt_stored"] for p in ports]
         assert sum(stored) == 40 and min(stored) > 0, stored  # dealt between the two
@@ -65,7 +58,7 @@ def test_two_workers_share_the_messages_and_lose_none_when_one_dies(tmp_path, st
         assert all(health(p)["mqtt"] == "subscribed" for p in ports)
         workers[0].kill()  # one worker dies mid-run
         workers[0].wait(5)
-        produce(40)
+        queue_insertions(box, 40)
         assert drained(60), box.counts()
         assert health(ports[1])["mqtt"] == "subscribed"
         rows = Store(store_url).insertions("B1")

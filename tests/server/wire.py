@@ -31,3 +31,11 @@ def outbox_insertion(n: int, block_id: str = "B1") -> dict:
         "depth_ok": [True],
         "max_depth_m": 0.6,
     }
+
+
+def queue_insertions(box, k: int, first: int | None = None) -> None:
+    """Queue ``k`` insertions in a test terminal's outbox, numbered on from what it holds
+    (or from ``first``)."""
+    n = box.counts()["total"] if first is None else first
+    for i in range(k):
+        box.put("insertion", outbox_insertion(n + i))
