@@ -4,8 +4,10 @@ MQTT (the site's transport), against SQLite and PostgreSQL.
     python benchmarks/bench_ingest.py --vehicles 100 --rate 4 --seconds 300 --db both [--secure]
 
 The server is a real ``vibrack serve --mqtt`` process (its CPU is measured with psutil);
-the vehicles are paho clients in this process, each with its own token, publishing at
-QoS 1 on ``vibrack/<m>/telemetry`` (every 60th message an insertion) and waiting for the
+the vehicles are paho clients split over ``--generator-procs`` processes (one Python
+process's lock would otherwise delay a hundred clients' network threads and be measured
+as the server's latency), each with its own token and its own phase of the period,
+publishing at QoS 1 on ``vibrack/<m>/telemetry`` (every 60th message an insertion) and waiting for the
 server's ack on ``vibrack/<m>/acks`` as a terminal does; a message without an ack for
 15 s is resent (as the terminal's outbox does).  Latency = publish -> ack.  Lost = sent
 and never stored (counted in the database by message id after the run).  Needs
@@ -19,7 +21,9 @@ private Mosquitto with TLS, an account per vehicle and the ACL of ``vibrack brok
 from __future__ import annotations
 
 import argparse
+import heapq
 import json
+import multiprocessing
 import os
 import platform
 import secrets
@@ -82,6 +86,7 @@ class Vehicle:
         self.sent_at: dict[str, float] = {}  # message id -> first publish (monotonic)
         self.last_try: dict[str, tuple[float, str, str]] = {}
         self.latency_ms: list[float] = []
+        self.acked_at: list[float] = []  # monotonic time of each latency_ms entry's ack
         self.lock = threading.Lock()
         self.stats = stats
         self.c = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=f"bench-{name}")
@@ -103,6 +108,7 @@ class Vehicle:
                 self.last_try.pop(mid, None)
             if t0 is not None:
                 self.latency_ms.append(1000 * (now - t0))
+                self.acked_at.append(now)
 
     def send(self, block_id: str) -> None:
         self.seq += 1
@@ -165,7 +171,53 @@ class Vehicle:
         self.c.disconnect()
 
 
-def run(kind: str, vehicles: int, rate_hz: float, seconds: float, secure: bool = False) -> dict:
+def drive_fleet(part, access, port, rate_hz, seconds, start_at, results) -> None:
+    """One load-generator process: its share of the fleet, [(name, token, phase s)], a
+    paho client each, each vehicle sending at its own phase of the period (independent
+    terminals are not in step) from wall-clock ``start_at`` for ``seconds``,
+    then waiting for the last acks. Puts {sent, resent, latency_ms, acked_s} on
+    ``results`` (``acked_s``: wall-clock s of each ack), or {error}."""
+    try:
+        stats = {"sent": 0, "resent": 0}
+        fleet = [Vehicle(n, t, stats, port, access.get(n)) for n, t, _phase in part]
+        for v in fleet:
+            if not v.ready.wait(30):
+                raise RuntimeError(f"{v.name} did not subscribe to its acks")
+        period = 1.0 / rate_hz
+        due = [(start_at + phase_s, k) for k, (_n, _t, phase_s) in enumerate(part)]
+        heapq.heapify(due)
+        end = start_at + seconds
+        while due:
+            t, k = heapq.heappop(due)
+            if t >= end:
+                continue
+            time.sleep(max(0.0, t - time.time()))
+            fleet[k].send("LOAD")
+            fleet[k].resend_due()
+            heapq.heappush(due, (t + period, k))
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and any(v.sent_at for v in fleet):
+            for v in fleet:
+                v.resend_due()
+            time.sleep(0.5)
+        for v in fleet:
+            v.close()
+        lat = np.concatenate([np.asarray(v.latency_ms) for v in fleet])
+        mono_to_wall = time.time() - time.monotonic()
+        acked = np.concatenate([np.asarray(v.acked_at) for v in fleet]) + mono_to_wall
+        results.put({**stats, "latency_ms": lat, "acked_s": acked})
+    except Exception as err:  # noqa: BLE001 - reported by the parent, which then stops
+        results.put({"error": f"{type(err).__name__}: {err}"})
+
+
+def run(
+    kind: str,
+    vehicles: int,
+    rate_hz: float,
+    seconds: float,
+    secure: bool = False,
+    generator_procs: int = 4,
+) -> dict:
     import psutil
 
     from vibrack.server.broker import SERVER_USER, BrokerAccess
@@ -200,42 +252,43 @@ def run(kind: str, vehicles: int, rate_hz: float, seconds: float, secure: bool =
     server = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     proc = psutil.Process(server.pid)
     wait_subscribed(f"http://127.0.0.1:{port}/api/health")
-    stats = {"sent": 0, "resent": 0}
-    fleet = [Vehicle(n, t, stats, mqtt_port, access.get(n)) for n, t in tokens.items()]
-    for v in fleet:
-        if not v.ready.wait(30):
-            raise SystemExit(f"{v.name} did not subscribe to its acks")
+    procs = max(1, min(generator_procs, vehicles))
+    fleet = [(n, t, i / vehicles / rate_hz) for i, (n, t) in enumerate(tokens.items())]
+    share = [fleet[k::procs] for k in range(procs)]
+    ctx = multiprocessing.get_context("fork")  # the vehicles' accesses come along unpickled
+    results = ctx.Queue()
+    start_at = time.time() + 3.0 + 0.05 * vehicles  # every process connected by then
+    gens = [
+        ctx.Process(
+            target=drive_fleet,
+            args=(part, access, mqtt_port, rate_hz, seconds, start_at, results),
+        )
+        for part in share
+    ]
+    for g in gens:
+        g.start()
+    time.sleep(max(0.0, start_at - time.time()))
     cpu0, wall0 = proc.cpu_times(), time.monotonic()
     psutil.cpu_percent(None)
-    period = 1.0 / rate_hz
-    t_next = time.monotonic()
-    end = t_next + seconds
-    while t_next < end:
-        for v in fleet:  # vehicles spread over the period, as independent terminals are
-            v.send("LOAD")
-        for v in fleet:
-            v.resend_due()
-        t_next += period
-        time.sleep(max(0.0, t_next - time.monotonic()))
-    # wait for the last acks (and resends)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and any(v.sent_at for v in fleet):
-        for v in fleet:
-            v.resend_due()
-        time.sleep(0.5)
+    parts = [results.get(timeout=seconds + 180) for _ in gens]
+    for g in gens:
+        g.join(timeout=30)
+    failed = [p["error"] for p in parts if "error" in p]
+    if failed:
+        raise SystemExit(f"a load generator failed: {failed[0]}")
     wall = time.monotonic() - wall0
     cpu1 = proc.cpu_times()
     machine_cpu = psutil.cpu_percent(None)
     server_cpu = 100 * ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
-    for v in fleet:
-        v.close()
+    stats = {k: sum(p[k] for p in parts) for k in ("sent", "resent")}
     server.terminate()
     server.wait(timeout=20)
     if broker is not None:
         broker.stop()
     counts = store.counts()
     stored = counts.insertions + counts.telemetry
-    lat = np.concatenate([np.asarray(v.latency_ms) for v in fleet])
+    lat = np.concatenate([p["latency_ms"] for p in parts])
+    acked_s = np.concatenate([p["acked_s"] for p in parts]) - start_at
     store.close()
     return {
         "db": kind + (" (TLS, accounts, ACL)" if secure else ""),
@@ -251,7 +304,23 @@ def run(kind: str, vehicles: int, rate_hz: float, seconds: float, secure: bool =
         "p99_ms": float(np.percentile(lat, 99)) if len(lat) else None,
         "server_cpu_pct_of_one_core": server_cpu,
         "machine_cpu_pct": machine_cpu,
+        "p99_ms_by_window": windowed_p99(acked_s, lat, WINDOW_S),
     }
+
+
+WINDOW_S = 30.0
+
+
+def windowed_p99(acked_s: np.ndarray, latency_ms: np.ndarray, window_s: float) -> list[float]:
+    """p99 latency of the acks in each ``window_s`` of the run: a tail that is one stall
+    shows as one window, a queue that grows as a rising series."""
+    if not len(acked_s):
+        return []
+    which = (acked_s // window_s).astype(int)
+    return [
+        float(np.percentile(latency_ms[which == k], 99)) if (which == k).any() else float("nan")
+        for k in range(which.max() + 1)
+    ]
 
 
 def main() -> None:
@@ -262,9 +331,13 @@ def main() -> None:
     ap.add_argument("--db", choices=["sqlite", "postgresql", "both"], default="both")
     ap.add_argument("--json", type=Path, help="also write the rows here")
     ap.add_argument("--secure", action="store_true", help="TLS, an account per vehicle, the ACL")
+    ap.add_argument(
+        "--generator-procs", type=int, default=4,
+        help="load-generator processes (the vehicles' clients split between them)",
+    )  # fmt: skip
     a = ap.parse_args()
     kinds = ["sqlite", "postgresql"] if a.db == "both" else [a.db]
-    rows = [run(k, a.vehicles, a.rate, a.seconds, a.secure) for k in kinds]
+    rows = [run(k, a.vehicles, a.rate, a.seconds, a.secure, a.generator_procs) for k in kinds]
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
     print(
         "| store | vehicles x msg/s | seconds | sent | stored | lost | resent | p50 ms | p99 ms "
@@ -277,6 +350,12 @@ def main() -> None:
             f"| {r['stored']} | {r['lost']} | {r['resent']} | {r['p50_ms']:.1f} | {r['p99_ms']:.1f} "
             f"| {r['server_cpu_pct_of_one_core']:.0f} | {r['machine_cpu_pct']:.0f} |"
         )
+    print(f"\np99 ms in each {WINDOW_S:.0f} s of the run (by ack time)")
+    print("| store | " + " | ".join(f"{k * WINDOW_S:.0f} s" for k in range(max(
+        len(r["p99_ms_by_window"]) for r in rows))) + " |")  # fmt: skip
+    print("|---|" + "---|" * max(len(r["p99_ms_by_window"]) for r in rows))
+    for r in rows:
+        print(f"| {r['db']} | " + " | ".join(f"{v:.0f}" for v in r["p99_ms_by_window"]) + " |")
     if a.json:
         a.json.write_text(json.dumps(rows, indent=2))
 

@@ -120,3 +120,35 @@ def test_tokens_from_an_older_release_still_verify(store):
     store._verified.clear()
     assert store.vehicle_for_token(token) == "old-1"
     assert store.vehicle_for_token(token + "x") is None
+
+
+def test_a_fleet_is_checked_with_one_query_per_interval(store, store_url):
+    """Each message's sender is checked (revoked? rotated?). Read per vehicle, a fleet of
+    100 at 4 messages/s made one query per vehicle every interval on the ingest's network
+    thread (a third of its time on PostgreSQL, under load); the roster is one query for
+    all of them. A vehicle added by another process is known within ``ROSTER_MISS_S``; a
+    flood of unknown names cannot make a query each."""
+    from sqlalchemy import event
+
+    from vibrack.server.store import Store
+    from vibrack.server.vehicles import ROSTER_MISS_S
+
+    tokens = {f"v{k:02d}": store.add_vehicle(f"v{k:02d}") for k in range(30)}
+    queries = []
+    event.listen(store.engine, "before_cursor_execute", lambda *a: queries.append(a[2]))
+    for _ in range(5):
+        for name, token in tokens.items():
+            assert store.vehicle_active(name)
+            assert store.vehicle_for_token(token) == name  # first time: its row, once
+    assert len(queries) == 1 + len(tokens)
+    queries.clear()
+    for k in range(200):
+        assert not store.vehicle_active(f"stranger-{k}")
+    assert len(queries) <= 1  # within ROSTER_MISS_S of the last read: none, or one
+    other = Store(store_url)
+    other.add_vehicle("late-1")
+    other.close()
+    import time
+
+    time.sleep(ROSTER_MISS_S + 0.05)
+    assert store.vehicle_active("late-1")

@@ -68,8 +68,8 @@ class Store(SiteRecords, OperatorSessions, VehicleTokens):
 
     def __init__(self, url: str = "sqlite:///vibrack.db"):
         self.url = url
-        self._verified: dict[str, tuple[str, float]] = {}  # VehicleTokens' caches
-        self._active: dict[str, float] = {}
+        self._verified: dict[str, tuple[str, str]] = {}  # VehicleTokens' caches
+        self._roster: tuple[float, dict[str, str]] = (-float("inf"), {})
         #: called as fn(kind, row) after a new insertion / telemetry / alarm is stored
         #: (from whichever thread stored it: HTTP handler or MQTT ingest)
         self.listeners: list = []
@@ -216,12 +216,17 @@ class Store(SiteRecords, OperatorSessions, VehicleTokens):
         """``store_batch``'s new ids."""
         return self.store_batch(msgs).new
 
-    def store_batch(self, msgs: list[InsertionMessage | Telemetry]) -> StoredBatch:
+    def store_batch(
+        self, msgs: list[InsertionMessage | Telemetry], flags: dict[str, str] | None = None
+    ) -> StoredBatch:
         """Store many messages in one transaction (the MQTT ingest's batches: one commit
         per batch, not per message).  A resend, in this batch or stored before, is
         skipped by ``ON CONFLICT DO NOTHING`` on message_id; one whose content differs
         from what was stored under its id (its ``digest``) is a conflict: not stored,
-        counted as the rejection ``conflict``, and returned so the sender is told."""
+        counted as the rejection ``conflict``, and returned so the sender is told.
+        ``flags``: {message_id: why} of insertions stored flagged (``ingest_rules``), kept
+        out of coverage; a flag is the server's, not part of the content."""
+        flags = flags or {}
         now = time.time()
         rows: dict = {insertions: [], telemetry: []}
         digests: dict[str, str] = {}
@@ -232,7 +237,10 @@ class Store(SiteRecords, OperatorSessions, VehicleTokens):
             digest = digests[msg.message_id] = content_digest(body)
             if isinstance(msg, InsertionMessage):
                 values = {k: v for k, v in body.items() if k != "outbox_id"}
-                rows[insertions].append({**values, "received_s": now, "digest": digest})
+                rows[insertions].append(
+                    {**values, "received_s": now, "digest": digest,
+                     "flag": flags.get(msg.message_id)}
+                )  # fmt: skip
             else:
                 rows[telemetry].append(
                     {"message_id": msg.message_id, "machine": msg.machine, "t_s": msg.t_s,
