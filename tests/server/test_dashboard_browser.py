@@ -217,6 +217,28 @@ def test_the_angle_chart_has_points_and_an_offline_machine_is_shown_offline(serv
     assert not errors, errors
 
 
+def test_a_stray_insertion_is_listed_and_the_map_stays_the_block(server):
+    """Before: an insertion 1 000 km away rescaled the plan map to 1 000 km and hid the
+    block. Stored flagged (``--outside-block flag``), it is listed beside the map, and
+    the map's axes stay the block's grid."""
+    from vibrack.server.messages import InsertionMessage
+
+    url, client, store, seq, _ = server
+    far = insertion(seq + 20, 1e6, 2.0)
+    msg = InsertionMessage.model_validate(far)
+    store.store_batch([msg], {msg.message_id: "outside_block: a rod 999984.0 m outside"})
+    with sync_api.sync_playwright() as p:
+        browser, page, errors = open_dashboard(p, url)
+        expect = sync_api.expect
+        expect(page.locator("#off-map li")).to_have_count(1, timeout=10000)
+        expect(page.locator("#off-map li")).to_contain_text("outside_block")
+        expect(page.locator("#off-map-box")).to_be_visible()
+        x_range = page.evaluate("document.getElementById('plan-map').layout.xaxis.range")
+        assert -2 < x_range[0] < 0.5 and 15.5 < x_range[1] < 18, x_range  # the 16 m block
+        browser.close()
+    assert not errors, errors
+
+
 def test_without_public_read_the_page_asks_for_a_login_first(store_url):
     """A site that does not serve its dashboard openly: the page shows nothing of the
     site until someone logs in; a viewer then sees it, with no acknowledge buttons."""

@@ -207,3 +207,53 @@ def test_a_version_2_database_gains_digests_and_64_bit_sequence_numbers(store_ur
     )
     assert s.add_insertion(msg)
     s.close()
+
+
+FAR = [[1e6, 2.0], [1e6 + 0.8, 2.0]]  # 1 000 km east of the block: a wrong origin
+
+
+def test_an_insertion_outside_its_block_raises_an_alarm_when_refused(site):
+    c, store, _ = site
+    assert post(c, insertion(1, rods_xy_m=FAR)).status_code == 422
+    assert post(c, insertion(1, rods_xy_m=FAR)).status_code == 422  # resent: one alarm
+    (alarm,) = store.alarms("B7")
+    assert alarm["kind"] == "outside_block" and "refused" in alarm["message"]
+    assert alarm["x_m"] is None  # off the map: the message says where
+
+
+def test_a_site_that_keeps_every_record_stores_it_flagged_off_coverage_and_maps(store):
+    """``--outside-block flag``: the insertion is stored with its reason, raises its
+    alarm, counts in no KPI, is drawn on no map (the map stays the block) and is listed
+    beside the map and in the CSV."""
+    from vibrack.server.export import insertions_csv
+    from vibrack.server.ingest_rules import IngestPolicy
+    from vibrack.server.report import build_report, plan_map_png, report_html
+
+    store.add_block("B7", "block 7", [[0, 0], [40, 0], [40, 20], [0, 20]])
+    c = TestClient(create_app(store, policy=IngestPolicy(outside_block="flag"), public_read=True))
+    c.headers["Authorization"] = f"Bearer {store.add_vehicle('vib-1')}"
+    assert post(c, insertion(1)).status_code == 200
+    r = post(c, insertion(2, rods_xy_m=FAR))
+    assert r.status_code == 200 and r.json()["duplicate"] is False
+    rows = {row["seq"]: row for row in c.get("/api/v1/blocks/B7/insertions").json()}
+    assert rows[2]["status"] == "flagged" and rows[2]["flag"].startswith("outside_block: a rod")
+    assert rows[1]["status"] == "ok" and rows[1]["flag"] is None
+    kpis = c.get("/api/v1/blocks/B7/coverage").json()["kpis"]
+    assert kpis["insertions"] == 1
+    (alarm,) = store.alarms("B7")
+    assert alarm["kind"] == "outside_block" and "stored flagged" in alarm["message"]
+    day = time.strftime("%Y-%m-%d", time.gmtime(NOW))
+    rep = build_report(store, "B7", day)
+    assert rep["kpis"]["insertions"] == 1
+    assert [r["seq"] for r in rep["off_map"]] == [2]
+    assert "Insertions off the map" in report_html(rep) and plan_map_png(rep)[:4] == b"\x89PNG"
+    csv_rows = insertions_csv(store, c.app.state.site.grid("B7"), "B7").splitlines()
+    assert csv_rows[0].endswith(",status,flag")
+    assert sum(",flagged,outside_block: a rod" in line for line in csv_rows) == 1
+
+
+def test_the_outside_block_choice_is_checked(store):
+    from vibrack.server.ingest_rules import IngestPolicy
+
+    with pytest.raises(ValueError, match="outside_block = 'keep'"):
+        IngestPolicy(outside_block="keep")

@@ -87,6 +87,13 @@ def serve(
     outside_margin_m: Annotated[
         float, typer.Option(help="refuse insertions with a rod farther outside the block")
     ] = 2.0,
+    outside_block: Annotated[
+        str,
+        typer.Option(
+            help="an insertion outside its block: 'reject' it, or 'flag': store it flagged, "
+            "out of coverage and maps (an alarm either way)"
+        ),
+    ] = "reject",
     offline_after_s: Annotated[
         float, typer.Option(help="a machine silent this long is offline (an alarm, no commands)")
     ] = 30.0,
@@ -123,9 +130,11 @@ def serve(
         from vibrack.server.store import Store
 
         try:
-            policy = IngestPolicy(max_age_days * 86400.0, max_ahead_s, outside_margin_m)
+            policy = IngestPolicy(
+                max_age_days * 86400.0, max_ahead_s, outside_margin_m, outside_block=outside_block
+            )
         except ValueError as err:
-            fail(f"--max-age-days / --max-ahead-s / --outside-margin-m: {err}")
+            fail(f"--max-age-days / --max-ahead-s / --outside-margin-m / --outside-block: {err}")
         if not offline_after_s > 0:
             fail(f"--offline-after-s {offline_after_s}: give seconds > 0")
         from vibrack.server.broker import BrokerAccess

@@ -25,12 +25,12 @@ from fastapi.staticfiles import StaticFiles
 from pydantic import ValidationError
 
 from vibrack import __version__
-from vibrack.server.block_state import SiteState, as_insertion
-from vibrack.server.coverage import display_raster, insertion_status
+from vibrack.server.block_state import SiteState, row_status
+from vibrack.server.coverage import display_raster
 from vibrack.server.dashboard_api import bearer_vehicle, reader
 from vibrack.server.dashboard_api import router as dashboard_router
 from vibrack.server.geojson import coverage_geojson
-from vibrack.server.ingest_rules import IngestPolicy, Refused, check_message
+from vibrack.server.ingest_rules import IngestPolicy, Refused, check_message, outside_alarm
 from vibrack.server.messages import InsertionMessage, Telemetry
 from vibrack.server.presence import OFFLINE_AFTER_S, Presence
 from vibrack.server.store import Store
@@ -148,11 +148,13 @@ def create_app(
     def store_one(msg) -> dict:
         block = store.block(msg.block_id) if isinstance(msg, InsertionMessage) else None
         try:
-            check_message(msg, block, time.time(), policy)
+            flag = check_message(msg, block, time.time(), policy)
         except Refused as err:
             store.count_rejection(err.reason)
+            if err.reason == "outside_block":
+                outside_alarm(store, msg.model_dump(), str(err), stored=False)
             raise HTTPException(422, f"{err.reason}: {err}") from None
-        result = store.store_batch([msg])
+        result = store.store_batch([msg], {msg.message_id: flag} if flag else None)
         if msg.message_id in result.conflicts:
             raise HTTPException(
                 409, f"conflict: {msg.message_id} was stored before with other content"
@@ -219,11 +221,12 @@ def create_app(
 
     @app.get("/api/v1/blocks/{block_id}/insertions", dependencies=[Depends(reader)])
     def get_insertions(block_id: str):
-        """The block's insertions in time order, each with its marker status."""
+        """The block's insertions in time order, each with its marker status (``flagged``:
+        stored outside the block, on no map; ``flag`` says why)."""
         g = app.state.site.grid(block_id)
         rows = store.insertions(block_id)
         for r in rows:
-            r["status"] = insertion_status(as_insertion(r), g.rules)
+            r["status"] = row_status(r, g.rules)
         return rows
 
     @app.get("/api/v1/blocks/{block_id}/insertions.csv", dependencies=[Depends(reader)])

@@ -3,7 +3,8 @@ store, the alarms they raise, and the live feed they publish to.
 
 The store calls :meth:`SiteState.on_stored` after each new row (from an HTTP handler
 or the MQTT thread).  An insertion is put on its block's grid (incrementally), checked
-for alarms, and published with its status (and the block's KPIs, at most once a second:
+for alarms (one stored flagged, outside its block, only raises its ``outside_block``
+alarm: it is on no grid), and published with its status (and the block's KPIs, at most once a second:
 they cost O(n log n)).  :meth:`SiteState.grid` first reads the rows stored after the
 last one it read (by row id), so a restart or another ingest worker's rows are caught
 up.  One lock serialises the grids: an insertion touches ~2 000 cells, so holding it is
@@ -19,6 +20,7 @@ from fastapi import HTTPException
 
 from vibrack.server.alarms import AlarmMonitor
 from vibrack.server.coverage import CoverageGrid, Insertion, insertion_status
+from vibrack.server.ingest_rules import outside_alarm
 from vibrack.server.live import LiveFeed
 
 
@@ -26,6 +28,16 @@ def as_insertion(row: dict) -> Insertion:
     return Insertion(
         row["message_id"], row["rods_xy_m"], row["dwell_s"], row["depth_ok"], row["start_s"]
     )
+
+
+#: the status of an insertion stored flagged (outside its block): on no map, in no KPI
+FLAGGED = "flagged"
+
+
+def row_status(row: dict, rules) -> str:
+    """A stored insertion's marker status (``coverage.insertion_status``), or
+    ``FLAGGED`` for one stored flagged."""
+    return FLAGGED if row.get("flag") else insertion_status(as_insertion(row), rules)
 
 
 class SiteState:
@@ -48,7 +60,7 @@ class SiteState:
             self._catch_up(block_id)
             return self.grids[block_id]
 
-    def _catch_up(self, block_id: str) -> list[tuple[dict, Insertion]]:
+    def _catch_up(self, block_id: str) -> list[dict]:
         if block_id not in self.grids:
             block = next((b for b in self.store.blocks() if b["id"] == block_id), None)
             if block is None:
@@ -64,15 +76,18 @@ class SiteState:
             added += self._add(block_id, row)
         return added
 
-    def _add(self, block_id: str, row: dict) -> list[tuple[dict, Insertion]]:
+    def _add(self, block_id: str, row: dict) -> list[dict]:
         g, seen = self.grids[block_id], self.seen[block_id]
         if row["message_id"] in seen:
             return []
         seen.add(row["message_id"])
         ins = as_insertion(row)
-        g.add(ins)
-        self.alarms.check(g, block_id, row, ins)
-        return [(row, ins)]
+        if row.get("flag"):  # outside the block: alarmed and listed, not on the grid
+            outside_alarm(self.store, row, row["flag"].removeprefix("outside_block: "), True)
+        else:
+            g.add(ins)
+            self.alarms.check(g, block_id, row, ins)
+        return [row]
 
     def on_stored(self, kind: str, row: dict) -> None:
         if kind != "insertion":
@@ -84,7 +99,7 @@ class SiteState:
             # up by row id on the next grid() call)
             new = self._catch_up(block_id) if block_id not in self.grids else []
             new += self._add(block_id, row)
-            for new_row, ins in new:
+            for new_row in new:
                 g = self.grids[block_id]
                 # KPIs cost O(n log n) (spacing): at most once a second per block
                 now = time.monotonic()
@@ -103,7 +118,7 @@ class SiteState:
                         "dwell_s": new_row["dwell_s"],
                         "rods_xy_m": [list(map(float, p)) for p in new_row["rods_xy_m"]],
                         "rack_angle_deg": new_row.get("rack_angle_deg"),
-                        "status": insertion_status(ins, g.rules),
+                        "status": row_status(new_row, g.rules),
                         "kpis": kpis,  # None when throttled
                     },
                 )

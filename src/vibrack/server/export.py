@@ -24,12 +24,11 @@ from pathlib import Path
 from sqlalchemy.engine import make_url
 
 from vibrack.errors import VibrackError
-from vibrack.server.block_state import as_insertion
-from vibrack.server.coverage import insertion_status
+from vibrack.server.block_state import row_status
 
 INSERTION_COLUMNS = (
     "message_id", "machine", "block_id", "start_utc", "start_s", "end_s", "dwell_s", "rods",
-    "rods_xy_m", "all_deep_enough", "max_depth_m", "rack_angle_deg", "angle_quality", "status",
+    "rods_xy_m", "all_deep_enough", "max_depth_m", "rack_angle_deg", "angle_quality", "status", "flag",
 )  # fmt: skip
 
 
@@ -38,7 +37,8 @@ def _utc(t_s: float) -> str:
 
 
 def insertions_csv(store, grid, block_id: str) -> str:
-    """The block's insertions in time order, each with its status under the block's rules."""
+    """The block's insertions in time order, each with its status under the block's rules
+    (``flagged``: stored outside the block, counted in no KPI; ``flag`` says why)."""
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(INSERTION_COLUMNS)
@@ -52,7 +52,7 @@ def insertions_csv(store, grid, block_id: str) -> str:
                 f"{r['max_depth_m']:.3f}",
                 "" if r["rack_angle_deg"] is None else f"{r['rack_angle_deg']:.2f}",
                 "" if r["angle_quality"] is None else f"{r['angle_quality']:.3f}",
-                insertion_status(as_insertion(r), grid.rules),
+                row_status(r, grid.rules), r.get("flag") or "",
             ]
         )  # fmt: skip
     return out.getvalue()

@@ -12,7 +12,10 @@ topic), whose outbox keeps it as a dead letter.  Reasons:
   block was made (a block set out late in the day still takes that day's work);
 * ``unknown_block``: no such block;
 * ``outside_block``: a rod farther than ``outside_margin_m`` outside the block's outline
-  (a wrong origin or a GNSS fault: stored, it would rescale every map of the block).
+  (a wrong origin or a GNSS fault: counted in, it would put rods on no cell and rescale
+  the maps).  With ``IngestPolicy.outside_block = "flag"`` such an insertion is stored
+  instead, with its reason as its ``flag``, and kept out of coverage, KPIs and maps
+  (listed beside them); either way an ``outside_block`` alarm tells the site.
 
 Outlines are simple polygons (Shapely: valid, not self-intersecting, non-zero area).
 """
@@ -39,11 +42,21 @@ class IngestPolicy:
     outside_margin_m: float = 2.0
     #: how long before a block's creation its insertions may have ended (s)
     before_block_slack_s: float = 24 * 3600.0
+    #: an insertion outside the block: ``"reject"`` it, or ``"flag"``: store it flagged,
+    #: out of coverage and maps (a site that wants every record kept)
+    outside_block: str = "reject"
 
     def __post_init__(self):
         for name in ("max_age_s", "max_ahead_s", "outside_margin_m", "before_block_slack_s"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} = {getattr(self, name)}: give a value >= 0")
+        if self.outside_block not in OUTSIDE_BLOCK_CHOICES:
+            raise ValueError(
+                f"outside_block = {self.outside_block!r}: give one of {OUTSIDE_BLOCK_CHOICES}"
+            )
+
+
+OUTSIDE_BLOCK_CHOICES = ("reject", "flag")
 
 
 class Refused(VibrackError):
@@ -78,9 +91,10 @@ def block_outline(outline_xy_m) -> list[list[float]]:
 
 def check_message(
     msg: InsertionMessage | Telemetry, block: dict | None, now_s: float, policy: IngestPolicy
-) -> None:
+) -> str | None:
     """Raise :class:`Refused` if the server must not store ``msg``; ``block``: the row of
-    an insertion's block (None: no such block)."""
+    an insertion's block (None: no such block).  Returns the flag to store an insertion
+    with (``"outside_block: ..."``, the policy's ``"flag"`` mode), or None."""
     for t in message_times_s(msg):
         if t < now_s - policy.max_age_s:
             raise Refused(
@@ -95,7 +109,7 @@ def check_message(
                 f"(at most {policy.max_ahead_s:.0f}): check the terminal's clock",
             )
     if not isinstance(msg, InsertionMessage):
-        return
+        return None
     if block is None:
         raise Refused("unknown_block", f"block_id: no block {msg.block_id!r}")
     created = block.get("created_s")
@@ -110,9 +124,31 @@ def check_message(
     outline = Polygon(block["outline_xy_m"])
     rods = MultiPoint([tuple(p) for p in msg.rods_xy_m])
     distance = max(outline.distance(p) for p in rods.geoms)
-    if distance > policy.outside_margin_m:
-        raise Refused(
-            "outside_block",
-            f"a rod {distance:.1f} m outside block {msg.block_id!r} "
-            f"(at most {policy.outside_margin_m:.1f} m): check the machine's origin and GNSS",
-        )
+    if distance <= policy.outside_margin_m:
+        return None
+    why = (
+        f"a rod {distance:.1f} m outside block {msg.block_id!r} "
+        f"(at most {policy.outside_margin_m:.1f} m): check the machine's origin and GNSS"
+    )
+    if policy.outside_block == "flag":
+        return f"outside_block: {why}"
+    raise Refused("outside_block", why)
+
+
+def outside_alarm(store, insertion: dict, detail: str, stored: bool) -> dict | None:
+    """Raise the ``outside_block`` alarm of an insertion outside its block (a stored row
+    or a message's fields: message_id, machine, block_id, end_s, rods_xy_m), refused or
+    stored flagged; once per message id. Returns the alarm, or None (raised before)."""
+    rods = insertion["rods_xy_m"]
+    x, y = (sum(p[i] for p in rods) / len(rods) for i in (0, 1))
+    what = "stored flagged, out of coverage" if stored else "refused"
+    m = insertion["machine"]
+    return store.add_alarm(
+        f"outside_block:{insertion['message_id']}",
+        insertion["block_id"],
+        m,
+        "outside_block",
+        insertion["end_s"],
+        f"{m}: insertion at ({x:.1f}, {y:.1f}) m {what}: {detail}",
+        None,  # its place is off the block's map; the message says where
+    )

@@ -47,7 +47,7 @@ import paho.mqtt.client as mqtt
 from pydantic import ValidationError
 
 from vibrack.server.broker import BrokerAccess
-from vibrack.server.ingest_rules import IngestPolicy, Refused, check_message
+from vibrack.server.ingest_rules import IngestPolicy, Refused, check_message, outside_alarm
 from vibrack.server.messages import InsertionMessage, Telemetry
 from vibrack.server.store import Store
 
@@ -95,7 +95,7 @@ class MqttIngest:
         self.subscribed = False  # health: messages are only delivered once subscribed
         self.client.reconnect_delay_set(min_delay=1, max_delay=16)
         self.stored = 0
-        self.queue: queue.Queue = queue.Queue()
+        self.queue: queue.Queue = queue.Queue()  # (message, flag or None), None: stop
         self._writer = threading.Thread(
             target=self._write_loop, name="mqtt-ingest-writer", daemon=True
         )
@@ -126,8 +126,10 @@ class MqttIngest:
                     self.queue.put(None)  # stop after this batch
                     break
                 batch.append(item)
+            flags = {m.message_id: flag for m, flag in batch if flag}
+            batch = [m for m, _flag in batch]
             try:
-                result = self.store.store_batch(batch)
+                result = self.store.store_batch(batch, flags)
             except Exception:  # noqa: BLE001 - database down: no ack, terminals resend
                 log.exception("storing a batch of %d failed; it will be resent", len(batch))
                 continue
@@ -188,11 +190,13 @@ class MqttIngest:
             return
         block = self.store.block(msg.block_id) if isinstance(msg, InsertionMessage) else None
         try:
-            check_message(msg, block, time.time(), self.policy)
+            flag = check_message(msg, block, time.time(), self.policy)
         except Refused as err:
+            if err.reason == "outside_block":
+                outside_alarm(self.store, msg.model_dump(), str(err), stored=False)
             self._refuse(machine, message_id, err.reason, err)
             return
-        self.queue.put(msg)
+        self.queue.put((msg, flag))
 
     def _refuse(self, machine: str, message_id: str | None, reason: str, detail) -> None:
         """Count a refusal and tell the authenticated terminal its message is refused for

@@ -17,8 +17,8 @@ import io
 
 import numpy as np
 
-from vibrack.server.block_state import as_insertion
-from vibrack.server.coverage import MISSED, CoverageGrid, insertion_status
+from vibrack.server.block_state import as_insertion, row_status
+from vibrack.server.coverage import MISSED, CoverageGrid
 
 #: a telemetry gap longer than this (s) is reported (terminals send one per second)
 GAP_S = 5.0
@@ -70,10 +70,10 @@ def build_report(store, block_id: str, day: str | None = None, tz: str | None = 
     rows = [r for r in store.insertions(block_id) if r["end_s"] < t1]
     today = []
     for r in rows:
-        ins = as_insertion(r)
-        grid.add(ins)
+        if not r.get("flag"):  # stored flagged (outside the block): in no KPI
+            grid.add(as_insertion(r))
         if r["end_s"] >= t0:
-            today.append({**r, "status": insertion_status(ins, grid.rules)})
+            today.append({**r, "status": row_status(r, grid.rules)})
     alarms = [a for a in store.alarms(block_id) if t0 <= a["t_s"] < t1]
     machines = sorted({r["machine"] for r in today})
     return {
@@ -83,9 +83,28 @@ def build_report(store, block_id: str, day: str | None = None, tz: str | None = 
         "grid": grid,
         "kpis": grid.kpis(),
         "insertions": today,
+        "off_map": off_map(grid, today),
         "alarms": alarms,
         "quality": data_quality(store, machines, today, t0, t1),
     }
+
+
+def map_extent(grid: CoverageGrid) -> tuple[float, float, float, float]:
+    """(x0, x1, y0, y1) m of the block's grid: every plan map shows exactly this."""
+    g = grid
+    return (g.x0, g.x0 + g.shape[1] * g.cell_m, g.y0, g.y0 + g.shape[0] * g.cell_m)
+
+
+def off_map(grid: CoverageGrid, insertions: list[dict]) -> list[dict]:
+    """The insertions the plan map cannot show (listed instead): stored flagged, or with
+    their rods' centre outside the map's extent."""
+    x0, x1, y0, y1 = map_extent(grid)
+    out = []
+    for r in insertions:
+        x, y = np.mean(r["rods_xy_m"], axis=0)
+        if r.get("flag") or not (x0 <= x <= x1 and y0 <= y <= y1):
+            out.append({**r, "centre_xy_m": [float(x), float(y)]})
+    return out
 
 
 def data_quality(store, machines: list[str], today: list[dict], t0: float, t1: float) -> dict:
@@ -125,7 +144,7 @@ def plan_map_png(report: dict, dpi: int = 110) -> bytes:
 
     g: CoverageGrid = report["grid"]
     status = g.status_raster()
-    extent = (g.x0, g.x0 + g.shape[1] * g.cell_m, g.y0, g.y0 + g.shape[0] * g.cell_m)
+    extent = map_extent(g)
     w, h = extent[1] - extent[0], extent[3] - extent[2]
     fig, ax = plt.subplots(figsize=(10, max(3.0, min(10.0, 10 * h / max(w, 1e-6)) + 1.2)))
     cmap = ListedColormap([STATUS_RGB[k] for k in (-1, 0, 1, 2, 3)])
@@ -155,6 +174,8 @@ def plan_map_png(report: dict, dpi: int = 110) -> bytes:
     )
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
+    ax.set_xlim(extent[0], extent[1])  # the block, whatever a stray insertion says
+    ax.set_ylim(extent[2], extent[3])
     ax.set_aspect("equal")
     if report["insertions"]:
         ax.legend(loc="upper right", fontsize=7)
@@ -199,6 +220,19 @@ def report_html(report: dict) -> str:
         )
         or "<tr><td colspan=5>no alarms</td></tr>"
     )
+    off = "".join(
+        f"<tr><td>{_local(r['end_s'], report.get('tz'))}</td><td>{e(r['machine'])}</td>"
+        f"<td>{r['centre_xy_m'][0]:.1f}, {r['centre_xy_m'][1]:.1f}</td><td>{e(r['status'])}</td>"
+        f"<td>{e(r.get('flag') or 'outside the map')}</td></tr>"
+        for r in report["off_map"]
+    )
+    off_html = (
+        "<h2>Insertions off the map</h2><p>Not drawn on the plan map; flagged ones are in no "
+        "KPI.</p><table><tr><th>end</th><th>machine</th><th>centre x, y (m)</th>"
+        f"<th>status</th><th>why</th></tr>{off}</table>"
+        if off
+        else ""
+    )
     mq = (
         "".join(
             f"<tr><td>{e(m)}</td><td>{v['telemetry']}</td><td>{_fmt(v['rtk_fixed_pct'], '{:.1f} %')}</td>"
@@ -215,7 +249,7 @@ th,td{{border:1px solid #ccc;padding:.2rem .5rem;text-align:left}}img{{max-width
 <h1>Vibration-quality report: {e(b["name"])} ({e(b["id"])}, layer {b["layer"]})</h1>
 <p>Day: {e(report["day"])} ({e(report.get("tz") or "UTC")}) · insertions that day: {len(report["insertions"])} · made by vibrack</p>
 <h2>Plan map</h2><img alt="plan map" src="data:image/png;base64,{png}">
-<h2>KPIs (block state at the end of the day)</h2><table>{kpis}</table>
+{off_html}<h2>KPIs (block state at the end of the day)</h2><table>{kpis}</table>
 <h2>Alarm log</h2><table><tr><th>time ({e(report.get("tz") or "UTC")})</th><th>machine</th><th>kind</th><th>message</th><th>acknowledged</th></tr>{alarms}</table>
 <h2>Data quality</h2><table><tr><th>machine</th><th>telemetry</th><th>RTK fixed</th><th>gaps &gt; {GAP_S:.0f} s</th><th>longest gap</th></tr>{mq}</table>
 <p>Insertions with a rack angle: {_fmt(q["insertions_with_angle_pct"], "{:.0f} %")} ·

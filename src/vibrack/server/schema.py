@@ -70,6 +70,8 @@ insertions = Table(
     Column("angle_quality", Float, nullable=True),
     Column("received_s", Float, nullable=False),
     Column("digest", String(64), nullable=True),  # of the content: a resend must match it
+    # why it is kept out of coverage and maps (``IngestPolicy.outside_block = "flag"``)
+    Column("flag", String(256), nullable=True),
 )
 telemetry = Table(
     "telemetry",
@@ -119,6 +121,7 @@ MIGRATIONS: dict[int, tuple[Table, ...] | Callable] = {
     3: _add_columns,
     4: (sessions, login_failures),
     5: lambda conn: _add_column(conn, "operators", "role", "VARCHAR(16)"),
+    6: lambda conn: _add_column(conn, "insertions", "flag", "VARCHAR(256)"),
 }
 
 

@@ -77,11 +77,25 @@ async function drawPlan(refetch = true) {
       x: now.flatMap((m) => m.rods_xy_m.map((p) => p[0])), y: now.flatMap((m) => m.rods_xy_m.map((p) => p[1])),
       marker: { symbol: "cross-thin-open", size: 10, color: "#000" }, hoverinfo: "skip" });
   }
+  // the map is the block's grid, always: a stray insertion is listed, not zoomed out to
+  const [rows, cols] = cov.shape, x1 = x0 + cols * cov.cell_m, y1 = y0 + rows * cov.cell_m;
   Plotly.react("plan-map", traces, {
     margin: { l: 40, r: 10, t: 10, b: 30 }, showlegend: false,
-    xaxis: { title: "x m" }, yaxis: { title: "y m", scaleanchor: "x" },
+    xaxis: { title: "x m", range: [x0, x1] }, yaxis: { title: "y m", range: [y0, y1], scaleanchor: "x" },
   }, { displaylogo: false, responsive: true });
+  showOffMap(state.insertions.filter((i) => {
+    const [x, y] = centre(i.rods_xy_m);
+    return i.status === "flagged" || x < x0 || x > x1 || y < y0 || y > y1;
+  }));
   showKpis(cov.kpis);
+}
+function showOffMap(off) {
+  const list = $("off-map");
+  list.replaceChildren(...off.map((i) => {
+    const [x, y] = centre(i.rods_xy_m);
+    return el("li", `${clock(i.end_s)} · ${i.machine} · (${x.toFixed(1)}, ${y.toFixed(1)}) m · ${i.flag || "outside the map"}`);
+  }));
+  $("off-map-box").hidden = off.length === 0;
 }
 function schedulePlan(refetch = true) {
   refetchRaster = refetchRaster || refetch;
