@@ -18,6 +18,7 @@ from vibrack.cli import pipeline  # noqa: F401
 from vibrack.cli import server  # noqa: F401
 from vibrack.cli import site  # noqa: F401
 from vibrack.cli import admin  # noqa: F401
+from vibrack.cli import looks  # noqa: F401
 
 
 @app.command()

@@ -24,12 +24,27 @@ def simulate(
     sheet: Annotated[
         bool, typer.Option("--contact-sheet", help="also write DIR/contact_sheet.png")
     ] = False,
+    look: Annotated[
+        str | None,
+        typer.Option(
+            help="'randomised' (paints, light, weather, lenses, camera effects; the default "
+            "unless the scenario sets a look) or 'plain' (orange racks, one sun, a pinhole)"
+        ),
+    ] = None,
+    photos: Annotated[
+        Path | None,
+        typer.Option(help="folder of real photographs for backgrounds (e.g. York Urban's images)"),
+    ] = None,
 ) -> None:
     """Simulate the machine at a pour block: a labelled data set with exact ground truth."""
     from vibrack.sim.scenario import load_scenario
 
     with user_errors("the simulator needs MuJoCo: pip install -e '.[sim]'"):
-        sc = load_scenario(scenario, frames=frames, sequences=sequences, fps=fps, seed=seed)
+        if look is None and not _sets_look(scenario):
+            look = "randomised"
+        sc = load_scenario(
+            scenario, look, photos, frames=frames, sequences=sequences, fps=fps, seed=seed
+        )
         from vibrack.sim.dataset import simulate as run_simulation
 
         summary = run_simulation(sc, out, video=video)
@@ -43,3 +58,16 @@ def simulate(
         f"wrote {summary['frames']} frames ({summary['train']} train, {summary['val']} val, "
         f"{summary['racks']} labelled racks) to {out} at {summary['fps']:.1f} frames/s"
     )
+
+
+def _sets_look(scenario: Path | None) -> bool:
+    """Whether a scenario file chooses its own look (then --look only overrides it)."""
+    import yaml
+
+    if scenario is None:
+        return False
+    try:
+        data = yaml.safe_load(Path(scenario).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError):
+        return False  # load_scenario reports it
+    return isinstance(data, dict) and "look" in data

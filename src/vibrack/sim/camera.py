@@ -14,13 +14,15 @@ import mujoco
 import numpy as np
 
 from vibrack.camera import Intrinsics
+from vibrack.sim.lens import Lens, project_distorted
 
 _FLIP = np.diag([1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True)
 class CameraPose:
-    """A camera at one instant: intrinsics, R_wc (camera -> world, (3, 3)), centre (3,)."""
+    """A camera at one instant: intrinsics, R_wc (camera -> world, (3, 3)), centre (3,),
+    and its lens (``sim.lens.Lens``; None: a pinhole)."""
 
     name: str
     width: int
@@ -28,6 +30,7 @@ class CameraPose:
     intrinsics: Intrinsics
     R_wc: np.ndarray
     centre: np.ndarray
+    lens: Lens | None = None
 
     def to_camera(self, X_world: np.ndarray) -> np.ndarray:
         """World points (n, 3) -> camera frame (n, 3), metres (z = depth along the axis)."""
@@ -36,6 +39,8 @@ class CameraPose:
     def project(self, X_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(pixels (n, 2), depth (n,)) of world points."""
         Xc = self.to_camera(X_world)
+        if self.lens is not None and not self.lens.is_pinhole:
+            return project_distorted(Xc, self.intrinsics.K, self.lens)
         z = Xc[:, 2]
         K = self.intrinsics.K
         with np.errstate(divide="ignore", invalid="ignore"):

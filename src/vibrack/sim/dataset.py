@@ -50,6 +50,8 @@ def ground_truth_record(fr: SimFrame, image_rel: str, split: str) -> dict:
         "camera": cam.name,
         "image_size": [cam.width, cam.height],
         "K": cam.intrinsics.K.tolist(),
+        # OpenCV's [k1, k2, p1, p2, k3] of the lens the labels are projected through
+        "distortion": [0.0] * 5 if cam.lens is None else cam.lens.coefficients.tolist(),
         "camera_R_wc": cam.R_wc.tolist(),
         "camera_centre_m": cam.centre.tolist(),
         "angle_deg": fr.angle_deg,
@@ -61,6 +63,7 @@ def ground_truth_record(fr: SimFrame, image_rel: str, split: str) -> dict:
         "joints_deg": fr.joints_deg,
         "sensors": fr.sensors.to_record(),
         "sensors_true": fr.sensors_true.to_record(),
+        "look": fr.look,  # the episode's drawn look (sim.look), None: plain
     }
 
 

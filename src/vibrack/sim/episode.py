@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the import
 
@@ -39,9 +39,11 @@ import numpy as np  # noqa: E402
 
 from vibrack.angles import wrap_rack_angle_deg  # noqa: E402
 from vibrack.sim.camera import CameraPose, camera_pose  # noqa: E402
+from vibrack.sim.camera_effects import SKY_DEPTH_M, apply_camera  # noqa: E402
 from vibrack.sim.controller import CycleTrajectory, JointPID, plan_block  # noqa: E402
 from vibrack.sim.kinematics import JOINTS, Arm, pin_height_for_tip  # noqa: E402
 from vibrack.sim.labels import FrameLabels, keypoints_world, label_rack, rod_tips_world  # noqa: E402
+from vibrack.sim.look import LOOK_STREAM, LookVariation, draw_look, look_photos  # noqa: E402
 from vibrack.sim.model import SceneVariation, build_mjcf, randomise  # noqa: E402
 from vibrack.sim.scenario import Scenario  # noqa: E402
 from vibrack.sim.sensors import SensorReading, read_sensors  # noqa: E402
@@ -72,6 +74,7 @@ class SimFrame:
     joints_deg: dict[str, float]
     rods_world: np.ndarray
     overhead_image: np.ndarray | None = None
+    look: dict | None = None  # the episode's drawn look (``sim.look``), None: plain
 
 
 class Episode:
@@ -91,7 +94,11 @@ class Episode:
         self.sequence = f"seq{index:03d}"
         self.rng = np.random.default_rng([scenario.seed, index])
         self.variation: SceneVariation = randomise(scenario, self.rng)
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(scenario, self.variation))
+        self.look: LookVariation | None = draw_look(scenario, index, look_photos(scenario))
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(scenario, self.variation, self.look))
+        self._camera_rng = np.random.default_rng([scenario.seed, index, LOOK_STREAM, 1])
+        self._warp = self.look.lens_warp() if self.look is not None else None
+        self._photo = None
         self.data = mujoco.MjData(self.model)
         self.dims = scenario.rack.dims()
         points = plan_block(scenario, self.rng)
@@ -115,13 +122,20 @@ class Episode:
         self.renderer = None
         self.overhead = overhead
         if render:
-            cam = scenario.camera
+            w, h = self.image_size
             try:
-                self.renderer = mujoco.Renderer(self.model, cam.height, cam.width)
+                self.renderer = mujoco.Renderer(self.model, h, w)
             except Exception as err:  # noqa: BLE001 - any GL failure means the same to a user
                 raise RenderingUnavailable(
                     "rendering_unavailable", f"cannot render headless ({err}); {_GL_HELP}"
                 ) from None
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(W, H) px of the cab camera's frames (the look's sensor, else the scenario's)."""
+        if self.look is not None:
+            return self.look.width, self.look.height
+        return self.scenario.camera.width, self.scenario.camera.height
 
     # ------------------------------------------------------------- distractors
     def _init_distractors(self) -> None:
@@ -187,8 +201,8 @@ class Episode:
         # cameras and lights up to the state the joints report
         mujoco.mj_forward(m, d)
         seg, _ = self.trajectory.at(t)
-        cam = sc.camera
-        pose = camera_pose(m, d, "cab", cam.width, cam.height)
+        W, H = self.image_size
+        pose = camera_pose(m, d, "cab", W, H)
         image = depth = over = None
         if self.renderer is not None:
             self.renderer.update_scene(d, "cab")
@@ -204,6 +218,10 @@ class Episode:
         tips = rod_tips_world(m, d, 2 * self.dims.rods_per_row)
         tops = tips + np.array([0.0, 0.0, self.dims.rod_length_m + self.dims.height_m])
         labels = label_rack(pose, kp, np.vstack([tips, tops]), depth)
+        if self.look is not None:
+            pose, labels, image = self._through_camera(
+                pose, kp, np.vstack([tips, tops]), labels, image, depth, seg.phase
+            )
         q = self.pid.joints(d)
         return SimFrame(
             index=k,
@@ -220,7 +238,45 @@ class Episode:
             joints_deg={n: float(np.rad2deg(v)) for n, v in zip(JOINTS, q, strict=True)},
             rods_world=tips,
             overhead_image=over,
+            look=None if self.look is None else self.look.to_record(),
         )
+
+    def _through_camera(self, render_pose, kp, extent, render_labels, image, depth, phase):
+        """The look's camera (``sim.look``): the pinhole render seen through the lens and
+        the site camera's effects; labels projected through the lens from 3-D, occlusion
+        kept from the render."""
+        look = self.look
+        pose = replace(render_pose, intrinsics=look.intrinsics, lens=look.camera.lens)
+        labels = label_rack(pose, kp, extent, None)
+        v_render = render_labels.keypoints_2d[:, 2]
+        v = labels.keypoints_2d[:, 2]
+        labels.keypoints_2d[:, 2] = np.where(v == 0, 0, np.where(v_render == 1, 1, 2))
+        if image is not None:
+            if look.photo is not None and depth is not None:
+                image = self._with_photo(image, depth)
+            image = self._warp.apply(image)
+            depth_out = None if depth is None else self._warp.apply(depth)
+            image = apply_camera(
+                image, depth_out, look.camera, phase == "vibrate", self._camera_rng
+            )
+        return pose, labels, image
+
+    def _with_photo(self, image, depth):
+        """The real photograph where the render sees sky (beyond ``SKY_DEPTH_M``)."""
+        if self._photo is None:
+            import cv2
+
+            photo = cv2.imread(self.look.photo, cv2.IMREAD_COLOR)
+            if photo is None:
+                raise VibrackError("invalid_input", f"cannot read photo {self.look.photo}")
+            h, w = image.shape[:2]
+            s = max(w / photo.shape[1], h / photo.shape[0])
+            photo = cv2.resize(
+                photo, (int(np.ceil(photo.shape[1] * s)), int(np.ceil(photo.shape[0] * s)))
+            )
+            self._photo = cv2.cvtColor(photo[:h, :w], cv2.COLOR_BGR2RGB)
+        sky = (depth > SKY_DEPTH_M)[..., None]
+        return np.where(sky, self._photo, image)
 
     def close(self) -> None:
         if self.renderer is not None:

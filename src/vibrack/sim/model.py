@@ -185,8 +185,78 @@ def _distractors(kinds: list[str]) -> str:
     return "\n    ".join(parts)
 
 
-def build_mjcf(scenario: Scenario, variation: SceneVariation) -> str:
-    """The MJCF text of one episode."""
+def _hoses(dims: RackDimensions, n: int, seed: int) -> str:
+    """Hydraulic hoses along the rack (rack frame): from the rotator over the top face
+    and down a corner, a few centimetres off the frame tubes, so they run parallel to
+    its edges as real hoses do (massless: the rack's dynamics stay the same)."""
+    rng = np.random.default_rng(seed)
+    X = dims.cuboid_points_rack()
+    top = X[X[:, 2] > X[:, 2].min() + 1e-6]
+    parts = []
+    for k in range(n):
+        corner = top[int(rng.integers(len(top)))]
+        off = rng.uniform(0.05, 0.1) * np.sign(corner[:2] + 1e-9)
+        a = np.array([0.0, 0.0, 0.08])
+        b = np.array([corner[0] - off[0], corner[1] - off[1], corner[2] + 0.06])
+        c = np.array([b[0], b[1], X[:, 2].min() + rng.uniform(0.0, 0.1)])
+        r = rng.uniform(0.012, 0.025)
+        for i, (p, q) in enumerate(((a, b), (b, c))):
+            parts.append(
+                f'<geom name="hose_{k}_{i}" type="capsule" fromto="{_v(p)} {_v(q)}" size="{r:.4f}" material="hose" density="0"/>'
+            )
+    return "\n                ".join(parts)
+
+
+def _look_world(scenario: Scenario, look) -> str:
+    """The look's world additions: floodlights, a rebar mesh on the layer, scaffolding
+    at the block's far edge, a second machine close by."""
+    if look is None:
+        return ""
+    b = scenario.block
+    parts = []
+    for i, f in enumerate(look.lights.get("floods", [])):
+        x, y, z = f["pos"]
+        aim = np.array([(b.near_m + b.far_m) / 2 - x, -y, -z])
+        p = f["power"]
+        parts.append(
+            f'<light name="flood_{i}" pos="{x:.2f} {y:.2f} {z:.2f}" dir="{_v(aim / np.linalg.norm(aim))}" '
+            f'diffuse="{p:.2f} {p * 0.95:.2f} {p * 0.85:.2f}" cutoff="55" exponent="4" castshadow="false"/>'
+        )
+    x0, x1 = b.near_m - 0.8, b.far_m + 0.8
+    if look.rebar:
+        z = b.layer_m + 0.015
+        for k, y in enumerate(np.arange(-b.half_width_m, b.half_width_m + 1e-6, 0.3)):
+            parts.append(
+                f'<geom name="rebar_x{k}" type="cylinder" fromto="{x0:.2f} {y:.2f} {z:.3f} {x1:.2f} {y:.2f} {z:.3f}" size="0.012" material="steel_bar"/>'
+            )
+        for k, x in enumerate(np.arange(x0, x1 + 1e-6, 0.3)):
+            parts.append(
+                f'<geom name="rebar_y{k}" type="cylinder" fromto="{x:.2f} {-b.half_width_m:.2f} {z + 0.024:.3f} {x:.2f} {b.half_width_m:.2f} {z + 0.024:.3f}" size="0.012" material="steel_bar"/>'
+            )
+    if look.scaffolding:
+        xs = x1 + 1.8
+        for k, y in enumerate(np.arange(-b.half_width_m - 1, b.half_width_m + 1.01, 1.5)):
+            parts.append(
+                f'<geom name="scaffold_v{k}" type="cylinder" fromto="{xs:.2f} {y:.2f} 0 {xs:.2f} {y:.2f} 6" size="0.025" material="scaffold"/>'
+            )
+        for k, z in enumerate((2.0, 4.0, 6.0)):
+            parts.append(
+                f'<geom name="scaffold_h{k}" type="cylinder" fromto="{xs:.2f} {-b.half_width_m - 1:.2f} {z} {xs:.2f} {b.half_width_m + 1:.2f} {z}" size="0.025" material="scaffold"/>'
+            )
+    if look.near_machine:
+        side = 1 if look.hose_seed % 2 else -1
+        parts.append(
+            f'<body name="near_machine" pos="{(b.near_m + b.far_m) / 2:.2f} {side * (b.half_width_m + 4):.2f} 0">'
+            '<geom type="box" size="2.2 1.3 0.9" pos="0 0 0.9" material="machine"/>'
+            '<geom type="box" size="0.8 0.7 0.8" pos="0.6 0 2.5" material="machine"/>'
+            '<geom type="box" fromto="0.8 0 2.6 4.5 0 4.0" size="0.2 0.2" material="machine"/></body>'
+        )
+    return "\n    ".join(parts)
+
+
+def build_mjcf(scenario: Scenario, variation: SceneVariation, look=None) -> str:
+    """The MJCF text of one episode; ``look``: its ``sim.look.LookVariation`` (None: the
+    plain look)."""
     dims = scenario.rack.dims()
     b = scenario.block
     cam = scenario.camera
@@ -214,7 +284,12 @@ def build_mjcf(scenario: Scenario, variation: SceneVariation) -> str:
         "formwork_rgba": "0.45 0.3 0.15 1",
         "joint_damping": 2000.0,
         "sun_dir": _v(variation.sun_dir),
-        "sun_diffuse": f"{variation.sun_diffuse:.3f}",
+        "sun_rgb": " ".join(f"{variation.sun_diffuse:.3f}" for _ in range(3)),
+        "sun_shadow": "true",
+        "headlight_diffuse": "0.3 0.3 0.3",
+        "paint_specular": "0.5",
+        "paint_shininess": "0.5",
+        "look_world": _look_world(scenario, look),
         "ground_z": 0.0,
         "block_x": (b.near_m + b.far_m) / 2,
         "block_y": 0.0,
@@ -235,7 +310,7 @@ def build_mjcf(scenario: Scenario, variation: SceneVariation) -> str:
         "cab_y": CAB_OFFSET_M[1],
         "cam_pos": _v(variation.camera_position_m),
         "cam_xyaxes": camera_xyaxes(*variation.camera_ypr_deg),
-        "cam_fovy": cam.fovy_deg,
+        "cam_fovy": cam.fovy_deg if look is None else look.lens_warp().render_fovy_deg,
         "boom_foot_x": BOOM_FOOT_X_M,
         "boom_foot_z": BOOM_FOOT_Z_M,
         "boom_len": scenario.machine.boom_m,
@@ -248,10 +323,28 @@ def build_mjcf(scenario: Scenario, variation: SceneVariation) -> str:
         "rotator_max": np.deg2rad(hi),
         "rotator_z": 0.05,
         "rotator_hz": 0.05,
-        "rack_geoms": _rack_geoms(dims),
+        "rack_geoms": _rack_geoms(dims)
+        + ("" if look is None else "\n                " + _hoses(dims, look.hoses, look.hose_seed)),
         "mount_sites": mount_sites,
         "distractors": _distractors(variation.distractor_kinds),
         **variation.colours,
     }
+    if look is not None:
+        lt = look.lights
+        values.update(
+            look.colours,
+            sun_dir=_v(lt["sun_dir"]),
+            sun_rgb=_v(lt["sun_rgb"]),
+            sun_shadow="true" if lt["shadow"] else "false",
+            ambient=f"{lt['ambient']:.3f}",
+            sky_rgb1=_v(lt["sky"]),
+            sky_rgb2=_v(np.minimum(1.0, np.asarray(lt["sky"]) * 1.15 + 0.05)),
+            headlight_diffuse=" ".join([f"{0.12 if look.light == 'night' else 0.3:.2f}"] * 3),
+            paint_specular=f"{look.specular:.3f}",
+            paint_shininess=f"{look.shininess:.3f}",
+        )
+        pos = np.asarray(variation.camera_position_m) + look.mount_offset_m
+        ypr = np.asarray(variation.camera_ypr_deg) + look.mount_offset_deg
+        values.update(cam_pos=_v(pos), cam_xyaxes=camera_xyaxes(*ypr))
     template = Template((ASSETS / "vibrator_site.xml").read_text(encoding="utf-8"))
     return template.substitute(values)

@@ -129,6 +129,160 @@ class RandomizationConfig(_Strict):
     camera_jitter: bool = True
 
 
+Range = tuple[float, float]
+
+
+class CameraEffectsConfig(_Strict):
+    """What the site camera does to the picture (``sim.camera_effects``, ``sim.lens``):
+    ranges drawn once per camera (an episode), probabilities per camera.  The defaults
+    are a perfect pinhole camera (the plain look)."""
+
+    distortion_k1: Range = (0.0, 0.0)  # normalised; < 0 barrel (wide cab lenses)
+    distortion_k2: Range = (0.0, 0.0)
+    tangential_std: float = Field(0.0, ge=0, le=0.01)
+    haze_probability: float = Field(0.0, ge=0, le=1)
+    haze_per_m: Range = (0.0, 0.0)  # extinction (1/m): 0.02 haze, 0.1 fog
+    rain_probability: float = Field(0.0, ge=0, le=1)
+    rain_streaks: Range = (0.0, 0.0)  # per 10 000 px
+    defocus_px: Range = (0.0, 0.0)  # Gaussian sigma
+    motion_blur_px: Range = (0.0, 0.0)  # shake while driving and lifting (blur length)
+    vibration_blur_px: Range = (0.0, 0.0)  # ... while the rack vibrates
+    vignetting: Range = (0.0, 0.0)  # light lost at the corners
+    exposure_ev: Range = (0.0, 0.0)
+    white_balance_std: float = Field(0.0, ge=0, le=1)  # of the log channel gains
+    noise_sigma: Range = (0.0, 0.0)  # 8-bit levels
+    gamma: Range = (2.2, 2.2)
+    ir_night_probability: float = Field(0.0, ge=0, le=1)
+    hue_shift_deg: Range = (0.0, 0.0)
+    jpeg_quality: Range | None = None  # None: the scenario's jpeg_quality only
+
+    @model_validator(mode="after")
+    def _ranges(self) -> CameraEffectsConfig:
+        for name, value in self:
+            if isinstance(value, tuple) and len(value) == 2 and value[0] > value[1]:
+                raise ValueError(f"camera_effects {name}: give [low, high] with low <= high")
+        if (
+            self.jpeg_quality is not None
+            and not 5 <= self.jpeg_quality[0] <= self.jpeg_quality[1] <= 100
+        ):
+            raise ValueError("camera_effects jpeg_quality: give [low, high] within 5..100")
+        if not (self.vignetting[0] >= 0 and self.vignetting[1] < 1):
+            raise ValueError("camera_effects vignetting: give fractions in [0, 1)")
+        if self.gamma[0] < 1.0:
+            raise ValueError("camera_effects gamma: give values >= 1")
+        return self
+
+
+PAINTS = ("yellow", "orange", "red", "blue", "green", "grey", "steel", "rust", "mud")
+LIGHTS = ("sun", "overcast", "dawn", "dusk", "night")
+
+
+class LookConfig(_Strict):
+    """How the scene looks (``sim.look``): paints, materials, light, distractors that
+    look like rack edges, the camera's field of view, mount and sensor, and what the
+    camera does to the picture.  ``preset`` fills every field not given: ``plain`` is
+    the original look (orange racks, one sun, a fixed 48 deg camera), ``randomised``
+    draws from all of it (``vibrack simulate``'s default)."""
+
+    preset: str = "plain"
+    rack_paints: tuple[str, ...] = ("yellow", "orange")
+    machine_paints: tuple[str, ...] = ("yellow",)
+    rack_same_as_machine_probability: float = Field(0.0, ge=0, le=1)
+    specular: Range = (0.5, 0.5)  # MuJoCo material specular of paint (its default 0.5)
+    shininess: Range = (0.5, 0.5)
+    lights: tuple[str, ...] = ("sun",)
+    #: share of night cameras that switch to monochrome IR (as most site cameras do)
+    ir_at_night: float = Field(0.7, ge=0, le=1)
+    hoses_on_rack: tuple[int, int] = (0, 0)
+    rebar: float = Field(0.0, ge=0, le=1, description="probability of a rebar mesh on the layer")
+    scaffolding: float = Field(
+        0.0, ge=0, le=1, description="probability of scaffolding at the block"
+    )
+    near_machine: float = Field(
+        0.0, ge=0, le=1, description="probability of a second machine close by"
+    )
+    fovy_deg: Range | None = None  # None: camera.fovy_deg
+    aspect: tuple[str, ...] = ("scenario",)  # "scenario" (camera.width x height), "4:3", "16:9"
+    mount_jitter_m: float | None = Field(None, ge=0)  # None: camera.jitter_position_m
+    mount_jitter_deg: float | None = Field(None, ge=0)  # None: camera.jitter_angle_deg
+    #: a folder of real photographs for the far background (e.g. York Urban's images)
+    photos_dir: str | None = None
+    photo_backgrounds: float = Field(
+        0.0, ge=0, le=1, description="probability of a real photo as the far background"
+    )
+    camera_effects: CameraEffectsConfig = CameraEffectsConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _preset(cls, data):
+        if not isinstance(data, dict):
+            return data
+        preset = data.get("preset", "plain")
+        if preset not in LOOK_PRESETS:
+            raise ValueError(f"look preset {preset!r}: give one of {sorted(LOOK_PRESETS)}")
+        merged = {**LOOK_PRESETS[preset], **data}
+        effects = {
+            **LOOK_PRESETS[preset].get("camera_effects", {}),
+            **data.get("camera_effects", {}),
+        }
+        merged["camera_effects"] = effects
+        return merged
+
+    @model_validator(mode="after")
+    def _choices(self) -> LookConfig:
+        for name, allowed in (("rack_paints", PAINTS), ("machine_paints", PAINTS), ("lights", LIGHTS),
+                              ("aspect", ("scenario", "4:3", "16:9"))):  # fmt: skip
+            values = getattr(self, name)
+            bad = [v for v in values if v not in allowed]
+            if not values or bad:
+                raise ValueError(f"look {name}: {bad or 'none'}; choose from {', '.join(allowed)}")
+        if self.fovy_deg is not None and not 20 <= self.fovy_deg[0] <= self.fovy_deg[1] <= 120:
+            raise ValueError("look fovy_deg: give [low, high] within 20..120")
+        return self
+
+
+#: the looks a scenario starts from (``look.preset``); fields given override them
+LOOK_PRESETS: dict[str, dict] = {
+    "plain": {},
+    "randomised": {
+        "rack_paints": PAINTS,
+        "machine_paints": PAINTS,
+        "rack_same_as_machine_probability": 0.25,
+        "specular": (0.0, 0.8),
+        "shininess": (0.1, 0.9),
+        "lights": LIGHTS,
+        "hoses_on_rack": (0, 3),
+        "rebar": 0.4,
+        "scaffolding": 0.4,
+        "near_machine": 0.3,
+        "fovy_deg": (40.0, 95.0),
+        "aspect": ("scenario", "4:3", "16:9"),
+        "mount_jitter_m": 0.15,
+        "mount_jitter_deg": 6.0,
+        "photo_backgrounds": 0.5,
+        "camera_effects": {
+            "distortion_k1": (-0.3, 0.05),
+            "distortion_k2": (0.0, 0.05),
+            "tangential_std": 0.001,
+            "haze_probability": 0.3,
+            "haze_per_m": (0.01, 0.12),
+            "rain_probability": 0.15,
+            "rain_streaks": (2.0, 12.0),
+            "defocus_px": (0.0, 1.5),
+            "motion_blur_px": (0.0, 4.0),
+            "vibration_blur_px": (0.0, 9.0),
+            "vignetting": (0.0, 0.5),
+            "exposure_ev": (-1.0, 0.7),
+            "white_balance_std": 0.12,
+            "noise_sigma": (0.5, 6.0),
+            "gamma": (1.8, 2.6),
+            "ir_night_probability": 0.0,  # set by the night light (``sim.look``)
+            "jpeg_quality": (10.0, 60.0),
+        },
+    },
+}
+
+
 class Scenario(_Strict):
     """A simulated run.  ``frames`` at ``fps`` from the cab camera; ``val_fraction`` of
     the sequences go to the validation split."""
@@ -149,14 +303,19 @@ class Scenario(_Strict):
     noise: SensorNoise = SensorNoise()
     distractors: DistractorConfig = DistractorConfig()
     randomization: RandomizationConfig = RandomizationConfig()
+    look: LookConfig = LookConfig()
 
 
 class ScenarioError(VibrackError):
     """A scenario file that cannot be used."""
 
 
-def load_scenario(path: Path | None, **overrides) -> Scenario:
-    """Read a scenario YAML (None = the defaults) and apply top-level overrides.
+def load_scenario(
+    path: Path | None, look: str | None = None, photos: Path | None = None, **overrides
+) -> Scenario:
+    """Read a scenario YAML (None = the defaults) and apply top-level overrides;
+    ``look``: the look's preset (the file's other look fields kept), ``photos``: its
+    ``photos_dir``.
 
     Raises:
         ScenarioError: unreadable file, bad YAML, or a value pydantic rejects; the
@@ -177,6 +336,13 @@ def load_scenario(path: Path | None, **overrides) -> Scenario:
         if not isinstance(data, dict):
             raise ScenarioError("invalid_input", f"scenario {path} must be a mapping of settings")
     data.update({k: v for k, v in overrides.items() if v is not None})
+    if look is not None or photos is not None:
+        given = data.get("look") or {}
+        if not isinstance(given, dict):
+            raise ScenarioError("invalid_input", "scenario field look: give a mapping of settings")
+        data["look"] = {**given, **({"preset": look} if look else {})}
+        if photos is not None:
+            data["look"]["photos_dir"] = str(photos)
     try:
         return Scenario.model_validate(data)
     except ValidationError as err:

@@ -18,7 +18,7 @@
   <visual>
     <global offwidth="$offwidth" offheight="$offheight" fovy="45"/>
     <quality shadowsize="2048"/>
-    <headlight ambient="$ambient $ambient $ambient" diffuse="0.3 0.3 0.3" specular="0 0 0"/>
+    <headlight ambient="$ambient $ambient $ambient" diffuse="$headlight_diffuse" specular="0 0 0"/>
     <map znear="0.02" zfar="200"/>
   </visual>
 
@@ -31,10 +31,13 @@
     <material name="concrete" texture="concrete_tex" texrepeat="8 8" reflectance="0"/>
     <material name="lift" texture="lift_tex" texrepeat="30 2" reflectance="0"/>
     <material name="formwork" rgba="$formwork_rgba"/>
-    <material name="machine" rgba="$machine_rgba"/>
+    <material name="machine" rgba="$machine_rgba" specular="$paint_specular" shininess="$paint_shininess"/>
     <material name="track" rgba="0.12 0.12 0.12 1"/>
     <material name="glass" rgba="0.25 0.35 0.4 1"/>
-    <material name="rack" rgba="$rack_rgba"/>
+    <material name="rack" rgba="$rack_rgba" specular="$paint_specular" shininess="$paint_shininess"/>
+    <material name="hose" rgba="0.06 0.06 0.06 1" specular="0.3" shininess="0.6"/>
+    <material name="steel_bar" rgba="0.33 0.22 0.16 1"/>
+    <material name="scaffold" rgba="0.6 0.62 0.64 1" specular="0.4"/>
     <material name="rod" rgba="$rod_rgba"/>
     <material name="mount" rgba="$mount_rgba"/>
     <material name="person" rgba="$person_rgba"/>
@@ -47,7 +50,8 @@
   </default>
 
   <worldbody>
-    <light name="sun" directional="true" pos="0 0 50" dir="$sun_dir" diffuse="$sun_diffuse $sun_diffuse $sun_diffuse" specular="0.1 0.1 0.1" castshadow="true"/>
+    <light name="sun" directional="true" pos="0 0 50" dir="$sun_dir" diffuse="$sun_rgb" specular="0.1 0.1 0.1" castshadow="$sun_shadow"/>
+    $look_world
     <geom name="ground" type="plane" size="200 200 0.1" pos="0 0 $ground_z" material="ground"/>
 
     <!-- the pour block: previous lift below, the fresh layer on top, formwork around -->

@@ -1,0 +1,103 @@
+"""Command of the look benchmark: evaluate-looks."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from vibrack.cli.core import (
+    DEFAULT_POSE,
+    DEFAULT_REFINER,
+    REFINER_HELP,
+    app,
+    fail,
+    refiner_path,
+    shipped,
+    user_errors,
+)
+
+
+@app.command("evaluate-looks")
+def evaluate_looks_cmd(
+    out: Annotated[
+        Path, typer.Option(help="output folder: looks.md, looks.json, contact_sheet.png")
+    ],
+    weights: Annotated[
+        Path | None, typer.Option(help=f"ONNX pose model (default {DEFAULT_POSE})")
+    ] = None,
+    refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
+    conditions: Annotated[
+        str, typer.Option(help="comma-separated conditions, or 'all' (vibrack.evaluate.looks)")
+    ] = "all",
+    split: Annotated[
+        str, typer.Option(help="'test' (report) or 'val' (make choices on these, never on test)")
+    ] = "test",
+    frames: Annotated[int, typer.Option(help="frames per run of each condition")] = 60,
+    runs: Annotated[int, typer.Option(help="runs (episodes) per condition")] = 1,
+) -> None:
+    """The look benchmark: AP, keypoint px and end-to-end angle errors per picture condition."""
+    weights = shipped(weights or Path(DEFAULT_POSE))
+    if not weights.is_file():
+        fail(f"{weights}: no such model (give --weights)")
+    with user_errors(
+        "the look benchmark needs the sim and detect extras: pip install -e '.[sim,detect]'"
+    ):
+        import cv2
+        import numpy as np
+        from rich.progress import Progress
+
+        from vibrack.detect.runtime import rack_detector
+        from vibrack.evaluate.looks import CONDITIONS, evaluate_looks, table_markdown, write_results
+        from vibrack.pipeline import detector_keypoints
+
+        names = (
+            list(CONDITIONS)
+            if conditions.strip() == "all"
+            else [c.strip() for c in conditions.split(",")]
+        )
+        unknown = [n for n in names if n not in CONDITIONS]
+        if unknown:
+            fail(f"--conditions {','.join(unknown)}: unknown; choose from {', '.join(CONDITIONS)}")
+        if split not in ("test", "val"):
+            fail(f"--split {split}: give 'test' or 'val'")
+        kp = detector_keypoints(rack_detector(weights, refiner_path(refiner)))
+        examples = {}
+
+        def keep(name, frame):
+            img = frame.image.copy()
+            h, w = img.shape[:2]
+            img = cv2.resize(img, (320, int(round(320 * h / w))))
+            cv2.putText(img, name, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 2)
+            examples[name] = img
+
+        with Progress() as progress:
+            task = progress.add_task("conditions", total=len(names) * runs * frames)
+            rows = evaluate_looks(kp, names, split, frames, runs,
+                                  progress=lambda: progress.advance(task), on_example=keep)  # fmt: skip
+        meta = {
+            "weights": str(weights),
+            "refiner": refiner,
+            "split": split,
+            "frames": frames,
+            "runs": runs,
+        }
+        write_results(rows, out, meta)
+        tiles = list(examples.values())
+        if tiles:
+            hmax = max(t.shape[0] for t in tiles)
+            tiles = [
+                cv2.copyMakeBorder(t, 0, hmax - t.shape[0], 0, 0, cv2.BORDER_CONSTANT)
+                for t in tiles
+            ]
+            tiles += [np.zeros_like(tiles[0])] * (-len(tiles) % 5)
+            sheet = np.vstack([np.hstack(tiles[i : i + 5]) for i in range(0, len(tiles), 5)])
+            cv2.imwrite(str(out / "contact_sheet.png"), sheet)
+    typer.echo(table_markdown(rows))
+    typer.echo(
+        json.dumps(
+            {"wrote": [str(out / n) for n in ("looks.md", "looks.json", "contact_sheet.png")]}
+        )
+    )

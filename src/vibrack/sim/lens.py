@@ -1,0 +1,159 @@
+"""A real lens on the simulated camera: OpenCV's radial-tangential distortion.
+
+The renderer is a pinhole. A frame from a distorted camera (intrinsics ``K``,
+coefficients ``(k1, k2, p1, p2, k3)`` in normalised coordinates, OpenCV's order and
+model) is made from a pinhole render of a wider field of view (``K_render``, same
+image size): each output pixel is undistorted to its normalised ray and read from the
+render there (``cv2.remap``). Labels are not warped: each keypoint is projected from
+its 3-D position through ``K`` and the distortion (:func:`project_distorted`, the
+model ``cv2.projectPoints`` implements), so they are exact whatever the image
+interpolation does.
+
+Barrel distortion (k1 < 0) pulls the frame's corners in: their rays lie farther out
+than a pinhole of the same ``K`` would see, so the render's field of view is widened
+until every output pixel's ray falls inside it (:func:`render_focal_px`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from vibrack.camera import Intrinsics
+
+
+@dataclass(frozen=True)
+class Lens:
+    """Distortion coefficients in normalised coordinates (OpenCV's order); all zero is a
+    pinhole."""
+
+    k1: float = 0.0
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+    k3: float = 0.0
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """(5,) ``[k1, k2, p1, p2, k3]``, as ``cv2`` takes ``distCoeffs``."""
+        return np.array([self.k1, self.k2, self.p1, self.p2, self.k3])
+
+    @property
+    def is_pinhole(self) -> bool:
+        return not np.any(self.coefficients)
+
+    def distort(self, xy: np.ndarray) -> np.ndarray:
+        """Normalised undistorted (n, 2) -> normalised distorted (n, 2)."""
+        x, y = np.asarray(xy, float).T
+        r2 = x * x + y * y
+        radial = 1 + self.k1 * r2 + self.k2 * r2**2 + self.k3 * r2**3
+        xd = x * radial + 2 * self.p1 * x * y + self.p2 * (r2 + 2 * x * x)
+        yd = y * radial + self.p1 * (r2 + 2 * y * y) + 2 * self.p2 * x * y
+        return np.column_stack([xd, yd])
+
+    def undistort(self, xy_d: np.ndarray) -> np.ndarray:
+        """Normalised distorted (n, 2) -> normalised undistorted (n, 2) (OpenCV's
+        iterative inverse, refined to 1e-12 by Newton steps on :meth:`distort`)."""
+        pts = np.asarray(xy_d, float).reshape(-1, 1, 2)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+        xy = cv2.undistortPoints(pts, np.eye(3), self.coefficients, criteria=crit)
+        xy = xy.reshape(-1, 2)
+        for _ in range(3):  # Newton on distort(xy) = xy_d, numerical Jacobian
+            err = self.distort(xy) - np.asarray(xy_d, float).reshape(-1, 2)
+            h = 1e-7
+            jx = (self.distort(xy + [h, 0]) - self.distort(xy)) / h
+            jy = (self.distort(xy + [0, h]) - self.distort(xy)) / h
+            det = jx[:, 0] * jy[:, 1] - jy[:, 0] * jx[:, 1]
+            ok = np.abs(det) > 1e-12
+            dx = np.where(
+                ok, (jy[:, 1] * err[:, 0] - jy[:, 0] * err[:, 1]) / np.where(ok, det, 1), 0
+            )
+            dy = np.where(
+                ok, (-jx[:, 1] * err[:, 0] + jx[:, 0] * err[:, 1]) / np.where(ok, det, 1), 0
+            )
+            xy = xy - np.column_stack([dx, dy])
+        return xy
+
+
+def project_distorted(
+    X_cam: np.ndarray, K: np.ndarray, lens: Lens
+) -> tuple[np.ndarray, np.ndarray]:
+    """(pixels (n, 2), depth (n,)) of camera-frame points (n, 3) m through ``K`` and the
+    lens; points behind the camera get NaN pixels."""
+    X = np.asarray(X_cam, float)
+    z = X[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = X[:, :2] / z[:, None]
+    xy[z <= 0] = np.nan
+    xd = lens.distort(xy)
+    uv = xd * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    return uv, z
+
+
+def _border_pixels(width: int, height: int, n: int = 64) -> np.ndarray:
+    u = np.linspace(-0.5, width - 0.5, n)
+    v = np.linspace(-0.5, height - 0.5, n)
+    return np.vstack(
+        [np.column_stack([u, np.full(n, -0.5)]), np.column_stack([u, np.full(n, height - 0.5)]),
+         np.column_stack([np.full(n, -0.5), v]), np.column_stack([np.full(n, width - 0.5), v])]
+    )  # fmt: skip
+
+
+def render_focal_px(intr: Intrinsics, lens: Lens, width: int, height: int) -> float:
+    """The pinhole render's focal length (px) that sees every ray of the distorted
+    frame: ``intr``'s own for a pinhole or pincushion lens, shorter for barrel."""
+    if lens.is_pinhole:
+        return intr.focal_px
+    border = _border_pixels(width, height)
+    xd = (border - [intr.cx, intr.cy]) / intr.focal_px
+    xu = lens.undistort(xd)
+    # the render (same centre) must reach |xu| along each axis at the border
+    half = np.array(
+        [max(intr.cx + 0.5, width - 0.5 - intr.cx), max(intr.cy + 0.5, height - 0.5 - intr.cy)]
+    )
+    reach = np.max(np.abs(xu), axis=0)
+    scale = np.min(half / np.maximum(reach * intr.focal_px, 1e-9))
+    return float(intr.focal_px * min(1.0, scale * 0.995))
+
+
+class LensWarp:
+    """The remap of one camera: pinhole render (``K_render``) -> distorted frame (``K``).
+
+    Built once per camera (the map is the costly part: one undistortion per pixel)."""
+
+    def __init__(self, intr: Intrinsics, lens: Lens, width: int, height: int):
+        self.intr, self.lens, self.width, self.height = intr, lens, width, height
+        f_r = render_focal_px(intr, lens, width, height)
+        self.render_intrinsics = Intrinsics(f_r, intr.cx, intr.cy)
+        self._maps = None
+
+    @property
+    def render_fovy_deg(self) -> float:
+        """The vertical field of view to render the pinhole at (the MuJoCo camera's)."""
+        return float(np.rad2deg(2 * np.arctan((self.height / 2) / self.render_intrinsics.focal_px)))
+
+    def maps(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._maps is None:
+            u, v = np.meshgrid(
+                np.arange(self.width, dtype=float), np.arange(self.height, dtype=float)
+            )
+            xd = (
+                np.column_stack([u.ravel(), v.ravel()]) - [self.intr.cx, self.intr.cy]
+            ) / self.intr.focal_px
+            xu = self.lens.undistort(xd)
+            r = self.render_intrinsics
+            src = xu * r.focal_px + [r.cx, r.cy]
+            self._maps = (
+                src[:, 0].reshape(self.height, self.width).astype(np.float32),
+                src[:, 1].reshape(self.height, self.width).astype(np.float32),
+            )
+        return self._maps
+
+    def apply(self, image: np.ndarray) -> np.ndarray:
+        """The distorted frame (H, W, C) from the pinhole render (H, W, C)."""
+        if self.lens.is_pinhole:
+            return image
+        mx, my = self.maps()
+        return cv2.remap(image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
