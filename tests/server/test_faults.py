@@ -1,6 +1,8 @@
-"""Faults: the broker stops mid-run and comes back, the server is killed and restarted,
-the terminal's link is down for a while, then it restarts on a fresh outbox; afterwards the
-server holds every insertion exactly once, on SQLite and on PostgreSQL.  Runs a private Mosquitto on a free loopback port (so the site broker is
+"""Faults: the broker stops mid-run and comes back, the server is killed and restarted
+(insertions made meanwhile), the terminal's link is down for a while, then it restarts
+on a fresh outbox, and a second vehicle is revoked mid-run; afterwards the server holds
+every insertion exactly once and none the revoked vehicle sent after, on SQLite and on
+PostgreSQL.  Runs a private Mosquitto on a free loopback port (so the site broker is
 left alone) and the server as its own process."""
 
 import shutil
@@ -122,6 +124,29 @@ def test_every_insertion_arrives_exactly_once_through_faults(tmp_path, store_url
         assert wait(lambda: (sender.flush() or True) and box.counts()["pending"] == 0, timeout=40)
         ids = [r["message_id"] for r in Store(db).insertions("B1")]
         assert len(ids) == 45 and len(set(ids)) == 45
+        # a second machine is revoked mid-run (``vibrack vehicles revoke`` from another
+        # process): what it sent before stays, what it sends after is refused, and its
+        # outbox keeps those (no acknowledgement), nothing stored for them
+        from vibrack.server.vehicles import REVOCATION_CHECK_S
+
+        token_r = store.add_vehicle("vib-r")
+        box_r = Outbox(tmp_path / "revoked-outbox.db", "vib-r")
+        sender_r = MqttSender(box_r, token_r, "127.0.0.1", mqtt_port)
+        sender_r.start()
+        assert wait(sender_r.client.is_connected)
+        queue_insertions(box_r, 3, first=60)
+        assert wait(lambda: (sender_r.flush() or True) and box_r.counts()["pending"] == 0)
+        assert Store(db).revoke("vib-r")
+        time.sleep(REVOCATION_CHECK_S + 0.5)
+        queue_insertions(box_r, 3, first=70)
+        end = time.time() + 4
+        while time.time() < end:
+            sender_r.flush()
+            time.sleep(0.2)
+        sender_r.stop()
+        rows = [r for r in Store(db).insertions("B1") if r["machine"] == "vib-r"]
+        assert len(rows) == 3 and box_r.counts()["pending"] == 3
+        assert Store(db).counts().rejected.get("unauthenticated", 0) >= 3
     finally:
         sender.stop()
         server.kill()

@@ -67,8 +67,11 @@ def run_demo(
     seconds: float = 60.0,
     weights: Path | None = None,
     refiner=DEFAULT_REFINER,
+    look: str = "plain",
 ) -> dict:
-    """Run the demo, write its files into ``out`` and return the summary."""
+    """Run the demo, write its files into ``out`` and return the summary; ``look``: the
+    scenario's look preset (``plain``, the look the shipped models were trained on, or
+    ``randomised``)."""
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, before mujoco loads
     from vibrack.detect.runtime import rack_detector
     from vibrack.evaluate.report import write_report
@@ -84,7 +87,7 @@ def run_demo(
         )
     console = Console()
     out.mkdir(parents=True, exist_ok=True)
-    sc = Scenario(seed=seed)
+    sc = Scenario.model_validate({"seed": seed, "look": {"preset": look}})
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
     placement = installed_camera_placement(sc)  # as measured when the camera was fitted
     kp = detector_keypoints(rack_detector(weights, refiner))

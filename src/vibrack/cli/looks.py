@@ -50,7 +50,13 @@ def evaluate_looks_cmd(
         from rich.progress import Progress
 
         from vibrack.detect.runtime import rack_detector
-        from vibrack.evaluate.looks import CONDITIONS, evaluate_looks, table_markdown, write_results
+        from vibrack.evaluate.looks import (
+            CONDITIONS,
+            condition_scenario,
+            evaluate_looks,
+            table_markdown,
+            write_results,
+        )
         from vibrack.pipeline import detector_keypoints
 
         names = (
@@ -74,7 +80,8 @@ def evaluate_looks_cmd(
             examples[name] = img
 
         with Progress() as progress:
-            task = progress.add_task("conditions", total=len(names) * runs * frames)
+            total = runs * sum(condition_scenario(n, split, frames).frames for n in names)
+            task = progress.add_task("conditions", total=total)
             rows = evaluate_looks(kp, names, split, frames, runs,
                                   progress=lambda: progress.advance(task), on_example=keep)  # fmt: skip
         meta = {

@@ -284,6 +284,13 @@ def demo(
     refiner: Annotated[
         str | None, typer.Option(help=REFINER_HELP + " (default: the shipped refiner)")
     ] = None,
+    look: Annotated[
+        str,
+        typer.Option(
+            help="'plain' (the look the shipped models know) or 'randomised' (paints, light, "
+            "weather, lenses: see docs/simulator.md)"
+        ),
+    ] = "plain",
 ) -> None:
     """The main job: simulate a vibration sequence, detect, estimate, report (no server)."""
     from vibrack.apps.demo import run_demo
@@ -293,6 +300,8 @@ def demo(
     refiner_file = SHIPPED_REFINER if refiner is None else refiner_path(refiner)
     try:
         weights = shipped(weights) if weights is not None else None
-        run_demo(out, seed=seed, seconds=seconds, weights=weights, refiner=refiner_file)
+        if look not in ("plain", "randomised"):
+            fail(f"--look {look}: give 'plain' or 'randomised'")
+        run_demo(out, seed=seed, seconds=seconds, weights=weights, refiner=refiner_file, look=look)
     except VibrackError as err:
         fail(str(err))

@@ -3,7 +3,8 @@
 Each condition is the plain look with one change a site camera brings (in the spirit
 of Hendrycks & Dietterich's corruption suite): IR night, a hue shift, each rack paint,
 dusk, night under floodlights, fog, rain, motion blur, an RTSP stream's JPEG, a wide
-lens. Each is rendered from seeds reserved for it: ``split="test"`` from
+lens; ``randomised``, everything ``vibrack simulate`` draws at once; and ``cycles``,
+the plain look path traced by Blender Cycles (``sim.cycles``; needs ``bpy``). Each is rendered from seeds reserved for it: ``split="test"`` from
 ``TEST_SEED`` up, ``"val"`` from ``VAL_SEED`` up. **No training scenario may use seeds
 96 000-97 999**; choices (a training mix, a schedule) are made on ``val``, never on
 ``test``.
@@ -50,7 +51,14 @@ CONDITIONS: dict[str, dict] = {
     "motion_blur": {"camera_effects": {"motion_blur_px": [6, 10], "vibration_blur_px": [10, 14]}},
     "jpeg_q15": {"camera_effects": {"jpeg_quality": [15, 15]}},
     "lens_distortion": {"camera_effects": {"distortion_k1": [-0.25, -0.25]}},
+    "randomised": {"preset": "randomised"},  # all of it at once, as vibrack simulate draws
+    "cycles": {},  # the plain look, path traced (SCENARIO_FIELDS)
 }
+#: conditions that change the scenario beyond its look
+SCENARIO_FIELDS: dict[str, dict] = {"cycles": {"renderer": "cycles", "cycles_samples": 16}}
+#: Cycles costs seconds a frame on a CPU: its condition renders at most this many frames
+#: a run (``benchmarks/bench_cycles.py``)
+CYCLES_MAX_FRAMES = 24
 
 
 def condition_scenario(
@@ -66,7 +74,10 @@ def condition_scenario(
         raise ValueError(f"split {split!r}: give 'test' or 'val'")
     seed = (TEST_SEED if split == "test" else VAL_SEED) + list(CONDITIONS).index(name)
     data = (base or Scenario()).model_dump(mode="json")
-    data.update(seed=seed, frames=frames, look={"preset": "plain", **CONDITIONS[name]})
+    extra = SCENARIO_FIELDS.get(name, {})
+    if extra.get("renderer") == "cycles":
+        frames = min(frames, CYCLES_MAX_FRAMES)
+    data.update(seed=seed, frames=frames, look={"preset": "plain", **CONDITIONS[name]}, **extra)
     return Scenario.model_validate(data)
 
 

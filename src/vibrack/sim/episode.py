@@ -95,7 +95,14 @@ class Episode:
         self.rng = np.random.default_rng([scenario.seed, index])
         self.variation: SceneVariation = randomise(scenario, self.rng)
         self.look: LookVariation | None = draw_look(scenario, index, look_photos(scenario))
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(scenario, self.variation, self.look))
+        assets = {}
+        if self.look is not None and self.look.textures:
+            from vibrack.sim.textures import texture_assets
+
+            assets = texture_assets(self.look.textures, self.look.texture_seed)
+        self.model = mujoco.MjModel.from_xml_string(
+            build_mjcf(scenario, self.variation, self.look), assets
+        )
         self._camera_rng = np.random.default_rng([scenario.seed, index, LOOK_STREAM, 1])
         self._warp = self.look.lens_warp() if self.look is not None else None
         self._photo = None
@@ -129,6 +136,18 @@ class Episode:
                 raise RenderingUnavailable(
                     "rendering_unavailable", f"cannot render headless ({err}); {_GL_HELP}"
                 ) from None
+        self.cycles = None
+        if render and scenario.renderer == "cycles":
+            from vibrack.sim.cycles import CyclesRenderer
+
+            w, h = self.image_size
+            v = self.variation
+            self.cycles = CyclesRenderer(
+                self.model, w, h, scenario.cycles_samples,
+                light=None if self.look is None else self.look.lights,
+                sun_dir=v.sun_dir, sun_strength=v.sun_diffuse,
+                shininess=0.5 if self.look is None else self.look.shininess,
+            )  # fmt: skip
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -214,6 +233,8 @@ class Episode:
             if self.overhead:
                 self.renderer.update_scene(d, "overhead")
                 over = self.renderer.render()
+        if self.cycles is not None:  # the same state, path traced (MuJoCo's depth kept)
+            image = self.cycles.render(d, pose)
         kp = keypoints_world(m, d)
         tips = rod_tips_world(m, d, 2 * self.dims.rods_per_row)
         tops = tips + np.array([0.0, 0.0, self.dims.rod_length_m + self.dims.height_m])
@@ -282,3 +303,6 @@ class Episode:
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
+        if getattr(self, "cycles", None) is not None:
+            self.cycles.close()
+            self.cycles = None

@@ -61,6 +61,9 @@ class LookVariation:
     mount_offset_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     hose_seed: int = 0
     lights: dict = field(default_factory=dict)
+    #: {surface: "noise" or a photo path} of the textured surfaces (``sim.textures``)
+    textures: dict = field(default_factory=dict)
+    texture_seed: int = 0
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -77,9 +80,16 @@ class LookVariation:
         return d
 
 
+#: paints with no hue: one level for all three channels (drawn per channel, they tint)
+NEUTRAL_PAINTS = ("grey", "steel")
+
+
 def _rgb(rng, paint: str) -> str:
     lo, hi = PAINT_RGB[paint]
-    return " ".join(f"{v:.3f}" for v in rng.uniform(lo, hi))
+    rgb = rng.uniform(lo, hi)
+    if paint in NEUTRAL_PAINTS:
+        rgb = np.full(3, rgb.mean())
+    return " ".join(f"{v:.3f}" for v in rgb)
 
 
 def _size(aspect: str, scenario: Scenario) -> tuple[int, int]:
@@ -177,6 +187,11 @@ def draw_look(
     if photos and rng.random() < look.photo_backgrounds:
         photo = str(photos[int(rng.integers(len(photos)))])
     lo, hi = look.hoses_on_rack
+    textures = {}
+    if rng.random() < look.textures:
+        textures = {"ground": "noise", "concrete": "noise", "formwork": "noise"}
+        if photos and rng.random() < 0.5:  # boards covered by printed sheeting, posters...
+            textures["formwork"] = str(photos[int(rng.integers(len(photos)))])
     return LookVariation(
         rack_paint=rack_paint,
         machine_paint=machine_paint,
@@ -197,6 +212,8 @@ def draw_look(
         mount_offset_deg=tuple(float(v) for v in rng.normal(0, jd, 3)) if jd else (0.0, 0.0, 0.0),
         hose_seed=int(rng.integers(2**31)),
         lights=light,
+        textures=textures,
+        texture_seed=int(rng.integers(2**31)),
     )
 
 

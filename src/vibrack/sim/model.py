@@ -290,6 +290,12 @@ def build_mjcf(scenario: Scenario, variation: SceneVariation, look=None) -> str:
         "paint_specular": "0.5",
         "paint_shininess": "0.5",
         "look_world": _look_world(scenario, look),
+        "ground_texture": '<texture name="ground_tex" type="2d" builtin="flat" mark="random" '
+        'random="0.4" rgb1="$ground_rgb" rgb2="$ground_rgb2" width="512" height="512"/>',
+        "concrete_texture": '<texture name="concrete_tex" type="2d" builtin="flat" mark="random" '
+        'random="$concrete_noise" rgb1="$concrete_rgb" rgb2="$concrete_rgb2" width="512" height="512"/>',
+        "formwork_material": '<material name="formwork" rgba="$formwork_rgba"/>',
+        "formwork_texture": "",
         "ground_z": 0.0,
         "block_x": (b.near_m + b.far_m) / 2,
         "block_y": 0.0,
@@ -343,8 +349,15 @@ def build_mjcf(scenario: Scenario, variation: SceneVariation, look=None) -> str:
             paint_specular=f"{look.specular:.3f}",
             paint_shininess=f"{look.shininess:.3f}",
         )
+        for name in look.textures:  # procedural or photo textures (sim.textures)
+            values[f"{name}_texture"] = f'<texture name="{name}_tex" type="2d" file="{name}.png"/>'
+        if "formwork" in look.textures:
+            values["formwork_material"] = (
+                '<material name="formwork" texture="formwork_tex" texrepeat="1 1" reflectance="0"/>'
+            )
         pos = np.asarray(variation.camera_position_m) + look.mount_offset_m
         ypr = np.asarray(variation.camera_ypr_deg) + look.mount_offset_deg
         values.update(cam_pos=_v(pos), cam_xyaxes=camera_xyaxes(*ypr))
     template = Template((ASSETS / "vibrator_site.xml").read_text(encoding="utf-8"))
-    return template.substitute(values)
+    # the texture strings hold placeholders of their own: substitute twice
+    return Template(template.substitute(values)).substitute(values)

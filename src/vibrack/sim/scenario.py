@@ -205,6 +205,9 @@ class LookConfig(_Strict):
     aspect: tuple[str, ...] = ("scenario",)  # "scenario" (camera.width x height), "4:3", "16:9"
     mount_jitter_m: float | None = Field(None, ge=0)  # None: camera.jitter_position_m
     mount_jitter_deg: float | None = Field(None, ge=0)  # None: camera.jitter_angle_deg
+    #: probability of procedural textures on ground, concrete and formwork (photographs
+    #: on the formwork where ``photos_dir`` is given)
+    textures: float = Field(0.0, ge=0, le=1)
     #: a folder of real photographs for the far background (e.g. York Urban's images)
     photos_dir: str | None = None
     photo_backgrounds: float = Field(
@@ -260,6 +263,7 @@ LOOK_PRESETS: dict[str, dict] = {
         "mount_jitter_m": 0.15,
         "mount_jitter_deg": 6.0,
         "photo_backgrounds": 0.5,
+        "textures": 0.8,
         "camera_effects": {
             "distortion_k1": (-0.3, 0.05),
             "distortion_k2": (0.0, 0.05),
@@ -304,6 +308,10 @@ class Scenario(_Strict):
     distractors: DistractorConfig = DistractorConfig()
     randomization: RandomizationConfig = RandomizationConfig()
     look: LookConfig = LookConfig()
+    #: "mujoco" (rasterised, 6-8 frames/s) or "cycles" (Blender's path tracer through
+    #: ``bpy``: physically based, seconds a frame; ``sim.cycles``)
+    renderer: str = Field("mujoco", pattern="^(mujoco|cycles)$")
+    cycles_samples: int = Field(16, ge=1, le=4096)
 
 
 class ScenarioError(VibrackError):

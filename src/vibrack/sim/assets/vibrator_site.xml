@@ -24,13 +24,14 @@
 
   <asset>
     <texture name="sky" type="skybox" builtin="gradient" rgb1="$sky_rgb1" rgb2="$sky_rgb2" width="256" height="256"/>
-    <texture name="ground_tex" type="2d" builtin="flat" mark="random" random="0.4" rgb1="$ground_rgb" rgb2="$ground_rgb2" width="512" height="512"/>
-    <texture name="concrete_tex" type="2d" builtin="flat" mark="random" random="$concrete_noise" rgb1="$concrete_rgb" rgb2="$concrete_rgb2" width="512" height="512"/>
+    $ground_texture
+    $concrete_texture
+    $formwork_texture
     <texture name="lift_tex" type="2d" builtin="checker" rgb1="$lift_rgb" rgb2="$lift_rgb2" width="256" height="256"/>
     <material name="ground" texture="ground_tex" texrepeat="20 20" reflectance="0"/>
     <material name="concrete" texture="concrete_tex" texrepeat="8 8" reflectance="0"/>
     <material name="lift" texture="lift_tex" texrepeat="30 2" reflectance="0"/>
-    <material name="formwork" rgba="$formwork_rgba"/>
+    $formwork_material
     <material name="machine" rgba="$machine_rgba" specular="$paint_specular" shininess="$paint_shininess"/>
     <material name="track" rgba="0.12 0.12 0.12 1"/>
     <material name="glass" rgba="0.25 0.35 0.4 1"/>
