@@ -53,13 +53,20 @@ def test_scoring_of_a_fixed_small_set():
 
 
 def test_conditions_have_reserved_seeds_of_their_own():
-    seeds = {condition_scenario(n, "test", 4).seed for n in CONDITIONS}
-    val = {condition_scenario(n, "val", 4).seed for n in CONDITIONS}
-    assert len(seeds) == len(val) == len(CONDITIONS) and not seeds & val
+    """Each condition its own seeds, but a pair compared on the same episodes."""
+    from vibrack.evaluate.looks import SAME_EPISODES
+
+    own = [n for n in CONDITIONS if n not in SAME_EPISODES]
+    seeds = {condition_scenario(n, "test", 4).seed for n in own}
+    val = {condition_scenario(n, "val", 4).seed for n in own}
+    assert len(seeds) == len(val) == len(own) and not seeds & val
+    for a, b in SAME_EPISODES.items():
+        assert condition_scenario(a).seed == condition_scenario(b).seed
     assert all(TEST_SEED <= s < TEST_SEED + 1000 for s in seeds)
     assert all(VAL_SEED <= s < VAL_SEED + 1000 for s in val)
     assert condition_scenario("paint_blue").look.rack_paints == ("blue",)
     assert condition_scenario("randomised").look.preset == "randomised"
+    assert condition_scenario("cycles", frames=100).frames <= 24  # seconds a frame
     with pytest.raises(KeyError, match="choose from clean"):
         condition_scenario("snow")
 

@@ -88,11 +88,16 @@ def estimate_source(
     track: bool = True,
     refiner: Path | None = None,
     placement: CameraPlacement | None = None,
+    calibration=None,
 ) -> dict:
     src = open_source(source, fps)
     detector = rack_detector(weights, refiner, track=track)
     pipe = AnglePipeline(
-        detector_keypoints(detector), method=method, sequence=str(source), placement=placement
+        detector_keypoints(detector),
+        method=method,
+        sequence=str(source),
+        placement=placement,
+        calibration=calibration,
     )
     fh = out.open("w") if out else sys.stdout
     writer = None

@@ -41,6 +41,24 @@ def user_errors(missing_extra: str):
         fail(f"{missing_extra} ({err})")
 
 
+#: help of every command's --camera option
+CAMERA_HELP = "camera YAML (vibrack calibrate-camera): its lens is undone before the geometry"
+
+
+def camera_option(path: Path | None):
+    """The --calibration option as a ``CameraCalibration`` (None when not given); a file that
+    cannot be used is a one-line error."""
+    if path is None:
+        return None
+    from vibrack.calibration import CameraCalibration
+    from vibrack.errors import VibrackError
+
+    try:
+        return CameraCalibration.from_yaml(path)
+    except VibrackError as err:
+        fail(str(err))
+
+
 def placement_option(left_of_arm_m: float | None, tolerance_m: float | None = None):
     """The --camera-left-of-arm-m option as a ``CameraPlacement`` (None when not given);
     a value that is not metres is a one-line error."""

@@ -1,4 +1,4 @@
-"""Commands of the geometry: angle, calibrate."""
+"""Commands of the geometry: angle, calibrate, calibrate-camera."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from vibrack.cli.core import app, fail, read_lines
+from vibrack.cli.core import CAMERA_HELP, app, camera_option, fail, read_lines
 
 
 @app.command()
@@ -20,6 +20,7 @@ def angle(
         tuple[float, float, float] | None,
         typer.Option("--rack-dims", help="rack cuboid L W H in metres (default 1.6 0.6 0.35)"),
     ] = None,
+    calibration: Annotated[Path | None, typer.Option(help=CAMERA_HELP)] = None,
 ) -> None:
     """Keypoints file -> one angle result per input line, in order, on stdout."""
     from vibrack.errors import InputFormatError
@@ -49,7 +50,8 @@ def angle(
                 yield err
 
     out = sys.stdout
-    for result in estimate_angles(observations(), method=method, dims=dims):
+    lens = camera_option(calibration)
+    for result in estimate_angles(observations(), method=method, dims=dims, calibration=lens):
         out.write(json.dumps(result.to_record()) + "\n")
     out.flush()
 
@@ -77,3 +79,39 @@ def calibrate(
             rec = {"status": "failed", "reason": err.reason, "message": str(err)}
         rec = {"file": str(path), **rec}
         typer.echo(json.dumps(rec))
+
+
+@app.command("calibrate-camera")
+def calibrate_camera(
+    images: Annotated[Path, typer.Argument(help="folder of chessboard photos from the camera")],
+    out: Annotated[Path, typer.Option(help="camera YAML to write")] = Path("camera.yaml"),
+    board: Annotated[str, typer.Option(help="inner corners per row x per column")] = "9x6",
+    square_mm: Annotated[float, typer.Option(help="side of one square, millimetres")] = 25.0,
+) -> None:
+    """Chessboard photos -> the camera's K and lens (OpenCV), for --calibration elsewhere."""
+    from vibrack.errors import VibrackError
+    from vibrack.geometry.chessboard import calibrate_from_folder
+
+    try:
+        cols, rows = (int(v) for v in board.lower().split("x"))
+    except ValueError:
+        fail(f"--board {board!r}: give inner corners as COLSxROWS, e.g. 9x6")
+    try:
+        cal, used, skipped = calibrate_from_folder(images, (cols, rows), square_mm / 1000.0)
+    except VibrackError as err:
+        fail(str(err))
+    cal.to_yaml(out)
+    for name, why in skipped:
+        typer.echo(f"skipped {name}: {why}", err=True)
+    typer.echo(
+        json.dumps(
+            {
+                "out": str(out),
+                "images_used": used,
+                "skipped": len(skipped),
+                "rms_px": round(cal.rms_px, 3),
+                "focal_px": round(float(cal.K[0, 0]), 2),
+                "distortion": [round(v, 5) for v in cal.lens.coefficients.tolist()],
+            }
+        )  # fmt: skip
+    )

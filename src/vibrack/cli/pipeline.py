@@ -10,10 +10,12 @@ import typer
 
 from vibrack.camera import PLACEMENT_TOLERANCE_M
 from vibrack.cli.core import (
+    CAMERA_HELP,
     DEFAULT_POSE,
     DEFAULT_REFINER,
     REFINER_HELP,
     app,
+    camera_option,
     fail,
     placement_option,
     refiner_path,
@@ -52,11 +54,13 @@ def estimate(
     placement_tolerance_m: Annotated[
         float, typer.Option(help="1-sigma of that measurement, metres")
     ] = PLACEMENT_TOLERANCE_M,
+    calibration: Annotated[Path | None, typer.Option(help=CAMERA_HELP)] = None,
 ) -> None:
     """Video / images / stream -> per-frame and per-second rack angles (JSON lines)."""
     if method not in ("robust", "paper"):
         fail(f"unknown method {method!r}: choose robust or paper")
     placement = placement_option(camera_left_of_arm_m, placement_tolerance_m)
+    lens = camera_option(calibration)
     weights = shipped(weights)
     if not weights.is_file():
         fail(f"{weights}: no such model (export one with vibrack export, or give --weights)")
@@ -73,6 +77,7 @@ def estimate(
             not no_track,
             refiner_path(refiner),
             placement,
+            lens,
         )
     typer.echo(
         f"{summary['frames']} frames ({summary['ok']} with an angle, {summary['corrupt']} corrupt skipped, "

@@ -9,9 +9,11 @@ from typing import Annotated
 import typer
 
 from vibrack.cli.core import (
+    CAMERA_HELP,
     DEFAULT_REFINER,
     REFINER_HELP,
     app,
+    camera_option,
     fail,
     placement_option,
     refiner_path,
@@ -246,6 +248,7 @@ def terminal(
         typer.Option(help="the machine's broker account (then no token travels over MQTT)"),
     ] = None,
     mqtt_password_file: Annotated[Path | None, MQTT_PASSWORD_OPTION] = None,
+    calibration: Annotated[Path | None, typer.Option(help=CAMERA_HELP)] = None,
 ) -> None:
     """The vehicle terminal: camera + sensors -> insertions -> server (simulated machine by
     default; a real one with --camera and the serial ports)."""
@@ -265,6 +268,7 @@ def terminal(
         fail("give --weights MODEL.onnx for the camera (or --oracle on the simulator)")
     real = camera is not None
     measured = placement_option(camera_left_of_arm_m)
+    lens = camera_option(calibration)
     if real and (gnss_port is None or device_port is None or origin is None or oracle):
         fail("a real machine needs --camera, --gnss-port, --device-port, --origin and --weights")
     if real:
@@ -310,7 +314,7 @@ def terminal(
             sender = HttpSender(box, token, server)
         loop = TerminalLoop(
             TerminalConfig(machine, block, MachineGeometry(), layer_m + 0.05, simulated=not real),
-            AnglePipeline(keypoints, sequence=machine, placement=placement),
+            AnglePipeline(keypoints, sequence=machine, placement=placement, calibration=lens),
             box,
         )
         if operated:

@@ -51,9 +51,15 @@ CONDITIONS: dict[str, dict] = {
     "motion_blur": {"camera_effects": {"motion_blur_px": [6, 10], "vibration_blur_px": [10, 14]}},
     "jpeg_q15": {"camera_effects": {"jpeg_quality": [15, 15]}},
     "lens_distortion": {"camera_effects": {"distortion_k1": [-0.25, -0.25]}},
+    # the same lens, its calibration given to the solvers (vibrack calibrate-camera)
+    "lens_calibrated": {"camera_effects": {"distortion_k1": [-0.25, -0.25]}},
     "randomised": {"preset": "randomised"},  # all of it at once, as vibrack simulate draws
     "cycles": {},  # the plain look, path traced (SCENARIO_FIELDS)
 }
+#: conditions whose camera calibration the solvers are given
+CALIBRATED = ("lens_calibrated",)
+#: conditions rendered from another's seeds (the same episodes, compared in pairs)
+SAME_EPISODES = {"lens_calibrated": "lens_distortion"}
 #: conditions that change the scenario beyond its look
 SCENARIO_FIELDS: dict[str, dict] = {"cycles": {"renderer": "cycles", "cycles_samples": 16}}
 #: Cycles costs seconds a frame on a CPU: its condition renders at most this many frames
@@ -72,13 +78,28 @@ def condition_scenario(
         raise KeyError(f"no look condition {name!r}; choose from {', '.join(CONDITIONS)}")
     if split not in ("test", "val"):
         raise ValueError(f"split {split!r}: give 'test' or 'val'")
-    seed = (TEST_SEED if split == "test" else VAL_SEED) + list(CONDITIONS).index(name)
+    same_as = SAME_EPISODES.get(name, name)
+    seed = (TEST_SEED if split == "test" else VAL_SEED) + list(CONDITIONS).index(same_as)
     data = (base or Scenario()).model_dump(mode="json")
     extra = SCENARIO_FIELDS.get(name, {})
     if extra.get("renderer") == "cycles":
         frames = min(frames, CYCLES_MAX_FRAMES)
     data.update(seed=seed, frames=frames, look={"preset": "plain", **CONDITIONS[name]}, **extra)
     return Scenario.model_validate(data)
+
+
+def condition_calibration(sc: Scenario, runs: int):
+    """The camera calibration of a condition's episodes (one lens for all its runs: the
+    condition fixes it), as ``vibrack calibrate-camera`` would measure it."""
+    from vibrack.calibration import CameraCalibration
+    from vibrack.sim.look import draw_look
+
+    looks = [draw_look(sc, run) for run in range(runs)]
+    lenses = {lk.camera.lens for lk in looks}
+    if len(lenses) != 1:
+        raise ValueError("a calibrated condition must give every run the same lens")
+    lk = looks[0]
+    return CameraCalibration(lk.width, lk.height, lk.intrinsics.K, lk.camera.lens)
 
 
 def score_condition(frames: list[dict]) -> dict:
@@ -151,7 +172,8 @@ def evaluate_looks(
             kept.append(record_frame(frame, kp, box, score))
 
         evaluate_runs(sc, runs, keypoints_from, progress=progress, on_frame=on_frame,
-                      placement=installed_camera_placement(sc))  # fmt: skip
+                      placement=installed_camera_placement(sc),
+                      calibration=condition_calibration(sc, runs) if name in CALIBRATED else None)  # fmt: skip
         rows[name] = score_condition(kept)
     return rows
 

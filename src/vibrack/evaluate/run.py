@@ -77,6 +77,7 @@ def evaluate_runs(
     on_frame=None,
     placement: CameraPlacement | None = None,
     revise_start_up: bool = True,
+    calibration=None,
 ) -> RunResult:
     """Score ``runs`` seeded episodes (episode index = run number); ``on_frame(frame,
     keypoints (10, 3) | None, box | None, score)`` sees every frame (e.g. a video), in
@@ -84,14 +85,15 @@ def evaluate_runs(
     given to the robust solver (``vibrack.sim.model.installed_camera_placement``), None
     for the images alone.  ``revise_start_up``: a camera's first frames get the answers
     given once its camera is known, as ``vibrack estimate`` gives them
-    (``pipeline.StartUpHold``); False scores the first answers (a live terminal's)."""
+    (``pipeline.StartUpHold``); False scores the first answers (a live terminal's).
+    ``calibration``: the camera's lens given to both solvers (``vibrack.calibration``)."""
     out = RunResult()
     t0 = time.perf_counter()
     kp_fn = keypoints_from or oracle_keypoints
     for run in range(runs):
         src = SimulatorSource(scenario, episode=run)
-        robust = AngleEstimator("robust", placement=placement)
-        paper = AngleEstimator("paper")
+        robust = AngleEstimator("robust", placement=placement, calibration=calibration)
+        paper = AngleEstimator("paper", calibration=calibration)
         hold = StartUpHold(robust, f"run{run}", MAX_START_UP_HOLD_S if revise_start_up else None)
         smooth = OneEuroAngleFilter()
 

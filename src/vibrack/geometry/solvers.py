@@ -16,6 +16,7 @@ Methods (a name -> implementation registry, so the pipeline and CLI share names)
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from dataclasses import replace
 
 import numpy as np
 
@@ -42,6 +43,9 @@ class AngleEstimator:
         dims: rack dimensions (the robust method fits them).
         placement: the cab camera's measured offset from the arm plane (robust method,
             sequences only; the paper's recipe has no use for it).
+        calibration: the camera's lens (``vibrack.calibration.CameraCalibration``): each
+            observation's keypoints are undistorted to the pinhole image of its K before
+            any geometry (both methods); None: taken as a pinhole camera.
     """
 
     def __init__(
@@ -49,12 +53,14 @@ class AngleEstimator:
         method: str = "robust",
         dims: RackDimensions = DEFAULT_RACK,
         placement: CameraPlacement | None = None,
+        calibration=None,
     ):
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
         self.method = method
         self.dims = dims
         self.placement = placement
+        self.calibration = calibration
         self._sequences: dict[tuple[str, tuple[int, int]], SequenceSolver] = {}
 
     def solve(
@@ -65,6 +71,14 @@ class AngleEstimator:
         ``answer_clean_jumps``, ``further_look``: see ``SequenceSolver.step``; a refusal
         ``answer_clean_jumps`` would undo has ``extra["clean_after_outliers"]``.
         """
+        if self.calibration is not None:
+            try:
+                self.calibration.check_size(*obs.image_size)
+            except VibrackError as err:
+                result = AngleResult.failed(err.reason, str(err), method=self.method)
+                result.id, result.sequence, result.t = obs.id, obs.sequence, obs.t
+                return result
+            obs = replace(obs, xy=self.calibration.undistort_px(obs.xy))
         if self.method == "paper":
             result = solve_paper(obs)
         else:
@@ -135,10 +149,12 @@ def estimate_angles(
     observations: Iterable[RackObservation | VibrackError],
     method: str = "robust",
     dims: RackDimensions = DEFAULT_RACK,
+    calibration=None,
 ) -> Iterator[AngleResult]:
     """One result per item, in order; an item that is already an error (a line that
-    did not parse) comes out as a failed result with its reason."""
-    estimator = AngleEstimator(method, dims)
+    did not parse) comes out as a failed result with its reason; ``calibration``: see
+    :class:`AngleEstimator`."""
+    estimator = AngleEstimator(method, dims, calibration=calibration)
     for item in observations:
         if isinstance(item, VibrackError):
             yield AngleResult.failed(item.reason, str(item), method=method)

@@ -102,6 +102,8 @@ class AnglePipeline:
         min_keypoint_conf: keypoints below this confidence count as missing.
         placement: the camera's measured offset from the arm plane
             (``vibrack.geometry.CameraPlacement``); None: from the images alone.
+        calibration: the camera's lens (``vibrack.calibration.CameraCalibration``; the
+            keypoints are undistorted before the geometry); None: a pinhole camera.
     """
 
     def __init__(
@@ -112,9 +114,10 @@ class AnglePipeline:
         smoothing: str = "one_euro",
         min_keypoint_conf: float = MIN_KEYPOINT_CONF,
         placement: CameraPlacement | None = None,
+        calibration=None,
     ):
         self.keypoints_from = keypoints_from
-        self.estimator = AngleEstimator(method, placement=placement)
+        self.estimator = AngleEstimator(method, placement=placement, calibration=calibration)
         self.sequence = sequence
         self.filter = FILTERS[smoothing]()
         self.min_conf = min_keypoint_conf

@@ -115,6 +115,10 @@ class CyclesRenderer:
     def _build_geoms(self) -> list[tuple[int, object]]:
         bpy, m = self.bpy, self.model
         objs = []
+        # the cab camera sits at the cab roof, inside the cab's box: MuJoCo's rasteriser
+        # culls the box's back faces, a path tracer would see its inside, so the camera's
+        # own body is hidden from camera rays (it still casts its shadow)
+        cab = m.body("cab").id if "cab" in [m.body(i).name for i in range(m.nbody)] else -1
         for g in range(m.ngeom):
             if m.geom_group[g] not in DRAWN_GROUPS or self._rgba(g)[3] == 0:
                 continue
@@ -135,6 +139,8 @@ class CyclesRenderer:
                 continue  # meshes, height fields: the scene has none
             ob = bpy.context.active_object
             ob.scale = scale
+            if m.geom_bodyid[g] == cab:
+                ob.visible_camera = False
             rgba = self._rgba(g)
             steel = m.geom(g).name.startswith("rod_")
             ob.data.materials.append(self._material(rgba, 0.6 if steel else 0.0))

@@ -16,65 +16,11 @@ until every output pixel's ray falls inside it (:func:`render_focal_px`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cv2
 import numpy as np
 
+from vibrack.calibration import Lens
 from vibrack.camera import Intrinsics
-
-
-@dataclass(frozen=True)
-class Lens:
-    """Distortion coefficients in normalised coordinates (OpenCV's order); all zero is a
-    pinhole."""
-
-    k1: float = 0.0
-    k2: float = 0.0
-    p1: float = 0.0
-    p2: float = 0.0
-    k3: float = 0.0
-
-    @property
-    def coefficients(self) -> np.ndarray:
-        """(5,) ``[k1, k2, p1, p2, k3]``, as ``cv2`` takes ``distCoeffs``."""
-        return np.array([self.k1, self.k2, self.p1, self.p2, self.k3])
-
-    @property
-    def is_pinhole(self) -> bool:
-        return not np.any(self.coefficients)
-
-    def distort(self, xy: np.ndarray) -> np.ndarray:
-        """Normalised undistorted (n, 2) -> normalised distorted (n, 2)."""
-        x, y = np.asarray(xy, float).T
-        r2 = x * x + y * y
-        radial = 1 + self.k1 * r2 + self.k2 * r2**2 + self.k3 * r2**3
-        xd = x * radial + 2 * self.p1 * x * y + self.p2 * (r2 + 2 * x * x)
-        yd = y * radial + self.p1 * (r2 + 2 * y * y) + 2 * self.p2 * x * y
-        return np.column_stack([xd, yd])
-
-    def undistort(self, xy_d: np.ndarray) -> np.ndarray:
-        """Normalised distorted (n, 2) -> normalised undistorted (n, 2) (OpenCV's
-        iterative inverse, refined to 1e-12 by Newton steps on :meth:`distort`)."""
-        pts = np.asarray(xy_d, float).reshape(-1, 1, 2)
-        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
-        xy = cv2.undistortPoints(pts, np.eye(3), self.coefficients, criteria=crit)
-        xy = xy.reshape(-1, 2)
-        for _ in range(3):  # Newton on distort(xy) = xy_d, numerical Jacobian
-            err = self.distort(xy) - np.asarray(xy_d, float).reshape(-1, 2)
-            h = 1e-7
-            jx = (self.distort(xy + [h, 0]) - self.distort(xy)) / h
-            jy = (self.distort(xy + [0, h]) - self.distort(xy)) / h
-            det = jx[:, 0] * jy[:, 1] - jy[:, 0] * jx[:, 1]
-            ok = np.abs(det) > 1e-12
-            dx = np.where(
-                ok, (jy[:, 1] * err[:, 0] - jy[:, 0] * err[:, 1]) / np.where(ok, det, 1), 0
-            )
-            dy = np.where(
-                ok, (-jx[:, 1] * err[:, 0] + jx[:, 0] * err[:, 1]) / np.where(ok, det, 1), 0
-            )
-            xy = xy - np.column_stack([dx, dy])
-        return xy
 
 
 def project_distorted(

@@ -1,0 +1,142 @@
+"""A real camera's lens and calibration: what the simulator renders through and what
+the solvers undo before the geometry.
+
+The lens is OpenCV's radial-tangential model: coefficients ``(k1, k2, p1, p2, k3)`` in
+normalised coordinates, as ``cv2.projectPoints`` and ``cv2.calibrateCamera`` use them.
+A :class:`CameraCalibration` (``vibrack calibrate-camera`` writes one as YAML; ``estimate``,
+``terminal`` and ``angle`` take it with ``--camera``) maps a distorted frame's keypoints to
+the pinhole image of the same K, so every solver downstream sees a pinhole camera.
+
+A leaf module (NumPy, OpenCV), beside ``vibrack.camera``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vibrack.errors import VibrackError
+
+
+@dataclass(frozen=True)
+class Lens:
+    """Distortion coefficients in normalised coordinates (OpenCV's order); all zero is a
+    pinhole."""
+
+    k1: float = 0.0
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+    k3: float = 0.0
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """(5,) ``[k1, k2, p1, p2, k3]``, as ``cv2`` takes ``distCoeffs``."""
+        return np.array([self.k1, self.k2, self.p1, self.p2, self.k3])
+
+    @property
+    def is_pinhole(self) -> bool:
+        return not np.any(self.coefficients)
+
+    def distort(self, xy: np.ndarray) -> np.ndarray:
+        """Normalised undistorted (n, 2) -> normalised distorted (n, 2)."""
+        x, y = np.asarray(xy, float).T
+        r2 = x * x + y * y
+        radial = 1 + self.k1 * r2 + self.k2 * r2**2 + self.k3 * r2**3
+        xd = x * radial + 2 * self.p1 * x * y + self.p2 * (r2 + 2 * x * x)
+        yd = y * radial + self.p1 * (r2 + 2 * y * y) + 2 * self.p2 * x * y
+        return np.column_stack([xd, yd])
+
+    def undistort(self, xy_d: np.ndarray) -> np.ndarray:
+        """Normalised distorted (n, 2) -> normalised undistorted (n, 2) (OpenCV's
+        iterative inverse, refined to 1e-12 by Newton steps on :meth:`distort`)."""
+        pts = np.asarray(xy_d, float).reshape(-1, 1, 2)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+        xy = cv2.undistortPoints(pts, np.eye(3), self.coefficients, criteria=crit)
+        xy = xy.reshape(-1, 2)
+        for _ in range(3):  # Newton on distort(xy) = xy_d, numerical Jacobian
+            err = self.distort(xy) - np.asarray(xy_d, float).reshape(-1, 2)
+            h = 1e-7
+            jx = (self.distort(xy + [h, 0]) - self.distort(xy)) / h
+            jy = (self.distort(xy + [0, h]) - self.distort(xy)) / h
+            det = jx[:, 0] * jy[:, 1] - jy[:, 0] * jx[:, 1]
+            ok = np.abs(det) > 1e-12
+            dx = np.where(
+                ok, (jy[:, 1] * err[:, 0] - jy[:, 0] * err[:, 1]) / np.where(ok, det, 1), 0
+            )
+            dy = np.where(
+                ok, (-jx[:, 1] * err[:, 0] + jx[:, 0] * err[:, 1]) / np.where(ok, det, 1), 0
+            )
+            xy = xy - np.column_stack([dx, dy])
+        return xy
+
+
+@dataclass(frozen=True)
+class CameraCalibration:
+    """A calibrated camera: frame size (px), K (3, 3) px and its lens."""
+
+    width: int
+    height: int
+    K: np.ndarray
+    lens: Lens
+    rms_px: float | None = None  # the calibration's reprojection error, when measured
+
+    def undistort_px(self, xy: np.ndarray) -> np.ndarray:
+        """Pixels (n, 2) of the distorted frame -> the same camera's pinhole pixels (n, 2)
+        (NaN stays NaN)."""
+        xy = np.asarray(xy, float)
+        out = np.full_like(xy, np.nan)
+        ok = np.all(np.isfinite(xy), axis=1)
+        if ok.any():
+            K = self.K
+            xn = (xy[ok] - [K[0, 2], K[1, 2]]) / [K[0, 0], K[1, 1]]
+            out[ok] = self.lens.undistort(xn) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+        return out
+
+    def check_size(self, width: int, height: int) -> None:
+        """Raises VibrackError (``wrong_calibration``) unless frames are this camera's size."""
+        if (width, height) != (self.width, self.height):
+            raise VibrackError(
+                "wrong_calibration",
+                f"frames are {width} x {height} px, the camera calibration is for "
+                f"{self.width} x {self.height}: calibrate at the stream's resolution",
+            )
+
+    def to_yaml(self, path: Path) -> None:
+        import yaml
+
+        data = {"width": self.width, "height": self.height, "K": np.asarray(self.K).tolist(),
+                "distortion": self.lens.coefficients.tolist(), "rms_px": self.rms_px}  # fmt: skip
+        Path(path).write_text(yaml.safe_dump(data, sort_keys=False))
+
+    @classmethod
+    def from_yaml(cls, path: Path) -> CameraCalibration:
+        """Read a camera YAML (``vibrack calibrate-camera``'s).
+
+        Raises:
+            VibrackError: ``invalid_input`` naming the file and what is wrong."""
+        import yaml
+
+        try:
+            data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+            K = np.asarray(data["K"], float).reshape(3, 3)
+            dist = [float(v) for v in data["distortion"]]
+            width, height = int(data["width"]), int(data["height"])
+        except OSError as err:
+            raise VibrackError("invalid_input", f"camera file {path}: {err.strerror}") from None
+        except (yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+            raise VibrackError(
+                "invalid_input",
+                f"camera file {path}: needs width, height, K (3 x 3) and distortion "
+                f"[k1, k2, p1, p2(, k3)] ({err.__class__.__name__}); make one with "
+                "vibrack calibrate-camera",
+            ) from None
+        if len(dist) not in (4, 5) or not np.all(np.isfinite(K)) or K[0, 0] <= 0:
+            raise VibrackError(
+                "invalid_input",
+                f"camera file {path}: distortion needs 4 or 5 numbers, K a focal > 0",
+            )
+        return cls(width, height, K, Lens(*dist), data.get("rms_px"))

@@ -1,0 +1,78 @@
+"""A camera's K and lens from chessboard photos (OpenCV's calibration), as
+``vibrack calibrate-camera`` runs it.
+
+Each photo's inner corners are found (``cv2.findChessboardCornersSB``, sub-pixel), then
+``cv2.calibrateCamera`` fits K (square pixels are not forced: a site camera's are close
+enough that the fit shows it) and the radial-tangential lens. A photo whose board is not
+found is skipped and reported, not dropped silently; fewer than ``MIN_VIEWS`` usable
+photos is an error (the lens is not constrained by fewer).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vibrack.calibration import CameraCalibration, Lens
+from vibrack.errors import VibrackError
+
+MIN_VIEWS = 5
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
+
+
+def board_points(inner: tuple[int, int], square_m: float) -> np.ndarray:
+    """(cols * rows, 3) board-frame corners, metres, row by row (OpenCV's order)."""
+    cols, rows = inner
+    grid = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2)
+    return np.column_stack([grid * square_m, np.zeros(len(grid))]).astype(np.float32)
+
+
+def find_corners(gray: np.ndarray, inner: tuple[int, int]) -> np.ndarray | None:
+    found, corners = cv2.findChessboardCornersSB(gray, inner, flags=cv2.CALIB_CB_ACCURACY)
+    return corners.reshape(-1, 2) if found else None
+
+
+def calibrate_from_folder(
+    folder: Path, inner: tuple[int, int], square_m: float
+) -> tuple[CameraCalibration, int, list[tuple[str, str]]]:
+    """(calibration, photos used, [(photo, why skipped)]).
+
+    Raises:
+        VibrackError: ``invalid_input`` for no such folder, photos of several sizes, or
+            fewer than MIN_VIEWS boards found."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise VibrackError("invalid_input", f"{folder}: no such folder of chessboard photos")
+    paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    obj, img, skipped, size = [], [], [], None
+    for p in paths:
+        gray = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        if gray is None:
+            skipped.append((p.name, "not an image OpenCV can read"))
+            continue
+        if size is None:
+            size = gray.shape[::-1]
+        elif gray.shape[::-1] != size:
+            raise VibrackError(
+                "invalid_input",
+                f"{p.name} is {gray.shape[1]} x {gray.shape[0]} px, the others {size[0]} x "
+                f"{size[1]}: calibrate one resolution at a time",
+            )
+        corners = find_corners(gray, inner)
+        if corners is None:
+            skipped.append((p.name, f"no {inner[0]}x{inner[1]} board found"))
+            continue
+        obj.append(board_points(inner, square_m))
+        img.append(corners.astype(np.float32))
+    if len(img) < MIN_VIEWS:
+        raise VibrackError(
+            "invalid_input",
+            f"{len(img)} of {len(paths)} photos in {folder} show a {inner[0]}x{inner[1]} board; "
+            f"need {MIN_VIEWS} or more (check --board: inner corners, not squares)",
+        )
+    rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, size, None, None)
+    d = dist.ravel()
+    lens = Lens(*[float(v) for v in (list(d[:5]) + [0.0] * 5)[:5]])
+    return CameraCalibration(size[0], size[1], K, lens, float(rms)), len(img), skipped

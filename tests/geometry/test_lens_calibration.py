@@ -1,0 +1,112 @@
+"""The lens model against OpenCV, and a camera's calibration from chessboard frames
+rendered through the simulator's lens (``sim.lens``), as ``vibrack calibrate-camera``
+makes it; the solvers undo the lens when given it."""
+
+import cv2
+import numpy as np
+import pytest
+
+from vibrack.calibration import CameraCalibration, Lens
+from vibrack.camera import Intrinsics
+from vibrack.errors import VibrackError
+
+LENS = Lens(k1=-0.25, k2=0.04, p1=0.0008, p2=-0.0006)
+INTR = Intrinsics.from_fovy(640, 480, 60.0)
+
+
+def test_distortion_round_trips_agree_with_opencv():
+    rng = np.random.default_rng(3)
+    X = np.column_stack([rng.uniform(-2, 2, (300, 2)), rng.uniform(4, 8, 300)])
+    ref, _ = cv2.projectPoints(X, np.zeros(3), np.zeros(3), INTR.K, LENS.coefficients)
+    ref = ref.reshape(-1, 2)
+    xy = LENS.distort(X[:, :2] / X[:, 2:])
+    ours = xy * INTR.focal_px + [INTR.cx, INTR.cy]
+    assert np.abs(ours - ref).max() < 1e-9
+    cal = CameraCalibration(640, 480, INTR.K, LENS)
+    pinhole = X[:, :2] / X[:, 2:] * INTR.focal_px + [INTR.cx, INTR.cy]
+    assert np.abs(cal.undistort_px(ref) - pinhole).max() < 1e-6
+    cv_und = cv2.undistortPoints(ref.reshape(-1, 1, 2), INTR.K, LENS.coefficients, P=INTR.K)
+    assert np.abs(cv_und.reshape(-1, 2) - pinhole).max() < 0.01  # OpenCV's 5 iterations
+
+
+def render_board(R, t, inner=(9, 6), square_m=0.04):
+    """A chessboard at pose (R, t) in the camera frame, rendered as a pinhole of the
+    simulator's lens render and warped through the lens (``sim.lens.LensWarp``)."""
+    from vibrack.sim.lens import LensWarp
+
+    warp = LensWarp(INTR, LENS, 640, 480)
+    cols, rows = inner[0] + 1, inner[1] + 1
+    px = 40  # texture pixels a square
+    tex = np.kron((np.indices((rows + 2, cols + 2)).sum(0) % 2), np.ones((px, px)))
+    tex = (255 * (1 - tex)).astype(np.uint8)
+    tex[:px, :] = tex[-px:, :] = tex[:, :px] = tex[:, -px:] = 255  # a white margin
+    # texture pixel (u, v) -> board metres -> render pixels: a homography
+    s = square_m / px
+    corners_tex = np.array(
+        [[0, 0], [tex.shape[1], 0], [tex.shape[1], tex.shape[0]], [0, tex.shape[0]]], float
+    )
+    board_xy = (corners_tex - px * 2) * s  # the first inner corner at the origin
+    pts = np.column_stack([board_xy, np.zeros(4)]) @ R.T + t
+    r = warp.render_intrinsics
+    img_pts = pts[:, :2] / pts[:, 2:] * r.focal_px + [r.cx, r.cy]
+    H = cv2.getPerspectiveTransform(corners_tex.astype(np.float32), img_pts.astype(np.float32))
+    pinhole = cv2.warpPerspective(tex, H, (640, 480), flags=cv2.INTER_AREA, borderValue=128)
+    return warp.apply(pinhole)
+
+
+def test_calibrate_camera_recovers_the_lens_from_rendered_boards(tmp_path):
+    from typer.testing import CliRunner
+
+    from vibrack.cli import app
+
+    rng = np.random.default_rng(11)
+    for k in range(10):
+        rvec = rng.uniform(-0.5, 0.5, 3)
+        R, _ = cv2.Rodrigues(rvec)
+        t = np.array([rng.uniform(-0.25, 0.0), rng.uniform(-0.18, 0.0), rng.uniform(0.55, 0.85)])
+        cv2.imwrite(str(tmp_path / f"board_{k:02d}.png"), render_board(R, t))
+    cv2.imwrite(str(tmp_path / "blank.png"), np.full((480, 640), 128, np.uint8))
+    out = tmp_path / "camera.yaml"
+    r = CliRunner().invoke(app, ["calibrate-camera", str(tmp_path), "--board", "9x6",
+                                 "--square-mm", "40", "--out", str(out)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "skipped blank.png" in r.output
+    cal = CameraCalibration.from_yaml(out)
+    assert cal.rms_px < 0.5
+    assert cal.K[0, 0] == pytest.approx(INTR.focal_px, rel=0.02)
+    assert cal.lens.k1 == pytest.approx(LENS.k1, abs=0.03)
+    # what matters: the calibration undoes the lens across the frame to a fraction of a px
+    grid = np.stack(np.meshgrid(np.linspace(40, 600, 8), np.linspace(40, 440, 6)), -1).reshape(
+        -1, 2
+    )
+    truth = CameraCalibration(640, 480, INTR.K, LENS).undistort_px(grid)
+    assert np.abs(cal.undistort_px(grid) - truth).max() < 1.5
+
+
+def test_a_bad_camera_file_is_one_clear_error(tmp_path):
+    bad = tmp_path / "c.yaml"
+    bad.write_text("width: 640\nK: [1, 2]\n")
+    with pytest.raises(VibrackError, match="needs width, height, K"):
+        CameraCalibration.from_yaml(bad)
+    cal = CameraCalibration(640, 480, INTR.K, LENS)
+    with pytest.raises(VibrackError, match="calibrate at the stream's resolution"):
+        cal.check_size(1280, 720)
+
+
+def test_the_solvers_undo_a_given_lens():
+    """Exact keypoints of a simulated wide lens (k1 = -0.25): with its calibration the
+    angle is as good as a pinhole's; without, worse."""
+    pytest.importorskip("mujoco", reason="the simulator needs MuJoCo: pip install -e '.[sim]'")
+    from vibrack.evaluate.looks import condition_calibration, condition_scenario
+    from vibrack.evaluate.run import evaluate_runs
+    from vibrack.pipeline import oracle_keypoints
+    from vibrack.sim.model import installed_camera_placement
+
+    sc = condition_scenario("lens_distortion", frames=16)
+    errs = {}
+    for name, cal in (("without", None), ("with", condition_calibration(sc, 1))):
+        res = evaluate_runs(sc, 1, oracle_keypoints, placement=installed_camera_placement(sc),
+                            calibration=cal)  # fmt: skip
+        e = [abs(f.robust_deg - f.truth_deg) for f in res.frames if f.robust_deg is not None]
+        errs[name] = float(np.mean(e))
+    assert errs["with"] < 0.3 and errs["with"] < errs["without"], errs
