@@ -137,3 +137,26 @@ def test_refusals_are_broken_down_by_how_much_of_the_rack_was_in_sight():
     assert bands[0]["reasons"] == {"inconsistent_keypoints": 1}
     assert bands[1]["reasons"] == {"missing_keypoints": 1}
     assert bands[2]["reasons"] == {"no_rack": 2}
+
+
+def test_each_run_starts_without_the_last_runs_track():
+    """Each run is another camera: a tracked detector's box from the previous run's last
+    frame must not be where the next run looks first (it made the look benchmark's rows
+    depend on the order of its conditions)."""
+    pytest.importorskip("mujoco", reason="the simulator needs MuJoCo: pip install -e '.[sim]'")
+    from vibrack.evaluate.run import evaluate_runs
+    from vibrack.pipeline import oracle_keypoints
+    from vibrack.sim.scenario import Scenario
+
+    class Counting:
+        resets = 0
+
+        def __call__(self, frame):
+            return oracle_keypoints(frame)
+
+        def reset(self):
+            self.resets += 1
+
+    kp = Counting()
+    evaluate_runs(Scenario(seed=3, frames=2, camera={"width": 160, "height": 160}), 2, kp)
+    assert kp.resets == 2

@@ -60,10 +60,10 @@ def test_calibrate_camera_recovers_the_lens_from_rendered_boards(tmp_path):
     from vibrack.cli import app
 
     rng = np.random.default_rng(11)
-    for k in range(10):
+    for k in range(14):  # boards all over the frame, corners included, as a user is told
         rvec = rng.uniform(-0.5, 0.5, 3)
         R, _ = cv2.Rodrigues(rvec)
-        t = np.array([rng.uniform(-0.25, 0.0), rng.uniform(-0.18, 0.0), rng.uniform(0.55, 0.85)])
+        t = np.array([rng.uniform(-0.5, 0.15), rng.uniform(-0.4, 0.15), rng.uniform(0.55, 0.85)])
         cv2.imwrite(str(tmp_path / f"board_{k:02d}.png"), render_board(R, t))
     cv2.imwrite(str(tmp_path / "blank.png"), np.full((480, 640), 128, np.uint8))
     out = tmp_path / "camera.yaml"
@@ -75,8 +75,8 @@ def test_calibrate_camera_recovers_the_lens_from_rendered_boards(tmp_path):
     assert cal.rms_px < 0.5
     assert cal.K[0, 0] == pytest.approx(INTR.focal_px, rel=0.02)
     assert cal.lens.k1 == pytest.approx(LENS.k1, abs=0.03)
-    # what matters: the calibration undoes the lens across the frame to a fraction of a px
-    grid = np.stack(np.meshgrid(np.linspace(40, 600, 8), np.linspace(40, 440, 6)), -1).reshape(
+    # what matters: the calibration undoes the lens where the boards were, to about a px
+    grid = np.stack(np.meshgrid(np.linspace(64, 576, 8), np.linspace(48, 432, 6)), -1).reshape(
         -1, 2
     )
     truth = CameraCalibration(640, 480, INTR.K, LENS).undistort_px(grid)
@@ -95,18 +95,25 @@ def test_a_bad_camera_file_is_one_clear_error(tmp_path):
 
 def test_the_solvers_undo_a_given_lens():
     """Exact keypoints of a simulated wide lens (k1 = -0.25): with its calibration the
-    angle is as good as a pinhole's; without, worse."""
+    answers are the pinhole camera's (the same episode with no lens), without it worse."""
     pytest.importorskip("mujoco", reason="the simulator needs MuJoCo: pip install -e '.[sim]'")
     from vibrack.evaluate.looks import condition_calibration, condition_scenario
     from vibrack.evaluate.run import evaluate_runs
     from vibrack.pipeline import oracle_keypoints
     from vibrack.sim.model import installed_camera_placement
+    from vibrack.sim.scenario import Scenario
 
     sc = condition_scenario("lens_distortion", frames=16)
+    data = sc.model_dump(mode="json")
+    data["look"]["camera_effects"]["distortion_k1"] = [0.0, 0.0]
+    pinhole = Scenario.model_validate(data)
     errs = {}
-    for name, cal in (("without", None), ("with", condition_calibration(sc, 1))):
-        res = evaluate_runs(sc, 1, oracle_keypoints, placement=installed_camera_placement(sc),
-                            calibration=cal)  # fmt: skip
+    for name, scenario, cal in (("pinhole", pinhole, None), ("without", sc, None),
+                                ("with", sc, condition_calibration(sc, 1))):  # fmt: skip
+        res = evaluate_runs(scenario, 1, oracle_keypoints, calibration=cal,
+                            placement=installed_camera_placement(scenario))  # fmt: skip
         e = [abs(f.robust_deg - f.truth_deg) for f in res.frames if f.robust_deg is not None]
-        errs[name] = float(np.mean(e))
-    assert errs["with"] < 0.3 and errs["with"] < errs["without"], errs
+        errs[name] = (float(np.mean(e)), len(e))
+    assert errs["with"][1] == errs["pinhole"][1] == 16, errs
+    assert abs(errs["with"][0] - errs["pinhole"][0]) < 0.05, errs
+    assert errs["without"][0] > errs["with"][0] + 0.1, errs

@@ -152,3 +152,21 @@ def test_a_fleet_is_checked_with_one_query_per_interval(store, store_url):
 
     time.sleep(ROSTER_MISS_S + 0.05)
     assert store.vehicle_active("late-1")
+
+
+def test_a_vehicle_added_after_the_roster_was_read_is_not_refused_on_its_next_message(
+    store, store_url
+):
+    """Found by the fault test: the roster was read (another vehicle's check), then a new
+    vehicle registered elsewhere; its first message verified against its row, its second
+    was checked against the roster, which lacked it, and refused."""
+    from vibrack.server.store import Store
+
+    first = store.add_vehicle("vib-f")
+    for _ in range(2):  # the second check reads the roster
+        assert store.vehicle_for_token(first) == "vib-f"
+    other = Store(store_url)
+    token = other.add_vehicle("vib-r")
+    other.close()
+    assert store.vehicle_for_token(token) == "vib-r"
+    assert store.vehicle_for_token(token) == "vib-r"

@@ -91,6 +91,8 @@ def evaluate_runs(
     t0 = time.perf_counter()
     kp_fn = keypoints_from or oracle_keypoints
     for run in range(runs):
+        if hasattr(kp_fn, "reset"):  # each run is another camera: no track carried over
+            kp_fn.reset()
         src = SimulatorSource(scenario, episode=run)
         robust = AngleEstimator("robust", placement=placement, calibration=calibration)
         paper = AngleEstimator("paper", calibration=calibration)

@@ -42,6 +42,12 @@ class DetectorKeypoints:
     def __init__(self, detector):
         self.detector = detector
 
+    def reset(self) -> None:
+        """Forget the track: the next frame is another camera's (a new run or source)."""
+        reset = getattr(self.detector, "reset", None)
+        if reset is not None:
+            reset()
+
     def __call__(self, frame: Frame):
         return self.finish(frame, self.locate(frame))
 

@@ -177,6 +177,7 @@ class MqttIngest:
                 self.store.count_rejection("unauthenticated")
                 return
         elif not isinstance(token, str) or self.store.vehicle_for_token(token) != machine:
+            log.warning("refused a message on %s: no valid token of %s", message.topic, machine)
             self.store.count_rejection("unauthenticated")
             return
         message_id = raw.get("message_id") if isinstance(raw.get("message_id"), str) else None

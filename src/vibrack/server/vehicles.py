@@ -124,6 +124,10 @@ class VehicleTokens:
         ):
             return None
         self._verified[digest] = (name, row.token_hash)
+        # the row just read is newer than the roster may be (a vehicle added since it was
+        # read): without this its next message would be checked against a roster that
+        # lacks it and refused
+        self._roster[1][name] = row.token_hash
         return name
 
     def revoke(self, name: str) -> bool:

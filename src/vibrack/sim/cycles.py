@@ -18,7 +18,9 @@ Cost on 2 CPU cores: see docs/simulator.md (``benchmarks/bench_cycles.py``).
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -219,7 +221,8 @@ class CyclesRenderer:
         )
         path = os.path.join(self._out, "frame.png")
         self.scene.render.filepath = path
-        self.bpy.ops.render.render(write_still=True)
+        with _quiet_stdout():  # Blender prints a line per tile and sample
+            self.bpy.ops.render.render(write_still=True)
         import cv2
 
         img = cv2.imread(path, cv2.IMREAD_COLOR)
@@ -231,6 +234,20 @@ class CyclesRenderer:
         import shutil
 
         shutil.rmtree(self._out, ignore_errors=True)
+
+
+@contextmanager
+def _quiet_stdout():
+    """Blender's render log off the terminal (file descriptor 1, where it writes)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _quat_from_to(a, b) -> tuple[float, float, float, float]:
