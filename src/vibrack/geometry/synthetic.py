@@ -179,12 +179,16 @@ def cab_sequence(
     dims: RackDimensions = DEFAULT_RACK,
     rig: CabRig | None = None,
     sequence: str = "cab",
+    frame_fn=None,
 ) -> list[SyntheticFrame]:
     """Frames of a cab camera watching vibration cycles (see module docstring).
 
     Each cycle: move 4 s (mount travels in the arm plane at 2.5 m, the rack turns to
     a new target angle), lower 2 s, insert 2 s, vibrate 12-25 s (hold), pull out 2 s.
+    ``frame_fn(rng, rig, theta, reach, height, noise_px, dims, sequence, t_s)`` makes each
+    frame (default: the pinhole rig's; ``geometry.sequences`` passes its own).
     """
+    frame_fn = frame_fn or _cab_frame
     rig = rig or CabRig.random(rng, dims)
     dt = 1.0 / fps
     frames: list[SyntheticFrame] = []
@@ -212,7 +216,7 @@ def cab_sequence(
                 else:
                     height = height if phase == "vibrate" else surface
                 frames.append(
-                    _cab_frame(rng, rig, theta, reach, height, noise_px, dims, sequence, t_now)
+                    frame_fn(rng, rig, theta, reach, height, noise_px, dims, sequence, t_now)
                 )
                 t_now += dt
                 if len(frames) >= n_frames:

@@ -1,0 +1,85 @@
+"""The fused solver on generated cab-camera sequences (``vibrack.geometry.sequences``,
+independent of the simulator): the targets of the issue "The fused solver as one
+estimator", measured on seeds no choice was made on.
+
+    python benchmarks/bench_sequences.py [--sequences 12] [--frames 120]
+
+Rows: 1 / 2 / 3 px keypoint noise with 2 % gross outliers and 10 % of frames missing a
+point or two, camera left or right of the arm, 40-95 deg field of view, no placement
+given; then a wide lens (k1 = -0.25, 40-70 deg, so the lens does not fold) at 2 px, its
+calibration not given and given. "beyond 3 sigma": answers off by more than three times
+their stated ``angle_std_deg``; "> 10 deg, sigma < 5": confident answers far off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+
+import numpy as np
+
+from vibrack.angles import rack_angle_error_deg
+from vibrack.calibration import CameraCalibration, Lens
+from vibrack.geometry import AngleEstimator
+from vibrack.geometry.sequences import SequenceSpec, generic_sequence
+
+SEED = 71_000  # fresh: no solver choice was made on these
+
+
+def run_level(spec: SequenceSpec, sequences: int, frames: int, calibrated: bool = False) -> dict:
+    errs, sig, refused, n = [], [], 0, 0
+    for k in range(sequences):
+        rig, seq = generic_sequence(np.random.default_rng(SEED + k), frames, spec, sequence=f"c{k}")
+        cal = CameraCalibration(rig.W, rig.H, rig.camera.K, spec.lens) if calibrated else None
+        est = AngleEstimator("robust", calibration=cal)
+        for fr in seq:
+            r = est.solve(fr.obs)
+            n += 1
+            if not r.ok:
+                refused += 1
+                continue
+            errs.append(abs(rack_angle_error_deg(r.angle_deg, fr.angle_deg)))
+            sig.append(r.angle_std_deg if r.angle_std_deg is not None else np.nan)
+    e, s = np.array(errs), np.array(sig)
+    return {
+        "mean": float(e.mean()) if len(e) else float("nan"),
+        "max": float(e.max()) if len(e) else float("nan"),
+        "refused_pct": 100.0 * refused / max(n, 1),
+        "beyond_3sigma_pct": 100.0 * float(np.mean(e > 3 * s)) if len(e) else float("nan"),
+        "far_confident": int(np.sum((e > 10) & (s < 5))),
+        "frames": n,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sequences", type=int, default=12)
+    ap.add_argument("--frames", type=int, default=120)
+    a = ap.parse_args()
+    rows = []
+    for noise in (1.0, 2.0, 3.0):
+        spec = SequenceSpec(noise_px=noise, outlier_rate=0.02)
+        rows.append((f"{noise:.0f} px, 2 % outliers", run_level(spec, a.sequences, a.frames)))
+    lens = SequenceSpec(noise_px=2.0, outlier_rate=0.02, lens=Lens(k1=-0.25), fovy_deg=(40.0, 70.0))
+    rows.append(
+        ("2 px, lens k1 = -0.25, calibration not given", run_level(lens, a.sequences, a.frames))
+    )
+    rows.append(
+        ("2 px, lens k1 = -0.25, calibration given", run_level(lens, a.sequences, a.frames, True))
+    )
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores; {a.sequences} sequences x {a.frames} frames a row, seeds {SEED}+\n"
+    )
+    print("| keypoints | frames | mean ° | max ° | refused % | beyond 3σ % | > 10° with σ < 5° |")
+    print("|---|---|---|---|---|---|---|")
+    for name, r in rows:
+        print(f"| {name} | {r['frames']} | {r['mean']:.2f} | {r['max']:.2f} | {r['refused_pct']:.1f} "
+              f"| {r['beyond_3sigma_pct']:.1f} | {r['far_confident']} |")  # fmt: skip
+
+
+if __name__ == "__main__":
+    from results import recorded
+
+    with recorded("bench_sequences"):
+        main()
