@@ -134,3 +134,45 @@ def test_a_refused_message_comes_back_as_a_dead_letter_and_the_rest_go_on(tmp_pa
         sender.stop()
         ingest.stop()
         store.close()
+
+
+def test_a_site_that_keeps_every_record_gets_an_outside_insertion_stored_flagged(
+    tmp_path, store_url
+):
+    """``--outside-block flag`` over MQTT: the insertion 1 000 km off is acknowledged,
+    stored with its flag and its alarm, and kept off the coverage grid."""
+    from vibrack.server.block_state import SiteState
+    from vibrack.server.ingest_rules import IngestPolicy
+    from vibrack.server.mqtt_ingest import MqttIngest
+    from vibrack.server.store import Store
+    from vibrack.terminal.outbox import Outbox
+    from vibrack.terminal.transport import MqttSender
+
+    store = Store(store_url)
+    store.add_block("B1", "b", [[0, 0], [10, 0], [10, 10], [0, 10]])
+    machine = f"vib-g{int(time.time() * 1000) % 100000}"
+    token = store.add_vehicle(machine)
+    site = SiteState(store)
+    ingest = MqttIngest(store, policy=IngestPolicy(outside_block="flag"))
+    ingest.start()
+    box = Outbox(tmp_path / "o.db", machine)
+    for k, x in enumerate((1.0, 1e6)):
+        box.put("insertion", {"block_id": "B1", "start_s": NOW + 10.0 * k,
+                              "end_s": NOW + 10.0 * k + 5, "dwell_s": 4.0,
+                              "rods_xy_m": [[x, 2.0]], "depth_ok": [True], "max_depth_m": 0.6})  # fmt: skip
+    sender = MqttSender(box, token)
+    sender.start()
+    try:
+        assert wait(lambda: sender.client.is_connected() and ingest.subscribed)
+        time.sleep(0.3)
+        sender.flush()
+        assert wait(lambda: box.counts()["pending"] == 0), box.counts()
+        assert box.counts()["acked"] == 2 and box.counts()["dead"] == 0
+        flags = sorted(bool(r["flag"]) for r in store.insertions("B1"))
+        assert flags == [False, True]
+        assert site.grid("B1").kpis()["insertions"] == 1
+        assert [a["kind"] for a in store.alarms("B1")].count("outside_block") == 1
+    finally:
+        sender.stop()
+        ingest.stop()
+        store.close()
