@@ -82,6 +82,7 @@ def test_the_lens_model_inverts_itself():
 
 EFFECTS = {
     "haze": {"haze_probability": 1.0, "haze_per_m": [0.08, 0.08]},
+    "dust": {"haze_probability": 1.0, "haze_per_m": [0.05, 0.05], "dust_probability": 1.0},
     "rain": {"rain_probability": 1.0, "rain_streaks": [10, 10]},
     "defocus": {"defocus_px": [1.5, 1.5]},
     "shake": {"motion_blur_px": [6, 6], "vibration_blur_px": [9, 9]},

@@ -17,7 +17,7 @@ Shapes: images (H, W, 3) uint8 RGB; depth (H, W) metres along the optical axis.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import cv2
@@ -79,7 +79,7 @@ def draw_camera_look(cfg: CameraEffectsConfig, rng: np.random.Generator) -> Came
     jpeg = None
     if cfg.jpeg_quality is not None:
         jpeg = int(round(_uniform(rng, cfg.jpeg_quality)))
-    return CameraLook(
+    look = CameraLook(
         lens=lens,
         haze_per_m=_uniform(rng, cfg.haze_per_m) if hazy else 0.0,
         haze_rgb=tuple(float(v) for v in np.clip(grey + rng.normal(0, 0.03, 3), 0, 1)),
@@ -97,6 +97,11 @@ def draw_camera_look(cfg: CameraEffectsConfig, rng: np.random.Generator) -> Came
         hue_shift_deg=_uniform(rng, cfg.hue_shift_deg),
         jpeg_quality=jpeg,
     )
+    if hazy and cfg.dust_probability > 0 and rng.random() < cfg.dust_probability:
+        # brown dust for air (drawn after the rest, so the other settings stay as drawn)
+        dust = rng.uniform((0.5, 0.4, 0.28), (0.72, 0.6, 0.45))
+        look = replace(look, haze_rgb=tuple(float(v) for v in dust))
+    return look
 
 
 def _line_kernel(length_px: float, angle_rad: float) -> np.ndarray | None:

@@ -64,6 +64,7 @@ class LookVariation:
     #: {surface: "noise" or a photo path} of the textured surfaces (``sim.textures``)
     textures: dict = field(default_factory=dict)
     texture_seed: int = 0
+    formwork_ties: bool = False
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -214,6 +215,7 @@ def draw_look(
         lights=light,
         textures=textures,
         texture_seed=int(rng.integers(2**31)),
+        formwork_ties=bool(look.formwork_ties > 0 and rng.random() < look.formwork_ties),
     )
 
 

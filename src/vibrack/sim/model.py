@@ -243,6 +243,13 @@ def _look_world(scenario: Scenario, look) -> str:
             parts.append(
                 f'<geom name="scaffold_h{k}" type="cylinder" fromto="{xs:.2f} {-b.half_width_m - 1:.2f} {z} {xs:.2f} {b.half_width_m + 1:.2f} {z}" size="0.025" material="scaffold"/>'
             )
+    if look.formwork_ties:  # tie rods through the formwork's top: short, straight, steel
+        z = b.layer_m + 0.25
+        for k, x in enumerate(np.arange(x0 + 0.3, x1, 0.6)):
+            for j, y in enumerate((-b.half_width_m - 1.25, b.half_width_m + 1.25)):
+                parts.append(
+                    f'<geom name="tie_{k}_{j}" type="cylinder" fromto="{x:.2f} {y - 0.15:.2f} {z:.2f} {x:.2f} {y + 0.15:.2f} {z:.2f}" size="0.01" material="steel_bar"/>'
+                )
     if look.near_machine:
         side = 1 if look.hose_seed % 2 else -1
         parts.append(

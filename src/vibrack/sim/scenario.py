@@ -142,6 +142,7 @@ class CameraEffectsConfig(_Strict):
     tangential_std: float = Field(0.0, ge=0, le=0.01)
     haze_probability: float = Field(0.0, ge=0, le=1)
     haze_per_m: Range = (0.0, 0.0)  # extinction (1/m): 0.02 haze, 0.1 fog
+    dust_probability: float = Field(0.0, ge=0, le=1)  # a hazy camera's air is brown dust
     rain_probability: float = Field(0.0, ge=0, le=1)
     rain_streaks: Range = (0.0, 0.0)  # per 10 000 px
     defocus_px: Range = (0.0, 0.0)  # Gaussian sigma
@@ -201,6 +202,9 @@ class LookConfig(_Strict):
     near_machine: float = Field(
         0.0, ge=0, le=1, description="probability of a second machine close by"
     )
+    formwork_ties: float = Field(
+        0.0, ge=0, le=1, description="probability of tie rods through the formwork's top"
+    )
     fovy_deg: Range | None = None  # None: camera.fovy_deg
     aspect: tuple[str, ...] = ("scenario",)  # "scenario" (camera.width x height), "4:3", "16:9"
     mount_jitter_m: float | None = Field(None, ge=0)  # None: camera.jitter_position_m
@@ -258,6 +262,7 @@ LOOK_PRESETS: dict[str, dict] = {
         "rebar": 0.4,
         "scaffolding": 0.4,
         "near_machine": 0.3,
+        "formwork_ties": 0.5,
         "fovy_deg": (40.0, 95.0),
         "aspect": ("scenario", "4:3", "16:9"),
         "mount_jitter_m": 0.15,
@@ -270,6 +275,7 @@ LOOK_PRESETS: dict[str, dict] = {
             "tangential_std": 0.001,
             "haze_probability": 0.3,
             "haze_per_m": (0.01, 0.12),
+            "dust_probability": 0.35,
             "rain_probability": 0.15,
             "rain_streaks": (2.0, 12.0),
             "defocus_px": (0.0, 1.5),
