@@ -74,6 +74,21 @@ class Lens:
         return xy
 
 
+def project_distorted(
+    X_cam: np.ndarray, K: np.ndarray, lens: Lens
+) -> tuple[np.ndarray, np.ndarray]:
+    """(pixels (n, 2), depth (n,)) of camera-frame points (n, 3) m through ``K`` and the
+    lens; points behind the camera get NaN pixels."""
+    X = np.asarray(X_cam, float)
+    z = X[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = X[:, :2] / z[:, None]
+    xy[z <= 0] = np.nan
+    xd = lens.distort(xy)
+    uv = xd * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    return uv, z
+
+
 @dataclass(frozen=True)
 class CameraCalibration:
     """A calibrated camera: frame size (px), K (3, 3) px and its lens."""

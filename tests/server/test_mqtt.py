@@ -25,6 +25,15 @@ def wait(cond, timeout=10.0):
     return False
 
 
+def deliver(sender, ingest, box) -> None:
+    """Once the terminal and the ingest are both on the broker, send the outbox and wait
+    until the server has answered for every message (acknowledged or refused)."""
+    assert wait(lambda: sender.client.is_connected() and ingest.subscribed)
+    time.sleep(0.3)
+    sender.flush()
+    assert wait(lambda: box.counts()["pending"] == 0), box.counts()
+
+
 def test_outbox_over_mqtt_is_stored_once_and_acknowledged(tmp_path, store_url):
     from vibrack.server.mqtt_ingest import MqttIngest
     from vibrack.server.store import Store
@@ -122,10 +131,7 @@ def test_a_refused_message_comes_back_as_a_dead_letter_and_the_rest_go_on(tmp_pa
     sender = MqttSender(box, token)
     sender.start()
     try:
-        assert wait(lambda: sender.client.is_connected() and ingest.subscribed)
-        time.sleep(0.3)
-        sender.flush()
-        assert wait(lambda: box.counts()["pending"] == 0), box.counts()
+        deliver(sender, ingest, box)
         assert box.counts() == {"total": 4, "pending": 0, "acked": 2, "dead": 2}
         reasons = sorted(d.reason.split(":")[0] for d in box.dead_letters())
         assert reasons == ["outside_block", "unknown_block"]
@@ -163,10 +169,7 @@ def test_a_site_that_keeps_every_record_gets_an_outside_insertion_stored_flagged
     sender = MqttSender(box, token)
     sender.start()
     try:
-        assert wait(lambda: sender.client.is_connected() and ingest.subscribed)
-        time.sleep(0.3)
-        sender.flush()
-        assert wait(lambda: box.counts()["pending"] == 0), box.counts()
+        deliver(sender, ingest, box)
         assert box.counts()["acked"] == 2 and box.counts()["dead"] == 0
         flags = sorted(bool(r["flag"]) for r in store.insertions("B1"))
         assert flags == [False, True]

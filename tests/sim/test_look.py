@@ -10,9 +10,10 @@ import cv2
 import numpy as np
 import pytest
 
+from vibrack.calibration import Lens, project_distorted
 from vibrack.camera import Intrinsics
 from vibrack.sim.episode import Episode
-from vibrack.sim.lens import Lens, LensWarp, project_distorted
+from vibrack.sim.lens import LensWarp
 from vibrack.sim.scenario import Scenario, ScenarioError, load_scenario
 
 BARREL = {"distortion_k1": [-0.25, -0.25]}  # a wide cab lens, in normalised coordinates

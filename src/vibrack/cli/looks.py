@@ -46,7 +46,6 @@ def evaluate_looks_cmd(
         "the look benchmark needs the sim and detect extras: pip install -e '.[sim,detect]'"
     ):
         import cv2
-        import numpy as np
         from rich.progress import Progress
 
         from vibrack.detect.runtime import rack_detector
@@ -58,6 +57,7 @@ def evaluate_looks_cmd(
             write_results,
         )
         from vibrack.pipeline import detector_keypoints
+        from vibrack.viz.draw import contact_sheet
 
         names = (
             list(CONDITIONS)
@@ -73,11 +73,7 @@ def evaluate_looks_cmd(
         examples = {}
 
         def keep(name, frame):
-            img = frame.image.copy()
-            h, w = img.shape[:2]
-            img = cv2.resize(img, (320, int(round(320 * h / w))))
-            cv2.putText(img, name, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 2)
-            examples[name] = img
+            examples[name] = frame.image.copy()
 
         with Progress() as progress:
             total = runs * sum(condition_scenario(n, split, frames).frames for n in names)
@@ -92,15 +88,8 @@ def evaluate_looks_cmd(
             "runs": runs,
         }
         write_results(rows, out, meta)
-        tiles = list(examples.values())
-        if tiles:
-            hmax = max(t.shape[0] for t in tiles)
-            tiles = [
-                cv2.copyMakeBorder(t, 0, hmax - t.shape[0], 0, 0, cv2.BORDER_CONSTANT)
-                for t in tiles
-            ]
-            tiles += [np.zeros_like(tiles[0])] * (-len(tiles) % 5)
-            sheet = np.vstack([np.hstack(tiles[i : i + 5]) for i in range(0, len(tiles), 5)])
+        if examples:
+            sheet = contact_sheet(list(examples.values()), 5, captions=list(examples))
             cv2.imwrite(str(out / "contact_sheet.png"), sheet)
     typer.echo(table_markdown(rows))
     typer.echo(

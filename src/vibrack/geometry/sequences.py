@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vibrack.calibration import Lens
+from vibrack.calibration import Lens, project_distorted
 from vibrack.geometry.camera import Intrinsics
 from vibrack.geometry.synthetic import CabRig, SyntheticFrame, cab_sequence, look_at
 from vibrack.keypoints import RackObservation
@@ -75,8 +75,7 @@ def _frame(
     R_cr = rig.R_wc.T @ rot_z(-np.pi / 2 + np.deg2rad(theta))
     t = rig.R_wc.T @ (np.array([reach, 0.0, mount_height - dims.ref_height_m]) - rig.position)
     X = dims.keypoints_rack(theta) @ R_cr.T + t
-    K = rig.camera.K
-    xy = spec.lens.distort(X[:, :2] / X[:, 2:]) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    xy, _ = project_distorted(X, rig.camera.K, spec.lens)
     noisy = xy + rng.normal(0.0, noise_px, xy.shape)
     outliers = rng.random(len(xy)) < spec.outlier_rate
     angle = rng.uniform(0, 2 * np.pi, len(xy))

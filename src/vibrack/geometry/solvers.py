@@ -71,25 +71,35 @@ class AngleEstimator:
         ``answer_clean_jumps``, ``further_look``: see ``SequenceSolver.step``; a refusal
         ``answer_clean_jumps`` would undo has ``extra["clean_after_outliers"]``.
         """
-        if self.calibration is not None:
-            try:
-                self.calibration.check_size(*obs.image_size)
-            except VibrackError as err:
-                result = AngleResult.failed(err.reason, str(err), method=self.method)
-                result.id, result.sequence, result.t = obs.id, obs.sequence, obs.t
-                return result
-            obs = replace(obs, xy=self.calibration.undistort_px(obs.xy))
-        if self.method == "paper":
-            result = solve_paper(obs)
+        try:
+            obs = self._undistorted(obs)
+        except VibrackError as err:  # wrong_calibration: frames of another camera
+            result = AngleResult.failed(err.reason, str(err), method=self.method)
         else:
-            try:
-                result = self._solve_robust(obs, answer_clean_jumps, further_look)
-            except GeometryDegenerate as err:
-                result = AngleResult.failed(err.reason, str(err), method="robust")
-                if getattr(err, "clean_after_outliers", False):
-                    result.extra["clean_after_outliers"] = True
+            result = self._solve_method(obs, answer_clean_jumps, further_look)
         result.id, result.sequence, result.t = obs.id, obs.sequence, obs.t
         return result
+
+    def _undistorted(self, obs: RackObservation) -> RackObservation:
+        """The observation as a pinhole camera would see it (the lens undone), when a
+        calibration is given."""
+        if self.calibration is None:
+            return obs
+        self.calibration.check_size(*obs.image_size)
+        return replace(obs, xy=self.calibration.undistort_px(obs.xy))
+
+    def _solve_method(
+        self, obs: RackObservation, answer_clean_jumps: bool, further_look: bool
+    ) -> AngleResult:
+        if self.method == "paper":
+            return solve_paper(obs)
+        try:
+            return self._solve_robust(obs, answer_clean_jumps, further_look)
+        except GeometryDegenerate as err:
+            result = AngleResult.failed(err.reason, str(err), method="robust")
+            if getattr(err, "clean_after_outliers", False):
+                result.extra["clean_after_outliers"] = True
+            return result
 
     def _solve_robust(
         self, obs: RackObservation, answer_clean_jumps: bool, further_look: bool = False

@@ -152,7 +152,7 @@ def create_app(
         except Refused as err:
             store.count_rejection(err.reason)
             if err.reason == "outside_block":
-                outside_alarm(store, msg.model_dump(), str(err), stored=False)
+                outside_alarm(store, msg.model_dump(), f"{err.reason}: {err}", stored=False)
             raise HTTPException(422, f"{err.reason}: {err}") from None
         result = store.store_batch([msg], {msg.message_id: flag} if flag else None)
         if msg.message_id in result.conflicts:

@@ -4,8 +4,8 @@ store, the alarms they raise, and the live feed they publish to.
 The store calls :meth:`SiteState.on_stored` after each new row (from an HTTP handler
 or the MQTT thread).  An insertion is put on its block's grid (incrementally), checked
 for alarms (one stored flagged, outside its block, only raises its ``outside_block``
-alarm: it is on no grid), and published with its status (and the block's KPIs, at most once a second:
-they cost O(n log n)).  :meth:`SiteState.grid` first reads the rows stored after the
+alarm: it is on no grid), and published with its status (and the block's KPIs, at most
+once a second: they cost O(n log n)).  :meth:`SiteState.grid` first reads the rows stored after the
 last one it read (by row id), so a restart or another ingest worker's rows are caught
 up.  One lock serialises the grids: an insertion touches ~2 000 cells, so holding it is
 short.
@@ -83,7 +83,7 @@ class SiteState:
         seen.add(row["message_id"])
         ins = as_insertion(row)
         if row.get("flag"):  # outside the block: alarmed and listed, not on the grid
-            outside_alarm(self.store, row, row["flag"].removeprefix("outside_block: "), True)
+            outside_alarm(self.store, row, row["flag"], stored=True)
         else:
             g.add(ins)
             self.alarms.check(g, block_id, row, ins)

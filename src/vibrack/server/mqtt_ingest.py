@@ -54,6 +54,8 @@ from vibrack.server.store import Store
 log = logging.getLogger(__name__)
 KINDS = {"insertions": InsertionMessage, "telemetry": Telemetry}
 BATCH = 500
+#: a machine's unauthenticated messages are logged at most this often (s)
+UNAUTHENTICATED_LOG_S = 60.0
 
 
 class MqttIngest:
@@ -95,6 +97,7 @@ class MqttIngest:
         self.subscribed = False  # health: messages are only delivered once subscribed
         self.client.reconnect_delay_set(min_delay=1, max_delay=16)
         self.stored = 0
+        self._logged_unauthenticated: dict[str, float] = {}  # machine -> monotonic s
         self.queue: queue.Queue = queue.Queue()  # (message, flag or None), None: stop
         self._writer = threading.Thread(
             target=self._write_loop, name="mqtt-ingest-writer", daemon=True
@@ -173,12 +176,11 @@ class MqttIngest:
             return
         token = raw.pop("token", None)
         if self.access.broker_acl:  # the broker vouched for the topic's machine
-            if not self.store.vehicle_active(machine):
-                self.store.count_rejection("unauthenticated")
-                return
-        elif not isinstance(token, str) or self.store.vehicle_for_token(token) != machine:
-            log.warning("refused a message on %s: no valid token of %s", message.topic, machine)
-            self.store.count_rejection("unauthenticated")
+            known = self.store.vehicle_active(machine)
+        else:
+            known = isinstance(token, str) and self.store.vehicle_for_token(token) == machine
+        if not known:
+            self._unauthenticated(message.topic, machine)
             return
         message_id = raw.get("message_id") if isinstance(raw.get("message_id"), str) else None
         try:
@@ -194,10 +196,20 @@ class MqttIngest:
             flag = check_message(msg, block, time.time(), self.policy)
         except Refused as err:
             if err.reason == "outside_block":
-                outside_alarm(self.store, msg.model_dump(), str(err), stored=False)
+                outside_alarm(self.store, msg.model_dump(), f"{err.reason}: {err}", stored=False)
             self._refuse(machine, message_id, err.reason, err)
             return
         self.queue.put((msg, flag))
+
+    def _unauthenticated(self, topic: str, machine: str) -> None:
+        """Count a message from no registered, unrevoked vehicle (dropped unanswered) and
+        log it, once a minute per machine name (a flood must not flood the log too)."""
+        self.store.count_rejection("unauthenticated")
+        now = time.monotonic()
+        if now - self._logged_unauthenticated.get(machine, -1e9) >= UNAUTHENTICATED_LOG_S:
+            self._logged_unauthenticated[machine] = now
+            how = "not registered or revoked" if self.access.broker_acl else "no valid token"
+            log.warning("refused messages on %s: %s (counted as unauthenticated)", topic, how)
 
     def _refuse(self, machine: str, message_id: str | None, reason: str, detail) -> None:
         """Count a refusal and tell the authenticated terminal its message is refused for

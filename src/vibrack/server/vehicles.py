@@ -5,7 +5,8 @@ A token is ``<name>.<secret>`` (256 random bits); only ``schema.token_digest`` o
 stored, so the database holds no secret.  A verified token is remembered; the roster of
 unrevoked vehicles is read again every ``REVOCATION_CHECK_S`` (one query for the whole
 fleet), so a vehicle revoked or rotated by any process (``vibrack vehicles
-revoke|rotate``) is refused by every running server within seconds.  A revoked name may be added again: it gets a new token.
+revoke|rotate``) is refused by every running server within seconds.  A revoked name may
+be added again: it gets a new token.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from vibrack.errors import VibrackError
 from vibrack.server.messages import SLUG
 from vibrack.server.schema import token_digest, vehicles
 
-#: how long a verified token is trusted before its vehicle's row is read again: a revoked
-#: or rotated vehicle is refused within this many seconds by every worker
+#: how old the roster of unrevoked vehicles may be before it is read again: a revoked or
+#: rotated vehicle is refused within this many seconds by every worker
 REVOCATION_CHECK_S = 2.0
 #: a name missing from the roster re-reads it at most this often (a vehicle just added
 #: by another process), so unknown names cannot make a query per message

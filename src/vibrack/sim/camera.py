@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from vibrack.calibration import Lens, project_distorted
 from vibrack.camera import Intrinsics
-from vibrack.sim.lens import Lens, project_distorted
 
 _FLIP = np.diag([1.0, -1.0, -1.0])
 

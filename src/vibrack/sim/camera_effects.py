@@ -23,7 +23,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from vibrack.sim.lens import Lens
+from vibrack.calibration import Lens
 from vibrack.sim.scenario import CameraEffectsConfig
 
 #: depth (m) beyond which a pixel is sky (the renderer's far plane is 200 m)

@@ -120,7 +120,10 @@ class CyclesRenderer:
         # the cab camera sits at the cab roof, inside the cab's box: MuJoCo's rasteriser
         # culls the box's back faces, a path tracer would see its inside, so the camera's
         # own body is hidden from camera rays (it still casts its shadow)
-        cab = m.body("cab").id if "cab" in [m.body(i).name for i in range(m.nbody)] else -1
+        try:
+            cab = m.body("cab").id
+        except KeyError:  # a model without a cab
+            cab = -1
         for g in range(m.ngeom):
             if m.geom_group[g] not in DRAWN_GROUPS or self._rgba(g)[3] == 0:
                 continue

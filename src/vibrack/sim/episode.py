@@ -276,7 +276,8 @@ class Episode:
             if look.photo is not None and depth is not None:
                 image = self._with_photo(image, depth)
             image = self._warp.apply(image)
-            depth_out = None if depth is None else self._warp.apply(depth)
+            hazy = look.camera.haze_per_m > 0 and depth is not None  # depth only feeds haze
+            depth_out = self._warp.apply(depth) if hazy else None
             image = apply_camera(
                 image, depth_out, look.camera, phase == "vibrate", self._camera_rng
             )

@@ -23,21 +23,6 @@ from vibrack.calibration import Lens
 from vibrack.camera import Intrinsics
 
 
-def project_distorted(
-    X_cam: np.ndarray, K: np.ndarray, lens: Lens
-) -> tuple[np.ndarray, np.ndarray]:
-    """(pixels (n, 2), depth (n,)) of camera-frame points (n, 3) m through ``K`` and the
-    lens; points behind the camera get NaN pixels."""
-    X = np.asarray(X_cam, float)
-    z = X[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xy = X[:, :2] / z[:, None]
-    xy[z <= 0] = np.nan
-    xd = lens.distort(xy)
-    uv = xd * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
-    return uv, z
-
-
 def _border_pixels(width: int, height: int, n: int = 64) -> np.ndarray:
     u = np.linspace(-0.5, width - 0.5, n)
     v = np.linspace(-0.5, height - 0.5, n)

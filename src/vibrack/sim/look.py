@@ -14,10 +14,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from vibrack.calibration import Lens
 from vibrack.camera import Intrinsics
 from vibrack.errors import VibrackError
 from vibrack.sim.camera_effects import CameraLook, draw_camera_look
-from vibrack.sim.lens import Lens, LensWarp
+from vibrack.sim.lens import LensWarp
 from vibrack.sim.scenario import Scenario
 
 #: RGB ranges of real equipment paint and surfaces (low, high per channel)
@@ -133,13 +134,13 @@ def _light(name: str, rng) -> dict:
             (0.85, 0.5, 0.3),
             True,
         )
-    else:  # night: moonless, the block under floodlights on two masts
+    else:  # night: moonless, the block under floodlights on one or two masts
         d = 0.02
         rgb, ambient, sky, shadow = (d, d, d), rng.uniform(0.02, 0.06), (0.02, 0.02, 0.04), False
     floods = []
     if name == "night":
         for _ in range(int(rng.integers(1, 3))):
-            pos = (rng.uniform(2, 12), rng.uniform(-10, 10) or 1.0, rng.uniform(8, 14))
+            pos = (rng.uniform(2, 12), rng.uniform(-10, 10), rng.uniform(8, 14))
             floods.append({"pos": pos, "power": float(rng.uniform(0.6, 1.0))})
     return {"sun_dir": tuple(float(v) for v in sun), "sun_rgb": tuple(float(v) for v in rgb),
             "ambient": float(ambient), "sky": sky, "shadow": shadow, "floods": floods}  # fmt: skip
@@ -239,11 +240,15 @@ PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png")
 
 
 def look_photos(scenario: Scenario) -> list[str]:
-    """The photographs of ``look.photos_dir`` (sorted; none when unset or missing)."""
+    """The photographs of ``look.photos_dir`` (sorted; none when it is unset or nothing
+    would use them: no photo backgrounds and no textures).
+
+    Raises:
+        VibrackError: ``invalid_input`` for a photos_dir that is not a folder."""
     from pathlib import Path
 
     d = scenario.look.photos_dir
-    if not d or scenario.look.photo_backgrounds <= 0:
+    if not d or (scenario.look.photo_backgrounds <= 0 and scenario.look.textures <= 0):
         return []
     folder = Path(d).expanduser()
     if not folder.is_dir():

@@ -209,7 +209,7 @@ def _hoses(dims: RackDimensions, n: int, seed: int) -> str:
 
 def _look_world(scenario: Scenario, look) -> str:
     """The look's world additions: floodlights, a rebar mesh on the layer, scaffolding
-    at the block's far edge, a second machine close by."""
+    at the block's far edge, tie rods through the formwork, a second machine close by."""
     if look is None:
         return ""
     b = scenario.block

@@ -76,9 +76,26 @@ def _pt(p) -> tuple[int, int]:
     return (int(round(p[0])), int(round(p[1])))
 
 
-def contact_sheet(images: list[np.ndarray], columns: int = 4, tile_px: int = 320) -> np.ndarray:
-    """Images (BGR) in a grid of ``columns``, each resized to tile_px x tile_px."""
-    tiles = [cv2.resize(im, (tile_px, tile_px), interpolation=cv2.INTER_AREA) for im in images]
+def contact_sheet(
+    images: list[np.ndarray],
+    columns: int = 4,
+    tile_px: int = 320,
+    captions: list[str] | None = None,
+) -> np.ndarray:
+    """Images (BGR) in a grid of ``columns``, each fitted into a tile_px square with its
+    aspect kept (black bars), captioned top-left when ``captions`` are given."""
+    tiles = []
+    for k, im in enumerate(images):
+        h, w = im.shape[:2]
+        s = tile_px / max(h, w)
+        small = cv2.resize(im, (round(w * s), round(h * s)), interpolation=cv2.INTER_AREA)
+        tile = np.zeros((tile_px, tile_px, 3), np.uint8)
+        y0, x0 = (tile_px - small.shape[0]) // 2, (tile_px - small.shape[1]) // 2
+        tile[y0 : y0 + small.shape[0], x0 : x0 + small.shape[1]] = small
+        if captions is not None:
+            cv2.putText(tile, captions[k], (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.55,
+                        (255, 255, 255), 2)  # fmt: skip
+        tiles.append(tile)
     while len(tiles) % columns:
         tiles.append(np.zeros_like(tiles[0]))
     rows = [np.hstack(tiles[i : i + columns]) for i in range(0, len(tiles), columns)]
