@@ -23,6 +23,7 @@ import numpy as np
 from vibrack.angles import wrap_rack_angle_deg
 from vibrack.errors import GeometryDegenerate, VibrackError
 from vibrack.geometry.camera import CameraPlacement, Intrinsics
+from vibrack.geometry.estimator import SequenceEstimator
 from vibrack.geometry.homogeneous import VanishingPointFit
 from vibrack.geometry.paper_method import solve_paper
 from vibrack.geometry.rack_pose import RackPoseFit
@@ -54,6 +55,7 @@ class AngleEstimator:
         dims: RackDimensions = DEFAULT_RACK,
         placement: CameraPlacement | None = None,
         calibration=None,
+        config=None,
     ):
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
@@ -61,6 +63,7 @@ class AngleEstimator:
         self.dims = dims
         self.placement = placement
         self.calibration = calibration
+        self.config = config
         self._sequences: dict[tuple[str, tuple[int, int]], SequenceSolver] = {}
 
     def solve(
@@ -112,8 +115,15 @@ class AngleEstimator:
         key = (obs.sequence, tuple(obs.image_size))
         solver = self._sequences.get(key)
         if solver is None:
-            solver = self._sequences[key] = SequenceSolver(self.dims, placement=self.placement)
-        fit = solver.step(obs, answer_clean_jumps, further_look)
+            if self.config is not None:
+                solver = SequenceEstimator(self.dims, self.placement, self.config)
+            else:
+                solver = SequenceSolver(self.dims, placement=self.placement)
+            self._sequences[key] = solver
+        if self.config is not None:
+            fit = solver.step(obs)
+        else:
+            fit = solver.step(obs, answer_clean_jumps, further_look)
         vps = fit_rack_vanishing_points(obs)
         return _result(fit, vps, solver.camera, fused_frames=solver.frames_fused)
 

@@ -1,0 +1,407 @@
+"""One camera's sequence as a sliding-window robust MAP estimate (bundle adjustment).
+
+**Model.** A cab camera is fixed to the machine's upper structure, so over a sequence
+its focal length f, principal point c and the mount's rotation R_b in its frame are
+constant, and the rack's origin stays in the arm plane at offset d: shared state
+s = (log f, cx, cy, omega, d), R_b = R_b0 exp([omega]x).  Each frame i has its own
+x_i = (theta_i, a_i, b_i): the rack angle and the origin's two in-plane coordinates.
+Keypoint j of frame i is observed as u_ij = pi(s, x_i; P_j) + n_ij (``window_terms``).
+
+**Posterior** over the window's frames W (the latest ``window_frames``):
+
+    -log p = sum_{i in W, j} 1/2 rho(sqrt(c_ij) |u_ij - pi| / sigma)      (1) data
+           + sum_{i in W} sum_k log(1 + (x_ik - x_(i-1)k)^2 / gamma_k^2)  (2) motion
+           + 1/2 |z - z0|^2_Lambda + g.(z - z0)                             (3) prior
+
+(1) one noise model: isotropic Gaussian of scale sigma (pixels) estimated per camera
+from its recent residuals (median of the 2-D norms, a prior ``noise_prior_px`` worth
+``noise_prior_weight`` points), c_ij the detector's confidences (the visibility stage
+has already set hidden points to 0), and one outlier model: the Cauchy kernel rho of
+scale ``outlier_scale`` sigmas.  (2) the motion prior: theta and the mount move with
+Cauchy-distributed steps of scale gamma = rate * dt (the rack mostly holds, and turns at
+the rotator's speed in the tails).  (3) a Gaussian prior on z = (s, x_first): at the
+start the principal point near the image centre, log f around a mid field of view, an
+installed ``CameraPlacement`` on d when given; afterwards each frame leaving the window
+is marginalised into it by the Schur complement, with a small random walk on s
+(``camera_drift_sigma``) so an early, poorly linearised camera is forgotten.
+
+**Solving.** Each new frame's x is started from the previous answer and from its own
+vanishing points (a bracket of theta when both fit poorly), then Levenberg-Marquardt
+runs on the whole window.  During the camera's start-up (the first ``start_up_frames``)
+the camera is also restarted from the new frame's single-frame fit and its mirror pose
+(the near-planar cuboid's depth reversal), each scored by the same cost.
+
+**Answer and refusal.** theta_new with sigma_theta from the posterior covariance
+(inverse Gauss-Newton information, sigma estimated), widened by the start-up
+hypotheses' spread weighted by their posterior mass.  A frame is refused for one of
+two reasons: ``uncertain_angle`` when sigma_theta > ``max_angle_std_deg`` (the frame
+still informs the camera), or ``inconsistent_keypoints`` when fewer than
+``min_inlier_points`` keypoints carry an outlier weight above one half (the frame is
+then not fused, and the state is as before).  ``SolverConfig`` holds every constant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vibrack.errors import GeometryDegenerate
+from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
+from vibrack.geometry.robust_method import (
+    fit_rack_vanishing_points,
+    oriented_axes,
+    solve_single_frame,
+    translation_given_rotation,
+)
+from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
+from vibrack.geometry.window_prior import LocalProblem, WindowPrior, solve_window
+from vibrack.geometry.window_terms import N_SHARED, WindowData, mount_rotation
+from vibrack.keypoints import RackObservation
+from vibrack.rack import DEFAULT_RACK, RackDimensions, rot_z
+
+#: thetas (deg) tried for a new frame when neither the last answer nor its own
+#: vanishing points explain it
+BRACKET_DEG = (-60.0, 0.0, 60.0)
+#: the mirror of a pose: the cuboid's top face seen with its depth reversed
+_MIRROR = np.diag([1.0, 1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class FrameAnswer:
+    """One frame's estimate: theta (deg, unwrapped), its posterior 1-sigma (deg), the
+    pose R (3, 3), t (3,) (rack -> camera), RMS of the seen points (px), 0-based
+    keypoints the outlier kernel weighs below one half, the noise scale (px)."""
+
+    rack_angle_deg: float
+    angle_std_deg: float
+    R: np.ndarray
+    t: np.ndarray
+    rms_px: float
+    outliers: tuple[int, ...]
+    noise_px: float
+
+
+@dataclass
+class _Frame:
+    obs: RackObservation
+    x: np.ndarray  # (3,) theta rad, a, b metres
+    dt_s: float  # since the window's previous frame
+
+
+@dataclass
+class _State:
+    R_b0: np.ndarray
+    s: np.ndarray
+    prior: WindowPrior
+    width_px: int
+    frames: list[_Frame] = field(default_factory=list)
+
+
+class SequenceEstimator:
+    """Causal estimator of one camera's frames (module docstring): ``step`` each frame
+    in time order."""
+
+    def __init__(
+        self,
+        dims: RackDimensions = DEFAULT_RACK,
+        placement: CameraPlacement | None = None,
+        config: SolverConfig = DEFAULT_SOLVER_CONFIG,
+    ):
+        self.dims, self.placement, self.config = dims, placement, config
+        self.mount_pts, self.cuboid_pts = WindowData.model_points(dims)
+        self.state: _State | None = None
+        self.frames_fused = 0
+        self.last_t: float | None = None
+        self.noise_px = config.noise_prior_px
+        self._start_up: list[RackObservation] = []
+        self._revised_ready = False
+
+    # ----------------------------------------------------------------- state
+    @property
+    def camera(self) -> Intrinsics:
+        s = self.state.s
+        return Intrinsics(float(np.exp(s[0])), float(s[1]), float(s[2]))
+
+    @property
+    def mount_rotation(self) -> np.ndarray:
+        return mount_rotation(self.state.R_b0, self.state.s)
+
+    @property
+    def camera_known(self) -> bool:
+        return self.frames_fused >= self.config.known_after_frames
+
+    def _initial_prior(self, obs: RackObservation, d0: float) -> WindowPrior:
+        """Term (3) before any frame is marginalised: the Gaussian priors on s."""
+        c = self.config
+        W, H = obs.image_size
+        centre = image_centre(W, H)
+        f0 = (H / 2) / np.tan(np.deg2rad(c.fovy_prior_deg) / 2)
+        mean = np.array([np.log(f0), *centre, 0.0, 0.0, 0.0, d0])
+        sig = np.array([c.log_focal_sigma] + [c.principal_point_sigma * W] * 2
+                       + [c.mount_rotation_sigma_rad] * 3 + [c.arm_plane_sigma_m])  # fmt: skip
+        if self.placement is not None:
+            mean[6], sig[6] = self.placement.left_of_arm_m, self.placement.tolerance_m
+        return WindowPrior.gaussian(mean, sig)
+
+    # ------------------------------------------------------------------ step
+    def step(self, obs: RackObservation) -> FrameAnswer:
+        """Fuse this frame and answer its theta (module docstring).
+
+        Raises:
+            GeometryDegenerate: ``missing_keypoints``, ``inconsistent_keypoints`` (the
+                state unchanged) or ``uncertain_angle`` (the frame fused).
+        """
+        c = self.config
+        vis = obs.visible
+        if vis.sum() < c.min_inlier_points or vis[2:].sum() < 2:
+            raise GeometryDegenerate(
+                "missing_keypoints",
+                f"need at least {c.min_inlier_points} keypoints, 2 on the cuboid; got {int(vis.sum())}",
+            )
+        dt = c.default_dt_s
+        if self.last_t is not None and obs.t is not None:
+            dt = max(float(obs.t) - self.last_t, 1e-3)
+        hypotheses: list[tuple[_State, list]] = []  # (state with the frame, its modes)
+        if self.state is None or self.frames_fused < c.start_up_frames:
+            hypotheses += self._restarts(obs, dt)
+        if self.state is not None:
+            hypotheses.append(self._extended(self.state, obs, dt))
+        solved = [solve_window(st, self._data(st), self.noise_px, c) for st, _ in hypotheses]
+        best = int(np.argmin([r.cost for r in solved]))
+        result, (new_state, modes) = solved[best], hypotheses[best]
+        new_state.s = result.s
+        for fr, x in zip(new_state.frames, result.x, strict=True):
+            fr.x = x
+        inliers = int(np.sum(result.weights[-1] > 0.5))
+        if inliers < c.min_inlier_points:
+            raise GeometryDegenerate(
+                "inconsistent_keypoints",
+                f"only {inliers} of {int(vis.sum())} keypoints fit one rigid rack with the "
+                f"camera (noise {self.noise_px:.1f} px): a wrong detection, not fused",
+            )
+        others = [(r.cost, r.x[-1, 0]) for k, r in enumerate(solved) if k != best]
+        answer_std = self._spread(result, others + modes[1:])
+        self._commit(new_state, result)
+        answer = self._answer(new_state, result, answer_std)
+        if not self.camera_known:
+            self._start_up.append(obs)
+        elif self._start_up:
+            self._revised_ready = True
+        if answer.angle_std_deg > c.max_angle_std_deg:
+            raise GeometryDegenerate(
+                "uncertain_angle",
+                f"theta only known to +/-{answer.angle_std_deg:.0f} deg (limit "
+                f"{c.max_angle_std_deg:.0f}): the camera's first frames, or a rack seen end-on",
+            )
+        return answer
+
+    def _data(self, state: _State, last_only: bool = False) -> WindowData:
+        frames = state.frames[-1:] if last_only else state.frames
+        return WindowData(
+            np.stack([fr.obs.xy for fr in frames]),
+            np.stack([np.where(fr.obs.visible, fr.obs.confidence, 0.0) for fr in frames]),
+            self.mount_pts,
+            self.cuboid_pts,
+        )
+
+    def _spread(self, result, others: list[tuple[float, float]]) -> float:
+        """sigma_theta of the newest frame: the posterior's, widened by the other
+        hypotheses (cost, theta rad) weighted by their posterior mass exp(-(F_k - F))."""
+        var = result.theta_var[-1]
+        for cost, theta in others:
+            p = float(np.exp(-max(cost - result.cost, 0.0)))
+            d = _wrap_pi(theta - result.x[-1, 0])
+            var += p * d * d
+        return float(np.rad2deg(np.sqrt(max(var, 0.0))))
+
+    # ------------------------------------------------------------ hypotheses
+    def _restarts(self, obs: RackObservation, dt: float) -> list[tuple[_State, list]]:
+        """Cameras started from the new frame's single-frame fit and its mirror, the
+        window's earlier frames re-solved at each (start-up only: nothing has been
+        marginalised yet, so the prior is the initial one)."""
+        try:
+            hint = self.camera.focal_px if self.state is not None else None
+            free, _ = solve_single_frame(obs, self.dims, focal_hint_px=hint)
+        except GeometryDegenerate:
+            if self.state is None:
+                raise
+            return []
+        out = []
+        mount = free.R @ rot_z(-np.deg2rad(free.rack_angle_deg))
+        for R_b0 in (mount, _MIRROR @ mount @ _MIRROR):
+            W, H = obs.image_size
+            s = np.array(
+                [
+                    np.log(free.focal_px),
+                    *image_centre(W, H),
+                    0.0,
+                    0.0,
+                    0.0,
+                    float(R_b0[:, 0] @ free.t),
+                ]
+            )
+            state = _State(R_b0, s, self._initial_prior(obs, s[6]), W)
+            earlier = self.state.frames if self.state is not None else []
+            for fr in earlier:
+                modes = self._modes(state, fr.obs, fr.dt_s)
+                state.frames.append(_Frame(fr.obs, modes[0][1].copy(), fr.dt_s))
+            modes = self._modes(state, obs, dt, np.deg2rad(free.rack_angle_deg))
+            state.frames.append(_Frame(obs, modes[0][1].copy(), dt))
+            out.append((state, [(m[0], m[1][0]) for m in modes]))
+        return out
+
+    def _extended(self, state: _State, obs: RackObservation, dt: float) -> tuple[_State, list]:
+        """The current state with the new frame appended at its best mode."""
+        modes = self._modes(state, obs, dt)
+        frames = [_Frame(fr.obs, fr.x.copy(), fr.dt_s) for fr in state.frames]
+        new = _State(state.R_b0, state.s.copy(), state.prior, state.width_px, frames)
+        new.frames.append(_Frame(obs, modes[0][1].copy(), dt))
+        return new, [(m[0], m[1][0]) for m in modes]
+
+    def _modes(self, state: _State, obs, dt: float, theta_hint=None) -> list:
+        """[(cost, x)], best first: the new frame's x at the state's camera, solved under
+        its data and motion terms from the last answer, its own vanishing points and a
+        hint; a bracket of theta when none fits within 2.5 noise sigmas.  Starts that end
+        within 0.5 deg of a better one are one mode."""
+        c = self.config
+        s = state.s
+        cam = Intrinsics(float(np.exp(s[0])), float(s[1]), float(s[2]))
+        Rb = mount_rotation(state.R_b0, s)
+        x_prev = state.frames[-1].x if state.frames else None
+        single = WindowData(obs.xy[None], np.where(obs.visible, obs.confidence, 0.0)[None],
+                            self.mount_pts, self.cuboid_pts)  # fmt: skip
+        local = LocalProblem(state, single, self.noise_px, c)
+        good = 2.5 * self.noise_px  # the kernel's inliers fitting within this: explained
+
+        def solve(x0):
+            return local.solve(x0, x_prev, dt)
+
+        modes = []
+        if x_prev is not None:
+            # the held mode, and the mode the frame's data alone prefer (they part when
+            # the rack starts to turn: both are scored, and both inform sigma)
+            modes.append(solve(x_prev))
+            data_only, _ = local.solve(x_prev)
+            if local.rms_px(data_only, self.noise_px) <= good:
+                modes.append(solve(data_only))
+        if theta_hint is not None:
+            modes.append(solve(self._start_at(obs, cam, Rb, float(theta_hint))))
+        if not modes or min(local.rms_px(x, self.noise_px) for x, _ in modes) > good:
+            vp = self._vp_theta(obs, cam, Rb, x_prev)
+            near = 0.0 if x_prev is None else x_prev[0]
+            thetas = [] if vp is None else [vp]
+            thetas += [near + _wrap_pi(np.deg2rad(b) - near) for b in BRACKET_DEG]
+            modes += [solve(self._start_at(obs, cam, Rb, th)) for th in thetas]
+        modes.sort(key=lambda m: m[1])
+        distinct: list[tuple[float, np.ndarray]] = []
+        for x, cost in modes:
+            if all(abs(_wrap_pi(x[0] - y[0])) > np.deg2rad(0.5) for _, y in distinct):
+                distinct.append((cost, x))
+        return distinct
+
+    def _vp_theta(self, obs, cam: Intrinsics, Rb, x_near) -> float | None:
+        """theta (rad) of the rack's axes from its vanishing points at this camera, the
+        representative nearest ``x_near``'s; None without two VP groups."""
+        vps = fit_rack_vanishing_points(obs)
+        R = oriented_axes(obs, vps, cam.K_inv) if len(vps) >= 2 else None
+        if R is None:
+            return None
+        u, m = Rb[:, 2], Rb[:, 0]
+        xr = R[:, 0] - u * (u @ R[:, 0])
+        th = float(np.arctan2(np.cross(m, xr) @ u, m @ xr))
+        return th if x_near is None else float(x_near[0] + _wrap_pi(th - x_near[0]))
+
+    def _start_at(self, obs, cam: Intrinsics, Rb, theta: float) -> np.ndarray:
+        """x = (theta, a, b) with the origin by linear least squares at this theta."""
+        t = translation_given_rotation(obs, Rb @ rot_z(theta), cam, self.dims)
+        return np.array([theta, t @ Rb[:, 1], t @ Rb[:, 2]])
+
+    # ---------------------------------------------------------------- commit
+    def _commit(self, state: _State, result) -> None:
+        """Keep the solved window; marginalise frames beyond ``window_frames``;
+        update the noise scale from the new frame's residuals."""
+        c = self.config
+        while len(state.frames) > c.window_frames:
+            state.prior = state.prior.marginalise_first(state, self._data(state), self.noise_px, c)
+            state.frames.pop(0)
+        self.state = state
+        self.frames_fused += 1
+        obs = state.frames[-1].obs
+        self.last_t = None if obs.t is None else float(obs.t)
+        self.noise_px = self._noise_scale(result)
+
+    def _noise_scale(self, result) -> float:
+        """Term (1)'s sigma from the window's residuals: the median 2-D norm of the seen
+        points is sigma sqrt(2 ln 2) for Gaussian noise; scaled by sqrt(R / (R - P))
+        for the P parameters fitted to R residuals, and pooled with the prior."""
+        c = self.config
+        seen = np.stack(
+            [np.where(fr.obs.visible, fr.obs.confidence, 0.0) > 0 for fr in self.state.frames]
+        )
+        r = result.residual_px[-len(seen) :][seen]
+        if not len(r):
+            return self.noise_px
+        n_res, n_par = 2 * len(r), N_SHARED + 3 * len(self.state.frames)
+        dof = np.sqrt(n_res / max(n_res - n_par, 0.25 * n_res))
+        sigma_med = float(np.median(r)) / np.sqrt(2 * np.log(2)) * dof
+        w0 = c.noise_prior_weight
+        var = (w0 * c.noise_prior_px**2 + len(r) * sigma_med**2) / (w0 + len(r))
+        return max(float(np.sqrt(var)), c.noise_floor_px)
+
+    def _answer(self, state: _State, result, std_deg: float) -> FrameAnswer:
+        x = state.frames[-1].x
+        return self._frame_answer(state, x, result.residual_px[-1], result.weights[-1], std_deg)
+
+    def _frame_answer(self, state, x, residual_px, weights, std_deg) -> FrameAnswer:
+        Rb = mount_rotation(state.R_b0, state.s)
+        t = Rb @ np.array([state.s[6], x[1], x[2]])
+        seen = residual_px[weights > 0] if np.any(weights > 0) else residual_px
+        rms = float(np.sqrt(np.mean(seen**2))) if len(seen) else 0.0
+        outliers = tuple(int(j) for j in np.flatnonzero((weights > 0) & (weights < 0.5)))
+        return FrameAnswer(
+            float(np.rad2deg(x[0])), std_deg, Rb @ rot_z(x[0]), t, rms, outliers, self.noise_px
+        )
+
+    # ----------------------------------------------------- start-up revisions
+    @property
+    def start_up_pending(self) -> bool:
+        """True while frames answered before the camera was known wait to be revised."""
+        return bool(self._start_up)
+
+    def start_up_revisions(self) -> list[tuple[RackObservation, FrameAnswer]]:
+        """Once the camera is known: the start-up frames still in the window answered
+        from it (their smoothed thetas), each once; else an empty list."""
+        if not (self._revised_ready and self._start_up and self.state is not None):
+            return []
+        state = self.state
+        result = solve_window(state, self._data(state), self.noise_px, self.config, iterations=0)
+        out = []
+        by_id = {id(fr.obs): k for k, fr in enumerate(state.frames)}
+        for obs in self._start_up:
+            k = by_id.get(id(obs))
+            if k is None:
+                continue
+            std = float(np.rad2deg(np.sqrt(max(result.theta_var[k], 0.0))))
+            out.append(
+                (
+                    obs,
+                    self._frame_answer(
+                        state, state.frames[k].x, result.residual_px[k], result.weights[k], std
+                    ),
+                )
+            )
+        self._start_up = []
+        return out
+
+    def drop_start_up(self) -> None:
+        """Let the start-up frames keep their first answers."""
+        self._start_up = []
+
+
+def _wrap_pi(a: float) -> float:
+    """An angle difference (rad) wrapped into (-pi/2, pi/2] (the rack's 180 deg symmetry)."""
+    return float((a + np.pi / 2) % np.pi - np.pi / 2)
+
+
+__all__ = ["FrameAnswer", "SequenceEstimator", "N_SHARED"]

@@ -1,0 +1,124 @@
+"""Every knob of the sequence estimator (``geometry.estimator``) in one frozen object.
+
+Each field is a named term of the estimator's model (its docstring states the model);
+units are in the names.  ``SolverConfig.from_mapping`` reads a YAML/JSON mapping and
+says in one line which field is wrong.  Defaults were chosen on generated sequences of
+validation seeds (``benchmarks/bench_sequences.py --seed 72000``), never on the
+benchmark's test seeds; docs/experiments/sequence-estimator.md records the spread.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """The sequence estimator's model and limits.
+
+    Window and marginalisation:
+        window_frames: frames optimised jointly; older ones are marginalised into the
+            prior (Schur complement).
+        start_up_frames: frames during which each new frame's single-frame fits (and
+            their mirror poses) are tried as restarts of the camera, scored by the cost.
+        camera_drift_sigma: per-frame 1-sigma random walk of (log f, cx/width, cy/width,
+            mount rotation rad, arm-plane offset m) added when a frame is marginalised,
+            so an early, poorly linearised camera is forgotten.
+
+    Keypoint noise and outliers:
+        noise_prior_px: the prior keypoint noise 1-sigma (pixels) ...
+        noise_prior_weight: ... worth this many keypoints of evidence; the scale is
+            then estimated from the window's residuals (robust, per camera).
+        noise_floor_px: the smallest scale estimated (a detector's quantisation).
+        outlier_scale: the Cauchy kernel's scale in units of the noise 1-sigma: a
+            keypoint this many sigmas off counts half.
+
+    Priors:
+        principal_point_sigma: 1-sigma of the principal point around the image centre,
+            as a fraction of the width.
+        fovy_prior_deg: the vertical field of view the focal-length prior centres on;
+        log_focal_sigma: its 1-sigma in log f.
+        mount_rotation_sigma_rad, arm_plane_sigma_m: weak regularisers of the mount's
+            rotation and offset around the first fit (a given ``CameraPlacement``
+            replaces the latter with its own tolerance).
+        turn_rate_deg_s: the Cauchy scale of theta's change per second (the rack holds
+            or turns; heavy tails let it turn at the rotator's full speed);
+        mount_rate_m_s: the same for the mount's two in-plane coordinates.
+        default_dt_s: the frame interval assumed when frames carry no times.
+
+    Refusal (one rule, two reasons):
+        max_angle_std_deg: a frame whose posterior 1-sigma of theta exceeds this is
+            refused as ``uncertain_angle`` (its keypoints still inform the camera);
+        min_inlier_points: a frame with fewer keypoints weighted above one half by the
+            outlier kernel is refused as ``inconsistent_keypoints`` and not fused.
+        known_after_frames: frames after which the camera counts as known (start-up
+            answers are then revised).
+        iterations: Levenberg-Marquardt iterations per frame.
+    """
+
+    window_frames: int = 24
+    start_up_frames: int = 6
+    camera_drift_sigma: tuple[float, float, float, float, float] = (2e-3, 2e-4, 2e-4, 1e-3, 2e-3)
+    noise_prior_px: float = 1.5
+    noise_prior_weight: float = 20.0
+    noise_floor_px: float = 0.3
+    outlier_scale: float = 3.0
+    principal_point_sigma: float = 0.03
+    fovy_prior_deg: float = 65.0
+    log_focal_sigma: float = 0.5
+    mount_rotation_sigma_rad: float = 1.0
+    arm_plane_sigma_m: float = 5.0
+    turn_rate_deg_s: float = 2.0
+    mount_rate_m_s: float = 0.1
+    default_dt_s: float = 0.5
+    max_angle_std_deg: float = 15.0
+    min_inlier_points: int = 5
+    known_after_frames: int = 8
+    iterations: int = 6
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            values = v if isinstance(v, tuple) else (v,)
+            for x in values:
+                if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+                    raise ValueError(f"solver config {f.name}={v!r}: give a finite number")
+                if x < 0 or (x == 0 and f.name not in _MAY_BE_ZERO):
+                    raise ValueError(f"solver config {f.name}={v!r}: give a positive number")
+        if len(self.camera_drift_sigma) != 5:
+            raise ValueError(
+                "solver config camera_drift_sigma: give 5 numbers "
+                "(log f, cx/width, cy/width, rotation rad, offset m)"
+            )
+        if self.window_frames < 2 or self.start_up_frames > self.window_frames:
+            raise ValueError(
+                f"solver config window_frames={self.window_frames}: give at least 2 and "
+                f"no fewer than start_up_frames ({self.start_up_frames})"
+            )
+        if self.known_after_frames > self.window_frames:
+            raise ValueError(
+                f"solver config known_after_frames={self.known_after_frames}: at most "
+                f"window_frames ({self.window_frames}), so start-up frames can be revised"
+            )
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, Any] | None) -> SolverConfig:
+        """A config from a mapping (a YAML file's ``solver:`` section); an unknown key
+        is a one-line error naming it and the known ones."""
+        values = dict(values or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(
+                f"unknown solver config key {unknown[0]!r}: known keys are {', '.join(sorted(known))}"
+            )
+        if isinstance(values.get("camera_drift_sigma"), list):
+            values["camera_drift_sigma"] = tuple(values["camera_drift_sigma"])
+        return cls(**values)
+
+
+_MAY_BE_ZERO = frozenset({"camera_drift_sigma", "start_up_frames", "noise_floor_px"})
+
+DEFAULT_SOLVER_CONFIG = SolverConfig()

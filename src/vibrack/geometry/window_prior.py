@@ -1,0 +1,323 @@
+"""The sequence estimator's prior and motion terms, and its window solve.
+
+``WindowPrior`` is term (3) of ``geometry.estimator``: a Gaussian on z = (s, x_first)
+in information form, F = 1/2 (z - z0)' L (z - z0) + g'(z - z0).  Marginalising the
+window's first frame forms the joint quadratic of (s, x_0, x_1) from the prior, frame
+0's reprojection term and the motion term between frames 0 and 1, and takes the Schur
+complement of x_0 (Triggs et al., "Bundle adjustment: a modern synthesis", 2000,
+sec. 6.1); the camera's random walk is then added to the covariance of s.
+
+``solve_window`` is Levenberg-Marquardt on all three terms (Madsen, Nielsen &
+Tingleff, 2004, sec. 3.2), the Cauchy kernels by iterative re-weighting.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vibrack.geometry.solver_config import SolverConfig
+from vibrack.geometry.window_terms import (
+    N_LOCAL,
+    N_SHARED,
+    WindowData,
+    mount_rotation,
+    normal_equations,
+    reprojection_cost,
+)
+
+_NZ = N_SHARED + N_LOCAL
+
+
+@dataclass(frozen=True)
+class WindowPrior:
+    """F(z) = 1/2 (z - z0)' L (z - z0) + g'(z - z0), z = (s (7), x_first (3))."""
+
+    L: np.ndarray  # (10, 10)
+    g: np.ndarray  # (10,)
+    z0: np.ndarray  # (10,)
+
+    @classmethod
+    def gaussian(cls, mean_s: np.ndarray, sigma_s: np.ndarray) -> WindowPrior:
+        """Independent Gaussians on s (nothing on x_first yet)."""
+        L = np.zeros((_NZ, _NZ))
+        L[:N_SHARED, :N_SHARED] = np.diag(1.0 / np.asarray(sigma_s, float) ** 2)
+        return cls(L, np.zeros(_NZ), np.concatenate([mean_s, np.zeros(N_LOCAL)]))
+
+    def cost(self, z: np.ndarray) -> float:
+        d = z - self.z0
+        return float(0.5 * d @ self.L @ d + self.g @ d)
+
+    def marginalise_first(self, state, data: WindowData, sigma_px: float, config: SolverConfig):
+        """The prior on (s, x_1) once frame 0 leaves the window (module docstring)."""
+        s, x0, x1 = state.s, state.frames[0].x, state.frames[1].x
+        first = WindowData(data.xy[:1], data.conf[:1], data.mount, data.cuboid)
+        ne = normal_equations(first, state.R_b0, s, x0[None], sigma_px, config.outlier_scale)
+        n = N_SHARED + 2 * N_LOCAL  # (s, x0, x1)
+        H, b = np.zeros((n, n)), np.zeros(n)
+        S, A = slice(0, N_SHARED), slice(N_SHARED, _NZ)
+        # the prior, re-expressed at the current point
+        zc = np.concatenate([s, x0])
+        H[:_NZ, :_NZ] += self.L
+        b[:_NZ] += self.g + self.L @ (zc - self.z0)
+        H[S, S] += ne.H_ss
+        H[S, A] += ne.H_sl[0]
+        H[A, S] += ne.H_sl[0].T
+        H[A, A] += ne.H_ll[0]
+        b[S] += ne.g_s
+        b[A] += ne.g_l[0]
+        hm, gm = motion_terms(x0, x1, state.frames[1].dt_s, config)
+        H[N_SHARED:, N_SHARED:] += hm
+        b[N_SHARED:] += gm
+        keep = np.r_[0:N_SHARED, _NZ:n]
+        Hkk, Hkm, Hmm = H[np.ix_(keep, keep)], H[np.ix_(keep, range(N_SHARED, _NZ))], H[A, A]
+        Hmm_inv = np.linalg.inv(Hmm + 1e-12 * np.eye(N_LOCAL))
+        L = Hkk - Hkm @ Hmm_inv @ Hkm.T
+        g = b[keep] - Hkm @ Hmm_inv @ b[A]
+        z_here = np.concatenate([s, x1])
+        cov = np.linalg.inv(L + 1e-12 * np.eye(_NZ))
+        mean = z_here - cov @ g
+        drift = np.asarray(config.camera_drift_sigma, float)
+        q = np.array([drift[0], drift[1], drift[2], drift[3], drift[3], drift[3], drift[4]])
+        q[1:3] *= state.width_px  # the principal point's drift is a fraction of the width
+        cov[:N_SHARED, :N_SHARED] += np.diag(q**2)
+        L_new = np.linalg.inv(cov)
+        return WindowPrior(0.5 * (L_new + L_new.T), np.zeros(_NZ), mean)
+
+
+def motion_terms(x_prev: np.ndarray, x: np.ndarray, dt_s: float, config: SolverConfig):
+    """(H (6, 6), gradient (6,)) over (x_prev, x) of the motion prior's Cauchy steps,
+    -log p = sum_k log(1 + d_k^2 / gamma_k^2), d = x - x_prev, by IRLS."""
+    gamma = _gammas(dt_s, config)
+    d = x - x_prev
+    denom = gamma**2 + d**2
+    grad = 2.0 * d / denom
+    curv = 2.0 / denom
+    H = np.zeros((2 * N_LOCAL, 2 * N_LOCAL))
+    g = np.zeros(2 * N_LOCAL)
+    for k in range(N_LOCAL):
+        i, j = k, N_LOCAL + k
+        H[i, i] += curv[k]
+        H[j, j] += curv[k]
+        H[i, j] -= curv[k]
+        H[j, i] -= curv[k]
+        g[i] -= grad[k]
+        g[j] += grad[k]
+    return H, g
+
+
+def motion_cost(xs: np.ndarray, dts: np.ndarray, config: SolverConfig) -> float:
+    """sum over consecutive frames of log(1 + d^2 / gamma^2)."""
+    if len(xs) < 2:
+        return 0.0
+    d = np.diff(xs, axis=0)
+    gamma = _gammas(1.0, config)[None, :] * dts[1:, None]
+    return float(np.sum(np.log1p((d / gamma) ** 2)))
+
+
+def _gammas(dt_s: float, config: SolverConfig) -> np.ndarray:
+    rate = np.array(
+        [np.deg2rad(config.turn_rate_deg_s), config.mount_rate_m_s, config.mount_rate_m_s]
+    )
+    return rate * dt_s
+
+
+@dataclass
+class WindowSolution:
+    """s (7,), x (N, 3), total cost, the data term's IRLS weights (N, 10) and pixel
+    residual norms (N, 10), and each frame's posterior variance of theta (N,) rad^2."""
+
+    s: np.ndarray
+    x: np.ndarray
+    cost: float
+    weights: np.ndarray
+    residual_px: np.ndarray
+    theta_var: np.ndarray
+
+
+def _total_cost(state, data, s, x, dts, sigma_px, config) -> float:
+    return (
+        reprojection_cost(data, state.R_b0, s, x, sigma_px, config.outlier_scale)
+        + motion_cost(x, dts, config)
+        + state.prior.cost(np.concatenate([s, x[0]]))
+    )
+
+
+def _system(state, data, s, x, dts, sigma_px, config):
+    """(H, gradient, normal equations) of the whole window at (s, x); the locals'
+    block is block-tridiagonal (the motion prior links neighbours)."""
+    N = len(x)
+    ne = normal_equations(data, state.R_b0, s, x, sigma_px, config.outlier_scale)
+    ar = np.arange(N)
+    L = np.zeros((N, N, N_LOCAL, N_LOCAL))
+    L[ar, ar] = ne.H_ll
+    gl = ne.g_l.copy()
+    if N > 1:
+        gamma = _gammas(1.0, config)[None, :] * dts[1:, None]
+        d = np.diff(x, axis=0)
+        denom = gamma**2 + d**2
+        curv, grad = 2.0 / denom, 2.0 * d / denom  # (N-1, 3)
+        eye = np.eye(N_LOCAL)[None]
+        D = curv[:, :, None] * eye
+        L[ar[1:], ar[1:]] += D
+        L[ar[:-1], ar[:-1]] += D
+        L[ar[1:], ar[:-1]] -= D
+        L[ar[:-1], ar[1:]] -= D
+        gl[1:] += grad
+        gl[:-1] -= grad
+    n = N_SHARED + N_LOCAL * N
+    H = np.empty((n, n))
+    H[:N_SHARED, :N_SHARED] = ne.H_ss
+    Hsl = ne.H_sl.transpose(1, 0, 2).reshape(N_SHARED, -1)
+    H[:N_SHARED, N_SHARED:] = Hsl
+    H[N_SHARED:, :N_SHARED] = Hsl.T
+    H[N_SHARED:, N_SHARED:] = L.transpose(0, 2, 1, 3).reshape(N_LOCAL * N, N_LOCAL * N)
+    g = np.concatenate([ne.g_s, gl.reshape(-1)])
+    p = state.prior
+    H[:_NZ, :_NZ] += p.L
+    g[:_NZ] += p.g + p.L @ (np.concatenate([s, x[0]]) - p.z0)
+    return H, g, ne
+
+
+def solve_window(state, data: WindowData, sigma_px: float, config: SolverConfig, iterations=None):
+    """Levenberg-Marquardt on the window's posterior from the state's (s, x)."""
+    s = state.s.copy()
+    x = np.stack([fr.x for fr in state.frames])
+    dts = np.array([fr.dt_s for fr in state.frames])
+    iterations = config.iterations if iterations is None else iterations
+    cost = _total_cost(state, data, s, x, dts, sigma_px, config)
+    lam = 1e-3
+    H, g, ne = _system(state, data, s, x, dts, sigma_px, config)
+    for _ in range(iterations):
+        diag = np.diag(H).copy()
+        moved = False
+        while lam < 1e8:
+            try:
+                dz = -np.linalg.solve(H + lam * np.diag(np.maximum(diag, 1e-9)), g)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            s_new, x_new = s + dz[:N_SHARED], x + dz[N_SHARED:].reshape(-1, N_LOCAL)
+            c_new = _total_cost(state, data, s_new, x_new, dts, sigma_px, config)
+            if c_new < cost:
+                s, x, lam, moved = s_new, x_new, max(lam / 5, 1e-7), True
+                small = cost - c_new < 1e-6 * max(cost, 1.0)
+                cost = c_new
+                break
+            lam *= 5
+        if not moved:
+            break
+        H, g, ne = _system(state, data, s, x, dts, sigma_px, config)
+        if small:
+            break
+    try:
+        cov = np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        cov = np.full(H.shape, np.inf)
+    var = np.diag(cov)[N_SHARED::N_LOCAL]
+    return WindowSolution(s, x, cost, ne.weights, ne.residual_px, var)
+
+
+class LocalProblem:
+    """One frame's x = (theta, a, b) at a fixed camera (the state's s): its data term,
+    and optionally the motion term from the previous frame's x (its conditional
+    posterior given the rest of the window).  Constants are computed once, so the
+    several starts of a new frame cost little (~0.05 ms an iteration)."""
+
+    def __init__(self, state, data: WindowData, sigma_px: float, config: SolverConfig):
+        s = state.s
+        self.Rb = mount_rotation(state.R_b0, s)
+        self.f, self.c = float(np.exp(s[0])), s[1:3]
+        self.d = s[6]
+        seen = data.conf[0] > 0
+        self.n_mount = int(seen[:2].sum())
+        self.mount = data.mount[seen[:2]]
+        self.cuboid = data.cuboid[seen[2:]]
+        self.obs = data.xy[0][seen]
+        self.sw = np.sqrt(data.conf[0][seen]) / sigma_px
+        self.k2 = config.outlier_scale**2
+        self.config = config
+
+    def _terms(self, x, jacobian: bool):
+        c, s = np.cos(x[0]), np.sin(x[0])
+        P = self.cuboid
+        rot = np.column_stack([c * P[:, 0] - s * P[:, 1], s * P[:, 0] + c * P[:, 1], P[:, 2]])
+        o = np.array([self.d, x[1], x[2]])
+        Y = np.vstack([self.mount, rot]) + o
+        X = Y @ self.Rb.T
+        z = np.maximum(X[:, 2], 1e-3)
+        rel = self.f * X[:, :2] / z[:, None]
+        r = (rel + self.c - self.obs) * self.sw[:, None]
+        e2 = np.sum(r * r, axis=1)
+        rho = self.k2 * np.log1p(e2 / self.k2)
+        behind = X[:, 2] <= 1e-3
+        cost = 0.5 * float(np.sum(np.where(behind, 1e6, rho)))
+        if not jacobian:
+            return cost
+        w = 1.0 / (1.0 + e2 / self.k2)
+        A = np.zeros((len(X), 2, 3))
+        A[:, 0, 0] = A[:, 1, 1] = self.f / z
+        A[:, :, 2] = -rel / z[:, None]
+        AR = (A @ self.Rb) * self.sw[:, None, None]
+        J = np.zeros((len(X), 2, 3))
+        drot = np.column_stack(
+            [-s * P[:, 0] - c * P[:, 1], c * P[:, 0] - s * P[:, 1], np.zeros(len(P))]
+        )
+        J[self.n_mount :, :, 0] = np.einsum("nij,nj->ni", AR[self.n_mount :], drot)
+        J[:, :, 1:] = AR[:, :, 1:]
+        Jw = J * w[:, None, None]
+        H = np.einsum("nik,nil->kl", Jw, J)
+        g = np.einsum("nik,ni->k", Jw, r)
+        return cost, H, g
+
+    def solve(self, x0, x_prev=None, dt_s: float = 0.5, iterations: int = 10):
+        """(x (3,), cost) from x0 by Levenberg-Marquardt."""
+        x = np.asarray(x0, float).copy()
+        prev = None if x_prev is None else np.asarray(x_prev, float)
+
+        def total(xv, jacobian):
+            out = self._terms(xv, jacobian)
+            if prev is None:
+                return out
+            m = motion_cost(np.stack([prev, xv]), np.array([0.0, dt_s]), self.config)
+            if not jacobian:
+                return out + m
+            hm, gm = motion_terms(prev, xv, dt_s, self.config)
+            return out[0] + m, out[1] + hm[N_LOCAL:, N_LOCAL:], out[2] + gm[N_LOCAL:]
+
+        cost, H, g = total(x, True)
+        lam = 1e-3
+        for _ in range(iterations):
+            D = np.diag(np.maximum(np.diag(H), 1e-9))
+            while lam < 1e8:
+                try:
+                    dx = -np.linalg.solve(H + lam * D, g)
+                except np.linalg.LinAlgError:
+                    lam *= 10
+                    continue
+                c_new = total(x + dx, False)
+                if c_new < cost:
+                    break
+                lam *= 5
+            else:
+                break
+            x, lam = x + dx, max(lam / 5, 1e-7)
+            small = cost - c_new < 1e-6 * max(cost, 1.0) or abs(dx[0]) < 1e-5
+            cost = c_new
+            if small:
+                break
+            cost, H, g = total(x, True)
+        return x, cost
+
+    def rms_px(self, x, sigma_px: float) -> float:
+        """RMS (px) of the points the kernel weighs above one half."""
+        c, s = np.cos(x[0]), np.sin(x[0])
+        P = self.cuboid
+        rot = np.column_stack([c * P[:, 0] - s * P[:, 1], s * P[:, 0] + c * P[:, 1], P[:, 2]])
+        X = (np.vstack([self.mount, rot]) + np.array([self.d, x[1], x[2]])) @ self.Rb.T
+        z = np.maximum(X[:, 2], 1e-3)
+        r = (self.f * X[:, :2] / z[:, None] + self.c - self.obs) * self.sw[:, None]
+        e2 = np.sum(r * r, axis=1)
+        inl = e2 < self.k2
+        return float(np.sqrt(np.mean(e2[inl])) * sigma_px) if inl.any() else np.inf
