@@ -42,6 +42,7 @@ then not fused, and the state is as before).  ``SolverConfig`` holds every const
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,6 +88,7 @@ class _Frame:
     obs: RackObservation
     x: np.ndarray  # (3,) theta rad, a, b metres
     dt_s: float  # since the window's previous frame
+    weight: float = 1.0  # its share of its view's evidence (term (1))
 
 
 @dataclass
@@ -113,8 +115,9 @@ class SequenceEstimator:
         self.state: _State | None = None
         self.frames_fused = 0
         self.last_t: float | None = None
-        self.noise_px = config.noise_prior_px
+        self.noise_px = np.full(10, config.noise_prior_px)  # each keypoint's sigma
         self._start_up: list[RackObservation] = []
+        self._views: deque[np.ndarray] = deque(maxlen=config.view_memory_frames)
         self._revised_ready = False
 
     # ----------------------------------------------------------------- state
@@ -178,7 +181,7 @@ class SequenceEstimator:
             raise GeometryDegenerate(
                 "inconsistent_keypoints",
                 f"only {inliers} of {int(vis.sum())} keypoints fit one rigid rack with the "
-                f"camera (noise {self.noise_px:.1f} px): a wrong detection, not fused",
+                f"camera (noise {np.median(self.noise_px):.1f} px): a wrong detection, not fused",
             )
         others = [(r.cost, r.x[-1, 0]) for k, r in enumerate(solved) if k != best]
         answer_std = self._spread(result, others + modes[1:])
@@ -203,7 +206,27 @@ class SequenceEstimator:
             np.stack([np.where(fr.obs.visible, fr.obs.confidence, 0.0) for fr in frames]),
             self.mount_pts,
             self.cuboid_pts,
+            np.array([fr.weight for fr in frames]),
         )
+
+    def _view_weight(self, x: np.ndarray, earlier) -> float:
+        """Term (1)'s weight of a frame whose pose x repeats ``k`` earlier frames' (theta
+        within ``view_theta_deg``, the origin within ``view_shift_m``).  The detector's
+        errors on one view are correlated from frame to frame (``view_error_correlation``
+        rho): n equicorrelated looks carry the information of I(n) = n / (1 + (n - 1) rho)
+        independent ones, so the (k+1)-th adds I(k + 1) - I(k), and a held rack's
+        hundredth frame does not count as a hundredth independent look at the camera."""
+        rho = self.config.view_error_correlation
+        if not rho or not len(earlier):
+            return 1.0
+        c = self.config
+        X = np.asarray(earlier)
+        same = (np.abs(_wrap_pi_array(X[:, 0] - x[0])) < np.deg2rad(c.view_theta_deg)) & (
+            np.max(np.abs(X[:, 1:] - x[1:]), axis=1) < c.view_shift_m
+        )
+        k = int(same.sum())
+        info = lambda n: n / (1.0 + (n - 1) * rho)  # noqa: E731
+        return float(max(info(k + 1) - info(k), c.view_weight_floor))
 
     def _spread(self, result, others: list[tuple[float, float]]) -> float:
         """sigma_theta of the newest frame: the posterior's, widened by the other
@@ -245,18 +268,22 @@ class SequenceEstimator:
             earlier = self.state.frames if self.state is not None else []
             for fr in earlier:
                 modes = self._modes(state, fr.obs, fr.dt_s)
-                state.frames.append(_Frame(fr.obs, modes[0][1].copy(), fr.dt_s))
+                x = modes[0][1].copy()
+                w = self._view_weight(x, [f.x for f in state.frames])
+                state.frames.append(_Frame(fr.obs, x, fr.dt_s, w))
             modes = self._modes(state, obs, dt, np.deg2rad(free.rack_angle_deg))
-            state.frames.append(_Frame(obs, modes[0][1].copy(), dt))
+            x = modes[0][1].copy()
+            state.frames.append(_Frame(obs, x, dt, self._view_weight(x, [f.x for f in state.frames])))
             out.append((state, [(m[0], m[1][0]) for m in modes]))
         return out
 
     def _extended(self, state: _State, obs: RackObservation, dt: float) -> tuple[_State, list]:
         """The current state with the new frame appended at its best mode."""
         modes = self._modes(state, obs, dt)
-        frames = [_Frame(fr.obs, fr.x.copy(), fr.dt_s) for fr in state.frames]
+        frames = [_Frame(fr.obs, fr.x.copy(), fr.dt_s, fr.weight) for fr in state.frames]
         new = _State(state.R_b0, state.s.copy(), state.prior, state.width_px, frames)
-        new.frames.append(_Frame(obs, modes[0][1].copy(), dt))
+        x = modes[0][1].copy()
+        new.frames.append(_Frame(obs, x, dt, self._view_weight(x, self._views)))
         return new, [(m[0], m[1][0]) for m in modes]
 
     def _modes(self, state: _State, obs, dt: float, theta_hint=None) -> list:
@@ -272,7 +299,7 @@ class SequenceEstimator:
         single = WindowData(obs.xy[None], np.where(obs.visible, obs.confidence, 0.0)[None],
                             self.mount_pts, self.cuboid_pts)  # fmt: skip
         local = LocalProblem(state, single, self.noise_px, c)
-        good = 2.5 * self.noise_px  # the kernel's inliers fitting within this: explained
+        good = 2.5  # noise sigmas: the kernel's inliers fitting within this are explained
 
         def solve(x0):
             return local.solve(x0, x_prev, dt)
@@ -283,11 +310,11 @@ class SequenceEstimator:
             # the rack starts to turn: both are scored, and both inform sigma)
             modes.append(solve(x_prev))
             data_only, _ = local.solve(x_prev)
-            if local.rms_px(data_only, self.noise_px) <= good:
+            if local.whitened_rms(data_only) <= good:
                 modes.append(solve(data_only))
         if theta_hint is not None:
             modes.append(solve(self._start_at(obs, cam, Rb, float(theta_hint))))
-        if not modes or min(local.rms_px(x, self.noise_px) for x, _ in modes) > good:
+        if not modes or min(local.whitened_rms(x) for x, _ in modes) > good:
             vp = self._vp_theta(obs, cam, Rb, x_prev)
             near = 0.0 if x_prev is None else x_prev[0]
             thetas = [] if vp is None else [vp]
@@ -327,27 +354,35 @@ class SequenceEstimator:
             state.frames.pop(0)
         self.state = state
         self.frames_fused += 1
+        self._views.append(state.frames[-1].x.copy())
         obs = state.frames[-1].obs
         self.last_t = None if obs.t is None else float(obs.t)
         self.noise_px = self._noise_scale(result)
 
-    def _noise_scale(self, result) -> float:
-        """Term (1)'s sigma from the window's residuals: the median 2-D norm of the seen
-        points is sigma sqrt(2 ln 2) for Gaussian noise; scaled by sqrt(R / (R - P))
-        for the P parameters fitted to R residuals, and pooled with the prior."""
+    def _noise_scale(self, result) -> np.ndarray:
+        """Term (1)'s sigma_j of each keypoint (10,) from the window's residuals.  The
+        median 2-D norm of Gaussian residuals is sigma sqrt(2 ln 2), scaled by
+        sqrt(R / (R - P)) for the P parameters fitted to R residuals.  The pooled scale
+        is shrunk towards ``noise_prior_px`` (worth ``noise_prior_weight`` points), and
+        each keypoint's towards the pooled one (worth ``keypoint_noise_weight`` frames):
+        a detector finds the rack's junctions far better than the mount's ends."""
         c = self.config
-        seen = np.stack(
-            [np.where(fr.obs.visible, fr.obs.confidence, 0.0) > 0 for fr in self.state.frames]
-        )
-        r = result.residual_px[-len(seen) :][seen]
-        if not len(r):
+        frames = self.state.frames
+        seen = np.stack([np.where(fr.obs.visible, fr.obs.confidence, 0.0) > 0 for fr in frames])
+        r = np.where(seen, result.residual_px[-len(frames) :], np.nan)
+        n = int(seen.sum())
+        if not n:
             return self.noise_px
-        n_res, n_par = 2 * len(r), N_SHARED + 3 * len(self.state.frames)
-        dof = np.sqrt(n_res / max(n_res - n_par, 0.25 * n_res))
-        sigma_med = float(np.median(r)) / np.sqrt(2 * np.log(2)) * dof
+        n_par = N_SHARED + 3 * len(frames)
+        dof = np.sqrt(2 * n / max(2 * n - n_par, 0.5 * n)) / np.sqrt(2 * np.log(2))
+        pooled = float(np.nanmedian(r)) * dof
         w0 = c.noise_prior_weight
-        var = (w0 * c.noise_prior_px**2 + len(r) * sigma_med**2) / (w0 + len(r))
-        return max(float(np.sqrt(var)), c.noise_floor_px)
+        pooled = np.sqrt((w0 * c.noise_prior_px**2 + n * pooled**2) / (w0 + n))
+        n_j = seen.sum(axis=0)
+        each = np.where(n_j > 0, np.nanmedian(np.where(n_j > 0, r, 0.0), axis=0), pooled) * dof
+        wk = c.keypoint_noise_weight
+        sigma = np.sqrt((wk * pooled**2 + n_j * each**2) / (wk + n_j))
+        return np.maximum(sigma, c.noise_floor_px)
 
     def _answer(self, state: _State, result, std_deg: float) -> FrameAnswer:
         x = state.frames[-1].x
@@ -360,7 +395,7 @@ class SequenceEstimator:
         rms = float(np.sqrt(np.mean(seen**2))) if len(seen) else 0.0
         outliers = tuple(int(j) for j in np.flatnonzero((weights > 0) & (weights < 0.5)))
         return FrameAnswer(
-            float(np.rad2deg(x[0])), std_deg, Rb @ rot_z(x[0]), t, rms, outliers, self.noise_px
+            float(np.rad2deg(x[0])), std_deg, Rb @ rot_z(x[0]), t, rms, outliers, self.noise_px.copy()
         )
 
     # ----------------------------------------------------- start-up revisions
@@ -397,6 +432,10 @@ class SequenceEstimator:
     def drop_start_up(self) -> None:
         """Let the start-up frames keep their first answers."""
         self._start_up = []
+
+
+def _wrap_pi_array(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi / 2) % np.pi - np.pi / 2
 
 
 def _wrap_pi(a: float) -> float:

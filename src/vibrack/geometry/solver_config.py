@@ -32,8 +32,16 @@ class SolverConfig:
         noise_prior_weight: ... worth this many keypoints of evidence; the scale is
             then estimated from the window's residuals (robust, per camera).
         noise_floor_px: the smallest scale estimated (a detector's quantisation).
+        keypoint_noise_weight: each keypoint's own scale is shrunk towards the pooled
+            one with this many frames' weight (the mount's ends are found less well than
+            the rack's junctions).
         outlier_scale: the Cauchy kernel's scale in units of the noise 1-sigma: a
             keypoint this many sigmas off counts half.
+        view_error_correlation: rho, the correlation of the detector's keypoint errors
+            between frames of one view; a frame repeating k earlier frames' pose (theta
+            within ``view_theta_deg``, the origin within ``view_shift_m``, among the
+            last ``view_memory_frames``) adds I(k + 1) - I(k) of the view's evidence,
+            I(n) = n / (1 + (n - 1) rho), and never less than ``view_weight_floor``.
 
     Priors:
         principal_point_sigma: 1-sigma of the principal point around the image centre,
@@ -64,7 +72,13 @@ class SolverConfig:
     noise_prior_px: float = 1.5
     noise_prior_weight: float = 20.0
     noise_floor_px: float = 0.3
+    keypoint_noise_weight: float = 8.0
     outlier_scale: float = 3.0
+    view_error_correlation: float = 1.0
+    view_theta_deg: float = 1.0
+    view_shift_m: float = 0.05
+    view_memory_frames: int = 200
+    view_weight_floor: float = 0.02
     principal_point_sigma: float = 0.03
     fovy_prior_deg: float = 65.0
     log_focal_sigma: float = 0.5
@@ -119,6 +133,8 @@ class SolverConfig:
         return cls(**values)
 
 
-_MAY_BE_ZERO = frozenset({"camera_drift_sigma", "start_up_frames", "noise_floor_px"})
+_MAY_BE_ZERO = frozenset(
+    {"camera_drift_sigma", "start_up_frames", "noise_floor_px", "view_error_correlation"}
+)
 
 DEFAULT_SOLVER_CONFIG = SolverConfig()

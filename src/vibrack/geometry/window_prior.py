@@ -52,7 +52,7 @@ class WindowPrior:
     def marginalise_first(self, state, data: WindowData, sigma_px: float, config: SolverConfig):
         """The prior on (s, x_1) once frame 0 leaves the window (module docstring)."""
         s, x0, x1 = state.s, state.frames[0].x, state.frames[1].x
-        first = WindowData(data.xy[:1], data.conf[:1], data.mount, data.cuboid)
+        first = WindowData(data.xy[:1], data.conf[:1], data.mount, data.cuboid, data.weights()[:1])
         ne = normal_equations(first, state.R_b0, s, x0[None], sigma_px, config.outlier_scale)
         n = N_SHARED + 2 * N_LOCAL  # (s, x0, x1)
         H, b = np.zeros((n, n)), np.zeros(n)
@@ -225,7 +225,8 @@ class LocalProblem:
     posterior given the rest of the window).  Constants are computed once, so the
     several starts of a new frame cost little (~0.05 ms an iteration)."""
 
-    def __init__(self, state, data: WindowData, sigma_px: float, config: SolverConfig):
+    def __init__(self, state, data: WindowData, sigma_px: float, config: SolverConfig, frame_weight=1.0):
+        self.frame_weight = float(frame_weight)
         s = state.s
         self.Rb = mount_rotation(state.R_b0, s)
         self.f, self.c = float(np.exp(s[0])), s[1:3]
@@ -235,7 +236,7 @@ class LocalProblem:
         self.mount = data.mount[seen[:2]]
         self.cuboid = data.cuboid[seen[2:]]
         self.obs = data.xy[0][seen]
-        self.sw = np.sqrt(data.conf[0][seen]) / sigma_px
+        self.sw = np.sqrt(data.conf[0][seen]) / np.broadcast_to(sigma_px, seen.shape)[seen]
         self.k2 = config.outlier_scale**2
         self.config = config
 
@@ -252,10 +253,10 @@ class LocalProblem:
         e2 = np.sum(r * r, axis=1)
         rho = self.k2 * np.log1p(e2 / self.k2)
         behind = X[:, 2] <= 1e-3
-        cost = 0.5 * float(np.sum(np.where(behind, 1e6, rho)))
+        cost = 0.5 * self.frame_weight * float(np.sum(np.where(behind, 1e6, rho)))
         if not jacobian:
             return cost
-        w = 1.0 / (1.0 + e2 / self.k2)
+        w = self.frame_weight / (1.0 + e2 / self.k2)
         A = np.zeros((len(X), 2, 3))
         A[:, 0, 0] = A[:, 1, 1] = self.f / z
         A[:, :, 2] = -rel / z[:, None]
@@ -310,8 +311,9 @@ class LocalProblem:
             cost, H, g = total(x, True)
         return x, cost
 
-    def rms_px(self, x, sigma_px: float) -> float:
-        """RMS (px) of the points the kernel weighs above one half."""
+    def whitened_rms(self, x) -> float:
+        """RMS of the whitened residuals (noise sigmas) of the points the kernel weighs
+        above one half."""
         c, s = np.cos(x[0]), np.sin(x[0])
         P = self.cuboid
         rot = np.column_stack([c * P[:, 0] - s * P[:, 1], s * P[:, 0] + c * P[:, 1], P[:, 2]])
@@ -320,4 +322,4 @@ class LocalProblem:
         r = (self.f * X[:, :2] / z[:, None] + self.c - self.obs) * self.sw[:, None]
         e2 = np.sum(r * r, axis=1)
         inl = e2 < self.k2
-        return float(np.sqrt(np.mean(e2[inl])) * sigma_px) if inl.any() else np.inf
+        return float(np.sqrt(np.mean(e2[inl]))) if inl.any() else np.inf

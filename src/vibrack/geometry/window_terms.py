@@ -9,7 +9,7 @@ a keypoint's camera-frame position is X = R_b Y with
     Y = M + o_i               (mount points M, mount frame)
 
 and its pixel u = f X_xy / X_z + c.  Residuals are whitened, sqrt(conf) (u - obs) /
-sigma, and each point's 2-D residual e goes through a Cauchy kernel rho(e) =
+sigma_j (each keypoint's noise scale, a scalar or (10,)), and each point's 2-D residual e goes through a Cauchy kernel rho(e) =
 k^2 log(1 + |e|^2 / k^2) (Hartley & Zisserman, 2nd ed., sec. A6.8): its IRLS weight
 1 / (1 + |e|^2 / k^2) is the outlier model.  ``normal_equations`` returns the
 Gauss-Newton information of the window; the estimator adds its priors.
@@ -43,12 +43,17 @@ def right_jacobian_so3(w: np.ndarray) -> np.ndarray:
 @dataclass
 class WindowData:
     """The window's observations, stacked: xy (N, 10, 2) pixels, conf (N, 10) (0 for a
-    point not seen), and the model points: mount (2, 3) mount frame, cuboid (8, 3)."""
+    point not seen), the model points: mount (2, 3) mount frame, cuboid (8, 3), and each
+    frame's weight (N,) in the data term (its share of a repeated view's evidence)."""
 
     xy: np.ndarray
     conf: np.ndarray
     mount: np.ndarray
     cuboid: np.ndarray
+    frame_weight: np.ndarray | None = None
+
+    def weights(self) -> np.ndarray:
+        return np.ones(len(self.xy)) if self.frame_weight is None else self.frame_weight
 
     @classmethod
     def model_points(cls, dims: RackDimensions) -> tuple[np.ndarray, np.ndarray]:
@@ -83,7 +88,7 @@ def residuals(data: WindowData, R_b0, s, x, sigma_px: float):
     X = Y @ mount_rotation(R_b0, s).T
     z = np.maximum(X[..., 2], _MIN_DEPTH_M)
     u = np.exp(s[0]) * X[..., :2] / z[..., None] + s[1:3]
-    e = (u - data.xy) * (np.sqrt(data.conf)[..., None] / sigma_px)
+    e = (u - data.xy) * (np.sqrt(data.conf) / sigma_px)[..., None]
     return e, X[..., 2] > _MIN_DEPTH_M
 
 
@@ -100,7 +105,8 @@ def reprojection_cost(data, R_b0, s, x, sigma_px: float, k: float) -> float:
     e, front = residuals(data, R_b0, s, x, sigma_px)
     rho, _ = cauchy(np.sum(e * e, axis=-1), k)
     seen = data.conf > 0
-    return 0.5 * float(np.sum(rho * (seen & front)) + BEHIND_COST * np.sum(seen & ~front))
+    per_frame = np.sum(rho * (seen & front), axis=1) + BEHIND_COST * np.sum(seen & ~front, axis=1)
+    return 0.5 * float(per_frame @ data.weights())
 
 
 @dataclass
@@ -153,14 +159,16 @@ def normal_equations(data: WindowData, R_b0, s, x, sigma_px: float, k: float) ->
     Jl = np.zeros((N, n, 2, N_LOCAL))
     Jl[:, 2:, :, 0] = np.einsum("bnij,bnj->bni", AR[:, 2:], drot)
     Jl[..., 1:] = AR[..., 1:]
-    scale = (sw * sw * w)[..., None]  # per point: conf * weight / sigma^2
+    # per point: conf * kernel weight * frame weight / sigma^2
+    scale = (sw * sw * w * data.weights()[:, None])[..., None]
     Js2, Jl2 = Js * scale[..., None], Jl * scale[..., None]
     H_ss = np.einsum("bnik,bnil->kl", Js2, Js)
     H_sl = np.einsum("bnik,bnil->bkl", Js2, Jl)
     H_ll = np.einsum("bnik,bnil->bkl", Jl2, Jl)
     g_s = np.einsum("bnik,bni->k", Js2, r_px)
     g_l = np.einsum("bnik,bni->bk", Jl2, r_px)
-    cost = 0.5 * float(np.sum(rho * seen) + BEHIND_COST * np.sum((data.conf > 0) & ~front))
+    per_frame = np.sum(rho * seen, axis=1) + BEHIND_COST * np.sum((data.conf > 0) & ~front, axis=1)
+    cost = 0.5 * float(per_frame @ data.weights())
     return NormalEquations(
         H_ss, H_sl, H_ll, g_s, g_l, cost, w, np.linalg.norm(r_px, axis=-1) * seen
     )
