@@ -118,6 +118,7 @@ class SequenceEstimator:
         self.noise_px = np.full(10, config.noise_prior_px)  # each keypoint's sigma
         self._start_up: list[RackObservation] = []
         self._views: deque[np.ndarray] = deque(maxlen=config.view_memory_frames)
+        self.view_correlation = config.view_error_correlation
         self._revised_ready = False
 
     # ----------------------------------------------------------------- state
@@ -216,7 +217,7 @@ class SequenceEstimator:
         rho): n equicorrelated looks carry the information of I(n) = n / (1 + (n - 1) rho)
         independent ones, so the (k+1)-th adds I(k + 1) - I(k), and a held rack's
         hundredth frame does not count as a hundredth independent look at the camera."""
-        rho = self.config.view_error_correlation
+        rho = self.view_correlation
         if not rho or not len(earlier):
             return 1.0
         c = self.config
@@ -358,6 +359,36 @@ class SequenceEstimator:
         obs = state.frames[-1].obs
         self.last_t = None if obs.t is None else float(obs.t)
         self.noise_px = self._noise_scale(result)
+        self.view_correlation = self._view_correlation(result)
+
+    def _view_correlation(self, result) -> float:
+        """rho of term (1): the correlation of consecutive frames' residual vectors where
+        both frames show the same view (``view_theta_deg``, ``view_shift_m``), shrunk
+        towards ``view_error_correlation`` with ``view_correlation_weight`` pairs' weight
+        and kept in [0, 0.95].  Independent keypoint noise gives ~0; a detector that
+        makes the same error on a held rack, frame after frame, gives ~1."""
+        c = self.config
+        frames = self.state.frames
+        r = result.residual_vec_px[-len(frames) :]
+        num = den_a = den_b = 0.0
+        pairs = 0
+        for i in range(1, len(frames)):
+            a, b = frames[i - 1], frames[i]
+            if abs(_wrap_pi(a.x[0] - b.x[0])) >= np.deg2rad(c.view_theta_deg):
+                continue
+            if np.max(np.abs(a.x[1:] - b.x[1:])) >= c.view_shift_m:
+                continue
+            both = (np.abs(r[i - 1]).sum(axis=1) > 0) & (np.abs(r[i]).sum(axis=1) > 0)
+            if not both.any():
+                continue
+            num += float(np.sum(r[i - 1][both] * r[i][both]))
+            den_a += float(np.sum(r[i - 1][both] ** 2))
+            den_b += float(np.sum(r[i][both] ** 2))
+            pairs += 1
+        w0 = c.view_correlation_weight
+        measured = num / np.sqrt(den_a * den_b) if pairs and den_a > 0 and den_b > 0 else 0.0
+        rho = (w0 * c.view_error_correlation + pairs * measured) / (w0 + pairs)
+        return float(np.clip(rho, 0.0, 0.95))
 
     def _noise_scale(self, result) -> np.ndarray:
         """Term (1)'s sigma_j of each keypoint (10,) from the window's residuals.  The

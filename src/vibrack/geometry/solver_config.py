@@ -37,8 +37,10 @@ class SolverConfig:
             the rack's junctions).
         outlier_scale: the Cauchy kernel's scale in units of the noise 1-sigma: a
             keypoint this many sigmas off counts half.
-        view_error_correlation: rho, the correlation of the detector's keypoint errors
-            between frames of one view; a frame repeating k earlier frames' pose (theta
+        view_error_correlation: the prior rho, the correlation of the detector's keypoint
+            errors between frames of one view (estimated per camera from consecutive
+            frames' residuals, this worth ``view_correlation_weight`` pairs); a frame
+            repeating k earlier frames' pose (theta
             within ``view_theta_deg``, the origin within ``view_shift_m``, among the
             last ``view_memory_frames``) adds I(k + 1) - I(k) of the view's evidence,
             I(n) = n / (1 + (n - 1) rho), and never less than ``view_weight_floor``.
@@ -68,13 +70,14 @@ class SolverConfig:
 
     window_frames: int = 24
     start_up_frames: int = 6
-    camera_drift_sigma: tuple[float, float, float, float, float] = (2e-3, 2e-4, 2e-4, 1e-3, 2e-3)
+    camera_drift_sigma: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
     noise_prior_px: float = 1.5
     noise_prior_weight: float = 20.0
     noise_floor_px: float = 0.3
     keypoint_noise_weight: float = 8.0
     outlier_scale: float = 3.0
-    view_error_correlation: float = 1.0
+    view_error_correlation: float = 0.2
+    view_correlation_weight: float = 4.0
     view_theta_deg: float = 1.0
     view_shift_m: float = 0.05
     view_memory_frames: int = 200
@@ -88,7 +91,7 @@ class SolverConfig:
     mount_rate_m_s: float = 0.1
     default_dt_s: float = 0.5
     max_angle_std_deg: float = 15.0
-    min_inlier_points: int = 5
+    min_inlier_points: int = 4
     known_after_frames: int = 8
     iterations: int = 6
 

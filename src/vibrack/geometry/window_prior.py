@@ -125,15 +125,20 @@ def _gammas(dt_s: float, config: SolverConfig) -> np.ndarray:
 
 @dataclass
 class WindowSolution:
-    """s (7,), x (N, 3), total cost, the data term's IRLS weights (N, 10) and pixel
-    residual norms (N, 10), and each frame's posterior variance of theta (N,) rad^2."""
+    """s (7,), x (N, 3), total cost, the data term's IRLS weights (N, 10), pixel
+    residuals (N, 10, 2) and their norms (N, 10), and each frame's posterior variance
+    of theta (N,) rad^2."""
 
     s: np.ndarray
     x: np.ndarray
     cost: float
     weights: np.ndarray
-    residual_px: np.ndarray
+    residual_vec_px: np.ndarray
     theta_var: np.ndarray
+
+    @property
+    def residual_px(self) -> np.ndarray:
+        return np.linalg.norm(self.residual_vec_px, axis=-1)
 
 
 def _total_cost(state, data, s, x, dts, sigma_px, config) -> float:
@@ -216,7 +221,7 @@ def solve_window(state, data: WindowData, sigma_px: float, config: SolverConfig,
     except np.linalg.LinAlgError:
         cov = np.full(H.shape, np.inf)
     var = np.diag(cov)[N_SHARED::N_LOCAL]
-    return WindowSolution(s, x, cost, ne.weights, ne.residual_px, var)
+    return WindowSolution(s, x, cost, ne.weights, ne.residual_vec_px, var)
 
 
 class LocalProblem:

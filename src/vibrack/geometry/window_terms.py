@@ -113,7 +113,7 @@ def reprojection_cost(data, R_b0, s, x, sigma_px: float, k: float) -> float:
 class NormalEquations:
     """Gauss-Newton blocks of the reprojection term: H_ss (7, 7), H_sl (N, 7, 3),
     H_ll (N, 3, 3), gradients g_s (7,), g_l (N, 3); cost; the IRLS weights (N, 10) and
-    raw pixel residual norms (N, 10)."""
+    raw pixel residuals (N, 10, 2), 0 where a point is not seen."""
 
     H_ss: np.ndarray
     H_sl: np.ndarray
@@ -122,7 +122,12 @@ class NormalEquations:
     g_l: np.ndarray
     cost: float
     weights: np.ndarray
-    residual_px: np.ndarray
+    residual_vec_px: np.ndarray
+
+    @property
+    def residual_px(self) -> np.ndarray:
+        """(N, 10) residual norms, pixels."""
+        return np.linalg.norm(self.residual_vec_px, axis=-1)
 
 
 def normal_equations(data: WindowData, R_b0, s, x, sigma_px: float, k: float) -> NormalEquations:
@@ -170,5 +175,5 @@ def normal_equations(data: WindowData, R_b0, s, x, sigma_px: float, k: float) ->
     per_frame = np.sum(rho * seen, axis=1) + BEHIND_COST * np.sum((data.conf > 0) & ~front, axis=1)
     cost = 0.5 * float(per_frame @ data.weights())
     return NormalEquations(
-        H_ss, H_sl, H_ll, g_s, g_l, cost, w, np.linalg.norm(r_px, axis=-1) * seen
+        H_ss, H_sl, H_ll, g_s, g_l, cost, w, r_px * seen[..., None]
     )
