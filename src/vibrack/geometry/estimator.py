@@ -112,7 +112,7 @@ class SequenceEstimator:
     ):
         self.dims, self.placement, self.config = dims, placement, config
         self.mount_pts, self.cuboid_pts = WindowData.model_points(dims)
-        self.state: _State | None = None
+        self._hypotheses: list[_State] = []  # the best first
         self.frames_fused = 0
         self.last_t: float | None = None
         self.noise_px = np.full(10, config.noise_prior_px)  # each keypoint's sigma
@@ -122,6 +122,11 @@ class SequenceEstimator:
         self._revised_ready = False
 
     # ----------------------------------------------------------------- state
+    @property
+    def state(self) -> _State | None:
+        """The best hypothesis of the camera and the window."""
+        return self._hypotheses[0] if self._hypotheses else None
+
     @property
     def camera(self) -> Intrinsics:
         s = self.state.s
@@ -166,17 +171,18 @@ class SequenceEstimator:
         dt = c.default_dt_s
         if self.last_t is not None and obs.t is not None:
             dt = max(float(obs.t) - self.last_t, 1e-3)
-        hypotheses: list[tuple[_State, list]] = []  # (state with the frame, its modes)
+        cands: list[tuple[_State, list]] = []  # (a hypothesis with the frame, its modes)
         if self.state is None or self.frames_fused < c.start_up_frames:
-            hypotheses += self._restarts(obs, dt)
-        if self.state is not None:
-            hypotheses.append(self._extended(self.state, obs, dt))
-        solved = [solve_window(st, self._data(st), self.noise_px, c) for st, _ in hypotheses]
-        best = int(np.argmin([r.cost for r in solved]))
-        result, (new_state, modes) = solved[best], hypotheses[best]
-        new_state.s = result.s
-        for fr, x in zip(new_state.frames, result.x, strict=True):
-            fr.x = x
+            cands += self._restarts(obs, dt)
+        cands += [self._extended(h, obs, dt) for h in self._hypotheses]
+        solved = [solve_window(st, self._data(st), self.noise_px, c) for st, _ in cands]
+        for (st, _), r in zip(cands, solved, strict=True):
+            st.s = r.s
+            for fr, x in zip(st.frames, r.x, strict=True):
+                fr.x = x
+        order = [int(k) for k in np.argsort([r.cost for r in solved])]
+        best = order[0]
+        result, (new_state, modes) = solved[best], cands[best]
         inliers = int(np.sum(result.weights[-1] > 0.5))
         if inliers < c.min_inlier_points:
             raise GeometryDegenerate(
@@ -184,9 +190,12 @@ class SequenceEstimator:
                 f"only {inliers} of {int(vis.sum())} keypoints fit one rigid rack with the "
                 f"camera (noise {np.median(self.noise_px):.1f} px): a wrong detection, not fused",
             )
-        others = [(r.cost, r.x[-1, 0]) for k, r in enumerate(solved) if k != best]
+        others = [(solved[k].cost, solved[k].x[-1, 0]) for k in order[1:]]
+        kept = self._kept_hypotheses(cands, solved, order)
         answer_std = self._spread(result, others + modes[1:])
         self._commit(new_state, result)
+        if len(new_state.frames) == len(cands[best][0].frames):  # nothing marginalised
+            self._hypotheses += kept
         answer = self._answer(new_state, result, answer_std)
         if not self.camera_known:
             self._start_up.append(obs)
@@ -199,6 +208,26 @@ class SequenceEstimator:
                 f"{c.max_angle_std_deg:.0f}): the camera's first frames, or a rack seen end-on",
             )
         return answer
+
+    def _kept_hypotheses(self, cands, solved, order) -> list[_State]:
+        """The runners-up kept beside the best while the camera starts up: up to
+        ``start_up_hypotheses`` - 1 whose posterior mass exp(-(F - F_best)) is above
+        ``min_hypothesis_mass`` and whose camera or answer differs from those kept
+        (they are dropped once the window marginalises, when their costs would no
+        longer compare)."""
+        c = self.config
+        if self.frames_fused + 1 >= c.window_frames:
+            return []
+        best = solved[order[0]]
+        kept: list[int] = [order[0]]
+        for k in order[1:]:
+            if len(kept) >= c.start_up_hypotheses:
+                break
+            if np.exp(-(solved[k].cost - best.cost)) < c.min_hypothesis_mass:
+                break
+            if all(_distinct(solved[k], solved[j]) for j in kept):
+                kept.append(k)
+        return [cands[k][0] for k in kept[1:]]
 
     def _data(self, state: _State, last_only: bool = False) -> WindowData:
         frames = state.frames[-1:] if last_only else state.frames
@@ -353,7 +382,7 @@ class SequenceEstimator:
         while len(state.frames) > c.window_frames:
             state.prior = state.prior.marginalise_first(state, self._data(state), self.noise_px, c)
             state.frames.pop(0)
-        self.state = state
+        self._hypotheses = [state]
         self.frames_fused += 1
         self._views.append(state.frames[-1].x.copy())
         obs = state.frames[-1].obs
@@ -463,6 +492,16 @@ class SequenceEstimator:
     def drop_start_up(self) -> None:
         """Let the start-up frames keep their first answers."""
         self._start_up = []
+
+
+def _distinct(a, b) -> bool:
+    """Two window solutions that differ in the newest theta (> 2 deg), the arm-plane
+    offset (> 0.2 m) or the focal length (> 5 %)."""
+    return (
+        abs(_wrap_pi(a.x[-1, 0] - b.x[-1, 0])) > np.deg2rad(2.0)
+        or abs(a.s[6] - b.s[6]) > 0.2
+        or abs(a.s[0] - b.s[0]) > 0.05
+    )
 
 
 def _wrap_pi_array(a: np.ndarray) -> np.ndarray:

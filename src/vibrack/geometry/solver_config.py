@@ -23,6 +23,10 @@ class SolverConfig:
             prior (Schur complement).
         start_up_frames: frames during which each new frame's single-frame fits (and
             their mirror poses) are tried as restarts of the camera, scored by the cost.
+        start_up_hypotheses: cameras kept side by side until the window first
+            marginalises (the best answers; the others widen its sigma) ...
+        min_hypothesis_mass: ... while their posterior mass relative to the best,
+            exp(-(F - F_best)), is above this.
         camera_drift_sigma: per-frame 1-sigma random walk of (log f, cx/width, cy/width,
             mount rotation rad, arm-plane offset m) added when a frame is marginalised,
             so an early, poorly linearised camera is forgotten.
@@ -70,6 +74,8 @@ class SolverConfig:
 
     window_frames: int = 24
     start_up_frames: int = 6
+    start_up_hypotheses: int = 3
+    min_hypothesis_mass: float = 1e-3
     camera_drift_sigma: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
     noise_prior_px: float = 1.5
     noise_prior_weight: float = 20.0
