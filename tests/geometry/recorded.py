@@ -25,6 +25,16 @@ class CachedLooks:
             yield None if np.isnan(kp).all() else (kp, None, 1, "recorded")
 
 
+def further_looks(rec, i: int) -> np.ndarray:
+    """Frame ``i``'s recorded further looks (K, 10, 3): all of them, the mirrored one
+    alone (older recordings), or none."""
+    if "kp_looks" in rec:
+        return rec["kp_looks"][i]
+    if "kp_mirror" in rec:
+        return rec["kp_mirror"][i][None]
+    return np.empty((0, 10, 3))
+
+
 def replay_recording(path: Path) -> dict[float, tuple[float | None, AngleResult]]:
     """{t (s, 1 decimal): (|error| deg or None when refused, the result)} of every frame
     with a rack, through ``solve_with_second_look`` (further looks included)."""
@@ -42,7 +52,7 @@ def replay_recording(path: Path) -> dict[float, tuple[float | None, AngleResult]
         if np.isnan(kp).all():
             continue
         frame = Frame(i, float(t), np.zeros((H, W, 1), np.uint8))
-        r, _ = solve_with_second_look(est, kp, frame, CachedLooks(rec["kp_looks"][i]), "r")
+        r, _ = solve_with_second_look(est, kp, frame, CachedLooks(further_looks(rec, i)), "r")
         error = abs(rack_angle_error_deg(r.angle_deg, float(rec["truth"][i]))) if r.ok else None
         out[round(float(t), 1)] = (error, r)
     return out

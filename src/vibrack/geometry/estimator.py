@@ -43,7 +43,7 @@ then not fused, and the state is as before).  ``SolverConfig`` holds every const
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -202,11 +202,7 @@ class SequenceEstimator:
         elif self._start_up:
             self._revised_ready = True
         if answer.angle_std_deg > c.max_angle_std_deg:
-            raise GeometryDegenerate(
-                "uncertain_angle",
-                f"theta only known to +/-{answer.angle_std_deg:.0f} deg (limit "
-                f"{c.max_angle_std_deg:.0f}): the camera's first frames, or a rack seen end-on",
-            )
+            raise _uncertain(answer.angle_std_deg, c)
         return answer
 
     def _kept_hypotheses(self, cands, solved, order) -> list[_State]:
@@ -233,11 +229,21 @@ class SequenceEstimator:
         frames = state.frames[-1:] if last_only else state.frames
         return WindowData(
             np.stack([fr.obs.xy for fr in frames]),
-            np.stack([np.where(fr.obs.visible, fr.obs.confidence, 0.0) for fr in frames]),
+            np.stack([self._confidences(fr.obs) for fr in frames]),
             self.mount_pts,
             self.cuboid_pts,
             np.array([fr.weight for fr in frames]),
         )
+
+    def _confidences(self, obs: RackObservation) -> np.ndarray:
+        """(10,) each point's weight in term (1): the detector's confidence, 0 where not
+        seen; a point taken as a guess (placed by the pose model, called hidden by the
+        visibility stage) weighs as if its scale were ``guessed_noise_px``."""
+        conf = np.where(obs.visible, obs.confidence, 0.0)
+        if obs.guessed is not None and obs.guessed.any():
+            guess = (self.noise_px / self.config.guessed_noise_px) ** 2
+            conf = np.where(obs.guessed & obs.visible, np.minimum(conf, guess), conf)
+        return conf
 
     def _view_weight(self, x: np.ndarray, earlier) -> float:
         """Term (1)'s weight of a frame whose pose x repeats ``k`` earlier frames' (theta
@@ -275,11 +281,12 @@ class SequenceEstimator:
         marginalised yet, so the prior is the initial one)."""
         try:
             hint = self.camera.focal_px if self.state is not None else None
-            free, _ = solve_single_frame(obs, self.dims, focal_hint_px=hint)
+            weighted = replace(obs, confidence=self._confidences(obs))
+            free, _ = solve_single_frame(weighted, self.dims, focal_hint_px=hint)
         except GeometryDegenerate:
-            if self.state is None:
-                raise
-            return []
+            # while the camera starts up every frame must be one it could start from:
+            # refused, the pipeline looks again with the points called hidden as guesses
+            raise
         out = []
         mount = free.R @ rot_z(-np.deg2rad(free.rack_angle_deg))
         for R_b0 in (mount, _MIRROR @ mount @ _MIRROR):
@@ -326,7 +333,7 @@ class SequenceEstimator:
         cam = Intrinsics(float(np.exp(s[0])), float(s[1]), float(s[2]))
         Rb = mount_rotation(state.R_b0, s)
         x_prev = state.frames[-1].x if state.frames else None
-        single = WindowData(obs.xy[None], np.where(obs.visible, obs.confidence, 0.0)[None],
+        single = WindowData(obs.xy[None], self._confidences(obs)[None],
                             self.mount_pts, self.cuboid_pts)  # fmt: skip
         local = LocalProblem(state, single, self.noise_px, c)
         good = 2.5  # noise sigmas: the kernel's inliers fitting within this are explained
@@ -464,9 +471,10 @@ class SequenceEstimator:
         """True while frames answered before the camera was known wait to be revised."""
         return bool(self._start_up)
 
-    def start_up_revisions(self) -> list[tuple[RackObservation, FrameAnswer]]:
+    def start_up_revisions(self) -> list[tuple[RackObservation, FrameAnswer | GeometryDegenerate]]:
         """Once the camera is known: the start-up frames still in the window answered
-        from it (their smoothed thetas), each once; else an empty list."""
+        from it (their smoothed thetas; ``uncertain_angle`` where still too uncertain),
+        each once; else an empty list."""
         if not (self._revised_ready and self._start_up and self.state is not None):
             return []
         state = self.state
@@ -478,20 +486,25 @@ class SequenceEstimator:
             if k is None:
                 continue
             std = float(np.rad2deg(np.sqrt(max(result.theta_var[k], 0.0))))
-            out.append(
-                (
-                    obs,
-                    self._frame_answer(
-                        state, state.frames[k].x, result.residual_px[k], result.weights[k], std
-                    ),
-                )
-            )
+            x, r, w = state.frames[k].x, result.residual_px[k], result.weights[k]
+            answer = self._frame_answer(state, x, r, w, std)
+            if std > self.config.max_angle_std_deg:
+                answer = _uncertain(std, self.config)
+            out.append((obs, answer))
         self._start_up = []
         return out
 
     def drop_start_up(self) -> None:
         """Let the start-up frames keep their first answers."""
         self._start_up = []
+
+
+def _uncertain(std_deg: float, config: SolverConfig) -> GeometryDegenerate:
+    return GeometryDegenerate(
+        "uncertain_angle",
+        f"theta only known to +/-{std_deg:.0f} deg (limit {config.max_angle_std_deg:.0f}): "
+        "the camera's first frames, or a rack seen end-on",
+    )
 
 
 def _distinct(a, b) -> bool:

@@ -39,6 +39,8 @@ class SolverConfig:
         keypoint_noise_weight: each keypoint's own scale is shrunk towards the pooled
             one with this many frames' weight (the mount's ends are found less well than
             the rack's junctions).
+        guessed_noise_px: the scale of a point taken as a guess (placed by the pose
+            model but called hidden by the visibility stage).
         outlier_scale: the Cauchy kernel's scale in units of the noise 1-sigma: a
             keypoint this many sigmas off counts half.
         view_error_correlation: the prior rho, the correlation of the detector's keypoint
@@ -81,6 +83,7 @@ class SolverConfig:
     noise_prior_weight: float = 20.0
     noise_floor_px: float = 0.3
     keypoint_noise_weight: float = 8.0
+    guessed_noise_px: float = 5.0
     outlier_scale: float = 3.0
     view_error_correlation: float = 0.2
     view_correlation_weight: float = 4.0

@@ -1,6 +1,6 @@
 """The rack-angle API: observations in, angle results out, one per observation.
 
-``AngleEstimator(method)`` holds one causal :class:`~vibrack.geometry.sequence.SequenceSolver`
+``AngleEstimator(method)`` holds one causal :class:`~vibrack.geometry.estimator.SequenceEstimator`
 per camera sequence (robust method), so a caller can feed frames as they arrive;
 :func:`estimate_angles` runs it over an iterable.  Failures are results with a
 reason, never exceptions.
@@ -9,7 +9,7 @@ Methods (a name -> implementation registry, so the pipeline and CLI share names)
 
 * ``robust`` (default): isolated frames by the joint single-frame fit
   (:mod:`~vibrack.geometry.robust_method`); frames with a ``sequence`` key by the
-  fused camera (:mod:`~vibrack.geometry.sequence`).
+  camera's sliding-window estimate (:mod:`~vibrack.geometry.estimator`).
 * ``paper``: Ren et al.'s recipe on each frame alone (:mod:`~vibrack.geometry.paper_method`).
 """
 
@@ -29,7 +29,7 @@ from vibrack.geometry.paper_method import solve_paper
 from vibrack.geometry.rack_pose import RackPoseFit
 from vibrack.geometry.result import AngleResult
 from vibrack.geometry.robust_method import fit_rack_vanishing_points, solve_single_frame
-from vibrack.geometry.sequence import SequenceSolver
+from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
 from vibrack.keypoints import RackObservation
 from vibrack.rack import DEFAULT_RACK, RackDimensions
 
@@ -47,6 +47,7 @@ class AngleEstimator:
         calibration: the camera's lens (``vibrack.calibration.CameraCalibration``): each
             observation's keypoints are undistorted to the pinhole image of its K before
             any geometry (both methods); None: taken as a pinhole camera.
+        config: the sequence estimator's model and limits (``SolverConfig``).
     """
 
     def __init__(
@@ -55,7 +56,7 @@ class AngleEstimator:
         dims: RackDimensions = DEFAULT_RACK,
         placement: CameraPlacement | None = None,
         calibration=None,
-        config=None,
+        config: SolverConfig | None = None,
     ):
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
@@ -63,23 +64,17 @@ class AngleEstimator:
         self.dims = dims
         self.placement = placement
         self.calibration = calibration
-        self.config = config
-        self._sequences: dict[tuple[str, tuple[int, int]], SequenceSolver] = {}
+        self.config = config or DEFAULT_SOLVER_CONFIG
+        self._sequences: dict[tuple[str, tuple[int, int]], SequenceEstimator] = {}
 
-    def solve(
-        self, obs: RackObservation, answer_clean_jumps: bool = False, further_look: bool = False
-    ) -> AngleResult:
-        """The angle of one observation (frames of a sequence must come in time order).
-
-        ``answer_clean_jumps``, ``further_look``: see ``SequenceSolver.step``; a refusal
-        ``answer_clean_jumps`` would undo has ``extra["clean_after_outliers"]``.
-        """
+    def solve(self, obs: RackObservation) -> AngleResult:
+        """The angle of one observation (frames of a sequence must come in time order)."""
         try:
             obs = self._undistorted(obs)
         except VibrackError as err:  # wrong_calibration: frames of another camera
             result = AngleResult.failed(err.reason, str(err), method=self.method)
         else:
-            result = self._solve_method(obs, answer_clean_jumps, further_look)
+            result = self._solve_method(obs)
         result.id, result.sequence, result.t = obs.id, obs.sequence, obs.t
         return result
 
@@ -91,22 +86,15 @@ class AngleEstimator:
         self.calibration.check_size(*obs.image_size)
         return replace(obs, xy=self.calibration.undistort_px(obs.xy))
 
-    def _solve_method(
-        self, obs: RackObservation, answer_clean_jumps: bool, further_look: bool
-    ) -> AngleResult:
+    def _solve_method(self, obs: RackObservation) -> AngleResult:
         if self.method == "paper":
             return solve_paper(obs)
         try:
-            return self._solve_robust(obs, answer_clean_jumps, further_look)
+            return self._solve_robust(obs)
         except GeometryDegenerate as err:
-            result = AngleResult.failed(err.reason, str(err), method="robust")
-            if getattr(err, "clean_after_outliers", False):
-                result.extra["clean_after_outliers"] = True
-            return result
+            return AngleResult.failed(err.reason, str(err), method="robust")
 
-    def _solve_robust(
-        self, obs: RackObservation, answer_clean_jumps: bool, further_look: bool = False
-    ) -> AngleResult:
+    def _solve_robust(self, obs: RackObservation) -> AngleResult:
         if obs.sequence is None:
             fit, vps = solve_single_frame(obs, self.dims)
             cam = Intrinsics(fit.focal_px, *_pp(obs))
@@ -115,31 +103,25 @@ class AngleEstimator:
         key = (obs.sequence, tuple(obs.image_size))
         solver = self._sequences.get(key)
         if solver is None:
-            if self.config is not None:
-                solver = SequenceEstimator(self.dims, self.placement, self.config)
-            else:
-                solver = SequenceSolver(self.dims, placement=self.placement)
+            solver = SequenceEstimator(self.dims, self.placement, self.config)
             self._sequences[key] = solver
-        if self.config is not None:
-            fit = solver.step(obs)
-        else:
-            fit = solver.step(obs, answer_clean_jumps, further_look)
+        fit = solver.step(obs)
         vps = fit_rack_vanishing_points(obs)
         return _result(fit, vps, solver.camera, fused_frames=solver.frames_fused)
 
     # ------------------------------------------------- a camera's start-up frames
-    def _solvers_of(self, sequence: str | None) -> list[SequenceSolver]:
+    def _solvers_of(self, sequence: str | None) -> list[SequenceEstimator]:
         return [s for (seq, _), s in self._sequences.items() if seq == sequence]
 
     def camera_known(self, sequence: str | None) -> bool:
-        """True once ``sequence``'s fused camera is known (``SequenceSolver.camera_known``:
-        from then on its gates tell a bad frame from a poor camera); False before its
-        first frame, and always for the paper's recipe and single frames."""
+        """True once ``sequence``'s camera is known (``SequenceEstimator.camera_known``);
+        False before its first frame, and always for the paper's recipe and single
+        frames."""
         return any(s.camera_known for s in self._solvers_of(sequence))
 
     def start_up_pending(self, sequence: str | None) -> bool:
         """True while frames of ``sequence`` answered before its camera was known wait
-        to be answered again (``geometry.start_up``; never for the paper's recipe)."""
+        to be answered again (never for the paper's recipe)."""
         return any(s.start_up_pending for s in self._solvers_of(sequence))
 
     def start_up_revisions(self, sequence: str | None) -> list[AngleResult]:
@@ -170,11 +152,12 @@ def estimate_angles(
     method: str = "robust",
     dims: RackDimensions = DEFAULT_RACK,
     calibration=None,
+    config: SolverConfig | None = None,
 ) -> Iterator[AngleResult]:
     """One result per item, in order; an item that is already an error (a line that
-    did not parse) comes out as a failed result with its reason; ``calibration``: see
-    :class:`AngleEstimator`."""
-    estimator = AngleEstimator(method, dims, calibration=calibration)
+    did not parse) comes out as a failed result with its reason; ``calibration``,
+    ``config``: see :class:`AngleEstimator`."""
+    estimator = AngleEstimator(method, dims, calibration=calibration, config=config)
     for item in observations:
         if isinstance(item, VibrackError):
             yield AngleResult.failed(item.reason, str(item), method=method)

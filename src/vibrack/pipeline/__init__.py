@@ -28,7 +28,6 @@ from vibrack.pipeline.angle_pipeline import (
 )
 from vibrack.pipeline.looks import (
     MIN_KEYPOINT_CONF,
-    MORE_LOOKS_REASONS,
     RECROP_SCALES,
     SECOND_LOOK_REASONS,
     DetectorKeypoints,
@@ -43,7 +42,6 @@ from vibrack.pipeline.sources import Frame
 __all__ = [
     "MAX_START_UP_HOLD_S",
     "MIN_KEYPOINT_CONF",
-    "MORE_LOOKS_REASONS",
     "RECROP_SCALES",
     "SECOND_LOOK_REASONS",
     "AnglePipeline",

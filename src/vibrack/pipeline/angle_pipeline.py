@@ -183,14 +183,14 @@ class StartUpHold:
     """Holds a camera's frames while its first answers may still be revised.
 
     A camera's frames answered before the fused camera was known are answered again
-    once it is (``vibrack.geometry.start_up``: 5-15 deg -> ~1 deg off on a camera that
-    starts with the rack half hidden).  ``push`` takes each frame's item (anything the
+    once it is (``vibrack.geometry.estimator``: from the window that then holds them),
+    and so are those refused only as ``uncertain_angle``.  ``push`` takes each frame's item (anything the
     caller keeps) and its result, in frame order, and returns the (item, result) pairs
     that are final: none while the estimator has start-up frames pending, then every
     held frame with its revised result (``extra["start_up"] = "revised"`` and
     ``"first_answer_deg"``).  Frames without an answer are held too, to keep the order.
-    The delay is the camera's start-up: ``sequence.OUTLIER_CHECK_AFTER`` fused frames
-    (2 s at 4 fps); at most ``max_hold_s`` (MAX_START_UP_HOLD_S), after which the first
+    The delay is the camera's start-up: ``SolverConfig.known_after_frames`` fused
+    frames; at most ``max_hold_s`` (MAX_START_UP_HOLD_S), after which the first
     answers stand; ``max_hold_s=None``: nothing is held (live answers, a terminal's).
     """
 
@@ -209,9 +209,13 @@ class StartUpHold:
         new = {(r.id, r.t): r for r in self.estimator.start_up_revisions(self.sequence)}
         for h in self.held:
             old = h[1]
-            r = new.get((old.id, old.t)) if old.ok else None
+            # an answer, or a refusal only because the camera was not yet known
+            revisable = old.ok or old.reason == "uncertain_angle"
+            r = new.get((old.id, old.t)) if revisable else None
             if r is not None:
                 r.extra = {**old.extra, **r.extra, "first_answer_deg": old.angle_deg}
+                if not old.ok:
+                    r.extra["first_refused"] = old.reason
                 h[1] = r
                 self.revised += 1
         if self.estimator.start_up_pending(self.sequence):

@@ -17,7 +17,6 @@ import numpy as np
 
 from vibrack.datasets.crops import CROP_SCALE
 from vibrack.geometry import AngleEstimator, AngleResult
-from vibrack.geometry.outliers import MAX_OUTLIERS
 from vibrack.keypoints import RackObservation
 from vibrack.pipeline.sources import Frame
 
@@ -153,14 +152,15 @@ def guessed_point_weights(kp: np.ndarray, min_conf: float = MIN_KEYPOINT_CONF) -
     return np.where(guess, GUESSED_POINT_WEIGHT, w)
 
 
-#: refusals a further look at the frame may undo: keypoints no rigid rack explains, or
-#: that jump (the pose model pulled cuboid points onto the wrong rods), or too few sure
-#: points of a rack that was found (a look through a crop closer to it may be surer: a
-#: camera's first frame is looked at whole); not a missing rack.  Measured in
-#: docs/experiments/solver-rules.md (Further looks).
-SECOND_LOOK_REASONS = frozenset({"inconsistent_keypoints", "implausible_jump", "missing_keypoints"})
-#: refusals that get the looks after the mirrored one (once the camera is known)
-MORE_LOOKS_REASONS = frozenset({"inconsistent_keypoints", "missing_keypoints"})
+#: refusals a further look at the frame may undo: keypoints no rigid rack explains (the
+#: pose model pulled cuboid points onto the wrong rods), or too few sure points of a
+#: rack that was found (a look through a crop closer to it may be surer: a camera's
+#: first frame is looked at whole); not a missing rack, nor an angle the camera cannot
+#: yet tell.  Measured in docs/experiments/solver-rules.md (Further looks).
+SECOND_LOOK_REASONS = frozenset({"inconsistent_keypoints", "missing_keypoints"})
+#: a frame still refused as ``inconsistent_keypoints`` with at most this many points
+#: called hidden is solved once more from every point, its hidden ones as guesses
+MAX_GUESSED_LAST_RESORT = 4
 
 
 def solve_with_second_look(
@@ -174,32 +174,25 @@ def solve_with_second_look(
     """Solve a frame's keypoints (10, 3); if the geometry refuses them for a reason in
     SECOND_LOOK_REASONS, solve ``keypoints_from``'s further looks at the frame in turn
     (``looks_again``, e.g. ``DetectorKeypoints``': mirrored, then other crops; or its one
-    ``second_look``) and answer from the first the geometry accepts; the first further
-    look only while the camera is not yet known (``AngleEstimator.camera_known``) or
-    for a refusal not in MORE_LOOKS_REASONS (a jump); none for the paper's recipe.
+    ``second_look``) and answer from the first the geometry accepts; only the first
+    further look while the camera is not yet known (``AngleEstimator.camera_known``);
+    none for the paper's recipe.
 
-    A refused frame leaves the fused solver's state as it was, so each look is solved at
-    the same camera.  Returns (result, the answering look's (kp, box, n, mode), else
-    None); when every look is refused too (or there is none) the first refusal is
-    returned, with ``second_look: "refused"`` in its record where a look was tried,
-    except a jump whose fit was clean once its far-off points were left out
-    (``clean_after_outliers``): that frame is then answered from its first look, the
-    jump taken as real (the last answer may have been the wrong one).
+    A frame refused for its keypoints leaves the estimator's state as it was, so each
+    look is solved at the same camera.  Returns (result, the answering look's (kp, box,
+    n, mode), else None); when every look is refused too (or there is none) the first
+    refusal is returned, with ``second_look: "refused"`` in its record where a look was
+    tried.
 
     Points below ``min_conf`` (with the visibility stage: called hidden) are left out,
     and taken back as guesses (``guessed_point_weights``) for the paper's recipe, for a
     camera's first frames refused as ``missing_keypoints``, and as a last resort for a
-    frame still refused as ``inconsistent_keypoints`` with at most MAX_OUTLIERS of them
+    frame still refused as ``inconsistent_keypoints`` with at most MAX_GUESSED_LAST_RESORT of them
     (its record then says ``guessed_points``).
     """
     H, W = frame.image.shape[:2]
 
-    def solve(
-        points: np.ndarray,
-        answer_clean_jumps: bool = False,
-        guesses: bool = False,
-        further_look: bool = False,
-    ) -> AngleResult:
+    def solve(points: np.ndarray, guesses: bool = False) -> AngleResult:
         sure = keypoint_weights(points, min_conf)
         weights = guessed_point_weights(points, min_conf) if guesses else sure
         obs = RackObservation(
@@ -211,47 +204,36 @@ def solve_with_second_look(
             t=frame.t_s,
             guessed=(weights > 0) & (sure == 0) if guesses else None,
         )
-        return estimator.solve(obs, answer_clean_jumps, further_look)
-
-    def first_look_answered(refused: AngleResult) -> AngleResult:
-        if not refused.extra.get("clean_after_outliers"):
-            return refused
-        answer = solve(kp, answer_clean_jumps=True)
-        answer.extra["jump_answered"] = refused.message  # what the gate said
-        if "second_look" in refused.extra:
-            answer.extra["second_look"] = refused.extra["second_look"]
-        return answer
+        return estimator.solve(obs)
 
     result = solve(kp, guesses=estimator.method != "robust")
     if result.reason == "missing_keypoints" and not estimator.camera_known(sequence):
         # a camera's first frames need the mount points and two vanishing-point groups;
         # with the points called hidden left out a rack half hidden at its home pose has
         # too few, so until the camera is known they are taken as guesses (the answers
-        # are revised once it is known, from the sure points: geometry.start_up)
+        # are revised once it is known: AngleEstimator.start_up_revisions)
         result = solve(kp, guesses=True)
     # the paper's recipe answers or fails on its first look, as the paper has it
     if result.ok or estimator.method != "robust" or result.reason not in SECOND_LOOK_REASONS:
         return result, None
     looked_at = False
     # Only the first further look (the mirrored one) is tried before the camera is known
-    # (the gates cannot tell a bad look from a poor camera) and for a jump (a rack hidden
-    # on both sides, whose guessed points another crop guesses again)
-    more = estimator.camera_known(sequence) and result.reason in MORE_LOOKS_REASONS
-    tries = None if more else 1
+    # (then a bad look cannot be told from a poor camera)
+    tries = None if estimator.camera_known(sequence) else 1
     for looked in islice(_looks_again(keypoints_from, frame), tries):
         if looked is None or looked[0] is None:
             continue
         looked_at = True
-        second = solve(looked[0], further_look=True)  # it must follow the motion
+        second = solve(looked[0])
         if second.ok:  # the first look the camera explains is the answer
             second.extra["second_look"] = "answered"
             return second, looked
     if looked_at:
         result.extra["second_look"] = "refused"
     guesses = called_hidden(kp, min_conf)
-    if result.reason == "inconsistent_keypoints" and 0 < guesses <= MAX_OUTLIERS:
+    if result.reason == "inconsistent_keypoints" and 0 < guesses <= MAX_GUESSED_LAST_RESORT:
         # The last resort: the seen points alone are refused, and few enough were called
-        # hidden for the outlier step to leave them all out again, so the frame is
+        # hidden for the outlier kernel to weigh them all down again, so the frame is
         # solved from every point.  Seen end-on the visibility stage calls the far
         # face's junctions hidden behind the near rods, and the seen rest cannot show
         # which of them the pose model pulled onto the wrong rod; with more called hidden
@@ -263,7 +245,7 @@ def solve_with_second_look(
             if "second_look" in result.extra:
                 guessed.extra["second_look"] = result.extra["second_look"]
             return guessed, None
-    return first_look_answered(result), None
+    return result, None
 
 
 def _looks_again(keypoints_from, frame: Frame) -> Iterator:
