@@ -5,10 +5,12 @@ flushed with its first answers, and the live path unchanged."""
 
 import numpy as np
 
-from vibrack.geometry.sequence import OUTLIER_CHECK_AFTER
+from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG
 from vibrack.geometry.synthetic import cab_sequence
 from vibrack.pipeline import AnglePipeline, run_pipeline
 from vibrack.pipeline.sources import Frame
+
+KNOWN_AFTER = DEFAULT_SOLVER_CONFIG.known_after_frames
 
 
 class Synthetic:
@@ -33,20 +35,20 @@ class Synthetic:
 
 
 def test_start_up_frames_come_out_once_revised_in_order_with_the_gaps_kept():
-    src = Synthetic(OUTLIER_CHECK_AFTER + 6, no_rack={2})
+    src = Synthetic(KNOWN_AFTER + 6, no_rack={2})
     pipe = AnglePipeline(src, sequence="cam")
     released = []
     for k, frame in enumerate(src.images()):
         out = pipe.feed(frame)
         # frame 2 has no rack, so the camera is known at the 9th frame (index 8)
-        if k < OUTLIER_CHECK_AFTER:
+        if k < KNOWN_AFTER:
             assert out == []
         released += out
     released += pipe.flush()
     assert [e.index for e in released] == list(range(len(src.frames)))
     assert released[2].result.reason == "no_rack"
     revised = [e for e in released if e.result.extra.get("start_up") == "revised"]
-    assert [e.index for e in revised] == [0, 1, *range(3, OUTLIER_CHECK_AFTER + 1)]
+    assert [e.index for e in revised] == [0, 1, *range(3, KNOWN_AFTER + 1)]
     assert all("first_answer_deg" in e.result.extra for e in revised)
     assert all(e.filtered_deg is not None for e in released if e.result.ok)
     assert pipe.hold.revised == len(revised)
@@ -63,7 +65,7 @@ def test_a_stream_that_ends_during_the_start_up_keeps_its_first_answers():
 def test_a_hold_longer_than_its_limit_lets_the_first_answers_stand():
     """Held frames spanning more than max_hold_s come out with their first answers; the
     frames after them are held again until the camera is known (latency stays bounded)."""
-    src = Synthetic(OUTLIER_CHECK_AFTER + 2)
+    src = Synthetic(KNOWN_AFTER + 2)
     pipe = AnglePipeline(src, sequence="cam")
     pipe.hold.max_hold_s = 1.0  # 2 fps: the fourth frame is 1.5 s after the first
     out = [pipe.feed(f) for f in src.images()]
@@ -76,7 +78,7 @@ def test_a_hold_longer_than_its_limit_lets_the_first_answers_stand():
 
 
 def test_the_live_path_answers_each_frame_at_once_as_before():
-    src = Synthetic(OUTLIER_CHECK_AFTER + 2)
+    src = Synthetic(KNOWN_AFTER + 2)
     live = AnglePipeline(src, sequence="cam")
     held = AnglePipeline(src, sequence="cam")
     final = [e for f in src.images() for e in held.feed(f)]

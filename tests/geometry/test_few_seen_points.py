@@ -1,6 +1,8 @@
-"""Frames with few seen points (the visibility stage leaves hidden ones out): answered
-from two cuboid points once the camera is known, never before; a doubtful fit of too few
-points to check is refused rather than answered, unless one point alone is off."""
+"""Frames with few seen points (the visibility stage leaves hidden ones out): a camera
+starts only from a frame that fixes it alone; once known, four points with two on the
+cuboid answer (eight residuals for three parameters, so one wrong point shows); a fit
+whose outlier kernel leaves fewer than four points is refused, one far-off point among
+five is left out."""
 
 from dataclasses import replace
 
@@ -21,31 +23,26 @@ def seen_only(obs, keep):
 def test_the_known_camera_needs_fewer_points_than_a_new_one():
     rng = np.random.default_rng(61)
     frames = cab_sequence(rng, 40, 0.5, sequence="c")
-    new = AngleEstimator().solve(seen_only(frames[0].obs, [0, 4, 7]))
-    assert new.reason == "missing_keypoints" and "at least 4 keypoints" in new.message
+    new = AngleEstimator().solve(seen_only(frames[0].obs, [0, 1, 2, 4, 7, 9]))
+    assert new.reason == "missing_keypoints" and "cuboid points" in new.message, new.message
     est = AngleEstimator()
     for fr in frames[:30]:
         assert est.solve(fr.obs).ok
-    three = est.solve(seen_only(frames[30].obs, [0, 4, 7]))  # one mount point, two cuboid
-    assert three.ok, three.message
-    assert abs(rack_angle_error_deg(three.angle_deg, frames[30].angle_deg)) < 2.0
-    for i, keep in ((31, [4, 7]), (32, [6, 9]), (33, [2, 3])):  # two on the cuboid
-        two = est.solve(seen_only(frames[i].obs, keep))
-        assert two.ok, (keep, two.message)
-        assert abs(rack_angle_error_deg(two.angle_deg, frames[i].angle_deg)) < 2.0, keep
-    # the mount points do not turn with theta: with one cuboid point nothing checks it
-    for i, keep in ((34, [0, 1]), (35, [0, 1, 7]), (36, [7])):
+    for i, keep in ((30, [0, 4, 7, 9]), (31, [0, 1, 4, 7]), (32, [2, 3, 6, 9])):
+        four = est.solve(seen_only(frames[i].obs, keep))
+        assert four.ok, (keep, four.message)
+        assert abs(rack_angle_error_deg(four.angle_deg, frames[i].angle_deg)) < 2.0, keep
+    # three points, or one on the cuboid (the mount points do not turn with theta)
+    for i, keep in ((33, [0, 4, 7]), (34, [0, 1, 7])):
         few = est.solve(seen_only(frames[i].obs, keep))
-        assert few.reason == "missing_keypoints" and "2 keypoints on the cuboid" in few.message, (
-            keep
-        )
+        assert few.reason == "missing_keypoints", (keep, few.message)
 
 
 def test_a_doubtful_fit_of_too_few_points_to_check_is_refused():
-    """Five seen points, two of them 18 px off (seed 3614's frame at 52.5 s, in
-    synthetic form): the outlier step cannot leave one out and keep four on the cuboid,
-    so the frame is refused; with all ten seen the same two points are left out and
-    the frame answered."""
+    """Five seen points, two of them 21 px off (a rack mostly hidden whose pose model
+    pulled two junctions onto the wrong rods): the outlier kernel leaves three, too few
+    to tell a wrong fit from a right one, so the frame is refused; with all ten seen the
+    same two points are weighed out and the frame answered."""
     rng = np.random.default_rng(62)
     frames = cab_sequence(rng, 40, 0.5, sequence="c")
     est = AngleEstimator()
@@ -55,8 +52,7 @@ def test_a_doubtful_fit_of_too_few_points_to_check_is_refused():
     xy = obs.xy.copy()
     xy[[3, 6]] += np.array([18.0, -12.0])
     few = est.solve(seen_only(replace(obs, xy=xy), [0, 1, 2, 3, 6]))
-    assert not few.ok and few.reason == "inconsistent_keypoints"
-    assert "too few points to tell which are off" in few.message
+    assert not few.ok and few.reason == "inconsistent_keypoints", few.message
     every = est.solve(replace(frames[31].obs, xy=frames[31].obs.xy + _offsets([3, 6])))
     assert every.ok and set(every.outlier_keypoints or []) == {4, 7}  # numbered from 1
     assert abs(rack_angle_error_deg(every.angle_deg, frames[31].angle_deg)) < 2.0
@@ -69,9 +65,9 @@ def _offsets(points):
 
 
 def test_one_point_off_among_few_is_left_out():
-    """Five seen points, one of them 18 px off: leaving each out in turn, only that one
-    leaves a clean fit, so the frame is answered without it; with four seen points none
-    can be left out (four must remain) and the same frame is refused."""
+    """Five seen points, one of them 21 px off: the kernel weighs it out and the frame
+    is answered from the other four; with four seen points three would remain, and the
+    same frame is refused."""
     rng = np.random.default_rng(63)
     frames = cab_sequence(rng, 40, 0.5, sequence="c")
     est = AngleEstimator()

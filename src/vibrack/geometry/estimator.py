@@ -36,7 +36,7 @@ the camera is also restarted from the new frame's single-frame fit and its mirro
 hypotheses' spread weighted by their posterior mass.  A frame is refused for one of
 two reasons: ``uncertain_angle`` when sigma_theta > ``max_angle_std_deg`` (the frame
 still informs the camera), or ``inconsistent_keypoints`` when fewer than
-``min_inlier_points`` keypoints carry an outlier weight above one half (the frame is
+``min_inlier_points`` keypoints carry an outlier weight of at least ``outlier_weight`` (the frame is
 then not fused, and the state is as before).  ``SolverConfig`` holds every constant.
 """
 
@@ -61,9 +61,6 @@ from vibrack.geometry.window_terms import N_SHARED, WindowData, mount_rotation
 from vibrack.keypoints import RackObservation
 from vibrack.rack import DEFAULT_RACK, RackDimensions, rot_z
 
-#: thetas (deg) tried for a new frame when neither the last answer nor its own
-#: vanishing points explain it
-BRACKET_DEG = (-60.0, 0.0, 60.0)
 #: the mirror of a pose: the cuboid's top face seen with its depth reversed
 _MIRROR = np.diag([1.0, 1.0, -1.0])
 
@@ -183,7 +180,7 @@ class SequenceEstimator:
         order = [int(k) for k in np.argsort([r.cost for r in solved])]
         best = order[0]
         result, (new_state, modes) = solved[best], cands[best]
-        inliers = int(np.sum(result.weights[-1] > 0.5))
+        inliers = int(np.sum(result.weights[-1] >= c.outlier_weight))
         if inliers < c.min_inlier_points:
             raise GeometryDegenerate(
                 "inconsistent_keypoints",
@@ -193,11 +190,12 @@ class SequenceEstimator:
         others = [(solved[k].cost, solved[k].x[-1, 0]) for k in order[1:]]
         kept = self._kept_hypotheses(cands, solved, order)
         answer_std = self._spread(result, others + modes[1:])
+        was_known = self.camera_known
         self._commit(new_state, result)
         if len(new_state.frames) == len(cands[best][0].frames):  # nothing marginalised
             self._hypotheses += kept
         answer = self._answer(new_state, result, answer_std)
-        if not self.camera_known:
+        if not was_known:
             self._start_up.append(obs)
         elif self._start_up:
             self._revised_ready = True
@@ -221,7 +219,7 @@ class SequenceEstimator:
                 break
             if np.exp(-(solved[k].cost - best.cost)) < c.min_hypothesis_mass:
                 break
-            if all(_distinct(solved[k], solved[j]) for j in kept):
+            if all(_distinct(solved[k], solved[j], c) for j in kept):
                 kept.append(k)
         return [cands[k][0] for k in kept[1:]]
 
@@ -310,7 +308,9 @@ class SequenceEstimator:
                 state.frames.append(_Frame(fr.obs, x, fr.dt_s, w))
             modes = self._modes(state, obs, dt, np.deg2rad(free.rack_angle_deg))
             x = modes[0][1].copy()
-            state.frames.append(_Frame(obs, x, dt, self._view_weight(x, [f.x for f in state.frames])))
+            state.frames.append(
+                _Frame(obs, x, dt, self._view_weight(x, [f.x for f in state.frames]))
+            )
             out.append((state, [(m[0], m[1][0]) for m in modes]))
         return out
 
@@ -336,7 +336,7 @@ class SequenceEstimator:
         single = WindowData(obs.xy[None], self._confidences(obs)[None],
                             self.mount_pts, self.cuboid_pts)  # fmt: skip
         local = LocalProblem(state, single, self.noise_px, c)
-        good = 2.5  # noise sigmas: the kernel's inliers fitting within this are explained
+        good = c.explained_sigmas
 
         def solve(x0):
             return local.solve(x0, x_prev, dt)
@@ -355,7 +355,7 @@ class SequenceEstimator:
             vp = self._vp_theta(obs, cam, Rb, x_prev)
             near = 0.0 if x_prev is None else x_prev[0]
             thetas = [] if vp is None else [vp]
-            thetas += [near + _wrap_pi(np.deg2rad(b) - near) for b in BRACKET_DEG]
+            thetas += [near + _wrap_pi(np.deg2rad(b) - near) for b in c.bracket_deg]
             modes += [solve(self._start_at(obs, cam, Rb, th)) for th in thetas]
         modes.sort(key=lambda m: m[1])
         distinct: list[tuple[float, np.ndarray]] = []
@@ -460,9 +460,17 @@ class SequenceEstimator:
         t = Rb @ np.array([state.s[6], x[1], x[2]])
         seen = residual_px[weights > 0] if np.any(weights > 0) else residual_px
         rms = float(np.sqrt(np.mean(seen**2))) if len(seen) else 0.0
-        outliers = tuple(int(j) for j in np.flatnonzero((weights > 0) & (weights < 0.5)))
+        outliers = tuple(
+            int(j) for j in np.flatnonzero((weights > 0) & (weights < self.config.outlier_weight))
+        )
         return FrameAnswer(
-            float(np.rad2deg(x[0])), std_deg, Rb @ rot_z(x[0]), t, rms, outliers, self.noise_px.copy()
+            float(np.rad2deg(x[0])),
+            std_deg,
+            Rb @ rot_z(x[0]),
+            t,
+            rms,
+            outliers,
+            self.noise_px.copy(),
         )
 
     # ----------------------------------------------------- start-up revisions
@@ -507,13 +515,14 @@ def _uncertain(std_deg: float, config: SolverConfig) -> GeometryDegenerate:
     )
 
 
-def _distinct(a, b) -> bool:
-    """Two window solutions that differ in the newest theta (> 2 deg), the arm-plane
-    offset (> 0.2 m) or the focal length (> 5 %)."""
+def _distinct(a, b, config: SolverConfig) -> bool:
+    """Two window solutions that differ in the newest theta, the arm-plane offset or
+    the focal length by more than ``config.distinct_hypotheses``."""
+    theta_deg, offset_m, log_focal = config.distinct_hypotheses
     return (
-        abs(_wrap_pi(a.x[-1, 0] - b.x[-1, 0])) > np.deg2rad(2.0)
-        or abs(a.s[6] - b.s[6]) > 0.2
-        or abs(a.s[0] - b.s[0]) > 0.05
+        abs(_wrap_pi(a.x[-1, 0] - b.x[-1, 0])) > np.deg2rad(theta_deg)
+        or abs(a.s[6] - b.s[6]) > offset_m
+        or abs(a.s[0] - b.s[0]) > log_focal
     )
 
 

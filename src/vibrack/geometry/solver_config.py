@@ -26,7 +26,8 @@ class SolverConfig:
         start_up_hypotheses: cameras kept side by side until the window first
             marginalises (the best answers; the others widen its sigma) ...
         min_hypothesis_mass: ... while their posterior mass relative to the best,
-            exp(-(F - F_best)), is above this.
+            exp(-(F - F_best)), is above this, and they differ from those kept by more
+            than ``distinct_hypotheses`` (theta deg, arm-plane offset m, log f).
         camera_drift_sigma: per-frame 1-sigma random walk of (log f, cx/width, cy/width,
             mount rotation rad, arm-plane offset m) added when a frame is marginalised,
             so an early, poorly linearised camera is forgotten.
@@ -43,6 +44,8 @@ class SolverConfig:
             model but called hidden by the visibility stage).
         outlier_scale: the Cauchy kernel's scale in units of the noise 1-sigma: a
             keypoint this many sigmas off counts half.
+        outlier_weight: a keypoint the kernel weighs below this (three kernel scales
+            off at 0.1) is an outlier: reported, and no evidence for its frame.
         view_error_correlation: the prior rho, the correlation of the detector's keypoint
             errors between frames of one view (estimated per camera from consecutive
             frames' residuals, this worth ``view_correlation_weight`` pairs); a frame
@@ -67,10 +70,14 @@ class SolverConfig:
     Refusal (one rule, two reasons):
         max_angle_std_deg: a frame whose posterior 1-sigma of theta exceeds this is
             refused as ``uncertain_angle`` (its keypoints still inform the camera);
-        min_inlier_points: a frame with fewer keypoints weighted above one half by the
-            outlier kernel is refused as ``inconsistent_keypoints`` and not fused.
+        min_inlier_points: a frame with fewer keypoints that are not outliers is
+            refused as ``inconsistent_keypoints`` and not fused (four points give eight
+            residuals for its three parameters, so one wrong point shows).
         known_after_frames: frames after which the camera counts as known (start-up
             answers are then revised).
+        explained_sigmas: a new frame whose inliers fit within this RMS (noise sigmas)
+            from the last answer or its own vanishing points is explained; else it is
+            also started from ``bracket_deg`` (thetas, deg).
         iterations: Levenberg-Marquardt iterations per frame.
     """
 
@@ -78,6 +85,7 @@ class SolverConfig:
     start_up_frames: int = 6
     start_up_hypotheses: int = 3
     min_hypothesis_mass: float = 1e-3
+    distinct_hypotheses: tuple[float, float, float] = (2.0, 0.2, 0.05)
     camera_drift_sigma: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
     noise_prior_px: float = 1.5
     noise_prior_weight: float = 20.0
@@ -85,6 +93,7 @@ class SolverConfig:
     keypoint_noise_weight: float = 8.0
     guessed_noise_px: float = 5.0
     outlier_scale: float = 3.0
+    outlier_weight: float = 0.1
     view_error_correlation: float = 0.2
     view_correlation_weight: float = 4.0
     view_theta_deg: float = 1.0
@@ -99,9 +108,11 @@ class SolverConfig:
     turn_rate_deg_s: float = 2.0
     mount_rate_m_s: float = 0.1
     default_dt_s: float = 0.5
-    max_angle_std_deg: float = 15.0
+    max_angle_std_deg: float = 10.0
     min_inlier_points: int = 4
     known_after_frames: int = 8
+    explained_sigmas: float = 2.5
+    bracket_deg: tuple[float, ...] = (-60.0, 0.0, 60.0)
     iterations: int = 6
 
     def __post_init__(self):
@@ -111,8 +122,12 @@ class SolverConfig:
             for x in values:
                 if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
                     raise ValueError(f"solver config {f.name}={v!r}: give a finite number")
+                if f.name in _SIGNED:
+                    continue
                 if x < 0 or (x == 0 and f.name not in _MAY_BE_ZERO):
                     raise ValueError(f"solver config {f.name}={v!r}: give a positive number")
+        if not 0 < self.outlier_weight < 1:
+            raise ValueError(f"solver config outlier_weight={self.outlier_weight}: give 0 < w < 1")
         if len(self.camera_drift_sigma) != 5:
             raise ValueError(
                 "solver config camera_drift_sigma: give 5 numbers "
@@ -140,13 +155,16 @@ class SolverConfig:
             raise ValueError(
                 f"unknown solver config key {unknown[0]!r}: known keys are {', '.join(sorted(known))}"
             )
-        if isinstance(values.get("camera_drift_sigma"), list):
-            values["camera_drift_sigma"] = tuple(values["camera_drift_sigma"])
+        for key in ("camera_drift_sigma", "distinct_hypotheses", "bracket_deg"):
+            if isinstance(values.get(key), list):
+                values[key] = tuple(values[key])
         return cls(**values)
 
 
 _MAY_BE_ZERO = frozenset(
     {"camera_drift_sigma", "start_up_frames", "noise_floor_px", "view_error_correlation"}
 )
+#: fields whose numbers may be negative (angles)
+_SIGNED = frozenset({"bracket_deg"})
 
 DEFAULT_SOLVER_CONFIG = SolverConfig()

@@ -230,7 +230,9 @@ class LocalProblem:
     posterior given the rest of the window).  Constants are computed once, so the
     several starts of a new frame cost little (~0.05 ms an iteration)."""
 
-    def __init__(self, state, data: WindowData, sigma_px: float, config: SolverConfig, frame_weight=1.0):
+    def __init__(
+        self, state, data: WindowData, sigma_px: float, config: SolverConfig, frame_weight=1.0
+    ):
         self.frame_weight = float(frame_weight)
         s = state.s
         self.Rb = mount_rotation(state.R_b0, s)

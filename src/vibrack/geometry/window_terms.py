@@ -174,6 +174,4 @@ def normal_equations(data: WindowData, R_b0, s, x, sigma_px: float, k: float) ->
     g_l = np.einsum("bnik,bni->bk", Jl2, r_px)
     per_frame = np.sum(rho * seen, axis=1) + BEHIND_COST * np.sum((data.conf > 0) & ~front, axis=1)
     cost = 0.5 * float(per_frame @ data.weights())
-    return NormalEquations(
-        H_ss, H_sl, H_ll, g_s, g_l, cost, w, r_px * seen[..., None]
-    )
+    return NormalEquations(H_ss, H_sl, H_ll, g_s, g_l, cost, w, r_px * seen[..., None])
