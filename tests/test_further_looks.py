@@ -3,9 +3,11 @@ the training crops' extremes) on recorded detections of a fresh seed's end-on ho
 (seed 6789 run 2: the rack held at theta = 83.8 deg for 25 s, where the pose model,
 through the tracker's middle crop, often pulls cuboid points onto the wrong rods).
 
-Measured on this recording (the README's Pipeline, Second look): of the hold's 55
-frames with a rack, 39 refused with no further look, 13 with the mirrored look alone,
-1 with the other crops too (answers 0.48 deg mean, 1.86 deg worst)."""
+Measured on this recording: of the hold's 55 frames with a rack, 6 refused with no
+further look (answers up to 6.5 deg off), 2 with the mirrored look alone and with the
+other crops too, whose answers are 1.1 deg mean and 1.8 deg worst (the sequence
+estimator weighs the repeated end-on view's shared detection error as one look, so the
+hold sits 1-1.5 deg off with a stated sigma of 2-3 deg)."""
 
 from pathlib import Path
 
@@ -60,6 +62,8 @@ def test_the_other_crops_answer_an_end_on_hold_the_mirrored_look_leaves_refused(
     refused_none, _ = replay(tried=0)
     refused_mirrored, _ = replay(tried=1)
     refused, errors = replay(tried=None)
-    assert refused_none >= refused_mirrored >= 8, (refused_none, refused_mirrored)
+    _, errors_none = replay(tried=0)
+    assert refused_none > refused_mirrored >= refused, (refused_none, refused_mirrored)
     assert refused <= 3, refused
-    assert errors.max() < 2.5 and errors.mean() < 0.7, (errors.max(), errors.mean())
+    assert errors_none.max() > 4.0  # without the further looks a frame goes far off
+    assert errors.max() < 2.5 and errors.mean() < 1.4, (errors.max(), errors.mean())

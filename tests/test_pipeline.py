@@ -102,8 +102,10 @@ def sim_sequence():
 
 def _pipeline_with_known_camera(frames):
     pipe = AnglePipeline(_Looks(), sequence="sim")
-    for f in frames[:12]:  # the fused solver knows the camera after 8 frames
-        assert pipe.process(f).result.ok
+    for f in frames[:12]:  # the camera is known after 8 frames; the first may be unsure
+        r = pipe.process(f).result
+        assert r.ok or (f.index < 2 and r.reason == "uncertain_angle"), r.message
+    assert pipe.estimator.camera_known("sim")
     return pipe
 
 
@@ -181,43 +183,48 @@ def test_further_looks_are_tried_in_order_until_one_is_answered(sim_sequence):
 
 
 def test_before_the_camera_is_known_only_the_mirrored_look_is_tried(sim_sequence):
-    """A camera's first frames: the gates cannot yet tell a bad look from a poor camera
-    (a crop's look at a mostly hidden rack was answered 17.7 deg off so, seed 4680)."""
-    pipe = AnglePipeline(_ManyLooks(), sequence="sim")
-    assert not pipe.estimator.camera_known("sim")
-    e = pipe.process(sim_sequence[0])
-    assert pipe.keypoints_from.taken == ["crop+mirrored"]
-    assert not e.result.ok and e.to_record()["second_look"] == "refused"
+    """A camera's first frames: a bad look cannot yet be told from a poor camera (a
+    crop's look at a mostly hidden rack was answered 17.7 deg off so), so a refused
+    first look gets the mirrored look alone."""
+    looks = _ManyLooks()
+    kp = oracle_keypoints(sim_sequence[0])[0]
+    est = _Refusing("inconsistent_keypoints", known=False)
+    r, looked = solve_with_second_look(est, kp, sim_sequence[0], looks, "sim")
+    assert looks.taken == ["crop+mirrored"] and looked is None
+    assert not r.ok and r.extra["second_look"] == "refused"
 
 
 class _Refusing:
-    """An estimator whose camera is known and which refuses every look with ``reason``."""
+    """An estimator that refuses every look with ``reason`` (its camera known or not)."""
 
     method = "robust"
 
-    def __init__(self, reason: str):
-        self.reason = reason
+    def __init__(self, reason: str, known: bool = True):
+        self.reason, self.known = reason, known
 
     def camera_known(self, _sequence) -> bool:
-        return True
+        return self.known
 
-    def solve(self, obs, answer_clean_jumps=False, further_look=False):
+    def solve(self, obs):
         return AngleResult.failed(self.reason, "refused for the test", method="robust")
 
 
 @pytest.mark.parametrize(
     ("reason", "looks_taken"),
-    [("inconsistent_keypoints", 4), ("missing_keypoints", 4), ("implausible_jump", 1)],
+    [("inconsistent_keypoints", 4), ("missing_keypoints", 4), ("uncertain_angle", 0)],
 )
-def test_a_jump_gets_the_mirrored_look_only(sim_sequence, reason, looks_taken):
-    """A jump is a rack hidden on both sides with its points guessed: another crop
-    guesses again (answered 10.6 deg off so, seed 7913), so only the mirror is tried."""
+def test_a_refusal_gets_further_looks_only_where_a_look_can_undo_it(
+    sim_sequence, reason, looks_taken
+):
+    """Keypoints no rigid rack explains, or too few of them, get every further look; an
+    angle the camera cannot yet tell (``uncertain_angle``) gets none: another look at
+    the same frame does not make the camera surer."""
     looks = _ManyLooks()
     kp = oracle_keypoints(sim_sequence[0])[0]
     r, looked = solve_with_second_look(_Refusing(reason), kp, sim_sequence[0], looks, "sim")
     assert not r.ok and r.reason == reason and looked is None
     assert len(looks.taken) == looks_taken
-    assert r.extra["second_look"] == "refused"
+    assert ("second_look" in r.extra) == (looks_taken > 0)
 
 
 def test_the_paper_recipe_answers_or_fails_on_its_first_look(sim_sequence):

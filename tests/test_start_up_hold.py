@@ -59,7 +59,9 @@ def test_a_stream_that_ends_during_the_start_up_keeps_its_first_answers():
     pipe = AnglePipeline(src, sequence="cam")
     out = list(run_pipeline(src.images(), pipe))
     assert [e.index for e in out] == [0, 1, 2, 3]
-    assert all(e.result.ok and "start_up" not in e.result.extra for e in out)
+    # answered, or refused as too uncertain while the camera starts: none revised
+    assert all(e.result.ok or e.result.reason == "uncertain_angle" for e in out)
+    assert all("start_up" not in e.result.extra for e in out)
 
 
 def test_a_hold_longer_than_its_limit_lets_the_first_answers_stand():
@@ -84,6 +86,7 @@ def test_the_live_path_answers_each_frame_at_once_as_before():
     final = [e for f in src.images() for e in held.feed(f)]
     for f, e_final in zip(src.images(), final, strict=True):
         e = live.process(f)
-        assert e.index == f.index and e.result.ok and "start_up" not in e.result.extra
+        assert e.index == f.index and "start_up" not in e.result.extra
+        assert e.result.ok or (f.index < 3 and e.result.reason == "uncertain_angle")
         if e_final.result.extra.get("start_up"):
             assert e_final.result.extra["first_answer_deg"] == e.result.angle_deg

@@ -13,6 +13,15 @@ from vibrack.geometry import AngleEstimator
 from vibrack.geometry.synthetic import cab_sequence
 
 
+def warm_up(est, frames) -> None:
+    """Feed a camera's first frames: each answered, or refused only as too uncertain
+    while the camera starts; the camera is then known."""
+    for fr in frames:
+        r = est.solve(fr.obs)
+        assert r.ok or r.reason == "uncertain_angle", r.message
+    assert est.camera_known("c")
+
+
 def seen_only(obs, keep):
     """The observation with only the points ``keep`` (indices) seen."""
     conf = np.zeros(10)
@@ -26,8 +35,7 @@ def test_the_known_camera_needs_fewer_points_than_a_new_one():
     new = AngleEstimator().solve(seen_only(frames[0].obs, [0, 1, 2, 4, 7, 9]))
     assert new.reason == "missing_keypoints" and "cuboid points" in new.message, new.message
     est = AngleEstimator()
-    for fr in frames[:30]:
-        assert est.solve(fr.obs).ok
+    warm_up(est, frames[:30])
     for i, keep in ((30, [0, 4, 7, 9]), (31, [0, 1, 4, 7]), (32, [2, 3, 6, 9])):
         four = est.solve(seen_only(frames[i].obs, keep))
         assert four.ok, (keep, four.message)
@@ -46,8 +54,7 @@ def test_a_doubtful_fit_of_too_few_points_to_check_is_refused():
     rng = np.random.default_rng(62)
     frames = cab_sequence(rng, 40, 0.5, sequence="c")
     est = AngleEstimator()
-    for fr in frames[:30]:
-        assert est.solve(fr.obs).ok
+    warm_up(est, frames[:30])
     obs = frames[30].obs
     xy = obs.xy.copy()
     xy[[3, 6]] += np.array([18.0, -12.0])
@@ -71,8 +78,7 @@ def test_one_point_off_among_few_is_left_out():
     rng = np.random.default_rng(63)
     frames = cab_sequence(rng, 40, 0.5, sequence="c")
     est = AngleEstimator()
-    for fr in frames[:30]:
-        assert est.solve(fr.obs).ok
+    warm_up(est, frames[:30])
     for i, keep, answered in ((30, [0, 1, 2, 3, 6], True), (31, [0, 2, 3, 6], False)):
         obs = frames[i].obs
         xy = obs.xy.copy()

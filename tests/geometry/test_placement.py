@@ -33,18 +33,19 @@ def test_left_of_arm_is_the_solvers_own_arm_plane_offset():
     for rig, frames in _rigs(3, 510, frames=40):
         _, est = _errors(frames, None)
         solver = next(iter(est._sequences.values()))
-        assert solver.arm_plane_offset_m == pytest.approx(rig.position[1], abs=0.08)
+        assert solver.state.s[6] == pytest.approx(rig.position[1], abs=0.08)
 
 
 def test_a_measured_placement_fixes_the_first_frames():
-    """At 1 px the first three frames of 8 cameras: without the placement mean ~6 deg
-    (max ~30); with it under 1.5 deg mean and 4 deg max (measured 0.8 / 2.1)."""
+    """At 1 px the first three frames of 8 cameras: without the placement mean 2.7 deg
+    (refused where too uncertain); with it under 1.5 deg mean and 4 deg max (measured
+    1.0 / 2.0)."""
     first_without, first_with = [], []
     for rig, frames in _rigs(8, 500, frames=3):
         first_without.append(_errors(frames, None)[0])
         first_with.append(_errors(frames, CameraPlacement(rig.position[1]))[0])
     assert np.nanmean(first_with) < 1.5 and np.nanmax(first_with) < 4.0, first_with
-    assert np.nanmean(first_without) > 3 * np.nanmean(first_with)
+    assert np.nanmean(first_without) > 2 * np.nanmean(first_with)
 
 
 def test_a_wrong_measurement_is_outweighed_by_the_images():

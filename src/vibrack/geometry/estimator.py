@@ -189,7 +189,7 @@ class SequenceEstimator:
             )
         others = [(solved[k].cost, solved[k].x[-1, 0]) for k in order[1:]]
         kept = self._kept_hypotheses(cands, solved, order)
-        answer_std = self._spread(result, others + modes[1:])
+        answer_std = self._spread(result, others + modes[1:]) * self._misfit(result)
         was_known = self.camera_known
         self._commit(new_state, result)
         if len(new_state.frames) == len(cands[best][0].frames):  # nothing marginalised
@@ -197,7 +197,7 @@ class SequenceEstimator:
         answer = self._answer(new_state, result, answer_std)
         if not was_known:
             self._start_up.append(obs)
-        elif self._start_up:
+        if self.camera_known and self._start_up:
             self._revised_ready = True
         if answer.angle_std_deg > c.max_angle_std_deg:
             raise _uncertain(answer.angle_std_deg, c)
@@ -271,6 +271,19 @@ class SequenceEstimator:
             d = _wrap_pi(theta - result.x[-1, 0])
             var += p * d * d
         return float(np.rad2deg(np.sqrt(max(var, 0.0))))
+
+    def _misfit(self, result) -> float:
+        """The newest frame's Birge ratio, max(1, sqrt(chi^2 / (2n - 3))) over its kept
+        points (whitened by term (1)'s sigmas): a frame its noise model does not explain
+        (a pose model that pulled junctions onto the wrong rods fits no rigid rack well)
+        has its sigma widened by it, never narrowed."""
+        w, r = result.weights[-1], result.residual_px[-1]
+        kept = w >= self.config.outlier_weight
+        n = int(kept.sum())
+        if n < 2:
+            return 1.0
+        chi2 = float(np.sum((r[kept] / self.noise_px[kept]) ** 2))
+        return max(1.0, float(np.sqrt(chi2 / max(2 * n - 3, 1))))
 
     # ------------------------------------------------------------ hypotheses
     def _restarts(self, obs: RackObservation, dt: float) -> list[tuple[_State, list]]:

@@ -1,0 +1,140 @@
+"""The sequence estimator (``vibrack.geometry.estimator``): its stated sigma against its
+errors on generated sequences, each prior's effect on its own, the outlier model, and
+a refused frame leaving the state as it was.  Seeds 73 000+ are fixed test data (the
+benchmark's are 71 000+, the ones the defaults were chosen on 72 000+)."""
+
+import contextlib
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from vibrack.angles import rack_angle_error_deg
+from vibrack.errors import GeometryDegenerate
+from vibrack.geometry import AngleEstimator
+from vibrack.geometry.estimator import SequenceEstimator
+from vibrack.geometry.sequences import SequenceSpec, generic_sequence
+from vibrack.geometry.solver_config import SolverConfig
+from vibrack.geometry.synthetic import cab_sequence
+
+
+def _z_scores(noise_px: float, sequences: int = 4, frames: int = 80) -> np.ndarray:
+    """|error| / stated sigma of every answer on generated sequences (2 % outliers)."""
+    z = []
+    spec = SequenceSpec(noise_px=noise_px, outlier_rate=0.02)
+    for k in range(sequences):
+        _, seq = generic_sequence(np.random.default_rng(73_000 + k), frames, spec, sequence="c")
+        est = AngleEstimator()
+        for fr in seq:
+            r = est.solve(fr.obs)
+            if r.ok:
+                z.append(abs(rack_angle_error_deg(r.angle_deg, fr.angle_deg)) / r.angle_std_deg)
+    return np.array(z)
+
+
+@pytest.mark.parametrize("noise_px", [1.0, 3.0])
+def test_the_stated_sigma_covers_the_errors(noise_px):
+    """Coverage of the 1, 2 and 3 sigma intervals (a Gaussian's: 68 / 95 / 99.7 %).
+    Measured: 72 / 97 / 100 % at 1 px, 44 / 86 / 97 % at 3 px (a hold's frames share
+    one camera error, so a few holds decide the lower figures)."""
+    z = _z_scores(noise_px)
+    assert len(z) > 280
+    assert np.mean(z <= 1) > 0.35 and np.mean(z <= 2) > 0.8
+    assert np.mean(z <= 3) > 0.95
+
+
+def _cab(seed: int, frames: int, noise_px: float):
+    return cab_sequence(np.random.default_rng(seed), frames, noise_px, sequence="c")
+
+
+def test_the_principal_point_prior_holds_the_first_frames_camera():
+    """One frame cannot fix the principal point: a tight prior keeps it at the centre, a
+    loose one lets it wander with the noise."""
+    fr = _cab(81, 1, 1.0)[0]
+    W, H = fr.obs.image_size
+    off = {}
+    for sigma in (1e-4, 0.2):
+        est = SequenceEstimator(config=SolverConfig(principal_point_sigma=sigma))
+        with contextlib.suppress(GeometryDegenerate):  # an uncertain answer still fuses
+            est.step(fr.obs)
+        off[sigma] = float(np.hypot(est.camera.cx - (W / 2 - 0.5), est.camera.cy - (H / 2 - 0.5)))
+    assert off[1e-4] < 0.1 < off[0.2], off
+
+
+def test_the_focal_prior_pulls_a_first_frame_towards_its_field_of_view():
+    """With a tight prior on log f the first frame's focal length is the prior's field of
+    view; with the default loose one it follows the frame."""
+    fr = _cab(82, 1, 1.0)[0]
+    H = fr.obs.image_size[1]
+    wide = (H / 2) / np.tan(np.deg2rad(100.0) / 2)
+    tight = SequenceEstimator(config=SolverConfig(fovy_prior_deg=100.0, log_focal_sigma=1e-3))
+    loose = SequenceEstimator(config=SolverConfig(fovy_prior_deg=100.0))
+    for est in (tight, loose):
+        with contextlib.suppress(GeometryDegenerate):
+            est.step(fr.obs)
+    assert tight.camera.focal_px == pytest.approx(wide, rel=0.01)
+    assert loose.camera.focal_px == pytest.approx(fr.camera.focal_px, rel=0.1)
+
+
+def test_the_motion_prior_steadies_a_held_rack():
+    """A held rack at 2 px: with the motion prior the answers of its holds move less from
+    frame to frame than with it made so loose that each frame stands alone (measured
+    0.61 against 1.21 deg)."""
+    frames = _cab(84, 60, 2.0)
+    spread = {}
+    for rate in (2.0, 1e4):
+        est = AngleEstimator(config=SolverConfig(turn_rate_deg_s=rate))
+        held = []
+        for i, fr in enumerate(frames):
+            r = est.solve(fr.obs)
+            if r.ok and i >= 20 and fr.angle_deg == frames[i - 1].angle_deg:
+                held.append(rack_angle_error_deg(r.angle_deg, fr.angle_deg))
+        spread[rate] = float(np.std(np.diff(held)))
+    assert spread[2.0] < 0.75 * spread[1e4], spread
+
+
+def test_a_repeated_view_weighs_less_as_its_errors_correlate():
+    """The same frame shown again and again: with correlated detector errors each repeat
+    adds less (its weight falls to the floor); with independent errors every repeat
+    counts in full."""
+    frames = _cab(84, 12, 0.5)
+    weights = {}
+    for rho, w0 in ((0.9, 1e6), (0.0, 1e6)):
+        est = SequenceEstimator(
+            config=SolverConfig(view_error_correlation=rho, view_correlation_weight=w0)
+        )
+        for fr in frames[:10]:
+            est.step(fr.obs)
+        for k in range(6):
+            est.step(replace(frames[10].obs, t=frames[10].obs.t + 0.5 * (k + 1)))
+        weights[rho] = [fr.weight for fr in est.state.frames[-6:]]
+    assert weights[0.0] == pytest.approx([1.0] * 6, abs=1e-4)
+    assert weights[0.9][0] < 0.2 and weights[0.9][-1] <= weights[0.9][0]
+
+
+def test_a_gross_outlier_is_weighed_out_and_reported():
+    """One keypoint 40 px off in a known camera's frame: answered as if it were not
+    there, the point named (numbered from 1)."""
+    frames = _cab(85, 31, 0.5)
+    est = AngleEstimator()
+    for fr in frames[:30]:
+        est.solve(fr.obs)
+    xy = frames[30].obs.xy.copy()
+    xy[5] += [40.0, -10.0]
+    r = est.solve(replace(frames[30].obs, xy=xy))
+    assert r.ok and r.outlier_keypoints == [6], r
+    assert abs(rack_angle_error_deg(r.angle_deg, frames[30].angle_deg)) < 1.0
+
+
+def test_a_refused_frame_leaves_the_state_as_it_was():
+    """A frame no rigid rack explains is refused and not fused: the next frame's answer
+    is the one it gets without the bad frame in between."""
+    frames = _cab(86, 32, 0.5)
+    a, b = AngleEstimator(), AngleEstimator()
+    for fr in frames[:30]:
+        a.solve(fr.obs)
+        b.solve(fr.obs)
+    rng = np.random.default_rng(0)
+    bad = replace(frames[30].obs, xy=frames[30].obs.xy + rng.normal(0, 60, (10, 2)))
+    assert a.solve(bad).reason == "inconsistent_keypoints"
+    assert a.solve(frames[31].obs).angle_deg == pytest.approx(b.solve(frames[31].obs).angle_deg)
