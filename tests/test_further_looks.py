@@ -1,6 +1,6 @@
 """Further looks at a refused frame (``DetectorKeypoints.looks_again``: mirrored, then
 the training crops' extremes) on recorded detections of a fresh seed's end-on hold
-(seed 6789 run 2: the rack held at theta = 83.8 deg for 25 s, where the pose model,
+(a fresh seed's run: the rack held at theta = 83.8 deg for 25 s, where the pose model,
 through the tracker's middle crop, often pulls cuboid points onto the wrong rods).
 
 Measured on this recording: of the hold's 55 frames with a rack, 6 refused with no
@@ -18,7 +18,7 @@ from vibrack.geometry import AngleEstimator
 from vibrack.pipeline import solve_with_second_look
 from vibrack.pipeline.sources import Frame
 
-RECORDING = Path(__file__).parent / "data" / "seed6789_run2_end_on.npz"
+RECORDING = Path(__file__).parent / "data" / "end_on_hold_further_looks.npz"
 HOLD_S = (10.0, 37.5)  # the end-on hold, from the simulator's phases
 
 
@@ -40,7 +40,8 @@ def replay(tried: int | None):
     from vibrack.sim.scenario import load_scenario
 
     rec = np.load(RECORDING)
-    est = AngleEstimator(placement=installed_camera_placement(load_scenario(None, seed=6789)))
+    seed = int(rec["seed"])
+    est = AngleEstimator(placement=installed_camera_placement(load_scenario(None, seed=seed)))
     W, H = (int(v) for v in rec["size"])
     image = np.zeros((H, W, 1), np.uint8)  # the solver reads the frame's size only
     refused, errors = 0, []

@@ -207,7 +207,7 @@ def solve_window(state, data: WindowData, sigma_px: float, config: SolverConfig,
             c_new = _total_cost(state, data, s_new, x_new, dts, sigma_px, config)
             if c_new < cost:
                 s, x, lam, moved = s_new, x_new, max(lam / 5, 1e-7), True
-                small = cost - c_new < 1e-6 * max(cost, 1.0)
+                small = cost - c_new < 1e-3  # nats: a thousandth of a unit of evidence
                 cost = c_new
                 break
             lam *= 5
@@ -227,74 +227,77 @@ def solve_window(state, data: WindowData, sigma_px: float, config: SolverConfig,
 class LocalProblem:
     """One frame's x = (theta, a, b) at a fixed camera (the state's s): its data term,
     and optionally the motion term from the previous frame's x (its conditional
-    posterior given the rest of the window).  Constants are computed once, so the
-    several starts of a new frame cost little (~0.05 ms an iteration)."""
+    posterior given the rest of the window).  With the camera fixed, a cuboid point is
+    X = cos(theta) A + sin(theta) B + C + R_b (d, a, b) for constants A, B, C, so the
+    several starts of a new frame cost little."""
 
-    def __init__(
-        self, state, data: WindowData, sigma_px: float, config: SolverConfig, frame_weight=1.0
-    ):
+    def __init__(self, state, data: WindowData, sigma_px, config: SolverConfig, frame_weight=1.0):
         self.frame_weight = float(frame_weight)
         s = state.s
-        self.Rb = mount_rotation(state.R_b0, s)
-        self.f, self.c = float(np.exp(s[0])), s[1:3]
-        self.d = s[6]
+        Rb = mount_rotation(state.R_b0, s)
+        self.Rb, self.f, self.c, self.d = Rb, float(np.exp(s[0])), s[1:3], s[6]
         seen = data.conf[0] > 0
-        self.n_mount = int(seen[:2].sum())
-        self.mount = data.mount[seen[:2]]
-        self.cuboid = data.cuboid[seen[2:]]
+        P = data.cuboid[seen[2:]]
+        zeros = np.zeros(len(P))
+        self.A = np.column_stack([P[:, 0], P[:, 1], zeros]) @ Rb.T
+        self.B = np.column_stack([-P[:, 1], P[:, 0], zeros]) @ Rb.T
+        self.C = np.column_stack([zeros, zeros, P[:, 2]]) @ Rb.T
+        self.mount = data.mount[seen[:2]] @ Rb.T
         self.obs = data.xy[0][seen]
         self.sw = np.sqrt(data.conf[0][seen]) / np.broadcast_to(sigma_px, seen.shape)[seen]
         self.k2 = config.outlier_scale**2
-        self.config = config
+        self.rate = np.array(
+            [np.deg2rad(config.turn_rate_deg_s), config.mount_rate_m_s, config.mount_rate_m_s]
+        )
 
-    def _terms(self, x, jacobian: bool):
+    def _points(self, x):
+        """(camera-frame points (n, 3), d X / d theta (n, 3))."""
         c, s = np.cos(x[0]), np.sin(x[0])
-        P = self.cuboid
-        rot = np.column_stack([c * P[:, 0] - s * P[:, 1], s * P[:, 0] + c * P[:, 1], P[:, 2]])
-        o = np.array([self.d, x[1], x[2]])
-        Y = np.vstack([self.mount, rot]) + o
-        X = Y @ self.Rb.T
+        shift = self.Rb @ np.array([self.d, x[1], x[2]])
+        cub = c * self.A + s * self.B + self.C
+        X = np.vstack([self.mount, cub]) + shift
+        dtheta = np.vstack([np.zeros_like(self.mount), c * self.B - s * self.A])
+        return X, dtheta
+
+    def _data(self, x, jacobian: bool):
+        X, dtheta = self._points(x)
         z = np.maximum(X[:, 2], 1e-3)
-        rel = self.f * X[:, :2] / z[:, None]
-        r = (rel + self.c - self.obs) * self.sw[:, None]
-        e2 = np.sum(r * r, axis=1)
+        iz = 1.0 / z
+        uv = self.f * X[:, :2] * iz[:, None]
+        r = (uv + self.c - self.obs) * self.sw[:, None]
+        e2 = np.einsum("ij,ij->i", r, r)
         rho = self.k2 * np.log1p(e2 / self.k2)
-        behind = X[:, 2] <= 1e-3
-        cost = 0.5 * self.frame_weight * float(np.sum(np.where(behind, 1e6, rho)))
+        rho = np.where(X[:, 2] <= 1e-3, 1e6, rho)
+        cost = 0.5 * self.frame_weight * float(rho.sum())
         if not jacobian:
             return cost
         w = self.frame_weight / (1.0 + e2 / self.k2)
-        A = np.zeros((len(X), 2, 3))
-        A[:, 0, 0] = A[:, 1, 1] = self.f / z
-        A[:, :, 2] = -rel / z[:, None]
-        AR = (A @ self.Rb) * self.sw[:, None, None]
-        J = np.zeros((len(X), 2, 3))
-        drot = np.column_stack(
-            [-s * P[:, 0] - c * P[:, 1], c * P[:, 0] - s * P[:, 1], np.zeros(len(P))]
-        )
-        J[self.n_mount :, :, 0] = np.einsum("nij,nj->ni", AR[self.n_mount :], drot)
-        J[:, :, 1:] = AR[:, :, 1:]
+        k = (self.f * iz * self.sw)[:, None]
+        J = np.empty((len(X), 2, 3))
+        for j, D in enumerate((dtheta, self.Rb[:, 1], self.Rb[:, 2])):
+            D = np.broadcast_to(D, X.shape)
+            J[:, :, j] = k * (D[:, :2] - X[:, :2] * (iz * D[:, 2])[:, None])
         Jw = J * w[:, None, None]
-        H = np.einsum("nik,nil->kl", Jw, J)
-        g = np.einsum("nik,ni->k", Jw, r)
-        return cost, H, g
+        return cost, np.einsum("nik,nil->kl", Jw, J), np.einsum("nik,ni->k", Jw, r)
+
+    def _total(self, x, prev, gamma, jacobian: bool):
+        out = self._data(x, jacobian)
+        if prev is None:
+            return out
+        d = x - prev
+        denom = gamma**2 + d**2
+        m = float(np.sum(np.log1p(d**2 / gamma**2)))
+        if not jacobian:
+            return out + m
+        return out[0] + m, out[1] + np.diag(2.0 / denom), out[2] + 2.0 * d / denom
 
     def solve(self, x0, x_prev=None, dt_s: float = 0.5, iterations: int = 10):
-        """(x (3,), cost) from x0 by Levenberg-Marquardt."""
+        """(x (3,), cost) from x0 by Levenberg-Marquardt (stops when the cost falls by
+        less than 1e-4 or theta moves less than 1e-4 rad)."""
         x = np.asarray(x0, float).copy()
         prev = None if x_prev is None else np.asarray(x_prev, float)
-
-        def total(xv, jacobian):
-            out = self._terms(xv, jacobian)
-            if prev is None:
-                return out
-            m = motion_cost(np.stack([prev, xv]), np.array([0.0, dt_s]), self.config)
-            if not jacobian:
-                return out + m
-            hm, gm = motion_terms(prev, xv, dt_s, self.config)
-            return out[0] + m, out[1] + hm[N_LOCAL:, N_LOCAL:], out[2] + gm[N_LOCAL:]
-
-        cost, H, g = total(x, True)
+        gamma = self.rate * dt_s
+        cost, H, g = self._total(x, prev, gamma, True)
         lam = 1e-3
         for _ in range(iterations):
             D = np.diag(np.maximum(np.diag(H), 1e-9))
@@ -304,27 +307,24 @@ class LocalProblem:
                 except np.linalg.LinAlgError:
                     lam *= 10
                     continue
-                c_new = total(x + dx, False)
+                c_new = self._total(x + dx, prev, gamma, False)
                 if c_new < cost:
                     break
                 lam *= 5
             else:
                 break
             x, lam = x + dx, max(lam / 5, 1e-7)
-            small = cost - c_new < 1e-6 * max(cost, 1.0) or abs(dx[0]) < 1e-5
+            small = cost - c_new < 1e-4 or abs(dx[0]) < 1e-4
             cost = c_new
             if small:
                 break
-            cost, H, g = total(x, True)
+            cost, H, g = self._total(x, prev, gamma, True)
         return x, cost
 
     def whitened_rms(self, x) -> float:
         """RMS of the whitened residuals (noise sigmas) of the points the kernel weighs
         above one half."""
-        c, s = np.cos(x[0]), np.sin(x[0])
-        P = self.cuboid
-        rot = np.column_stack([c * P[:, 0] - s * P[:, 1], s * P[:, 0] + c * P[:, 1], P[:, 2]])
-        X = (np.vstack([self.mount, rot]) + np.array([self.d, x[1], x[2]])) @ self.Rb.T
+        X, _ = self._points(x)
         z = np.maximum(X[:, 2], 1e-3)
         r = (self.f * X[:, :2] / z[:, None] + self.c - self.obs) * self.sw[:, None]
         e2 = np.sum(r * r, axis=1)
