@@ -261,6 +261,46 @@ def levenberg_marquardt(
     )
 
 
+def minimise_damped(
+    x0: np.ndarray,
+    system: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    cost: Callable[[np.ndarray], float],
+    iterations: int,
+    min_decrease: float = 1e-3,
+    cost0: float | None = None,
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Levenberg-Marquardt on a scalar cost given its Gauss-Newton model: ``system(x)``
+    returns (H (P, P), gradient (P,)), ``cost(x)`` the cost; the same damping schedule
+    as ``levenberg_marquardt_batch`` (Marquardt's diagonal scaling).  Stops after
+    ``iterations``, when no damped step lowers the cost, or when one lowers it by less
+    than ``min_decrease``.  Returns (x, cost, H at x)."""
+    x = np.asarray(x0, float).copy()
+    c_now = cost(x) if cost0 is None else cost0
+    H, g = system(x)
+    lam = 1e-3
+    for _ in range(iterations):
+        D = np.diag(np.maximum(np.diag(H), 1e-9))
+        while lam < 1e8:
+            try:
+                dx = -np.linalg.solve(H + lam * D, g)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            c_new = cost(x + dx)
+            if c_new < c_now:
+                break
+            lam *= 5
+        else:
+            break
+        x, lam = x + dx, max(lam / 5, 1e-7)
+        done = c_now - c_new < min_decrease
+        c_now = c_new
+        H, g = system(x)
+        if done:
+            break
+    return x, c_now, H
+
+
 def huber_weights(r: np.ndarray, huber: float | None) -> np.ndarray:
     """IRLS weights of the Huber loss: 1 inside the threshold, huber / |r| outside."""
     if huber is None:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vibrack.geometry.least_squares import minimise_damped
 from vibrack.geometry.solver_config import SolverConfig
 from vibrack.geometry.window_terms import (
     N_LOCAL,
@@ -185,43 +186,34 @@ def _system(state, data, s, x, dts, sigma_px, config):
     return H, g, ne
 
 
-def solve_window(state, data: WindowData, sigma_px: float, config: SolverConfig, iterations=None):
-    """Levenberg-Marquardt on the window's posterior from the state's (s, x)."""
-    s = state.s.copy()
-    x = np.stack([fr.x for fr in state.frames])
+def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterations=None):
+    """Levenberg-Marquardt on the window's posterior from the state's (s, x); the
+    posterior variance of each frame's theta from the inverse information."""
+    x0 = np.stack([fr.x for fr in state.frames])
     dts = np.array([fr.dt_s for fr in state.frames])
+    n = len(x0)
+    last: dict = {}
+
+    def split(z):
+        return z[:N_SHARED], z[N_SHARED:].reshape(n, N_LOCAL)
+
+    def system(z):
+        H, g, last["ne"] = _system(state, data, *split(z), dts, sigma_px, config)
+        return H, g
+
+    def cost(z):
+        return _total_cost(state, data, *split(z), dts, sigma_px, config)
+
+    z0 = np.concatenate([state.s, x0.reshape(-1)])
     iterations = config.iterations if iterations is None else iterations
-    cost = _total_cost(state, data, s, x, dts, sigma_px, config)
-    lam = 1e-3
-    H, g, ne = _system(state, data, s, x, dts, sigma_px, config)
-    for _ in range(iterations):
-        diag = np.diag(H).copy()
-        moved = False
-        while lam < 1e8:
-            try:
-                dz = -np.linalg.solve(H + lam * np.diag(np.maximum(diag, 1e-9)), g)
-            except np.linalg.LinAlgError:
-                lam *= 10
-                continue
-            s_new, x_new = s + dz[:N_SHARED], x + dz[N_SHARED:].reshape(-1, N_LOCAL)
-            c_new = _total_cost(state, data, s_new, x_new, dts, sigma_px, config)
-            if c_new < cost:
-                s, x, lam, moved = s_new, x_new, max(lam / 5, 1e-7), True
-                small = cost - c_new < 1e-3  # nats: a thousandth of a unit of evidence
-                cost = c_new
-                break
-            lam *= 5
-        if not moved:
-            break
-        H, g, ne = _system(state, data, s, x, dts, sigma_px, config)
-        if small:
-            break
+    z, c, H = minimise_damped(z0, system, cost, iterations)
+    s, x = split(z)
     try:
-        cov = np.linalg.inv(H)
+        var = np.diag(np.linalg.inv(H))[N_SHARED::N_LOCAL]
     except np.linalg.LinAlgError:
-        cov = np.full(H.shape, np.inf)
-    var = np.diag(cov)[N_SHARED::N_LOCAL]
-    return WindowSolution(s, x, cost, ne.weights, ne.residual_vec_px, var)
+        var = np.full(n, np.inf)
+    ne = last["ne"]
+    return WindowSolution(s.copy(), x.copy(), c, ne.weights, ne.residual_vec_px, var)
 
 
 class LocalProblem:
@@ -292,34 +284,18 @@ class LocalProblem:
         return out[0] + m, out[1] + np.diag(2.0 / denom), out[2] + 2.0 * d / denom
 
     def solve(self, x0, x_prev=None, dt_s: float = 0.5, iterations: int = 10):
-        """(x (3,), cost) from x0 by Levenberg-Marquardt (stops when the cost falls by
-        less than 1e-4 or theta moves less than 1e-4 rad)."""
-        x = np.asarray(x0, float).copy()
+        """(x (3,), cost) from x0 by Levenberg-Marquardt."""
         prev = None if x_prev is None else np.asarray(x_prev, float)
         gamma = self.rate * dt_s
-        cost, H, g = self._total(x, prev, gamma, True)
-        lam = 1e-3
-        for _ in range(iterations):
-            D = np.diag(np.maximum(np.diag(H), 1e-9))
-            while lam < 1e8:
-                try:
-                    dx = -np.linalg.solve(H + lam * D, g)
-                except np.linalg.LinAlgError:
-                    lam *= 10
-                    continue
-                c_new = self._total(x + dx, prev, gamma, False)
-                if c_new < cost:
-                    break
-                lam *= 5
-            else:
-                break
-            x, lam = x + dx, max(lam / 5, 1e-7)
-            small = cost - c_new < 1e-4 or abs(dx[0]) < 1e-4
-            cost = c_new
-            if small:
-                break
-            cost, H, g = self._total(x, prev, gamma, True)
-        return x, cost
+
+        def system(x):
+            return self._total(x, prev, gamma, True)[1:]
+
+        x, c, _ = minimise_damped(
+            np.asarray(x0, float), system, lambda x: self._total(x, prev, gamma, False),
+            iterations, min_decrease=1e-4,
+        )  # fmt: skip
+        return x, c
 
     def whitened_rms(self, x) -> float:
         """RMS of the whitened residuals (noise sigmas) of the points the kernel weighs
