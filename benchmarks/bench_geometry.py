@@ -16,12 +16,12 @@ import platform
 import time
 
 import numpy as np
+from vibrack.geometry.sequence import SequenceSolver
 
 from vibrack.angles import rack_angle_error_deg
 from vibrack.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
 from vibrack.geometry.evaluation import score_method
 from vibrack.geometry.robust_method import solve_single_frame
-from vibrack.geometry.sequence import SequenceSolver
 from vibrack.geometry.synthetic import CabRig, cab_sequence, random_view
 from vibrack.track import FILTERS, per_second_mean
 

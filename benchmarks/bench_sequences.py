@@ -1,6 +1,6 @@
-"""The fused solver on generated cab-camera sequences (``vibrack.geometry.sequences``,
-independent of the simulator): the targets of the issue "The fused solver as one
-estimator", measured on seeds no choice was made on.
+"""The sequence estimator on generated cab-camera sequences (``vibrack.geometry.sequences``,
+independent of the simulator), measured on seeds no choice was made on (the defaults of
+``SolverConfig`` were chosen on seeds 72 000+; ``--seed`` runs others).
 
     python benchmarks/bench_sequences.py [--sequences 12] [--frames 120]
 
@@ -8,7 +8,9 @@ Rows: 1 / 2 / 3 px keypoint noise with 2 % gross outliers and 10 % of frames mis
 point or two, camera left or right of the arm, 40-95 deg field of view, no placement
 given; then a wide lens (k1 = -0.25, 40-70 deg, so the lens does not fold) at 2 px, its
 calibration not given and given. "beyond 3 sigma": answers off by more than three times
-their stated ``angle_std_deg``; "> 10 deg, sigma < 5": confident answers far off.
+their stated ``angle_std_deg``; "> 10 deg, sigma < 5": confident answers far off;
+"ms": the solver's median CPU milliseconds per frame once the camera is known, and over
+a camera's start-up frames (``SolverConfig.known_after_frames``), apart.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import time
 
 import numpy as np
 
@@ -23,18 +26,25 @@ from vibrack.angles import rack_angle_error_deg
 from vibrack.calibration import CameraCalibration, Lens
 from vibrack.geometry import AngleEstimator
 from vibrack.geometry.sequences import SequenceSpec, generic_sequence
+from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG
 
 SEED = 71_000  # fresh: no solver choice was made on these
 
 
-def run_level(spec: SequenceSpec, sequences: int, frames: int, calibrated: bool = False) -> dict:
+def run_level(
+    spec: SequenceSpec, sequences: int, frames: int, calibrated: bool = False, seed: int = SEED
+) -> dict:
     errs, sig, refused, n = [], [], 0, 0
+    settled_ms, start_ms = [], []
     for k in range(sequences):
-        rig, seq = generic_sequence(np.random.default_rng(SEED + k), frames, spec, sequence=f"c{k}")
+        rig, seq = generic_sequence(np.random.default_rng(seed + k), frames, spec, sequence=f"c{k}")
         cal = CameraCalibration(rig.W, rig.H, rig.camera.K, spec.lens) if calibrated else None
         est = AngleEstimator("robust", calibration=cal)
-        for fr in seq:
+        for i, fr in enumerate(seq):
+            t0 = time.process_time()
             r = est.solve(fr.obs)
+            ms = 1000.0 * (time.process_time() - t0)
+            (start_ms if i < DEFAULT_SOLVER_CONFIG.known_after_frames else settled_ms).append(ms)
             n += 1
             if not r.ok:
                 refused += 1
@@ -49,6 +59,8 @@ def run_level(spec: SequenceSpec, sequences: int, frames: int, calibrated: bool 
         "beyond_3sigma_pct": 100.0 * float(np.mean(e > 3 * s)) if len(e) else float("nan"),
         "far_confident": int(np.sum((e > 10) & (s < 5))),
         "frames": n,
+        "ms_median": float(np.median(settled_ms)),
+        "ms_start_up_median": float(np.median(start_ms)),
     }
 
 
@@ -56,26 +68,36 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sequences", type=int, default=12)
     ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--seed", type=int, default=SEED, help="first seed (72000: the tuning set)")
     a = ap.parse_args()
     rows = []
     for noise in (1.0, 2.0, 3.0):
         spec = SequenceSpec(noise_px=noise, outlier_rate=0.02)
-        rows.append((f"{noise:.0f} px, 2 % outliers", run_level(spec, a.sequences, a.frames)))
+        rows.append(
+            (f"{noise:.0f} px, 2 % outliers", run_level(spec, a.sequences, a.frames, seed=a.seed))
+        )
     lens = SequenceSpec(noise_px=2.0, outlier_rate=0.02, lens=Lens(k1=-0.25), fovy_deg=(40.0, 70.0))
+    plain = SequenceSpec(noise_px=2.0, outlier_rate=0.02, fovy_deg=(40.0, 70.0))
+    rows.append(("2 px, 40-70 deg, no lens", run_level(plain, a.sequences, a.frames, seed=a.seed)))
     rows.append(
-        ("2 px, lens k1 = -0.25, calibration not given", run_level(lens, a.sequences, a.frames))
-    )
+        ("2 px, 40-70 deg, lens k1 = -0.25, calibration not given",
+         run_level(lens, a.sequences, a.frames, seed=a.seed))
+    )  # fmt: skip
     rows.append(
-        ("2 px, lens k1 = -0.25, calibration given", run_level(lens, a.sequences, a.frames, True))
+        ("2 px, 40-70 deg, lens k1 = -0.25, calibration given",
+         run_level(lens, a.sequences, a.frames, True, seed=a.seed))
+    )  # fmt: skip
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores; {a.sequences} sequences x {a.frames} frames a row, seeds {a.seed}+\n"
     )
     print(
-        f"machine: {platform.machine()}, {os.cpu_count()} cores; {a.sequences} sequences x {a.frames} frames a row, seeds {SEED}+\n"
+        "| keypoints | frames | mean ° | max ° | refused % | beyond 3σ % | > 10° with σ < 5° | ms (start-up) |"
     )
-    print("| keypoints | frames | mean ° | max ° | refused % | beyond 3σ % | > 10° with σ < 5° |")
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for name, r in rows:
         print(f"| {name} | {r['frames']} | {r['mean']:.2f} | {r['max']:.2f} | {r['refused_pct']:.1f} "
-              f"| {r['beyond_3sigma_pct']:.1f} | {r['far_confident']} |")  # fmt: skip
+              f"| {r['beyond_3sigma_pct']:.1f} | {r['far_confident']} "
+              f"| {r['ms_median']:.1f} ({r['ms_start_up_median']:.1f}) |")  # fmt: skip
 
 
 if __name__ == "__main__":

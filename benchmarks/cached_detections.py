@@ -318,23 +318,28 @@ def _refused_fit(est, kp, true_kp, size, truth_deg: float, t_s: float) -> str:
     """For a refused frame: the error (deg) of its first look fitted at the camera as it
     stood, the fit's RMS, and how far its detected keypoints were from the true ones."""
     from vibrack.angles import rack_angle_error_deg
+    from vibrack.errors import VibrackError
     from vibrack.keypoints import RackObservation
     from vibrack.pipeline import keypoint_weights
 
     solver = next(iter(est._sequences.values()), None)  # one camera per run
-    if solver is None or solver.R_b0 is None:
+    if solver is None or solver.state is None:
         return ""
     W, H = (int(v) for v in size)
     obs = RackObservation(kp[:, :2], keypoint_weights(kp), (W, H))
-    fit = solver._solve_local(obs)
+    try:
+        theta, rms = solver.fit_at_camera(obs)
+    except VibrackError:
+        return ""
     off = np.linalg.norm(kp[:, :2] - true_kp[:, :2], axis=1)
     last = ""
-    if solver.last is not None and solver.last_t is not None:
-        moved = abs(rack_angle_error_deg(fit.rack_angle_deg, solver.last.rack_angle_deg))
+    if solver.state.frames and solver.last_t is not None:
+        prev = np.rad2deg(solver.state.frames[-1].x[0])
+        moved = abs(rack_angle_error_deg(theta, prev))
         last = f", {moved:.2f} deg from the last answer ({t_s - solver.last_t:.1f} s before)"
     return (
-        f"; fitted anyway {abs(rack_angle_error_deg(fit.rack_angle_deg, truth_deg)):.2f} deg off "
-        f"at RMS {fit.rms_px:.1f} px from {int(obs.visible.sum())} seen keypoints{last}, "
+        f"; fitted anyway {abs(rack_angle_error_deg(theta, truth_deg)):.2f} deg off "
+        f"at {rms:.1f} noise sigmas RMS from {int(obs.visible.sum())} seen keypoints{last}, "
         f"detected keypoints {off.min():.0f}-{off.max():.0f} px from the true ones"
     )
 

@@ -180,11 +180,12 @@ class SequenceEstimator:
         order = [int(k) for k in np.argsort([r.cost for r in solved])]
         best = order[0]
         result, (new_state, modes) = solved[best], cands[best]
-        inliers = int(np.sum(result.weights[-1] >= c.outlier_weight))
+        sure = np.ones(10, bool) if obs.guessed is None else ~obs.guessed
+        inliers = int(np.sum((result.weights[-1] >= c.outlier_weight) & sure))
         if inliers < c.min_inlier_points:
             raise GeometryDegenerate(
                 "inconsistent_keypoints",
-                f"only {inliers} of {int(vis.sum())} keypoints fit one rigid rack with the "
+                f"only {inliers} of {int(vis.sum())} keypoints, seen and not guessed, fit one rigid rack with the "
                 f"camera (noise {np.median(self.noise_px):.1f} px): a wrong detection, not fused",
             )
         others = [(solved[k].cost, solved[k].x[-1, 0]) for k in order[1:]]
@@ -272,12 +273,12 @@ class SequenceEstimator:
             var += p * d * d
         return float(np.rad2deg(np.sqrt(max(var, 0.0))))
 
-    def _misfit(self, result) -> float:
+    def _misfit(self, result, k: int = -1) -> float:
         """The newest frame's Birge ratio, max(1, sqrt(chi^2 / (2n - 3))) over its kept
         points (whitened by term (1)'s sigmas): a frame its noise model does not explain
         (a pose model that pulled junctions onto the wrong rods fits no rigid rack well)
         has its sigma widened by it, never narrowed."""
-        w, r = result.weights[-1], result.residual_px[-1]
+        w, r = result.weights[k], result.residual_px[k]
         kept = w >= self.config.outlier_weight
         n = int(kept.sum())
         if n < 2:
@@ -376,6 +377,18 @@ class SequenceEstimator:
             if all(abs(_wrap_pi(x[0] - y[0])) > np.deg2rad(0.5) for _, y in distinct):
                 distinct.append((cost, x))
         return distinct
+
+    def fit_at_camera(self, obs: RackObservation) -> tuple[float, float]:
+        """(theta deg, RMS of its kept points in noise sigmas) of a frame's best mode at
+        the camera as it stands, without fusing it (a diagnostic of refused frames)."""
+        if self.state is None:
+            raise GeometryDegenerate("missing_keypoints", "no camera yet")
+        single = WindowData(
+            obs.xy[None], self._confidences(obs)[None], self.mount_pts, self.cuboid_pts
+        )
+        x = self._modes(self.state, obs, self.config.default_dt_s)[0][1]
+        rms = LocalProblem(self.state, single, self.noise_px, self.config).whitened_rms(x)
+        return float(np.rad2deg(x[0])), rms
 
     def _vp_theta(self, obs, cam: Intrinsics, Rb, x_near) -> float | None:
         """theta (rad) of the rack's axes from its vanishing points at this camera, the
@@ -507,6 +520,7 @@ class SequenceEstimator:
             if k is None:
                 continue
             std = float(np.rad2deg(np.sqrt(max(result.theta_var[k], 0.0))))
+            std *= self._misfit(result, k)
             x, r, w = state.frames[k].x, result.residual_px[k], result.weights[k]
             answer = self._frame_answer(state, x, r, w, std)
             if std > self.config.max_angle_std_deg:
