@@ -108,13 +108,13 @@ CASES = [
     Case(
         "start_from_guesses.npz",
         "A camera that starts with the rack mostly hidden, "
-        "answered from the points called hidden as guesses: the first answers 10-16 deg "
-        "off with sigmas near 5 deg (the pipeline revises them once the camera is "
-        "known), within 0.5 deg from 5 s.",
+        "answered from the points called hidden as guesses: the first answers were 10-16 "
+        "deg off with sigmas near 5 deg.  Now its guesses are no evidence of their own, "
+        "the first answers say +/-5-15 deg (the pipeline revises them once the camera "
+        "is known), within 0.5 deg from 5 s.",
         5.0,
         0.5,
-        1,
-        (1.0, 1.5),
+        3,
     ),
     Case(
         "look_off_the_turn.npz",

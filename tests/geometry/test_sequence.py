@@ -11,11 +11,16 @@ from vibrack.geometry.synthetic import CabRig, cab_sequence
 
 
 def test_accuracy_regression_cab_sequences_at_2px():
+    """Four cameras at 2 px: measured 1.38 deg mean; refused, as too uncertain, each
+    camera's first one or two frames and one frame of a turn (8 of 600)."""
     rng = np.random.default_rng(31)
     seqs = [cab_sequence(rng, 150, 2.0, sequence=f"cab{i}") for i in range(4)]
-    s = score_method(seqs, "robust").summary()
-    assert s["failure_rate"] <= 0.003
-    assert s["mean_deg"] < 2.0
+    score = score_method(seqs, "robust", keep_results=True)
+    s = score.summary()
+    assert s["failure_rate"] <= 0.02 and s["mean_deg"] < 2.0, s
+    refused = [i % 150 for i, r in enumerate(score.results) if not r.ok]
+    assert all(r.reason == "uncertain_angle" for r in score.results if not r.ok)
+    assert sum(i >= 2 for i in refused) <= 2, refused
     paper = score_method(seqs, "paper").summary()
     assert paper["mean_deg"] > 3 * s["mean_deg"]
 
@@ -45,10 +50,10 @@ def test_vp_at_infinity_does_not_stop_the_fused_solver():
     frames = cab_sequence(rng, 120, 1.0, rig=rig, sequence="c")
     est = AngleEstimator()
     checked = 0
-    for fr in frames:
+    for i, fr in enumerate(frames):
         res = est.solve(fr.obs)
-        assert res.ok
-        if solve_paper(fr.obs).reason == "vp_at_infinity":
+        assert res.ok or (i < 2 and res.reason == "uncertain_angle"), res.message
+        if res.ok and solve_paper(fr.obs).reason == "vp_at_infinity":
             checked += 1
             assert abs(rack_angle_error_deg(res.angle_deg, fr.angle_deg)) < 5.0
     assert checked > 0, "the seeded sequence should contain frames with a VP at infinity"
