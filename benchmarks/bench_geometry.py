@@ -11,15 +11,17 @@ mount moving in the arm plane.  Prints markdown tables (the README carries the l
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import platform
 import time
 
 import numpy as np
-from vibrack.geometry.sequence import SequenceSolver
 
 from vibrack.angles import rack_angle_error_deg
 from vibrack.camera import PLACEMENT_TOLERANCE_M, CameraPlacement
+from vibrack.errors import GeometryDegenerate
+from vibrack.geometry.estimator import SequenceEstimator
 from vibrack.geometry.evaluation import score_method
 from vibrack.geometry.robust_method import solve_single_frame
 from vibrack.geometry.synthetic import CabRig, cab_sequence, random_view
@@ -75,14 +77,14 @@ def filter_table(n_seq: int, seq_len: int, seed: int, noise: float = 2.0) -> str
     hold_err = {k: [] for k in variants}
     for i in range(n_seq):
         frames = cab_sequence(rng, seq_len, noise, fps=4.0, sequence=f"f{i}")
-        solver = SequenceSolver()
+        solver = SequenceEstimator()
         t = np.array([fr.obs.t for fr in frames])
         truth = np.array([fr.angle_deg for fr in frames])
         est: list[float | None] = []
         for fr in frames:
             try:
                 est.append(solver.step(fr.obs).rack_angle_deg)
-            except Exception:  # noqa: BLE001 - a failed frame is a gap in the series
+            except GeometryDegenerate:  # a refused frame is a gap in the series
                 est.append(None)
         sec_true = {s.second: s for s in per_second_mean(t, truth)}
         for kind in variants:
@@ -119,18 +121,20 @@ def _row(label: str, ms: np.ndarray) -> str:
 
 def speed_table(seed: int, n: int) -> str:
     """Per-frame solve cost on one core: single frames, and sequence frames during a
-    camera's warm-up (frames 1-128, when it relinearises and restarts) and after."""
+    camera's start-up (frames 1-128: its first, restarted from each frame's own fit,
+    and the window filling) and after."""
     rng = np.random.default_rng([seed, 7])
     single = []
     for fr in [random_view(rng, 2.0) for _ in range(n)]:
         t0 = time.perf_counter()
         solve_single_frame(fr.obs)
         single.append(time.perf_counter() - t0)
-    solver = SequenceSolver()
+    solver = SequenceEstimator()
     seq = []
     for fr in cab_sequence(rng, 128 + n, 2.0, sequence="speed"):
         t0 = time.perf_counter()
-        solver.step(fr.obs)
+        with contextlib.suppress(GeometryDegenerate):  # a refusal costs its time too
+            solver.step(fr.obs)
         seq.append(time.perf_counter() - t0)
     single_ms, seq_ms = 1e3 * np.array(single), 1e3 * np.array(seq)
     return "\n".join(

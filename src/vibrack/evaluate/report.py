@@ -94,7 +94,7 @@ def write_report(
         ),
         "",
         "Camera start-ups (a camera's first frames, answered again once its camera was known: "
-        f"`vibrack.geometry.start_up`): {start_up['frames']} frames, max error "
+        f"`AngleEstimator.start_up_revisions`): {start_up['frames']} frames, max error "
         f"{_f(start_up['max_abs_err_deg'])}° (their first answers, as a live terminal gives them: "
         f"{_f(start_up['first_max_abs_err_deg'])}°).",
         "",

@@ -59,7 +59,7 @@ class FrameScore:
     #: the simulator's count of the 10 keypoints not in sight (hidden or outside)
     hidden_keypoints: int | None = None
     #: the first answer (deg) of a camera's start-up frame answered again once the camera
-    #: was known (``vibrack.geometry.start_up``), else None
+    #: was known (``AngleEstimator.start_up_revisions``), else None
     start_up_first_deg: float | None = None
 
 
@@ -159,7 +159,7 @@ def rack_mostly_hidden(f: FrameScore) -> bool:
 
 #: bands of the simulator's count of keypoints out of sight, for the refusals' breakdown:
 #: the rack in sight (below RACK_HIDDEN_AT), mostly hidden, and at most two junctions
-#: in sight (a known camera needs two cuboid points: ``geometry.frame_gates``)
+#: in sight (a known camera needs four points, two on the cuboid: ``SolverConfig``)
 SIGHT_BANDS = ((0, RACK_HIDDEN_AT - 1), (RACK_HIDDEN_AT, 7), (8, 10))
 
 
