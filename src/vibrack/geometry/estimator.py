@@ -288,9 +288,10 @@ class SequenceEstimator:
 
     # ------------------------------------------------------------ hypotheses
     def _restarts(self, obs: RackObservation, dt: float) -> list[tuple[_State, list]]:
-        """Cameras started from the new frame's single-frame fit and its mirror, the
-        window's earlier frames re-solved at each (start-up only: nothing has been
-        marginalised yet, so the prior is the initial one)."""
+        """Cameras started from the new frame's single-frame fit and its mirror (for a
+        camera's first frame also with the mount's heading turned), the window's earlier
+        frames re-solved at each (start-up only: nothing has been marginalised yet, so
+        the prior is the initial one)."""
         try:
             hint = self.camera.focal_px if self.state is not None else None
             weighted = replace(obs, confidence=self._confidences(obs))
@@ -301,7 +302,14 @@ class SequenceEstimator:
             raise
         out = []
         mount = free.R @ rot_z(-np.deg2rad(free.rack_angle_deg))
-        for R_b0 in (mount, _MIRROR @ mount @ _MIRROR):
+        starts = [mount, _MIRROR @ mount @ _MIRROR]
+        if self.state is None:
+            # one frame fixes the mount's heading only weakly (line 1-2 turns mostly in
+            # depth): the camera's first frame also starts from that heading turned
+            starts += [
+                mount @ rot_z(np.deg2rad(d)) for d in self.config.first_frame_heading_turns_deg
+            ]
+        for R_b0 in starts:
             W, H = obs.image_size
             s = np.array(
                 [

@@ -23,6 +23,8 @@ class SolverConfig:
             prior (Schur complement).
         start_up_frames: frames during which each new frame's single-frame fits (and
             their mirror poses) are tried as restarts of the camera, scored by the cost.
+        first_frame_heading_turns_deg: a camera's first frame is also started with the
+            mount's heading turned by these (deg; its single-frame fit fixes it weakly).
         start_up_hypotheses: cameras kept side by side until the window first
             marginalises (the best answers; the others widen its sigma) ...
         min_hypothesis_mass: ... while their posterior mass relative to the best,
@@ -84,6 +86,7 @@ class SolverConfig:
     window_frames: int = 24
     start_up_frames: int = 6
     start_up_hypotheses: int = 3
+    first_frame_heading_turns_deg: tuple[float, ...] = (-45.0, -20.0, 20.0, 45.0)
     min_hypothesis_mass: float = 1e-3
     distinct_hypotheses: tuple[float, float, float] = (2.0, 0.2, 0.05)
     camera_drift_sigma: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
@@ -155,7 +158,12 @@ class SolverConfig:
             raise ValueError(
                 f"unknown solver config key {unknown[0]!r}: known keys are {', '.join(sorted(known))}"
             )
-        for key in ("camera_drift_sigma", "distinct_hypotheses", "bracket_deg"):
+        for key in (
+            "camera_drift_sigma",
+            "distinct_hypotheses",
+            "bracket_deg",
+            "first_frame_heading_turns_deg",
+        ):
             if isinstance(values.get(key), list):
                 values[key] = tuple(values[key])
         return cls(**values)
@@ -165,6 +173,6 @@ _MAY_BE_ZERO = frozenset(
     {"camera_drift_sigma", "start_up_frames", "noise_floor_px", "view_error_correlation"}
 )
 #: fields whose numbers may be negative (angles)
-_SIGNED = frozenset({"bracket_deg"})
+_SIGNED = frozenset({"bracket_deg", "first_frame_heading_turns_deg"})
 
 DEFAULT_SOLVER_CONFIG = SolverConfig()
