@@ -139,3 +139,27 @@ def test_a_refused_frame_leaves_the_state_as_it_was():
     bad = replace(frames[30].obs, xy=frames[30].obs.xy + rng.normal(0, 60, (10, 2)))
     assert a.solve(bad).reason == "inconsistent_keypoints"
     assert a.solve(frames[31].obs).angle_deg == pytest.approx(b.solve(frames[31].obs).angle_deg)
+
+
+def test_a_solver_config_file_is_read_and_a_wrong_one_named(tmp_path):
+    """A YAML ``solver:`` section sets the fields it names; an unknown key, a negative
+    number or a window shorter than the start-up is one line naming the field."""
+    from vibrack.geometry.solver_config import load_solver_config
+
+    good = tmp_path / "solver.yaml"
+    good.write_text("solver:\n  window_frames: 16\n  bracket_deg: [-45, 0, 45]\n")
+    cfg = load_solver_config(good)
+    assert cfg.window_frames == 16 and cfg.bracket_deg == (-45.0, 0.0, 45.0)
+    assert cfg.turn_rate_deg_s == SolverConfig().turn_rate_deg_s
+    for text, named in (
+        ("window_frame: 16\n", "window_frame"),
+        ("turn_rate_deg_s: -1\n", "turn_rate_deg_s"),
+        ("window_frames: 4\n", "window_frames"),
+        ("camera_drift_sigma: [0, 0]\n", "camera_drift_sigma"),
+        ("outlier_weight: 1.5\n", "outlier_weight"),
+    ):
+        bad = tmp_path / "bad.yaml"
+        bad.write_text(text)
+        with pytest.raises(ValueError, match=named) as err:
+            load_solver_config(bad)
+        assert "\n" not in str(err.value)

@@ -89,6 +89,7 @@ def estimate_source(
     refiner: Path | None = None,
     placement: CameraPlacement | None = None,
     calibration=None,
+    config=None,
 ) -> dict:
     src = open_source(source, fps)
     detector = rack_detector(weights, refiner, track=track)
@@ -98,6 +99,7 @@ def estimate_source(
         sequence=str(source),
         placement=placement,
         calibration=calibration,
+        config=config,
     )
     fh = out.open("w") if out else sys.stdout
     writer = None

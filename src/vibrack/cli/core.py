@@ -59,6 +59,23 @@ def camera_option(path: Path | None):
         fail(str(err))
 
 
+#: help of every command's --solver-config option
+SOLVER_HELP = "YAML of the sequence estimator's settings (SolverConfig fields, docs/geometry.md)"
+
+
+def solver_option(path: Path | None):
+    """The --solver-config option as a ``SolverConfig`` (the defaults when not given); a
+    file that cannot be used is a one-line error."""
+    from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, load_solver_config
+
+    if path is None:
+        return DEFAULT_SOLVER_CONFIG
+    try:
+        return load_solver_config(path)
+    except ValueError as err:
+        fail(str(err))
+
+
 def placement_option(left_of_arm_m: float | None, tolerance_m: float | None = None):
     """The --camera-left-of-arm-m option as a ``CameraPlacement`` (None when not given);
     a value that is not metres is a one-line error."""

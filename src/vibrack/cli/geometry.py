@@ -9,7 +9,15 @@ from typing import Annotated
 
 import typer
 
-from vibrack.cli.core import CAMERA_HELP, app, camera_option, fail, read_lines
+from vibrack.cli.core import (
+    CAMERA_HELP,
+    SOLVER_HELP,
+    app,
+    camera_option,
+    fail,
+    read_lines,
+    solver_option,
+)
 
 
 @app.command()
@@ -21,6 +29,7 @@ def angle(
         typer.Option("--rack-dims", help="rack cuboid L W H in metres (default 1.6 0.6 0.35)"),
     ] = None,
     calibration: Annotated[Path | None, typer.Option(help=CAMERA_HELP)] = None,
+    solver_config: Annotated[Path | None, typer.Option(help=SOLVER_HELP)] = None,
 ) -> None:
     """Keypoints file -> one angle result per input line, in order, on stdout."""
     from vibrack.errors import InputFormatError
@@ -51,7 +60,10 @@ def angle(
 
     out = sys.stdout
     lens = camera_option(calibration)
-    for result in estimate_angles(observations(), method=method, dims=dims, calibration=lens):
+    config = solver_option(solver_config)
+    for result in estimate_angles(
+        observations(), method=method, dims=dims, calibration=lens, config=config
+    ):
         out.write(json.dumps(result.to_record()) + "\n")
     out.flush()
 

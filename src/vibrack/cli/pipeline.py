@@ -14,12 +14,14 @@ from vibrack.cli.core import (
     DEFAULT_POSE,
     DEFAULT_REFINER,
     REFINER_HELP,
+    SOLVER_HELP,
     app,
     camera_option,
     fail,
     placement_option,
     refiner_path,
     shipped,
+    solver_option,
     user_errors,
 )
 
@@ -55,12 +57,14 @@ def estimate(
         float, typer.Option(help="1-sigma of that measurement, metres")
     ] = PLACEMENT_TOLERANCE_M,
     calibration: Annotated[Path | None, typer.Option(help=CAMERA_HELP)] = None,
+    solver_config: Annotated[Path | None, typer.Option(help=SOLVER_HELP)] = None,
 ) -> None:
     """Video / images / stream -> per-frame and per-second rack angles (JSON lines)."""
     if method not in ("robust", "paper"):
         fail(f"unknown method {method!r}: choose robust or paper")
     placement = placement_option(camera_left_of_arm_m, placement_tolerance_m)
     lens = camera_option(calibration)
+    config = solver_option(solver_config)
     weights = shipped(weights)
     if not weights.is_file():
         fail(f"{weights}: no such model (export one with vibrack export, or give --weights)")
@@ -78,6 +82,7 @@ def estimate(
             refiner_path(refiner),
             placement,
             lens,
+            config,
         )
     typer.echo(
         f"{summary['frames']} frames ({summary['ok']} with an angle, {summary['corrupt']} corrupt skipped, "

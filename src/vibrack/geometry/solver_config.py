@@ -169,6 +169,25 @@ class SolverConfig:
         return cls(**values)
 
 
+def load_solver_config(path) -> SolverConfig:
+    """A YAML file's solver config: its ``solver:`` section, or the whole file when it
+    has none; a file that cannot be read or a wrong key is a one-line ``ValueError``."""
+    import yaml
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ValueError(f"{path}: cannot read the solver config ({err})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: give a mapping of solver config keys")
+    data = data.get("solver", data)
+    try:
+        return SolverConfig.from_mapping(data)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{path}: {err}") from None
+
+
 _MAY_BE_ZERO = frozenset(
     {"camera_drift_sigma", "start_up_frames", "noise_floor_px", "view_error_correlation"}
 )

@@ -104,6 +104,7 @@ class AnglePipeline:
             (``vibrack.geometry.CameraPlacement``); None: from the images alone.
         calibration: the camera's lens (``vibrack.calibration.CameraCalibration``; the
             keypoints are undistorted before the geometry); None: a pinhole camera.
+        config: the sequence estimator's settings (``SolverConfig``); None: defaults.
     """
 
     def __init__(
@@ -115,9 +116,12 @@ class AnglePipeline:
         min_keypoint_conf: float = MIN_KEYPOINT_CONF,
         placement: CameraPlacement | None = None,
         calibration=None,
+        config=None,
     ):
         self.keypoints_from = keypoints_from
-        self.estimator = AngleEstimator(method, placement=placement, calibration=calibration)
+        self.estimator = AngleEstimator(
+            method, placement=placement, calibration=calibration, config=config
+        )
         self.sequence = sequence
         self.filter = FILTERS[smoothing]()
         self.min_conf = min_keypoint_conf
