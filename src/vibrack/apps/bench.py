@@ -3,9 +3,9 @@ solve) beside Ultralytics' own ``predict`` of the same weights in the same run (
 passes over the same frames in turn; Ultralytics in a child process of its own), and the
 solver's cost alone.  Frames: the JPEGs of a folder (decoded each time, as a camera
 stream would be), processed in order; a simulated data set's ``<sequence>_<frame>`` names
-start a new camera (its own fused solver and track) at each new sequence.  The fused
-solver's start-up (its first 8 frames re-solve the camera, then relinearisations at 16,
-32, 64, 128 frames) is front-loaded: a long single-camera sequence shows the running cost.
+start a new camera (its own sequence estimator and track) at each new sequence.  The
+solver's start-up (its first frames restart the camera from each frame's own fit and keep
+several hypotheses) is front-loaded: a long single-camera sequence shows the running cost.
 
 Without a folder the bench simulates its own frames (``bench_frames``: one camera, the
 seed of ``benchmarks/scenarios/bench_one_camera.yaml``), once, into a cache folder."""
@@ -61,7 +61,7 @@ def _time_ours(
     """One pass of our pipeline over ``files`` in order, as ``vibrack estimate`` runs it
     (``run_pipeline``: each frame detected while the one before is solved, unless not
     ``detect_ahead``; a camera's start-up frames answered again once its camera is
-    known; a fresh camera, i.e. its own fused solver and track, at each new sequence
+    known; a fresh camera, i.e. its own sequence estimator and track, at each new sequence
     name).
 
     Returns (seconds, [(keypoints (10, 3), (W, H), camera)] of the frames with a rack).
@@ -96,7 +96,7 @@ def _time_ours(
 
 
 def _time_solver(seen: list) -> float:
-    """The fused solver alone on keypoints already found: ms per frame."""
+    """The sequence estimator alone on keypoints already found: ms per frame."""
     from vibrack.geometry import AngleEstimator
     from vibrack.keypoints import RackObservation
 

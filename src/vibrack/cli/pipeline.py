@@ -259,7 +259,7 @@ def bench_cmd(
     typer.echo(
         f"| vibrack (decode, track-and-crop ONNX {out['pose_model']}"
         f"{' (8-bit)' if out['pose_model_8bit'] else ''}{', refiner' if out['refiner'] else ''}, "
-        f"fused solver, filter{', the pose model a frame ahead' if out['detect_ahead'] else ''}) | "
+        f"sequence estimator, filter{', the pose model a frame ahead' if out['detect_ahead'] else ''}) | "
         f"{out['ours_fps']:.1f} | {each('ours_fps_passes')} |"
     )
     if "ultralytics_predict_fps" in out:

@@ -60,7 +60,7 @@ def write_report(
         "",
         "## Table 1: rotation-angle error per validation run (degrees)",
         "",
-        "| run | frames | robust mean | robust max | robust min | robust failures | paper-recipe mean | paper-recipe max | paper-recipe failures | ∠AOB error mean (fused camera) |",
+        "| run | frames | robust mean | robust max | robust min | robust failures | paper-recipe mean | paper-recipe max | paper-recipe failures | ∠AOB error mean (the camera estimated) |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in t1:

@@ -13,6 +13,7 @@ from vibrack.angles import (
 from vibrack.geometry.calibration import Calibration, SegmentGroups, calibrate
 from vibrack.geometry.camera import CameraPlacement, Intrinsics
 from vibrack.geometry.result import AngleResult
+from vibrack.geometry.solver_config import SolverConfig, load_solver_config
 from vibrack.geometry.solvers import METHODS, AngleEstimator, estimate_angles
 
 __all__ = [
@@ -23,9 +24,11 @@ __all__ = [
     "CameraPlacement",
     "Intrinsics",
     "SegmentGroups",
+    "SolverConfig",
     "calibrate",
     "circular_mean_rack_angle_deg",
     "estimate_angles",
+    "load_solver_config",
     "rack_angle_error_deg",
     "wrap_rack_angle_deg",
 ]

@@ -49,6 +49,14 @@ import numpy as np
 
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
+from vibrack.geometry.noise_model import (
+    birge_ratio,
+    noise_scales,
+    point_weights,
+    view_correlation,
+    view_weight,
+    wrap_pi,
+)
 from vibrack.geometry.robust_method import (
     fit_rack_vanishing_points,
     oriented_axes,
@@ -228,40 +236,20 @@ class SequenceEstimator:
         frames = state.frames[-1:] if last_only else state.frames
         return WindowData(
             np.stack([fr.obs.xy for fr in frames]),
-            np.stack([self._confidences(fr.obs) for fr in frames]),
+            np.stack([self._point_weights(fr.obs) for fr in frames]),
             self.mount_pts,
             self.cuboid_pts,
             np.array([fr.weight for fr in frames]),
         )
 
-    def _confidences(self, obs: RackObservation) -> np.ndarray:
-        """(10,) each point's weight in term (1): the detector's confidence, 0 where not
-        seen; a point taken as a guess (placed by the pose model, called hidden by the
-        visibility stage) weighs as if its scale were ``guessed_noise_px``."""
-        conf = np.where(obs.visible, obs.confidence, 0.0)
-        if obs.guessed is not None and obs.guessed.any():
-            guess = (self.noise_px / self.config.guessed_noise_px) ** 2
-            conf = np.where(obs.guessed & obs.visible, np.minimum(conf, guess), conf)
-        return conf
+    def _point_weights(self, obs: RackObservation) -> np.ndarray:
+        return point_weights(obs, self.noise_px, self.config)
 
     def _view_weight(self, x: np.ndarray, earlier) -> float:
-        """Term (1)'s weight of a frame whose pose x repeats ``k`` earlier frames' (theta
-        within ``view_theta_deg``, the origin within ``view_shift_m``).  The detector's
-        errors on one view are correlated from frame to frame (``view_error_correlation``
-        rho): n equicorrelated looks carry the information of I(n) = n / (1 + (n - 1) rho)
-        independent ones, so the (k+1)-th adds I(k + 1) - I(k), and a held rack's
-        hundredth frame does not count as a hundredth independent look at the camera."""
-        rho = self.view_correlation
-        if not rho or not len(earlier):
-            return 1.0
-        c = self.config
-        X = np.asarray(earlier)
-        same = (np.abs(_wrap_pi_array(X[:, 0] - x[0])) < np.deg2rad(c.view_theta_deg)) & (
-            np.max(np.abs(X[:, 1:] - x[1:]), axis=1) < c.view_shift_m
-        )
-        k = int(same.sum())
-        info = lambda n: n / (1.0 + (n - 1) * rho)  # noqa: E731
-        return float(max(info(k + 1) - info(k), c.view_weight_floor))
+        return view_weight(x, earlier, self.view_correlation, self.config)
+
+    def _misfit(self, result, k: int = -1) -> float:
+        return birge_ratio(result.weights[k], result.residual_px[k], self.noise_px, self.config)
 
     def _spread(self, result, others: list[tuple[float, float]]) -> float:
         """sigma_theta of the newest frame: the posterior's, widened by the other
@@ -269,22 +257,9 @@ class SequenceEstimator:
         var = result.theta_var[-1]
         for cost, theta in others:
             p = float(np.exp(-max(cost - result.cost, 0.0)))
-            d = _wrap_pi(theta - result.x[-1, 0])
+            d = wrap_pi(theta - result.x[-1, 0])
             var += p * d * d
         return float(np.rad2deg(np.sqrt(max(var, 0.0))))
-
-    def _misfit(self, result, k: int = -1) -> float:
-        """The newest frame's Birge ratio, max(1, sqrt(chi^2 / (2n - 3))) over its kept
-        points (whitened by term (1)'s sigmas): a frame its noise model does not explain
-        (a pose model that pulled junctions onto the wrong rods fits no rigid rack well)
-        has its sigma widened by it, never narrowed."""
-        w, r = result.weights[k], result.residual_px[k]
-        kept = w >= self.config.outlier_weight
-        n = int(kept.sum())
-        if n < 2:
-            return 1.0
-        chi2 = float(np.sum((r[kept] / self.noise_px[kept]) ** 2))
-        return max(1.0, float(np.sqrt(chi2 / max(2 * n - 3, 1))))
 
     # ------------------------------------------------------------ hypotheses
     def _restarts(self, obs: RackObservation, dt: float) -> list[tuple[_State, list]]:
@@ -294,7 +269,7 @@ class SequenceEstimator:
         the prior is the initial one)."""
         try:
             hint = self.camera.focal_px if self.state is not None else None
-            weighted = replace(obs, confidence=self._confidences(obs))
+            weighted = replace(obs, confidence=self._point_weights(obs))
             free, _ = solve_single_frame(weighted, self.dims, focal_hint_px=hint)
         except GeometryDegenerate:
             # while the camera starts up every frame must be one it could start from:
@@ -355,7 +330,7 @@ class SequenceEstimator:
         cam = Intrinsics(float(np.exp(s[0])), float(s[1]), float(s[2]))
         Rb = mount_rotation(state.R_b0, s)
         x_prev = state.frames[-1].x if state.frames else None
-        single = WindowData(obs.xy[None], self._confidences(obs)[None],
+        single = WindowData(obs.xy[None], self._point_weights(obs)[None],
                             self.mount_pts, self.cuboid_pts)  # fmt: skip
         local = LocalProblem(state, single, self.noise_px, c)
         good = c.explained_sigmas
@@ -377,12 +352,12 @@ class SequenceEstimator:
             vp = self._vp_theta(obs, cam, Rb, x_prev)
             near = 0.0 if x_prev is None else x_prev[0]
             thetas = [] if vp is None else [vp]
-            thetas += [near + _wrap_pi(np.deg2rad(b) - near) for b in c.bracket_deg]
+            thetas += [near + wrap_pi(np.deg2rad(b) - near) for b in c.bracket_deg]
             modes += [solve(self._start_at(obs, cam, Rb, th)) for th in thetas]
         modes.sort(key=lambda m: m[1])
         distinct: list[tuple[float, np.ndarray]] = []
         for x, cost in modes:
-            if all(abs(_wrap_pi(x[0] - y[0])) > np.deg2rad(0.5) for _, y in distinct):
+            if all(abs(wrap_pi(x[0] - y[0])) > np.deg2rad(0.5) for _, y in distinct):
                 distinct.append((cost, x))
         return distinct
 
@@ -392,7 +367,7 @@ class SequenceEstimator:
         if self.state is None:
             raise GeometryDegenerate("missing_keypoints", "no camera yet")
         single = WindowData(
-            obs.xy[None], self._confidences(obs)[None], self.mount_pts, self.cuboid_pts
+            obs.xy[None], self._point_weights(obs)[None], self.mount_pts, self.cuboid_pts
         )
         x = self._modes(self.state, obs, self.config.default_dt_s)[0][1]
         rms = LocalProblem(self.state, single, self.noise_px, self.config).whitened_rms(x)
@@ -408,7 +383,7 @@ class SequenceEstimator:
         u, m = Rb[:, 2], Rb[:, 0]
         xr = R[:, 0] - u * (u @ R[:, 0])
         th = float(np.arctan2(np.cross(m, xr) @ u, m @ xr))
-        return th if x_near is None else float(x_near[0] + _wrap_pi(th - x_near[0]))
+        return th if x_near is None else float(x_near[0] + wrap_pi(th - x_near[0]))
 
     def _start_at(self, obs, cam: Intrinsics, Rb, theta: float) -> np.ndarray:
         """x = (theta, a, b) with the origin by linear least squares at this theta."""
@@ -428,62 +403,9 @@ class SequenceEstimator:
         self._views.append(state.frames[-1].x.copy())
         obs = state.frames[-1].obs
         self.last_t = None if obs.t is None else float(obs.t)
-        self.noise_px = self._noise_scale(result)
-        self.view_correlation = self._view_correlation(result)
-
-    def _view_correlation(self, result) -> float:
-        """rho of term (1): the correlation of consecutive frames' residual vectors where
-        both frames show the same view (``view_theta_deg``, ``view_shift_m``), shrunk
-        towards ``view_error_correlation`` with ``view_correlation_weight`` pairs' weight
-        and kept in [0, 0.95].  Independent keypoint noise gives ~0; a detector that
-        makes the same error on a held rack, frame after frame, gives ~1."""
-        c = self.config
         frames = self.state.frames
-        r = result.residual_vec_px[-len(frames) :]
-        num = den_a = den_b = 0.0
-        pairs = 0
-        for i in range(1, len(frames)):
-            a, b = frames[i - 1], frames[i]
-            if abs(_wrap_pi(a.x[0] - b.x[0])) >= np.deg2rad(c.view_theta_deg):
-                continue
-            if np.max(np.abs(a.x[1:] - b.x[1:])) >= c.view_shift_m:
-                continue
-            both = (np.abs(r[i - 1]).sum(axis=1) > 0) & (np.abs(r[i]).sum(axis=1) > 0)
-            if not both.any():
-                continue
-            num += float(np.sum(r[i - 1][both] * r[i][both]))
-            den_a += float(np.sum(r[i - 1][both] ** 2))
-            den_b += float(np.sum(r[i][both] ** 2))
-            pairs += 1
-        w0 = c.view_correlation_weight
-        measured = num / np.sqrt(den_a * den_b) if pairs and den_a > 0 and den_b > 0 else 0.0
-        rho = (w0 * c.view_error_correlation + pairs * measured) / (w0 + pairs)
-        return float(np.clip(rho, 0.0, 0.95))
-
-    def _noise_scale(self, result) -> np.ndarray:
-        """Term (1)'s sigma_j of each keypoint (10,) from the window's residuals.  The
-        median 2-D norm of Gaussian residuals is sigma sqrt(2 ln 2), scaled by
-        sqrt(R / (R - P)) for the P parameters fitted to R residuals.  The pooled scale
-        is shrunk towards ``noise_prior_px`` (worth ``noise_prior_weight`` points), and
-        each keypoint's towards the pooled one (worth ``keypoint_noise_weight`` frames):
-        a detector finds the rack's junctions far better than the mount's ends."""
-        c = self.config
-        frames = self.state.frames
-        seen = np.stack([np.where(fr.obs.visible, fr.obs.confidence, 0.0) > 0 for fr in frames])
-        r = np.where(seen, result.residual_px[-len(frames) :], np.nan)
-        n = int(seen.sum())
-        if not n:
-            return self.noise_px
-        n_par = N_SHARED + 3 * len(frames)
-        dof = np.sqrt(2 * n / max(2 * n - n_par, 0.5 * n)) / np.sqrt(2 * np.log(2))
-        pooled = float(np.nanmedian(r)) * dof
-        w0 = c.noise_prior_weight
-        pooled = np.sqrt((w0 * c.noise_prior_px**2 + n * pooled**2) / (w0 + n))
-        n_j = seen.sum(axis=0)
-        each = np.where(n_j > 0, np.nanmedian(np.where(n_j > 0, r, 0.0), axis=0), pooled) * dof
-        wk = c.keypoint_noise_weight
-        sigma = np.sqrt((wk * pooled**2 + n_j * each**2) / (wk + n_j))
-        return np.maximum(sigma, c.noise_floor_px)
+        self.noise_px = noise_scales(frames, result.residual_px[-len(frames) :], self.noise_px, c)
+        self.view_correlation = view_correlation(frames, result.residual_vec_px[-len(frames) :], c)
 
     def _answer(self, state: _State, result, std_deg: float) -> FrameAnswer:
         x = state.frames[-1].x
@@ -555,19 +477,10 @@ def _distinct(a, b, config: SolverConfig) -> bool:
     the focal length by more than ``config.distinct_hypotheses``."""
     theta_deg, offset_m, log_focal = config.distinct_hypotheses
     return (
-        abs(_wrap_pi(a.x[-1, 0] - b.x[-1, 0])) > np.deg2rad(theta_deg)
+        abs(wrap_pi(a.x[-1, 0] - b.x[-1, 0])) > np.deg2rad(theta_deg)
         or abs(a.s[6] - b.s[6]) > offset_m
         or abs(a.s[0] - b.s[0]) > log_focal
     )
-
-
-def _wrap_pi_array(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi / 2) % np.pi - np.pi / 2
-
-
-def _wrap_pi(a: float) -> float:
-    """An angle difference (rad) wrapped into (-pi/2, pi/2] (the rack's 180 deg symmetry)."""
-    return float((a + np.pi / 2) % np.pi - np.pi / 2)
 
 
 __all__ = ["FrameAnswer", "SequenceEstimator", "N_SHARED"]

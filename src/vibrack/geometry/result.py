@@ -17,14 +17,14 @@ class AngleResult:
         angle_deg: rack angle theta in (-90, 90], None when failed.
         reason: failure code (``vp_at_infinity``, ``obtuse_triangle``,
             ``missing_keypoints``, ``coincident_keypoints``, ``inconsistent_keypoints``,
-            ``implausible_jump``, ``invalid_input``, ...).
+            ``uncertain_angle``, ``invalid_input``, ...).
         message: a human sentence about the failure.
         focal_px, principal_point: the camera used for this frame.
         method: "paper" or "robust".
-        angle_std_deg: 1-sigma of the angle at 1 px keypoint noise, where known; for
-            a sequence it includes the fused camera's own uncertainty (large on a
-            camera's first frames, when one frame alone barely fixes the mount's
-            heading, then falling as frames are fused).
+        angle_std_deg: 1-sigma of the angle: for a sequence the posterior's at the
+            keypoint noise estimated from the camera's frames, its camera's uncertainty
+            and other likely poses included (large on a camera's first frames, when one
+            frame alone barely fixes the mount's heading); for a single frame at 1 px.
         rms_px: RMS keypoint reprojection error of the fitted rack, where fitted.
         vanishing_points: {"A", "B", "C", "F": [x, y, w]} homogeneous, where computed.
         aob_deg: angle between the rays to A and B (90 for orthogonal directions).

@@ -7,7 +7,7 @@ Data flow, one module each::
     sampling.py        the frames a camera at the site rate keeps (4 frames/s on site)
     prefetch.py        each frame's detection run a frame ahead of the solver
     looks.py           detector -> keypoints; further looks at a refused frame
-    angle_pipeline.py  keypoints -> fused solver -> per-frame angle -> filter -> per second
+    angle_pipeline.py  keypoints -> sequence estimator -> per-frame angle -> filter -> per second
 
 Usage::
 

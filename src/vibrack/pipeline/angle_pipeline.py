@@ -2,7 +2,7 @@
 evaluation share (the paper's Figure 2).
 
 frames -> (site-rate sampling) -> detector (track-and-crop, closest rack) -> geometry
-(robust fused solver by default, or the paper's recipe) -> per-frame angle with its
+(the robust sequence estimator by default, or the paper's recipe) -> per-frame angle with its
 quality and reason -> 1-euro filter -> per-second angle (the paper's mean of that
 second's frames, axial).  A frame with no rack, or whose geometry fails, is a result
 with a reason, not an exception.
@@ -186,7 +186,7 @@ MAX_START_UP_HOLD_S = 8.0
 class StartUpHold:
     """Holds a camera's frames while its first answers may still be revised.
 
-    A camera's frames answered before the fused camera was known are answered again
+    A camera's frames answered before its camera was known are answered again
     once it is (``vibrack.geometry.estimator``: from the window that then holds them),
     and so are those refused only as ``uncertain_angle``.  ``push`` takes each frame's item (anything the
     caller keeps) and its result, in frame order, and returns the (item, result) pairs
