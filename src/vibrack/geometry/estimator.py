@@ -75,9 +75,10 @@ _MIRROR = np.diag([1.0, 1.0, -1.0])
 
 @dataclass(frozen=True)
 class FrameAnswer:
-    """One frame's estimate: theta (deg, unwrapped), its posterior 1-sigma (deg), the
-    pose R (3, 3), t (3,) (rack -> camera), RMS of the seen points (px), 0-based
-    keypoints the outlier kernel weighs below one half, the noise scale (px)."""
+    """One frame's estimate: theta (deg, unwrapped), its 1-sigma (deg), the pose R
+    (3, 3), t (3,) (rack -> camera), RMS of the kept points (px), the 0-based keypoints
+    the outlier kernel weighs below ``outlier_weight``, each keypoint's noise scale
+    (10,) px."""
 
     rack_angle_deg: float
     angle_std_deg: float
@@ -85,7 +86,7 @@ class FrameAnswer:
     t: np.ndarray
     rms_px: float
     outliers: tuple[int, ...]
-    noise_px: float
+    noise_px: np.ndarray
 
 
 @dataclass
@@ -143,6 +144,8 @@ class SequenceEstimator:
 
     @property
     def camera_known(self) -> bool:
+        """True once ``known_after_frames`` frames are fused: start-up answers are then
+        revised."""
         return self.frames_fused >= self.config.known_after_frames
 
     def _initial_prior(self, obs: RackObservation, d0: float) -> WindowPrior:
@@ -232,8 +235,8 @@ class SequenceEstimator:
                 kept.append(k)
         return [cands[k][0] for k in kept[1:]]
 
-    def _data(self, state: _State, last_only: bool = False) -> WindowData:
-        frames = state.frames[-1:] if last_only else state.frames
+    def _data(self, state: _State) -> WindowData:
+        frames = state.frames
         return WindowData(
             np.stack([fr.obs.xy for fr in frames]),
             np.stack([self._point_weights(fr.obs) for fr in frames]),
