@@ -27,7 +27,8 @@ is marginalised into it by the Schur complement, with a small random walk on s
 
 **Solving.** Each new frame's x is started from the previous answer and from its own
 vanishing points (a bracket of theta when both fit poorly), then Levenberg-Marquardt
-runs on the whole window.  During the camera's start-up (the first ``start_up_frames``)
+runs on the whole window.  During the camera's start-up (the first ``start_up_frames``;
+then, until the window first marginalises, every frame that can start a camera alone)
 the camera is also restarted from the new frame's single-frame fit and its mirror pose
 (the near-planar cuboid's depth reversal), each scored by the same cost.
 
@@ -42,6 +43,7 @@ then not fused, and the state is as before).  ``SolverConfig`` holds every const
 
 from __future__ import annotations
 
+import contextlib
 from collections import deque
 from dataclasses import dataclass, field, replace
 
@@ -181,7 +183,10 @@ class SequenceEstimator:
             dt = max(float(obs.t) - self.last_t, 1e-3)
         cands: list[tuple[_State, list]] = []  # (a hypothesis with the frame, its modes)
         if self.state is None or self.frames_fused < c.start_up_frames:
-            cands += self._restarts(obs, dt)
+            cands += self._restarts(obs, dt)  # a frame that cannot start a camera: refused
+        elif self.frames_fused < c.restart_frames and len(self.state.frames) < c.window_frames:
+            with contextlib.suppress(GeometryDegenerate):  # restarts where the frame can
+                cands += self._restarts(obs, dt)
         cands += [self._extended(h, obs, dt) for h in self._hypotheses]
         solved = [solve_window(st, self._data(st), self.noise_px, c) for st, _ in cands]
         for (st, _), r in zip(cands, solved, strict=True):

@@ -23,6 +23,9 @@ class SolverConfig:
             prior (Schur complement).
         start_up_frames: frames during which each new frame's single-frame fits (and
             their mirror poses) are tried as restarts of the camera, scored by the cost.
+        restart_frames: after ``start_up_frames``, frames that can start a camera alone
+            still restart it until this many are fused (and the window has not yet
+            marginalised): a wrong start seen later is still caught.
         first_frame_heading_turns_deg: a camera's first frame is also started with the
             mount's heading turned by these (deg; its single-frame fit fixes it weakly).
         start_up_hypotheses: cameras kept side by side until the window first
@@ -85,6 +88,7 @@ class SolverConfig:
 
     window_frames: int = 24
     start_up_frames: int = 6
+    restart_frames: int = 24
     start_up_hypotheses: int = 3
     first_frame_heading_turns_deg: tuple[float, ...] = (-45.0, -20.0, 20.0, 45.0)
     min_hypothesis_mass: float = 1e-3
