@@ -33,8 +33,9 @@ def _kp(obs, hidden):
 
 def test_a_camera_starts_from_guesses_and_then_leaves_them_out():
     """A camera's first frame with its mount points called hidden cannot start from the
-    seen points alone (missing_keypoints); it is answered from the guesses.  Once the
-    camera is known a frame with one seen cuboid point is refused, not answered from guesses."""
+    seen points alone (missing_keypoints); it starts the camera from the guesses (and is
+    refused as too uncertain, or answered).  Once the camera is known a frame with one
+    seen cuboid point is refused, not answered from guesses."""
     frames = cab_sequence(np.random.default_rng(71), 40, 0.5, sequence="c")
     est = AngleEstimator()
     W, H = frames[0].obs.image_size
@@ -42,13 +43,14 @@ def test_a_camera_starts_from_guesses_and_then_leaves_them_out():
     first, _ = solve_with_second_look(
         est, _kp(frames[0].obs, [0, 1, 5]), Frame(0, 0.0, image), sequence="c"
     )
-    assert first.ok, first.message  # (a first frame at the home pose can be far off)
+    assert first.ok or first.reason == "uncertain_angle", first.message
+    assert est.start_up_pending("c")  # the camera was started from it
     kp = _kp(frames[0].obs, [0, 1, 5])
     alone = AngleEstimator().solve(replace(frames[0].obs, confidence=keypoint_weights(kp)))
     assert alone.reason == "missing_keypoints"  # the seen points alone
     for i, fr in enumerate(frames[1:30], start=1):
         r, _ = solve_with_second_look(est, _kp(fr.obs, []), Frame(i, fr.obs.t, image), sequence="c")
-        assert r.ok
+        assert r.ok or (i < 4 and r.reason == "uncertain_angle"), r.message
     assert est.camera_known("c")
     assert abs(rack_angle_error_deg(r.angle_deg, frames[29].angle_deg)) < 2.0
     late, _ = solve_with_second_look(
@@ -69,18 +71,18 @@ def test_the_paper_recipe_takes_the_guesses():
     assert paper.ok, paper.message
 
 
-def test_the_last_resort_answers_from_every_point_when_few_were_called_hidden():
-    """Seen points that cannot be checked (two of six 18 px off) are refused; with four
-    points called hidden (at most what the outlier step can leave out) the frame is
-    solved from all ten, the two off points left out; with five called hidden it stays
-    refused."""
+def test_seen_points_off_are_weighed_out_and_guesses_are_no_evidence():
+    """Six seen points, two of them 21 px off: the outlier kernel weighs the two out and
+    the frame is answered from the other four (the points named).  Five seen with the
+    same two off leave three: refused, and taking the five points called hidden back as
+    guesses does not answer it (a guess is no evidence of its own)."""
     frames = cab_sequence(np.random.default_rng(73), 40, 0.5, sequence="c")
     W, H = frames[0].obs.image_size
     image = np.zeros((H, W, 1), np.uint8)
     est = AngleEstimator()
     for i, fr in enumerate(frames[:30]):
         r, _ = solve_with_second_look(est, _kp(fr.obs, []), Frame(i, fr.obs.t, image), sequence="c")
-        assert r.ok
+        assert r.ok or (i < 4 and r.reason == "uncertain_angle"), r.message
 
     def frame_with(i, hidden):
         kp = _kp(frames[i].obs, hidden)
@@ -88,9 +90,9 @@ def test_the_last_resort_answers_from_every_point_when_few_were_called_hidden():
         return kp, Frame(i, frames[i].obs.t, image)
 
     kp, fr = frame_with(30, [3, 4, 6, 7])
-    last, _ = solve_with_second_look(est, kp, fr, sequence="c")
-    assert last.ok and last.extra.get("guessed_points") == 4, last.message
-    assert abs(rack_angle_error_deg(last.angle_deg, frames[30].angle_deg)) < 2.0
+    six, _ = solve_with_second_look(est, kp, fr, sequence="c")
+    assert six.ok and six.outlier_keypoints == [3, 6], six
+    assert abs(rack_angle_error_deg(six.angle_deg, frames[30].angle_deg)) < 2.0
     kp, fr = frame_with(31, [3, 4, 6, 7, 8])
-    many, _ = solve_with_second_look(est, kp, fr, sequence="c")
-    assert not many.ok and many.reason in ("inconsistent_keypoints", "missing_keypoints")
+    five, _ = solve_with_second_look(est, kp, fr, sequence="c")
+    assert not five.ok and five.reason in ("inconsistent_keypoints", "missing_keypoints")
