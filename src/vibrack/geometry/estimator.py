@@ -209,8 +209,7 @@ class SequenceEstimator:
         answer_std = self._spread(result, others + modes[1:]) * self._misfit(result)
         was_known = self.camera_known
         self._commit(new_state, result)
-        if len(new_state.frames) == len(cands[best][0].frames):  # nothing marginalised
-            self._hypotheses += kept
+        self._hypotheses += kept  # none once the window marginalises
         answer = self._answer(new_state, result, answer_std)
         if not was_known:
             self._start_up.append(obs)

@@ -2,9 +2,8 @@
 
 Each field is a named term of the estimator's model (its docstring states the model);
 units are in the names.  ``SolverConfig.from_mapping`` reads a YAML/JSON mapping and
-says in one line which field is wrong.  Defaults were chosen on generated sequences of
-validation seeds (``benchmarks/bench_sequences.py --seed 72000``), never on the
-benchmark's test seeds; docs/experiments/sequence-estimator.md records the spread.
+says in one line which field is wrong.  How the defaults were chosen, and on which
+data: docs/experiments/sequence-estimator.md.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ import numpy as np
 from vibrack.angles import wrap_rack_angle_deg
 from vibrack.errors import GeometryDegenerate, VibrackError
 from vibrack.geometry.camera import CameraPlacement, Intrinsics
-from vibrack.geometry.estimator import SequenceEstimator
+from vibrack.geometry.estimator import FrameAnswer, SequenceEstimator
 from vibrack.geometry.homogeneous import VanishingPointFit
 from vibrack.geometry.paper_method import solve_paper
 from vibrack.geometry.rack_pose import RackPoseFit
@@ -171,9 +171,12 @@ def _pp(obs: RackObservation) -> tuple[float, float]:
 
 
 def _result(
-    fit: RackPoseFit, vps: dict[str, VanishingPointFit], cam: Intrinsics, fused_frames: int
+    fit: RackPoseFit | FrameAnswer,
+    vps: dict[str, VanishingPointFit],
+    cam: Intrinsics,
+    fused_frames: int,
 ):
-    """AngleResult from a fit; AOB measured with the camera used (for a sequence, one
+    """AngleResult from a single-frame fit or a sequence's answer; AOB measured with the camera used (for a sequence, one
     not fitted to this frame alone)."""
     aob = None
     if "A" in vps and "B" in vps:

@@ -90,22 +90,11 @@ class WindowPrior:
 def motion_terms(x_prev: np.ndarray, x: np.ndarray, dt_s: float, config: SolverConfig):
     """(H (6, 6), gradient (6,)) over (x_prev, x) of the motion prior's Cauchy steps,
     -log p = sum_k log(1 + d_k^2 / gamma_k^2), d = x - x_prev, by IRLS."""
-    gamma = _gammas(dt_s, config)
     d = x - x_prev
-    denom = gamma**2 + d**2
+    denom = _gammas(dt_s, config) ** 2 + d**2
+    curv = np.diag(2.0 / denom)
     grad = 2.0 * d / denom
-    curv = 2.0 / denom
-    H = np.zeros((2 * N_LOCAL, 2 * N_LOCAL))
-    g = np.zeros(2 * N_LOCAL)
-    for k in range(N_LOCAL):
-        i, j = k, N_LOCAL + k
-        H[i, i] += curv[k]
-        H[j, j] += curv[k]
-        H[i, j] -= curv[k]
-        H[j, i] -= curv[k]
-        g[i] -= grad[k]
-        g[j] += grad[k]
-    return H, g
+    return np.block([[curv, -curv], [-curv, curv]]), np.concatenate([-grad, grad])
 
 
 def motion_cost(xs: np.ndarray, dts: np.ndarray, config: SolverConfig) -> float:
@@ -223,8 +212,7 @@ class LocalProblem:
     X = cos(theta) A + sin(theta) B + C + R_b (d, a, b) for constants A, B, C, so the
     several starts of a new frame cost little."""
 
-    def __init__(self, state, data: WindowData, sigma_px, config: SolverConfig, frame_weight=1.0):
-        self.frame_weight = float(frame_weight)
+    def __init__(self, state, data: WindowData, sigma_px, config: SolverConfig):
         s = state.s
         Rb = mount_rotation(state.R_b0, s)
         self.Rb, self.f, self.c, self.d = Rb, float(np.exp(s[0])), s[1:3], s[6]
@@ -238,9 +226,7 @@ class LocalProblem:
         self.obs = data.xy[0][seen]
         self.sw = np.sqrt(data.conf[0][seen]) / np.broadcast_to(sigma_px, seen.shape)[seen]
         self.k2 = config.outlier_scale**2
-        self.rate = np.array(
-            [np.deg2rad(config.turn_rate_deg_s), config.mount_rate_m_s, config.mount_rate_m_s]
-        )
+        self.config = config
 
     def _points(self, x):
         """(camera-frame points (n, 3), d X / d theta (n, 3))."""
@@ -260,10 +246,10 @@ class LocalProblem:
         e2 = np.einsum("ij,ij->i", r, r)
         rho = self.k2 * np.log1p(e2 / self.k2)
         rho = np.where(X[:, 2] <= 1e-3, 1e6, rho)
-        cost = 0.5 * self.frame_weight * float(rho.sum())
+        cost = 0.5 * float(rho.sum())
         if not jacobian:
             return cost
-        w = self.frame_weight / (1.0 + e2 / self.k2)
+        w = 1.0 / (1.0 + e2 / self.k2)
         k = (self.f * iz * self.sw)[:, None]
         J = np.empty((len(X), 2, 3))
         for j, D in enumerate((dtheta, self.Rb[:, 1], self.Rb[:, 2])):
@@ -286,7 +272,7 @@ class LocalProblem:
     def solve(self, x0, x_prev=None, dt_s: float = 0.5, iterations: int = 10):
         """(x (3,), cost) from x0 by Levenberg-Marquardt."""
         prev = None if x_prev is None else np.asarray(x_prev, float)
-        gamma = self.rate * dt_s
+        gamma = _gammas(dt_s, self.config)
 
         def system(x):
             return self._total(x, prev, gamma, True)[1:]

@@ -9,8 +9,8 @@ a keypoint's camera-frame position is X = R_b Y with
     Y = M + o_i               (mount points M, mount frame)
 
 and its pixel u = f X_xy / X_z + c.  Residuals are whitened, sqrt(conf) (u - obs) /
-sigma_j (each keypoint's noise scale, a scalar or (10,)), and each point's 2-D residual e goes through a Cauchy kernel rho(e) =
-k^2 log(1 + |e|^2 / k^2) (Hartley & Zisserman, 2nd ed., sec. A6.8): its IRLS weight
+sigma_j (each keypoint's noise scale, a scalar or (10,)), and each point's 2-D
+residual e goes through a Cauchy kernel rho(e) = k^2 log(1 + |e|^2 / k^2) (Hartley & Zisserman, 2nd ed., sec. A6.8): its IRLS weight
 1 / (1 + |e|^2 / k^2) is the outlier model.  ``normal_equations`` returns the
 Gauss-Newton information of the window; the estimator adds its priors.
 """
