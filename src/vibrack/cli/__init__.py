@@ -14,6 +14,7 @@ from vibrack.cli.core import app, fail, main, user_errors
 from vibrack.cli import geometry  # noqa: F401
 from vibrack.cli import sim  # noqa: F401
 from vibrack.cli import detect  # noqa: F401
+from vibrack.cli import adapt  # noqa: F401
 from vibrack.cli import pipeline  # noqa: F401
 from vibrack.cli import server  # noqa: F401
 from vibrack.cli import site  # noqa: F401

@@ -41,11 +41,20 @@ def train(
     resume: Annotated[
         bool, typer.Option("--resume", help="resume the run whose last.pt is --weights")
     ] = False,
+    no_look_augmentation: Annotated[
+        bool,
+        typer.Option(
+            "--no-look-augmentation",
+            help="train without the camera-look effects (greyscale, hue, blur, noise, JPEG)",
+        ),
+    ] = False,
 ) -> None:
-    """Train a keypoint model (from YAML, offline, seeded)."""
+    """Train a keypoint model (from YAML, offline, seeded), with the look augmentation
+    (``detect/augment.py``) unless told not to."""
     if not data.is_file() and not resume:
         fail(f"{data}: no such data set file (make one with: vibrack simulate --out DIR)")
     try:
+        from vibrack.detect.augment import DEFAULT, NONE
         from vibrack.detect.train import train_pose
     except ModuleNotFoundError as err:
         fail(f"training needs the detector extra: pip install -e '.[detect]' ({err})")
@@ -57,6 +66,7 @@ def train(
             project,
             name,
             resume,
+            look=NONE if no_look_augmentation else DEFAULT,
             epochs=epochs,
             imgsz=imgsz,
             batch=batch,

@@ -108,6 +108,67 @@ def build_net(width: int = 16, outputs: int = 2 * NUM_KEYPOINTS):
     return nn.Sequential(*layers, *head)
 
 
+def patch_net_from_onnx(path: Path, calibration_blob, patch_fraction: float | None = None):
+    """A trainable copy of a shipped patch network (fine-tuning a stage from its ONNX file).
+
+    The export folded each BatchNorm into its convolution, so the file holds only the
+    fused weights W, b.  Each BatchNorm is rebuilt to be the identity on
+    ``calibration_blob`` ((n, 3, P, P) float patches, the data it will be tuned on): its
+    running mean mu and variance sigma^2 are the statistics of W x there, its scale sigma
+    and shift mu + b; in eval mode the net is then the file's function exactly, and in
+    train mode (batch statistics) it is close to it on batches like the calibration one.
+    ``patch_fraction``: the stage's, checked against the file's metadata.
+
+    Raises:
+        DetectorError: ``invalid_input`` for a file that is not this network, or one cut
+            for other patches."""
+    import onnx
+    import torch
+    from onnx import numpy_helper
+
+    if not Path(path).is_file():
+        raise DetectorError("invalid_input", f"{path}: no such stage file to fine-tune")
+    model = onnx.load(str(path))
+    meta = {p.key: p.value for p in model.metadata_props}
+    stored = float(meta.get(PATCH_FRACTION_KEY, PATCH_FRACTION))  # as the run time reads it
+    if patch_fraction is not None and abs(stored - patch_fraction) > 1e-6:
+        raise DetectorError(
+            "invalid_input",
+            f"{path}: cut for patches of {stored} x the box, this stage's are "
+            f"{patch_fraction}: give the file of the same stage",
+        )
+    init = {i.name: numpy_helper.to_array(i) for i in model.graph.initializer}
+    conv_inputs = [n.input[1:] for n in model.graph.node if n.op_type == "Conv"]
+    gemm_inputs = [n.input[1:] for n in model.graph.node if n.op_type == "Gemm"]
+    if len(conv_inputs) != 5 or len(gemm_inputs) != 2:
+        raise DetectorError(
+            "invalid_input", f"{path}: not a vibrack patch network (5 conv, 2 dense)"
+        )
+    width = int(init[conv_inputs[0][0]].shape[0])
+    outputs = int(init[gemm_inputs[1][0]].shape[0])
+    net = build_net(width, outputs)
+    convs = [m for m in net if isinstance(m, torch.nn.Conv2d)]
+    norms = [m for m in net if isinstance(m, torch.nn.BatchNorm2d)]
+    dense = [m for m in net if isinstance(m, torch.nn.Linear)]
+    net.eval()
+    with torch.no_grad():
+        x = calibration_blob
+        for conv, bn, (w_name, b_name) in zip(convs, norms, conv_inputs, strict=True):
+            conv.weight.copy_(torch.from_numpy(np.array(init[w_name])))
+            y = conv(x)
+            mu = y.mean(dim=(0, 2, 3))
+            sigma = y.var(dim=(0, 2, 3)).clamp_min(1e-4).sqrt()
+            bn.running_mean.copy_(mu)
+            bn.running_var.copy_(sigma**2 - bn.eps)
+            bn.weight.copy_(sigma)
+            bn.bias.copy_(mu + torch.from_numpy(np.array(init[b_name])))
+            x = torch.relu(bn(y))
+        for layer, (w_name, b_name) in zip(dense, gemm_inputs, strict=True):
+            layer.weight.copy_(torch.from_numpy(np.array(init[w_name])))
+            layer.bias.copy_(torch.from_numpy(np.array(init[b_name])))
+    return net
+
+
 def flip_indices(data_root: Path) -> np.ndarray:
     """The data set's ``flip_idx`` (10,) from its data.yaml (identity when it has none)."""
     spec = yaml.safe_load((Path(data_root) / "data.yaml").read_text())

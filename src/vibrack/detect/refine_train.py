@@ -8,9 +8,10 @@ disc of 12 %; the fine stage: the coarse stage's, 1 % and 4 %, in a patch half a
 The target is the true point's offset in half-patch units.  Fresh errors every epoch,
 so a few thousand frames give an endless supply.
 
-Augmentation: brightness, contrast and colour gains and sensor noise (the
-held-out scenes have light the training never saw); left-right mirror with the data
-set's ``flip_idx`` (the mirror of keypoint k looks like keypoint flip_idx[k], as in the
+Augmentation: the look augmentation on each whole frame (``detect/augment.py``, the
+pose model's: greyscale, hue, light, blur, noise, JPEG), then brightness, contrast and
+colour gains and sensor noise on each patch; left-right mirror with the data set's
+``flip_idx`` (the mirror of keypoint k looks like keypoint flip_idx[k], as in the
 pose model's training).  No rotations: the image's vertical carries the angle's sign.
 
 Needs torch (the ``[test]``/training extra); the result is an ONNX file for
@@ -25,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vibrack.detect.augment import DEFAULT, LookAugmentation, look_transform
 from vibrack.detect.onnx_detector import DetectorError
 from vibrack.detect.patch_training import (  # noqa: F401  (build_net, photometric: public here too)
     batched_logits,
@@ -34,6 +36,7 @@ from vibrack.detect.patch_training import (  # noqa: F401  (build_net, photometr
     fit_patch_net,
     flip_indices,
     load_split,
+    patch_net_from_onnx,
     photometric,
 )
 from vibrack.detect.patches import PATCH_FRACTION, cut_patches, patch_side_px, to_blob
@@ -72,11 +75,14 @@ def make_samples(
     flip_idx: np.ndarray,
     augment: bool,
     recipe: StageRecipe = STAGES["coarse"],
+    look=None,
 ):
     """(patches (n, P, P, 3) uint8, kp index (n,), target offsets (n, 2) half-patch units,
-    half-patch sides (n,) image pixels) for a stage's ``recipe``."""
+    half-patch sides (n,) image pixels) for a stage's ``recipe``; ``look``: a
+    ``LookTransform`` applied to each frame first (training only)."""
     patches, idx, targets, halves = [], [], [], []
     for image, racks in frames:
+        image = image if look is None else look(image)
         for box, kp in racks:
             ks = np.repeat(np.flatnonzero(kp[:, 2] > 0), per_point)
             if len(ks) == 0:
@@ -114,9 +120,13 @@ def train_refiner(
     samples_per_point: int = SAMPLES_PER_POINT,
     width: int = 16,
     stage: str = "coarse",
+    look: LookAugmentation = DEFAULT,
+    init: Path | None = None,
 ) -> dict:
     """Train on ``data``'s train split, score on its val split each epoch, export ``out``
-    (.onnx); ``stage``: a key of ``STAGES`` (the patch and starting errors).
+    (.onnx); ``stage``: a key of ``STAGES`` (the patch and starting errors); ``look``: the
+    look augmentation of the training frames; ``init``: fine-tune this stage's ONNX file
+    instead of starting from random weights (``width`` is then the file's).
 
     Returns {"epochs", "stage", "train_samples_per_epoch", "val_err_px_start", "val_err_px",
     "hours"}: the val errors are the mean distance in image pixels between the true point
@@ -141,13 +151,18 @@ def train_refiner(
         val, np.random.default_rng(seed + 1), 1, flip_idx, augment=False, recipe=recipe
     )
     v_blob = torch.from_numpy(to_blob(vP))
-    net = build_net(width)
+    net = (
+        build_net(width)
+        if init is None
+        else patch_net_from_onnx(init, v_blob[:2048], recipe.patch_fraction)
+    )
+    look_fn = look_transform(look, seed) if look.active else None
     steps = epochs * int(np.ceil(len(train) * NUM_KEYPOINTS * samples_per_point / batch))
     start_err = float(np.mean(np.linalg.norm(vT, axis=1) * v_half))
 
     def sample_epoch():
         P, K, T, _ = make_samples(
-            train, rng, samples_per_point, flip_idx, augment=True, recipe=recipe
+            train, rng, samples_per_point, flip_idx, augment=True, recipe=recipe, look=look_fn
         )
         return P, K, T
 
@@ -179,6 +194,8 @@ def train_refiner(
     return {
         "epochs": epochs,
         "stage": stage,
+        "look_augmentation": look.to_record(),
+        "init": None if init is None else str(init),
         "patch_fraction": recipe.patch_fraction,
         "train_samples_per_epoch": n_train,
         "val_err_px_start": start_err,

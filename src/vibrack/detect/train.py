@@ -10,6 +10,9 @@ Augmentation: left-right flips stay on, with ``flip_idx`` swapping left and righ
 points: the mirror image of a rack at theta is a rack at -theta, labelled by the same
 rule (tested in tests/detect/test_flip.py).  Up-down flips and mosaic rotations stay off:
 a rack never hangs upside down, and the vertical direction carries the angle's sign.
+The look augmentation (``detect/augment.py``: greyscale, full hue, channel order, light,
+blur, noise, downscaling, JPEG) goes in as Ultralytics' ``augmentations``; ``look=NONE``
+trains as the models before it were trained.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from vibrack.detect.augment import DEFAULT, LookAugmentation, look_transforms
 from vibrack.detect.register import model_yaml, offline_ultralytics, register
 
 #: training defaults that fit the rack and a CPU (override any by keyword)
@@ -58,6 +62,7 @@ def train_pose(
     project: str | Path = "runs/pose",
     name: str = "train",
     resume: bool = False,
+    look: LookAugmentation = DEFAULT,
     **overrides: Any,
 ) -> Path:
     """Train and return the run directory (``weights/best.pt``, ``weights/last.pt``, results.csv).
@@ -66,7 +71,9 @@ def train_pose(
         data: an Ultralytics pose data.yaml (e.g. from ``vibrack simulate``).
         model: a model YAML name from ``vibrack/detect/models`` or a path.
         weights: start from these weights (fine-tuning) instead of from scratch.
-        resume: continue the run that wrote ``weights`` (its ``last.pt``).
+        resume: continue the run that wrote ``weights`` (its ``last.pt``; its
+            augmentations are restored from the checkpoint).
+        look: the look augmentation (``NONE``: Ultralytics' own colour jitter only).
     """
     offline_ultralytics()
     register()
@@ -83,6 +90,8 @@ def train_pose(
     if weights is not None:
         yolo = yolo.load(str(weights))
     args = train_args(weights is not None, overrides)
+    if look.active:
+        args["augmentations"] = look_transforms(look)
     yolo.train(
         data=str(data), project=str(Path(project).resolve()), name=name, exist_ok=True, **args
     )

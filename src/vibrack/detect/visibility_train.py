@@ -13,8 +13,8 @@ coordinates), its patch of ``PATCH_FRACTION`` x the box side centred on the true
 moved by an error like the fine stage's output (a Gaussian of 1.5 % of the box side
 mixed with a disc of 5 %); target 1 for v = 2 (visible), 0 for v = 1 (occluded).
 Occluded points are a minority, so each is sampled ``OCCLUDED_REPEAT`` times as often.
-Augmentation as the refiner's (``patch_training.photometric``, left-right mirror with
-``flip_idx``).  Scored each epoch on the val split at its natural mix: the share of
+Augmentation as the refiner's (the look augmentation on each frame, then
+``patch_training.photometric``, left-right mirror with ``flip_idx``).  Scored each epoch on the val split at its natural mix: the share of
 visible points called visible and of occluded points called occluded, at p = 0.5.
 """
 
@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vibrack.detect.augment import DEFAULT, LookAugmentation, look_transform
 from vibrack.detect.onnx_detector import DetectorError
 from vibrack.detect.patch_training import (
     batched_logits,
@@ -34,6 +35,7 @@ from vibrack.detect.patch_training import (
     fit_patch_net,
     flip_indices,
     load_split,
+    patch_net_from_onnx,
 )
 from vibrack.detect.patches import cut_patches, patch_side_px, to_blob
 from vibrack.detect.visibility import STAGE_KEY, VISIBILITY_STAGE
@@ -50,11 +52,18 @@ EPOCHS = 12
 
 
 def make_visibility_samples(
-    frames, rng: np.random.Generator, per_point: int, flip_idx: np.ndarray, augment: bool
+    frames,
+    rng: np.random.Generator,
+    per_point: int,
+    flip_idx: np.ndarray,
+    augment: bool,
+    look=None,
 ):
-    """(patches (n, P, P, 3) uint8, kp index (n,), visible (n,) 0/1 float32)."""
+    """(patches (n, P, P, 3) uint8, kp index (n,), visible (n,) 0/1 float32); ``look``: a
+    ``LookTransform`` applied to each frame first (training only)."""
     patches, idx, labels = [], [], []
     for image, racks in frames:
+        image = image if look is None else look(image)
         for box, kp in racks:
             v = kp[:, 2]
             repeat = np.where(v == 1, OCCLUDED_REPEAT * per_point, per_point) * (v > 0)
@@ -85,8 +94,12 @@ def train_visibility(
     threads: int = 2,
     quiet: bool = False,
     samples_per_point: int = SAMPLES_PER_POINT,
+    look: LookAugmentation = DEFAULT,
+    init: Path | None = None,
 ) -> dict:
-    """Train on ``data``'s train split, score on its val split each epoch, export ``out``.
+    """Train on ``data``'s train split, score on its val split each epoch, export ``out``;
+    ``look``: the look augmentation of the training frames; ``init``: fine-tune this
+    stage's ONNX file instead of starting from random weights.
 
     Returns {"epochs", "stage", "patch_fraction", "train_samples_per_epoch",
     "val_visible_points", "val_occluded_points", "val_visible_called_visible",
@@ -109,11 +122,18 @@ def train_visibility(
     keep = (vY == 1) | (np.arange(len(vY)) % OCCLUDED_REPEAT == 0)
     vP, vK, vY = vP[keep], vK[keep], vY[keep]
     v_blob = torch.from_numpy(to_blob(vP))
-    net = build_net(outputs=NUM_KEYPOINTS)
+    net = (
+        build_net(outputs=NUM_KEYPOINTS)
+        if init is None
+        else patch_net_from_onnx(init, v_blob[:2048], PATCH_FRACTION)
+    )
+    look_fn = look_transform(look, seed) if look.active else None
     # the schedule's length estimated from the first 50 frames' patches, with 10 steps an
     # epoch to spare (the schedule must not run out); it draws from ``rng``, so the
     # shipped stage's command gives the shipped stage only with it left as it is
-    P0, *_ = make_visibility_samples(train[:50], rng, samples_per_point, flip_idx, augment=True)
+    P0, *_ = make_visibility_samples(
+        train[:50], rng, samples_per_point, flip_idx, augment=True, look=look_fn
+    )
     steps_per_epoch = int(np.ceil(len(P0) * len(train) / 50 / batch)) + 10
 
     def batch_loss(out, K, Y):
@@ -128,7 +148,7 @@ def train_visibility(
     t0 = time.perf_counter()
     scores, n_train = fit_patch_net(
         net,
-        lambda: make_visibility_samples(train, rng, samples_per_point, flip_idx, True),
+        lambda: make_visibility_samples(train, rng, samples_per_point, flip_idx, True, look_fn),
         batch_loss,
         val_scores,
         lambda epoch, sc: (
@@ -146,6 +166,8 @@ def train_visibility(
     return {
         "epochs": epochs,
         "stage": "visibility",
+        "look_augmentation": look.to_record(),
+        "init": None if init is None else str(init),
         "patch_fraction": PATCH_FRACTION,
         "train_samples_per_epoch": n_train,
         "val_visible_points": int(vY.sum()),

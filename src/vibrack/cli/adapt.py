@@ -1,0 +1,95 @@
+"""Command of site adaptation: adapt (labelled frames of a site's camera -> a detector)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from vibrack.cli.core import app, fail, shipped, user_errors
+
+
+@app.command()
+def adapt(
+    coco: Annotated[
+        Path, typer.Option(help="COCO keypoints file of the site's frames (CVAT, Label Studio)")
+    ],
+    images: Annotated[Path, typer.Option(help="folder of the images it names")],
+    out: Annotated[
+        Path, typer.Option(help="run folder: models/, MODEL_CARD.md, adapt.json (to resume)")
+    ],
+    sim: Annotated[
+        Path | None,
+        typer.Option(help="a vibrack simulate folder whose frames are mixed into training"),
+    ] = None,
+    sim_per_site: Annotated[
+        float, typer.Option(help="simulated training frames per site training frame")
+    ] = 1.0,
+    epochs: Annotated[int, typer.Option(help="pose model epochs")] = 30,
+    refiner_epochs: Annotated[int, typer.Option(help="epochs of each patch stage")] = 4,
+    imgsz: Annotated[int, typer.Option(help="training crop side, pixels")] = 320,
+    export_imgsz: Annotated[int, typer.Option(help="run-time model input, pixels")] = 256,
+    batch: Annotated[int, typer.Option(help="pose model batch size")] = 16,
+    val_fraction: Annotated[
+        float, typer.Option(help="share of the site's frames held out for the figures")
+    ] = 0.2,
+    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+    base_pose: Annotated[Path, typer.Option(help="the pose model to start from (.pt)")] = Path(
+        "weights/rack_pose.pt"
+    ),
+) -> None:
+    """Fine-tune the detector on a site's labelled frames: import, train, export, quantize,
+    evaluate, model card, in one resumable run (run it again to go on after a stop)."""
+    if not coco.is_file():
+        fail(f"{coco}: no such COCO file (export one from CVAT or Label Studio)")
+    if not images.is_dir():
+        fail(f"{images}: no such image folder")
+    if sim is not None and not (sim / "data.yaml").is_file():
+        fail(f"{sim}: not a vibrack simulate folder (no data.yaml)")
+    base_pose = shipped(base_pose)
+    if not base_pose.is_file():
+        fail(f"{base_pose}: no such pose model to start from (--base-pose)")
+    with user_errors("adapting needs the training extras: pip install torch==2.14.1 -e '.[test]'"):
+        from rich.progress import Progress
+
+        from vibrack.detect.adapt import STAGE_FILES, STEPS, AdaptPlan, AdaptRun
+
+        try:
+            plan = AdaptPlan(
+                coco=str(coco.resolve()),
+                images=str(images.resolve()),
+                sim=None if sim is None else str(sim.resolve()),
+                sim_per_site=sim_per_site,
+                base_pose=str(base_pose.resolve()),
+                base_stages=tuple(str(shipped(Path("weights") / f).resolve()) for f in STAGE_FILES),
+                epochs=epochs,
+                refiner_epochs=refiner_epochs,
+                imgsz=imgsz,
+                export_imgsz=export_imgsz,
+                batch=batch,
+                val_fraction=val_fraction,
+                seed=seed,
+            )
+        except ValueError as err:
+            fail(str(err))
+        run = AdaptRun(plan, out)
+        with Progress() as bar:
+            task = bar.add_task("adapt", total=len(STEPS))
+
+            def step(k: int, name: str) -> None:
+                again = " (done before)" if run.done(name) else ""
+                bar.update(task, completed=k, description=f"adapt: {name}{again}")
+
+            state = run.run(step)
+            bar.update(task, completed=len(STEPS), description="adapt: done")
+    ev = state["done"]["evaluate"]
+    for name, s in ev["scores"].items():
+        typer.echo(
+            f"  {name:14s} AP50 {s['ap50']:.3f}  keypoint error {s['kpt_err_px']:.2f} px "
+            f"({s['images']} held-out site frames)"
+        )
+    typer.echo(
+        f"wrote {out}/models/ (default pose model {Path(ev['default_pose']).name}); "
+        f"card {state['done']['card']['card']}"
+    )
