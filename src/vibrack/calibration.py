@@ -111,6 +111,18 @@ class CameraCalibration:
             out[ok] = self.lens.undistort(xn) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
         return out
 
+    def distort_px(self, xy: np.ndarray) -> np.ndarray:
+        """The inverse of :meth:`undistort_px`: pinhole pixels (n, 2) -> the distorted
+        frame's pixels (n, 2) (NaN stays NaN)."""
+        xy = np.asarray(xy, float)
+        out = np.full_like(xy, np.nan)
+        ok = np.all(np.isfinite(xy), axis=1)
+        if ok.any():
+            K = self.K
+            xn = (xy[ok] - [K[0, 2], K[1, 2]]) / [K[0, 0], K[1, 1]]
+            out[ok] = self.lens.distort(xn) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+        return out
+
     def check_size(self, width: int, height: int) -> None:
         """Raises VibrackError (``wrong_calibration``) unless frames are this camera's size."""
         if (width, height) != (self.width, self.height):

@@ -96,7 +96,7 @@ def test_a_stopped_run_goes_on_from_its_last_step(tiny_dataset, tmp_path):
     proc = run([sys.executable, "-c", stop])
     assert proc.returncode == 3, proc.stderr[-2000:]
     state = json.loads((out / "adapt.json").read_text())
-    assert list(state["done"]) == ["import", "data", "pose"]
+    assert list(state["done"]) == ["pseudo", "import", "data", "pose"]
     best = out / "runs" / "pose" / "weights" / "best.pt"
     before = best.stat().st_mtime_ns
     go_on = stop.replace("if name == 'refiner'", "if False")

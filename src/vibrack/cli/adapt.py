@@ -12,13 +12,21 @@ from vibrack.cli.core import app, fail, shipped, user_errors
 
 @app.command()
 def adapt(
-    coco: Annotated[
-        Path, typer.Option(help="COCO keypoints file of the site's frames (CVAT, Label Studio)")
-    ],
-    images: Annotated[Path, typer.Option(help="folder of the images it names")],
     out: Annotated[
         Path, typer.Option(help="run folder: models/, MODEL_CARD.md, adapt.json (to resume)")
     ],
+    coco: Annotated[
+        Path | None,
+        typer.Option(help="COCO keypoints file of the site's frames (CVAT, Label Studio)"),
+    ] = None,
+    images: Annotated[Path | None, typer.Option(help="folder of the images it names")] = None,
+    video: Annotated[
+        Path | None,
+        typer.Option(
+            help="instead of labels: a video (or image folder) of the site's camera, "
+            "pseudo-labelled where the solver is sure"
+        ),
+    ] = None,
     sim: Annotated[
         Path | None,
         typer.Option(help="a vibrack simulate folder whose frames are mixed into training"),
@@ -39,12 +47,17 @@ def adapt(
         "weights/rack_pose.pt"
     ),
 ) -> None:
-    """Fine-tune the detector on a site's labelled frames: import, train, export, quantize,
-    evaluate, model card, in one resumable run (run it again to go on after a stop)."""
-    if not coco.is_file():
+    """Fine-tune the detector on a site's labelled frames (or its video's pseudo-labels):
+    import, train, export, quantize, evaluate, model card, in one resumable run (run it
+    again to go on after a stop)."""
+    if (coco is None) == (video is None):
+        fail("give hand labels (--coco FILE --images DIR) or a video (--video FILE)")
+    if coco is not None and not coco.is_file():
         fail(f"{coco}: no such COCO file (export one from CVAT or Label Studio)")
-    if not images.is_dir():
-        fail(f"{images}: no such image folder")
+    if coco is not None and (images is None or not images.is_dir()):
+        fail(f"{images}: no such image folder (--images: the folder of the images it names)")
+    if video is not None and not video.exists():
+        fail(f"{video}: no such video or image folder")
     if sim is not None and not (sim / "data.yaml").is_file():
         fail(f"{sim}: not a vibrack simulate folder (no data.yaml)")
     base_pose = shipped(base_pose)
@@ -57,8 +70,9 @@ def adapt(
 
         try:
             plan = AdaptPlan(
-                coco=str(coco.resolve()),
-                images=str(images.resolve()),
+                coco=None if coco is None else str(coco.resolve()),
+                images=None if images is None else str(images.resolve()),
+                video=None if video is None else str(video.resolve()),
                 sim=None if sim is None else str(sim.resolve()),
                 sim_per_site=sim_per_site,
                 base_pose=str(base_pose.resolve()),

@@ -7,6 +7,9 @@ recorded in ``OUT/adapt.json`` when it is done, so that a run stopped at any poi
 goes on where it stopped when given the same command again (the pose model's training
 resumes from its ``last.pt``):
 
+0. ``pseudo`` (with ``--video`` instead of ``--coco``): pseudo-labels from the site's
+   own video (``detect.pseudo_labels``: the frames the shipped pipeline is sure of,
+   labelled with the solver's reprojection of the fitted rack), written as COCO.
 1. ``import``: the COCO file through the validating importer (``datasets.importers``;
    every bad label listed in ``OUT/site/import_report.txt``), images made JPEG.
 2. ``data``: the training frames: the site's train split mixed with simulated frames
@@ -43,7 +46,7 @@ from vibrack.datasets.yolo import SPLITS, write_data_yaml
 from vibrack.detect.augment import DEFAULT, LookAugmentation, look_augmentation_from
 from vibrack.detect.onnx_detector import DetectorError
 
-STEPS = ("import", "data", "pose", "refiner", "export", "quantize", "evaluate", "card")
+STEPS = ("pseudo", "import", "data", "pose", "refiner", "export", "quantize", "evaluate", "card")
 STAGE_FILES = ("rack_refine.onnx", "rack_refine_fine.onnx", "rack_visibility.onnx")
 #: the 8-bit model is kept as the default while its keypoint error is at most this
 #: factor of the float model's and its AP50 at most 0.01 below it
@@ -61,8 +64,9 @@ class AdaptPlan:
     pose model's; ``refiner_epochs``: each patch stage's.  ``imgsz``: training crop side,
     ``export_imgsz``: the run-time model's input (pixels)."""
 
-    coco: str
-    images: str
+    coco: str | None = None
+    images: str | None = None
+    video: str | None = None
     sim: str | None = None
     sim_per_site: float = 1.0
     base_pose: str = "weights/rack_pose.pt"
@@ -77,6 +81,12 @@ class AdaptPlan:
     look: dict = field(default_factory=DEFAULT.to_record)
 
     def __post_init__(self) -> None:
+        if (self.coco is None) == (self.video is None):
+            raise ValueError(
+                "adapt: give hand labels (--coco FILE --images DIR) or a video (--video)"
+            )
+        if self.coco is not None and self.images is None:
+            raise ValueError("adapt: --coco needs --images, the folder of the images it names")
         if self.epochs < 1 or self.refiner_epochs < 1:
             raise ValueError("adapt: give at least one epoch (--epochs, --refiner-epochs)")
         if not 0.0 < self.val_fraction < 1.0:
@@ -134,6 +144,36 @@ class AdaptRun:
 
     # --- the steps ---------------------------------------------------------------------
 
+    def _labels(self) -> tuple[Path, Path]:
+        """(COCO file, its image folder): the hand labels, or the video's pseudo-labels."""
+        if self.plan.video is None:
+            return Path(self.plan.coco), Path(self.plan.images)
+        return self.out / "pseudo" / "annotations.json", self.out / "pseudo"
+
+    def _pseudo(self) -> dict:
+        if self.plan.video is None:
+            return {"used": False}
+        from vibrack.detect.pseudo_labels import pseudo_label_video
+
+        pseudo = self.out / "pseudo"
+        if pseudo.exists():
+            shutil.rmtree(pseudo)
+        shipped_int8 = Path(self.plan.base_pose).with_name("rack_pose_int8.onnx")
+        stages = tuple(map(Path, self.plan.base_stages))
+        if not shipped_int8.is_file():
+            raise DetectorError(
+                "invalid_input",
+                f"{shipped_int8}: the deployed pose model that labels the video is missing",
+            )
+        rep = pseudo_label_video(self.plan.video, pseudo, shipped_int8, stages)
+        if rep["labelled"] == 0:
+            raise DetectorError(
+                "invalid_input",
+                f"{self.plan.video}: no frame the solver is sure of ({rep['frames']} read; "
+                f"{rep['skipped']}): give a longer video, or label frames by hand (--coco)",
+            )
+        return {"used": True, **rep}
+
     def _import(self) -> dict:
         from vibrack.datasets.importers import import_coco
 
@@ -141,19 +181,20 @@ class AdaptRun:
         if site.exists():
             shutil.rmtree(site)  # an import stopped half-way: start it again
         p = self.plan
-        rep = import_coco(Path(p.coco), Path(p.images), site, p.val_fraction, p.seed)
+        coco, images = self._labels()
+        rep = import_coco(coco, images, site, p.val_fraction, p.seed)
         converted = _to_jpeg(site)
         counts = {s: len(list((site / "images" / s).glob("*.jpg"))) for s in SPLITS}
         if rep.imported == 0:
             raise DetectorError(
                 "invalid_input",
-                f"{p.coco}: no label imported ({len(rep.problems)} problems, listed in "
+                f"{coco}: no label imported ({len(rep.problems)} problems, listed in "
                 f"{site / 'import_report.txt'}): fix the labels and run again",
             )
         if counts["val"] == 0 or counts["train"] == 0:
             raise DetectorError(
                 "invalid_input",
-                f"{p.coco}: {counts['train']} training and {counts['val']} validation frames "
+                f"{coco}: {counts['train']} training and {counts['val']} validation frames "
                 "after the split: label more frames or change --val-fraction",
             )
         return {

@@ -28,6 +28,15 @@ def write_card(state: dict, path: Path) -> Path:
     refiner = done["refiner"]
     default = Path(ev["default_pose"]).name
     models = Path(path).parent
+    pseudo = done.get("pseudo", {})
+    source = (
+        f"pseudo-labels of `{plan['video']}` ({pseudo['labelled']} frames the shipped "
+        f"pipeline was sure of, of {pseudo['frames']} read; the solver's reprojection of the "
+        "fitted rack, no hand label: the held-out figures below measure agreement with "
+        "those, not with the truth)"
+        if pseudo.get("used")
+        else f"`{plan['coco']}` (images in `{plan['images']}`)"
+    )
     lines = [
         "# Adapted detector: model card",
         "",
@@ -36,7 +45,7 @@ def write_card(state: dict, path: Path) -> Path:
         "",
         "## Data",
         "",
-        f"- Labels: `{plan['coco']}` (images in `{plan['images']}`): {imp['imported']} racks "
+        f"- Labels: {source}: {imp['imported']} racks "
         f"imported of {imp['labels']} labels on {imp['images']} images, {imp['problems']} "
         "problems (listed in `site/import_report.txt`; a faulty label is left out, never fixed).",
         f"- Split: {imp['train_frames']} site frames for training, {imp['val_frames']} held out "

@@ -31,6 +31,10 @@ class AngleResult:
         fused_frames: frames fused into this frame's camera (sequences), else 1.
         outlier_keypoints: paper numbers (1-10) of keypoints left out of the fit as
             ones no rigid rack explains (a misdetected point); absent when none.
+        fitted_keypoints_px: (10, 2) the fitted rack's keypoints projected into the
+            frame (image pixels, through the lens when a calibration is given): where
+            the answer says the ten junctions are (pseudo-labels, ``detect.
+            pseudo_labels``); not part of the JSON record.
     """
 
     status: str
@@ -50,6 +54,7 @@ class AngleResult:
     fused_frames: int | None = None
     outlier_keypoints: list[int] | None = None
     extra: dict = field(default_factory=dict)
+    fitted_keypoints_px: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:

@@ -21,6 +21,7 @@ from dataclasses import replace
 import numpy as np
 
 from vibrack.angles import wrap_rack_angle_deg
+from vibrack.camera import project
 from vibrack.errors import GeometryDegenerate, VibrackError
 from vibrack.geometry.camera import CameraPlacement, Intrinsics
 from vibrack.geometry.estimator import FrameAnswer, SequenceEstimator
@@ -75,8 +76,14 @@ class AngleEstimator:
             result = AngleResult.failed(err.reason, str(err), method=self.method)
         else:
             result = self._solve_method(obs)
+            self._to_frame(result)
         result.id, result.sequence, result.t = obs.id, obs.sequence, obs.t
         return result
+
+    def _to_frame(self, result: AngleResult) -> None:
+        """The fitted keypoints back through the lens (they were fitted undone)."""
+        if self.calibration is not None and result.fitted_keypoints_px is not None:
+            result.fitted_keypoints_px = self.calibration.distort_px(result.fitted_keypoints_px)
 
     def _undistorted(self, obs: RackObservation) -> RackObservation:
         """The observation as a pinhole camera would see it (the lens undone), when a
@@ -98,7 +105,7 @@ class AngleEstimator:
         if obs.sequence is None:
             fit, vps = solve_single_frame(obs, self.dims)
             cam = Intrinsics(fit.focal_px, *_pp(obs))
-            return _result(fit, vps, cam, fused_frames=1)
+            return _result(fit, vps, cam, fused_frames=1, dims=self.dims)
         # A sequence is one camera: a change of image size is another camera.
         key = (obs.sequence, tuple(obs.image_size))
         solver = self._sequences.get(key)
@@ -107,7 +114,7 @@ class AngleEstimator:
             self._sequences[key] = solver
         fit = solver.step(obs)
         vps = fit_rack_vanishing_points(obs)
-        return _result(fit, vps, solver.camera, fused_frames=solver.frames_fused)
+        return _result(fit, vps, solver.camera, fused_frames=solver.frames_fused, dims=self.dims)
 
     # ------------------------------------------------- a camera's start-up frames
     def _solvers_of(self, sequence: str | None) -> list[SequenceEstimator]:
@@ -135,7 +142,10 @@ class AngleEstimator:
                     r = AngleResult.failed(fit.reason, str(fit), method="robust")
                 else:
                     vps = fit_rack_vanishing_points(obs)
-                    r = _result(fit, vps, solver.camera, fused_frames=solver.frames_fused)
+                    r = _result(
+                        fit, vps, solver.camera, fused_frames=solver.frames_fused, dims=self.dims
+                    )
+                    self._to_frame(r)
                 r.id, r.sequence, r.t = obs.id, obs.sequence, obs.t
                 r.extra["start_up"] = "revised"
                 out.append(r)
@@ -175,9 +185,11 @@ def _result(
     vps: dict[str, VanishingPointFit],
     cam: Intrinsics,
     fused_frames: int,
+    dims: RackDimensions = DEFAULT_RACK,
 ):
-    """AngleResult from a single-frame fit or a sequence's answer; AOB measured with the camera used (for a sequence, one
-    not fitted to this frame alone)."""
+    """AngleResult from a single-frame fit or a sequence's answer; AOB measured with the
+    camera used (for a sequence, one not fitted to this frame alone); the fitted
+    keypoints projected with that camera (pinhole pixels)."""
     aob = None
     if "A" in vps and "B" in vps:
         a, b = cam.K_inv @ vps["A"].point, cam.K_inv @ vps["B"].point
@@ -195,4 +207,7 @@ def _result(
         aob_deg=aob,
         fused_frames=fused_frames,
         outlier_keypoints=[i + 1 for i in fit.outliers] or None,
+        fitted_keypoints_px=project(
+            dims.keypoints_rack(fit.rack_angle_deg) @ fit.R.T + fit.t, cam.K
+        ),
     )
