@@ -273,6 +273,17 @@ def train_refiner_cmd(
     width: Annotated[
         int, typer.Option(help="channels of the first conv layer (16; the rest are 2-4 x)")
     ] = 16,
+    init: Annotated[
+        Path | None,
+        typer.Option(
+            help="fine-tune this stage file (.onnx) instead of starting from random weights"
+        ),
+    ] = None,
+    lr: Annotated[float, typer.Option(help="peak learning rate (fine-tuning: 5e-4)")] = 2e-3,
+    no_look_augmentation: Annotated[
+        bool,
+        typer.Option("--no-look-augmentation", help="train without the camera-look effects"),
+    ] = False,
 ) -> None:
     """Train a keypoint refiner stage (or the visibility stage) and export it to ONNX."""
     outs = {
@@ -287,19 +298,24 @@ def train_refiner_cmd(
         fail(f"{data}: no data.yaml (make a data set with vibrack simulate --out DIR)")
     if width < 1:
         fail(f"--width {width}: give a positive number of channels (16 is the shipped one)")
+    if init is not None and not init.is_file():
+        fail(f"--init {init}: no such stage file")
     with user_errors("training needs torch: pip install torch==2.14.1 -e '.[test]'"):
+        from vibrack.detect.augment import DEFAULT, NONE
         from vibrack.detect.refine_train import train_refiner
         from vibrack.detect.visibility_train import train_visibility
 
+        look = NONE if no_look_augmentation else DEFAULT
         if stage == "visibility":
             res = train_visibility(
                 data, out, epochs=epochs, seed=seed, threads=threads,
-                samples_per_point=samples_per_point,
+                samples_per_point=samples_per_point, look=look, init=init, lr=lr,
             )  # fmt: skip
         else:
             res = train_refiner(
                 data, out, epochs=epochs, seed=seed, threads=threads,
                 samples_per_point=samples_per_point, stage=stage, width=width,
+                look=look, init=init, lr=lr,
             )  # fmt: skip
     # the training report beside the model: the model card reads it
     report = {
@@ -308,6 +324,7 @@ def train_refiner_cmd(
         "seed": seed,
         "samples_per_point": samples_per_point,
         "width": width,
+        "lr": lr,
     }
     out.with_suffix(".json").write_text(json.dumps(report) + "\n")
     typer.echo(json.dumps(res))

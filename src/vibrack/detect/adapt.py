@@ -170,7 +170,8 @@ class AdaptRun:
             raise DetectorError(
                 "invalid_input",
                 f"{self.plan.video}: no frame the solver is sure of ({rep['frames']} read; "
-                f"{rep['skipped']}): give a longer video, or label frames by hand (--coco)",
+                + ", ".join(f"{k} {v}" for k, v in rep["skipped"].items())
+                + "): give a longer video, or label frames by hand (--coco)",
             )
         return {"used": True, **rep}
 

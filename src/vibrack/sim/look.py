@@ -32,6 +32,7 @@ PAINT_RGB = {
     "steel": ((0.55, 0.56, 0.58), (0.75, 0.76, 0.78)),
     "rust": ((0.40, 0.18, 0.08), (0.60, 0.30, 0.15)),
     "mud": ((0.35, 0.28, 0.20), (0.50, 0.42, 0.32)),
+    "purple": ((0.30, 0.08, 0.40), (0.50, 0.20, 0.60)),  # HELD_OUT_PAINTS: never drawn
 }
 #: the second stream of an episode's generator (``[seed, episode, LOOK_STREAM]``)
 LOOK_STREAM = 7919

@@ -175,6 +175,9 @@ class CameraEffectsConfig(_Strict):
 
 
 PAINTS = ("yellow", "orange", "red", "blue", "green", "grey", "steel", "rust", "mud")
+#: paints no preset draws: a look that no training data shows (the adaptation curve,
+#: benchmarks/adapt_curve.py); a scenario may still name them
+HELD_OUT_PAINTS = ("purple",)
 LIGHTS = ("sun", "overcast", "dawn", "dusk", "night")
 
 
@@ -237,7 +240,8 @@ class LookConfig(_Strict):
 
     @model_validator(mode="after")
     def _choices(self) -> LookConfig:
-        for name, allowed in (("rack_paints", PAINTS), ("machine_paints", PAINTS), ("lights", LIGHTS),
+        paints = PAINTS + HELD_OUT_PAINTS
+        for name, allowed in (("rack_paints", paints), ("machine_paints", paints), ("lights", LIGHTS),
                               ("aspect", ("scenario", "4:3", "16:9"))):  # fmt: skip
             values = getattr(self, name)
             bad = [v for v in values if v not in allowed]
