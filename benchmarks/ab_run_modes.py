@@ -20,7 +20,7 @@ in how many rounds each mode beat the first (``--modes``: which of MODES, by ind
 first the baseline; default all, the baseline the old default: spinning, frame by frame).
 ``--also-refiner``: one more mode, the default with those refiner stages instead
 (e.g. their 8-bit forms, ``vibrack quantize-refiner``); ``--also-weights``: one more, the
-default with that pose model (e.g. another input size, ``vibrack export --imgsz``);
+default with that pose model (e.g. another input size, ``vibrack export-model --imgsz``);
 ``--stages-in-locate``: each pose-ahead mode once per count of refiner stages run with the
 pose model, a frame ahead (``RefinedRackDetector.stages_in_locate``).
 BENCH is ``vibrack simulate --out BENCH --scenario benchmarks/scenarios/bench_one_camera.yaml``.

@@ -150,3 +150,12 @@ def test_demo_runs_the_shipped_detector_on_the_simulator(tmp_path, monkeypatch):
     assert res.exit_code == 0, res.output
     here = (elsewhere / "here.jsonl").read_text().splitlines()
     assert here[:-1] == out.read_text().splitlines()[:-1]  # the last line holds the timing
+
+
+def test_no_two_commands_share_a_name():
+    """Typer keeps the last command registered under a name: a second ``export`` once
+    hid the detector's (now ``export-model``) behind the server's."""
+    from vibrack.cli import app
+
+    names = [c.name or c.callback.__name__.replace("_", "-") for c in app.registered_commands]
+    assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)

@@ -106,8 +106,8 @@ def import_coco_cmd(
     )
 
 
-@app.command()
-def export(
+@app.command("export-model")
+def export_model(
     weights: Annotated[
         Path,
         typer.Argument(
@@ -144,7 +144,9 @@ def _calibrating(run):
 
 @app.command()
 def quantize(
-    weights: Annotated[Path, typer.Argument(help="an exported pose model .onnx (vibrack export)")],
+    weights: Annotated[
+        Path, typer.Argument(help="an exported pose model .onnx (vibrack export-model)")
+    ],
     data: Annotated[
         Path, typer.Option(help="a vibrack simulate folder: its labelled frames calibrate")
     ],
@@ -155,7 +157,7 @@ def quantize(
     head kept in float; ``detect/quantize.py``); check it with vibrack evaluate-detector."""
     weights = shipped(weights)
     if not weights.is_file():
-        fail(f"{weights}: no such model file (export one with vibrack export)")
+        fail(f"{weights}: no such model file (export one with vibrack export-model)")
     if frames < 1:
         fail(f"--frames {frames}: give at least one calibration frame")
     with user_errors("quantizing needs the detector extra: pip install -e '.[detect]'"):

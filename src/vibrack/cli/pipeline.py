@@ -67,7 +67,7 @@ def estimate(
     config = solver_option(solver_config)
     weights = shipped(weights)
     if not weights.is_file():
-        fail(f"{weights}: no such model (export one with vibrack export, or give --weights)")
+        fail(f"{weights}: no such model (export one with vibrack export-model, or give --weights)")
     with user_errors("the detector needs its extra: pip install -e '.[detect]'"):
         from vibrack.apps.estimate import estimate_source
 

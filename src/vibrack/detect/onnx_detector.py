@@ -123,7 +123,7 @@ class OnnxRackDetector:
     """Rack keypoints from an ONNX export of a pose model.
 
     Args:
-        path: the .onnx file (``vibrack export`` or Ultralytics ``export(format='onnx')``).
+        path: the .onnx file (``vibrack export-model`` or Ultralytics ``export(format='onnx')``).
         conf: minimum detection confidence.
         iou: NMS IoU threshold.
         threads: ONNX Runtime intra-op threads (2 on the terminal's CPU).
@@ -141,7 +141,8 @@ class OnnxRackDetector:
         path = Path(path)
         if not path.is_file():
             raise DetectorError(
-                "invalid_input", f"{path}: no such model file (export one with vibrack export)"
+                "invalid_input",
+                f"{path}: no such model file (export one with vibrack export-model)",
             )
         self.session = open_session(path, threads, spinning=spinning)
         inp = self.session.get_inputs()[0]

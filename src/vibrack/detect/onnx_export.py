@@ -13,7 +13,7 @@ column, then the same ``Reshape``.  The expectation is the same sum of the same
 products; on the shipped model and a simulated frame the outputs came out identical to
 the bit (``tests/detect/test_onnx_export.py`` holds the rewrite to 1e-6 on random
 inputs), and the model ran in 23.4-25.6 ms against 26.7-27.1 (ONNX Runtime, 2 threads,
-AMD EPYC).  ``vibrack export`` applies it to every model it writes, and to an ``.onnx``
+AMD EPYC).  ``vibrack export-model`` applies it to every model it writes, and to an ``.onnx``
 given to it (in place).
 """
 

@@ -3,7 +3,7 @@
 ONNX Runtime runs a convolution network's 8-bit form (``QLinearConv``, 8-bit weights and
 activations) faster than its float form on a CPU, and most of a frame's time is the pose
 model (docs/experiments/run-time-modes.md).  :func:`quantize_pose_model` makes that form of an
-exported model (``vibrack export``) with ONNX Runtime's static quantization:
+exported model (``vibrack export-model``) with ONNX Runtime's static quantization:
 
 - weights int8 per output channel, activations uint8 per tensor, their ranges taken from
   calibration inputs made as the run-time detector makes them (``calibration_inputs``:

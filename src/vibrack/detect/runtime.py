@@ -27,7 +27,7 @@ from vibrack.detect.refine import (
 from vibrack.detect.tracker import TrackedRackDetector
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[3] / "weights"
-#: the pose model as ``vibrack export`` writes it (float)
+#: the pose model as ``vibrack export-model`` writes it (float)
 FLOAT_WEIGHTS = WEIGHTS_DIR / "rack_pose.onnx"
 #: the same trained model in 8 bits (quantize.py): about a third faster alone, the
 #: pipeline 8-22 % faster on 2 cores, its held-out keypoint error within 0.02 px of the
