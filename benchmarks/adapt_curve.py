@@ -85,7 +85,9 @@ def adapt(work: Path, name: str, *source: str, sim: Path, epochs: int, refiner_e
     print(f"  {name}: {' '.join(cmd[3:])}", flush=True)
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise SystemExit(f"{name}: vibrack adapt failed: {proc.stderr[-2000:]}")
+        raise RuntimeError(
+            proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else "failed"
+        )
     state = json.loads((out / "adapt.json").read_text())
     pose = Path(state["done"]["evaluate"]["default_pose"])
     return pose, tuple(out / "models" / f for f in STAGE_FILES), state
@@ -140,13 +142,17 @@ def main() -> None:
         clip = a.work / "clip"
         if not (clip / "data.yaml").is_file():
             simulate(scenario(CLIP_SEED, 120, 1, 2.0, val_fraction=0.0), clip, quiet=True)
-        pose, stages, state = adapt(
-            a.work, "adapt_video", "--video", str(clip / "images" / "train"), **common
-        )
-        results["video"] = {
-            **score(pose, stages, test, a.test_runs),
-            "pseudo": state["done"]["pseudo"],
-        }
+        try:
+            pose, stages, state = adapt(
+                a.work, "adapt_video", "--video", str(clip / "images" / "train"), **common
+            )
+            results["video"] = {
+                **score(pose, stages, test, a.test_runs),
+                "pseudo": state["done"]["pseudo"],
+            }
+        except RuntimeError as err:  # too few sure frames: the table says so
+            done = json.loads((a.work / "adapt_video" / "adapt.json").read_text())["done"]
+            results["video_failed"] = {"error": str(err), "pseudo": done.get("pseudo")}
     print(f"held-out look: randomised, rack paint purple (never drawn); test: {a.test_runs} episodes of {a.test_frames} "
           f"frames (seed {TEST_SEED}); adapt: {a.epochs} pose epochs, {a.refiner_epochs} per patch stage\n")  # fmt: skip
     print(
@@ -165,6 +171,11 @@ def main() -> None:
                 0,
                 results["video"],
             )
+        )
+    if "video_failed" in results:
+        v = results["video_failed"]
+        print(
+            f"\npseudo-labels of a 60 s clip of the look: {v['pseudo']}; adapt stopped: {v['error']}"
         )
     (a.work / "curve.json").write_text(json.dumps(results, indent=1, default=str))
     if a.plot is not None:
