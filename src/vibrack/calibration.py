@@ -102,25 +102,23 @@ class CameraCalibration:
     def undistort_px(self, xy: np.ndarray) -> np.ndarray:
         """Pixels (n, 2) of the distorted frame -> the same camera's pinhole pixels (n, 2)
         (NaN stays NaN)."""
-        xy = np.asarray(xy, float)
-        out = np.full_like(xy, np.nan)
-        ok = np.all(np.isfinite(xy), axis=1)
-        if ok.any():
-            K = self.K
-            xn = (xy[ok] - [K[0, 2], K[1, 2]]) / [K[0, 0], K[1, 1]]
-            out[ok] = self.lens.undistort(xn) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
-        return out
+        return self._in_normalised(xy, self.lens.undistort)
 
     def distort_px(self, xy: np.ndarray) -> np.ndarray:
         """The inverse of :meth:`undistort_px`: pinhole pixels (n, 2) -> the distorted
         frame's pixels (n, 2) (NaN stays NaN)."""
+        return self._in_normalised(xy, self.lens.distort)
+
+    def _in_normalised(self, xy: np.ndarray, fn) -> np.ndarray:
+        """``fn`` (normalised coordinates (n, 2) -> (n, 2)) applied to pixels (n, 2); NaN rows
+        stay NaN."""
         xy = np.asarray(xy, float)
         out = np.full_like(xy, np.nan)
         ok = np.all(np.isfinite(xy), axis=1)
         if ok.any():
             K = self.K
             xn = (xy[ok] - [K[0, 2], K[1, 2]]) / [K[0, 0], K[1, 1]]
-            out[ok] = self.lens.distort(xn) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+            out[ok] = fn(xn) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
         return out
 
     def check_size(self, width: int, height: int) -> None:
