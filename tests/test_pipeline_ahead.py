@@ -76,9 +76,12 @@ def test_stopping_early_leaves_no_worker_thread():
 
 # ------------------------------------------------ the pipeline through the detector
 class EveryFifthScrambled:
-    """The shipped detector's keypoints, with every fifth frame's cuboid points shuffled
-    so the geometry refuses the first look and tries the detector's further looks (which
-    need the track as that frame left it, not as the frame after it did)."""
+    """The shipped detector's keypoints, with every fifth frame's cut to three (the rest
+    at confidence 0) so the geometry refuses the first look as missing keypoints and
+    tries the detector's further looks (which need the track as that frame left it, not
+    as the frame after it did).  Shuffled points are no sure refusal: the outlier kernel
+    may answer from the points left, and whether it does moves with the CPU's int8
+    kernels (on an AMD EPYC it always did, and no look was ever tried)."""
 
     def __init__(self, inner):
         self.inner = inner
@@ -92,7 +95,7 @@ def scrambled(frame, detection):
     kp, box, n, mode = detection
     if kp is not None and frame.index % 5 == 2:
         kp = kp.copy()
-        kp[2:] = kp[np.roll(np.arange(2, 10), 3)]
+        kp[3:, 2] = 0.0
     return kp, box, n, mode
 
 
