@@ -29,7 +29,7 @@ from vibrack.pipeline import (
     FrameEstimate,
     detector_keypoints,
     per_second,
-    run_pipeline,
+    run_pipeline_frames,
 )
 from vibrack.pipeline.sources import open_source
 from vibrack.rack import EDGE_GROUPS
@@ -143,19 +143,3 @@ def estimate_source(
             writer.release()
         if out:
             fh.close()
-
-
-def run_pipeline_frames(src, pipe, fps):
-    """(estimate, frame) pairs: the pipeline with each processed frame kept for drawing."""
-    kept: dict[int, object] = {}  # frames fed and not yet final (a camera's start-up)
-
-    def frames():
-        for f in src:
-            kept[f.index] = f
-            yield f
-
-    for est in run_pipeline(frames(), pipe, site_fps=fps):
-        frame = kept[est.index]
-        for index in [i for i in kept if i <= est.index]:  # skipped by the site rate too
-            del kept[index]
-        yield est, frame

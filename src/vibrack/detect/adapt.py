@@ -96,6 +96,11 @@ class AdaptPlan:
         look_augmentation_from(self.look)  # names a bad field
 
     @property
+    def base_pose_int8(self) -> Path:
+        """The deployed 8-bit form of ``base_pose`` (beside it, as in ``weights/``)."""
+        return Path(self.base_pose).with_name("rack_pose_int8.onnx")
+
+    @property
     def look_augmentation(self) -> LookAugmentation:
         return look_augmentation_from(self.look)
 
@@ -158,7 +163,7 @@ class AdaptRun:
         pseudo = self.out / "pseudo"
         if pseudo.exists():
             shutil.rmtree(pseudo)
-        shipped_int8 = Path(self.plan.base_pose).with_name("rack_pose_int8.onnx")
+        shipped_int8 = self.plan.base_pose_int8
         stages = tuple(map(Path, self.plan.base_stages))
         if not shipped_int8.is_file():
             raise DetectorError(
@@ -298,7 +303,7 @@ class AdaptRun:
 
         site = self.out / "site"
         stages = tuple(self.models / f for f in STAGE_FILES)
-        shipped_int8 = Path(self.plan.base_pose).with_name("rack_pose_int8.onnx")
+        shipped_int8 = self.plan.base_pose_int8
         candidates = {
             "adapted_int8": (self.models / "rack_pose_int8.onnx", stages),
             "adapted_float": (self.models / "rack_pose.onnx", stages),

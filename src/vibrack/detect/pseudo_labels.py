@@ -100,10 +100,9 @@ def pseudo_label_video(
 
     Returns {"frames" (read at the site rate), "labelled", "skipped": {reason: n}}.
     ``progress(frames so far)`` is called after each frame."""
-    from vibrack.apps.estimate import run_pipeline_frames
     from vibrack.datasets.coco import CocoWriter
     from vibrack.detect.runtime import rack_detector
-    from vibrack.pipeline import AnglePipeline, detector_keypoints
+    from vibrack.pipeline import AnglePipeline, detector_keypoints, run_pipeline_frames
     from vibrack.pipeline.sources import open_source
 
     out = Path(out)

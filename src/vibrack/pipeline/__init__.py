@@ -25,6 +25,7 @@ from vibrack.pipeline.angle_pipeline import (
     oracle_keypoints,
     per_second,
     run_pipeline,
+    run_pipeline_frames,
 )
 from vibrack.pipeline.looks import (
     MIN_KEYPOINT_CONF,
@@ -58,5 +59,6 @@ __all__ = [
     "oracle_keypoints",
     "per_second",
     "run_pipeline",
+    "run_pipeline_frames",
     "solve_with_second_look",
 ]

@@ -265,6 +265,25 @@ def run_pipeline(
     yield from pipeline.flush()
 
 
+def run_pipeline_frames(
+    frames: Iterable[Frame], pipeline: AnglePipeline, site_fps: float | None = None
+) -> Iterator[tuple[FrameEstimate, Frame]]:
+    """``run_pipeline``'s estimates each with the frame it was made from (to draw on or
+    label); frames are kept only until their estimate is final."""
+    kept: dict[int, object] = {}  # frames fed and not yet final (a camera's start-up)
+
+    def frames_kept():
+        for f in frames:
+            kept[f.index] = f
+            yield f
+
+    for est in run_pipeline(frames_kept(), pipeline, site_fps=site_fps):
+        frame = kept[est.index]
+        for index in [i for i in kept if i <= est.index]:  # skipped by the site rate too
+            del kept[index]
+        yield est, frame
+
+
 def per_second(estimates: list[FrameEstimate]) -> list[SecondEstimate]:
     """Per-second means of the raw and filtered angles (failed frames left out)."""
     t = [e.t_s for e in estimates]
