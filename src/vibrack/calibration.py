@@ -1,8 +1,13 @@
 """A real camera's lens and calibration: what the simulator renders through and what
 the solvers undo before the geometry.
 
-The lens is OpenCV's radial-tangential model: coefficients ``(k1, k2, p1, p2, k3)`` in
-normalised coordinates, as ``cv2.projectPoints`` and ``cv2.calibrateCamera`` use them.
+Two lens models, both OpenCV's, in normalised coordinates: :class:`Lens`, the
+radial-tangential model ``(k1, k2, p1, p2, k3)`` of ``cv2.projectPoints`` and
+``cv2.calibrateCamera`` (most cab cameras, up to about 100 degrees across), and
+:class:`FisheyeLens`, the equidistant model ``(k1, k2, k3, k4)`` of ``cv2.fisheye``
+(wider lenses, whose rays the radial polynomial cannot follow).  Both offer ``distort``,
+``undistort``, ``coefficients`` and ``is_pinhole``, so the code after them does not ask
+which one it has.
 A :class:`CameraCalibration` (``vibrack calibrate-camera`` writes one as YAML; ``estimate``,
 ``terminal`` and ``angle`` take it with ``--camera``) maps a distorted frame's keypoints to
 the pinhole image of the same K, so every solver downstream sees a pinhole camera.
@@ -14,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -31,6 +37,8 @@ class Lens:
     p1: float = 0.0
     p2: float = 0.0
     k3: float = 0.0
+
+    model: ClassVar[str] = "radial_tangential"
 
     @property
     def coefficients(self) -> np.ndarray:
@@ -74,8 +82,87 @@ class Lens:
         return xy
 
 
+@dataclass(frozen=True)
+class FisheyeLens:
+    """OpenCV's fisheye model (``cv2.fisheye``): a ray at angle theta from the optical axis
+    lands at normalised radius ``theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6
+    + k4 theta^8)``.  With every coefficient zero it is the ideal equidistant lens, not a
+    pinhole, so ``is_pinhole`` is always False.  Rays at 90 degrees or more from the axis
+    (behind the lens plane) have no pinhole image: :meth:`undistort` gives NaN there."""
+
+    k1: float = 0.0
+    k2: float = 0.0
+    k3: float = 0.0
+    k4: float = 0.0
+
+    model: ClassVar[str] = "fisheye"
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """(4,) ``[k1, k2, k3, k4]``, as ``cv2.fisheye`` takes ``D``."""
+        return np.array([self.k1, self.k2, self.k3, self.k4])
+
+    @property
+    def is_pinhole(self) -> bool:
+        return False
+
+    def _theta_d(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(theta_d, d theta_d / d theta) of ray angles (rad)."""
+        t2 = theta * theta
+        k1, k2, k3, k4 = self.coefficients
+        poly = 1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))
+        slope = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
+        return theta * poly, slope
+
+    def distort(self, xy: np.ndarray) -> np.ndarray:
+        """Normalised undistorted (n, 2) -> normalised distorted (n, 2)."""
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        r = np.linalg.norm(xy, axis=1)
+        theta_d, _ = self._theta_d(np.arctan(r))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(r > 1e-12, theta_d / np.where(r > 1e-12, r, 1.0), 1.0)
+        return xy * scale[:, None]
+
+    def undistort(self, xy_d: np.ndarray) -> np.ndarray:
+        """Normalised distorted (n, 2) -> normalised undistorted (n, 2): theta from theta_d
+        by Newton's method (the polynomial is monotonic where a real lens is used), then
+        radius tan(theta); NaN where theta reaches 90 degrees or the lens folds."""
+        xy_d = np.asarray(xy_d, float).reshape(-1, 2)
+        rd = np.linalg.norm(xy_d, axis=1)
+        theta = np.minimum(rd, 1.5)
+        for _ in range(30):
+            f, slope = self._theta_d(theta)
+            theta = theta - (f - rd) / np.where(np.abs(slope) > 1e-9, slope, 1e-9)
+        f, slope = self._theta_d(theta)
+        ok = (np.abs(f - rd) < 1e-10) & (slope > 0) & (theta >= 0) & (theta < np.pi / 2 - 1e-6)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(rd > 1e-12, np.tan(theta) / np.where(rd > 1e-12, rd, 1.0), 1.0)
+        out = xy_d * scale[:, None]
+        out[~ok] = np.nan
+        return out
+
+
+AnyLens = Lens | FisheyeLens
+
+
+def lens_from(model: str, coefficients: list[float]) -> AnyLens:
+    """A lens from its model name and OpenCV coefficients (a camera YAML's fields).
+
+    Raises:
+        ValueError: an unknown model or the wrong number of coefficients."""
+    if model == Lens.model:
+        if len(coefficients) not in (4, 5):
+            raise ValueError("a radial_tangential lens needs [k1, k2, p1, p2(, k3)]")
+        return Lens(*coefficients)
+    if model == FisheyeLens.model:
+        if len(coefficients) != 4:
+            raise ValueError("a fisheye lens needs [k1, k2, k3, k4]")
+        return FisheyeLens(*coefficients)
+    raise ValueError(f"lens model {model!r}: give radial_tangential or fisheye")
+
+
 def project_distorted(
-    X_cam: np.ndarray, K: np.ndarray, lens: Lens
+    X_cam: np.ndarray, K: np.ndarray, lens: AnyLens
 ) -> tuple[np.ndarray, np.ndarray]:
     """(pixels (n, 2), depth (n,)) of camera-frame points (n, 3) m through ``K`` and the
     lens; points behind the camera get NaN pixels."""
@@ -96,7 +183,7 @@ class CameraCalibration:
     width: int
     height: int
     K: np.ndarray
-    lens: Lens
+    lens: AnyLens
     rms_px: float | None = None  # the calibration's reprojection error, when measured
 
     def undistort_px(self, xy: np.ndarray) -> np.ndarray:
@@ -134,7 +221,8 @@ class CameraCalibration:
         import yaml
 
         data = {"width": self.width, "height": self.height, "K": np.asarray(self.K).tolist(),
-                "distortion": self.lens.coefficients.tolist(), "rms_px": self.rms_px}  # fmt: skip
+                "lens_model": self.lens.model, "distortion": self.lens.coefficients.tolist(),
+                "rms_px": self.rms_px}  # fmt: skip
         Path(path).write_text(yaml.safe_dump(data, sort_keys=False))
 
     @classmethod
@@ -150,6 +238,7 @@ class CameraCalibration:
             K = np.asarray(data["K"], float).reshape(3, 3)
             dist = [float(v) for v in data["distortion"]]
             width, height = int(data["width"]), int(data["height"])
+            model = str(data.get("lens_model", Lens.model))
         except OSError as err:
             raise VibrackError("invalid_input", f"camera file {path}: {err.strerror}") from None
         except (yaml.YAMLError, KeyError, TypeError, ValueError) as err:
@@ -159,9 +248,10 @@ class CameraCalibration:
                 f"[k1, k2, p1, p2(, k3)] ({err.__class__.__name__}); make one with "
                 "vibrack calibrate-camera",
             ) from None
-        if len(dist) not in (4, 5) or not np.all(np.isfinite(K)) or K[0, 0] <= 0:
-            raise VibrackError(
-                "invalid_input",
-                f"camera file {path}: distortion needs 4 or 5 numbers, K a focal > 0",
-            )
-        return cls(width, height, K, Lens(*dist), data.get("rms_px"))
+        if not np.all(np.isfinite(K)) or K[0, 0] <= 0:
+            raise VibrackError("invalid_input", f"camera file {path}: K needs a focal > 0")
+        try:
+            lens = lens_from(model, dist)
+        except ValueError as err:
+            raise VibrackError("invalid_input", f"camera file {path}: {err}") from None
+        return cls(width, height, K, lens, data.get("rms_px"))

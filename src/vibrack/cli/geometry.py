@@ -99,8 +99,11 @@ def calibrate_camera(
     out: Annotated[Path, typer.Option(help="camera YAML to write")] = Path("camera.yaml"),
     board: Annotated[str, typer.Option(help="inner corners per row x per column")] = "9x6",
     square_mm: Annotated[float, typer.Option(help="side of one square, millimetres")] = 25.0,
+    fisheye: Annotated[
+        bool, typer.Option(help="fit OpenCV's fisheye lens model (lenses wider than ~100 deg)")
+    ] = False,
 ) -> None:
-    """Chessboard photos -> the camera's K and lens (OpenCV), for --calibration elsewhere."""
+    """Chessboard photos -> the camera's K and lens (OpenCV), for --camera elsewhere."""
     from vibrack.errors import VibrackError
     from vibrack.geometry.chessboard import calibrate_from_folder
 
@@ -109,7 +112,9 @@ def calibrate_camera(
     except ValueError:
         fail(f"--board {board!r}: give inner corners as COLSxROWS, e.g. 9x6")
     try:
-        cal, used, skipped = calibrate_from_folder(images, (cols, rows), square_mm / 1000.0)
+        cal, used, skipped = calibrate_from_folder(
+            images, (cols, rows), square_mm / 1000.0, fisheye
+        )
     except VibrackError as err:
         fail(str(err))
     cal.to_yaml(out)
@@ -123,6 +128,7 @@ def calibrate_camera(
                 "skipped": len(skipped),
                 "rms_px": round(cal.rms_px, 3),
                 "focal_px": round(float(cal.K[0, 0]), 2),
+                "lens_model": cal.lens.model,
                 "distortion": [round(v, 5) for v in cal.lens.coefficients.tolist()],
             }
         )  # fmt: skip

@@ -3,7 +3,8 @@
 
 Each photo's inner corners are found (``cv2.findChessboardCornersSB``, sub-pixel), then
 ``cv2.calibrateCamera`` fits K (square pixels are not forced: a site camera's are close
-enough that the fit shows it) and the radial-tangential lens. A photo whose board is not
+enough that the fit shows it) and the radial-tangential lens, or with ``fisheye``
+``cv2.fisheye.calibrate`` and the equidistant lens (skew fixed at zero). A photo whose board is not
 found is skipped and reported, not dropped silently; fewer than ``MIN_VIEWS`` usable
 photos is an error (the lens is not constrained by fewer).
 """
@@ -15,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vibrack.calibration import CameraCalibration, Lens
+from vibrack.calibration import CameraCalibration, FisheyeLens, Lens
 from vibrack.errors import VibrackError
 
 MIN_VIEWS = 5
@@ -35,7 +36,7 @@ def find_corners(gray: np.ndarray, inner: tuple[int, int]) -> np.ndarray | None:
 
 
 def calibrate_from_folder(
-    folder: Path, inner: tuple[int, int], square_m: float
+    folder: Path, inner: tuple[int, int], square_m: float, fisheye: bool = False
 ) -> tuple[CameraCalibration, int, list[tuple[str, str]]]:
     """(calibration, photos used, [(photo, why skipped)]).
 
@@ -72,7 +73,34 @@ def calibrate_from_folder(
             f"{len(img)} of {len(paths)} photos in {folder} show a {inner[0]}x{inner[1]} board; "
             f"need {MIN_VIEWS} or more (check --board: inner corners, not squares)",
         )
-    rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, size, None, None)
-    d = dist.ravel()
-    lens = Lens(*[float(v) for v in (list(d[:5]) + [0.0] * 5)[:5]])
+    if fisheye:
+        rms, K, lens = _fisheye_calibration(obj, img, size)
+    else:
+        rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, size, None, None)
+        d = dist.ravel()
+        lens = Lens(*[float(v) for v in (list(d[:5]) + [0.0] * 5)[:5]])
     return CameraCalibration(size[0], size[1], K, lens, float(rms)), len(img), skipped
+
+
+def _fisheye_calibration(obj: list, img: list, size: tuple[int, int]):
+    """(rms px, K (3, 3), FisheyeLens) by ``cv2.fisheye.calibrate``, which wants each view
+    as (1, n, 3) / (1, n, 2) float64 arrays.
+
+    Raises:
+        VibrackError: ``invalid_input`` when OpenCV's fit does not converge (a board too
+            small or too central to constrain the lens)."""
+    flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-9)
+    try:
+        rms, K, D, _, _ = cv2.fisheye.calibrate(
+            [o.reshape(1, -1, 3).astype(np.float64) for o in obj],
+            [i.reshape(1, -1, 2).astype(np.float64) for i in img],
+            size, np.eye(3), np.zeros(4), flags=flags, criteria=crit,
+        )  # fmt: skip
+    except cv2.error as err:
+        raise VibrackError(
+            "invalid_input",
+            f"the fisheye fit failed ({str(err).strip().splitlines()[-1][:80]}): photograph "
+            "the board larger and nearer the frame's edges, or drop --fisheye",
+        ) from None
+    return float(rms), K, FisheyeLens(*[float(v) for v in D.ravel()[:4]])

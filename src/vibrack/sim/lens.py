@@ -1,4 +1,5 @@
-"""A real lens on the simulated camera: OpenCV's radial-tangential distortion.
+"""A real lens on the simulated camera: OpenCV's radial-tangential or fisheye distortion
+(``vibrack.calibration``'s two lens models).
 
 The renderer is a pinhole. A frame from a distorted camera (intrinsics ``K``,
 coefficients ``(k1, k2, p1, p2, k3)`` in normalised coordinates, OpenCV's order and
@@ -19,7 +20,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from vibrack.calibration import Lens
+from vibrack.calibration import AnyLens
 from vibrack.camera import Intrinsics
 
 
@@ -32,7 +33,7 @@ def _border_pixels(width: int, height: int, n: int = 64) -> np.ndarray:
     )  # fmt: skip
 
 
-def render_focal_px(intr: Intrinsics, lens: Lens, width: int, height: int) -> float:
+def render_focal_px(intr: Intrinsics, lens: AnyLens, width: int, height: int) -> float:
     """The pinhole render's focal length (px) that sees every ray of the distorted
     frame: ``intr``'s own for a pinhole or pincushion lens, shorter for barrel."""
     if lens.is_pinhole:
@@ -54,7 +55,7 @@ class LensWarp:
 
     Built once per camera (the map is the costly part: one undistortion per pixel)."""
 
-    def __init__(self, intr: Intrinsics, lens: Lens, width: int, height: int):
+    def __init__(self, intr: Intrinsics, lens: AnyLens, width: int, height: int):
         self.intr, self.lens, self.width, self.height = intr, lens, width, height
         f_r = render_focal_px(intr, lens, width, height)
         self.render_intrinsics = Intrinsics(f_r, intr.cx, intr.cy)
