@@ -197,12 +197,39 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
     iterations = config.iterations if iterations is None else iterations
     z, c, H = minimise_damped(z0, system, cost, iterations)
     s, x = split(z)
+    H = H + _motion_fisher_correction(x, dts, config)
     try:
         var = np.diag(np.linalg.inv(H))[N_SHARED::N_LOCAL]
     except np.linalg.LinAlgError:
         var = np.full(n, np.inf)
     ne = last["ne"]
     return WindowSolution(s.copy(), x.copy(), c, ne.weights, ne.residual_vec_px, var)
+
+
+def _motion_fisher_correction(x: np.ndarray, dts: np.ndarray, config: SolverConfig) -> np.ndarray:
+    """(P, P) to add to the solve's H so that its inverse is the posterior covariance
+    with the motion prior's Fisher information 1/(2 gamma^2) per step in place of the
+    IRLS curvature 2/(gamma^2 + d^2) that steers the solve.
+
+    The IRLS curvature of the Cauchy step at d = 0 is its peak, four times the expected
+    information: it made a held answer as sure as if the rack could not have moved, so
+    the stated sigma_theta was too small when the rack began to turn (on generated
+    sequences 36.5 % of answers beyond 1 sigma at 2 px, where 31.7 % is Gaussian;
+    docs/experiments/sequence-estimator.md)."""
+    n = len(x)
+    P = N_SHARED + N_LOCAL * n
+    out = np.zeros((P, P))
+    if n < 2:
+        return out
+    gamma = _gammas(1.0, config)[None, :] * dts[1:, None]
+    delta = (0.5 / gamma**2 - 2.0 / (gamma**2 + np.diff(x, axis=0) ** 2)).reshape(-1)
+    a = N_SHARED + np.arange(N_LOCAL * (n - 1))  # (frame i, component k), frames 0..n-2
+    b = a + N_LOCAL  # the same component of frame i + 1
+    np.add.at(out, (a, a), delta)
+    np.add.at(out, (b, b), delta)
+    out[a, b] -= delta
+    out[b, a] -= delta
+    return out
 
 
 class LocalProblem:
