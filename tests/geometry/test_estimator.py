@@ -95,6 +95,29 @@ def test_the_motion_prior_steadies_a_held_rack():
     assert spread[2.0] < 0.75 * spread[1e4], spread
 
 
+def test_the_covariance_takes_the_motion_priors_fisher_information():
+    """sigma comes from the motion prior's expected information 1/(2 gamma^2) per step,
+    whatever the step: the solve's IRLS curvature 2/(gamma^2 + d^2) is replaced in the
+    theta and offset blocks of consecutive frames, and nothing else is touched."""
+    from vibrack.geometry.window_prior import _gammas, _motion_fisher_correction
+    from vibrack.geometry.window_terms import N_LOCAL, N_SHARED
+
+    cfg = SolverConfig()
+    x = np.array([[0.1, 0.0, 1.0], [0.1, 0.02, 1.0], [0.5, 0.02, 1.3]])  # a hold, then a turn
+    dts = np.array([0.5, 0.5, 0.25])
+    C = _motion_fisher_correction(x, dts, cfg)
+    assert np.allclose(C, C.T) and not C[:N_SHARED].any()
+    for i in range(2):
+        gamma = _gammas(dts[i + 1], cfg)
+        d = x[i + 1] - x[i]
+        for k in range(N_LOCAL):
+            a, b = N_SHARED + N_LOCAL * i + k, N_SHARED + N_LOCAL * (i + 1) + k
+            want = 0.5 / gamma[k] ** 2 - 2.0 / (gamma[k] ** 2 + d[k] ** 2)
+            assert C[a, b] == pytest.approx(-want)
+    held, turned = C[N_SHARED, N_SHARED], C[N_SHARED + 2 * N_LOCAL, N_SHARED + 2 * N_LOCAL]
+    assert held < 0 < turned  # less sure than IRLS on a hold, surer in the turn's tail
+
+
 def test_a_repeated_view_weighs_less_as_its_errors_correlate():
     """The same frame shown again and again: with correlated detector errors each repeat
     adds less (its weight falls to the floor); with independent errors every repeat
