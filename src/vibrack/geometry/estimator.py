@@ -66,6 +66,7 @@ from vibrack.geometry.robust_method import (
     translation_given_rotation,
 )
 from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
+from vibrack.geometry.theta_profile import excess_theta_var
 from vibrack.geometry.window_prior import LocalProblem, WindowPrior, solve_window
 from vibrack.geometry.window_terms import N_SHARED, WindowData, mount_rotation
 from vibrack.keypoints import RackObservation
@@ -206,7 +207,8 @@ class SequenceEstimator:
             )
         others = [(solved[k].cost, solved[k].x[-1, 0]) for k in order[1:]]
         kept = self._kept_hypotheses(cands, solved, order)
-        answer_std = self._spread(result, others + modes[1:]) * self._misfit(result)
+        excess = self._profile_excess(new_state)
+        answer_std = self._spread(result, others + modes[1:], excess) * self._misfit(result)
         was_known = self.camera_known
         self._commit(new_state, result)
         self._hypotheses += kept  # none once the window marginalises
@@ -258,10 +260,22 @@ class SequenceEstimator:
     def _misfit(self, result, k: int = -1) -> float:
         return birge_ratio(result.weights[k], result.residual_px[k], self.noise_px, self.config)
 
-    def _spread(self, result, others: list[tuple[float, float]]) -> float:
-        """sigma_theta of the newest frame: the posterior's, widened by the other
-        hypotheses (cost, theta rad) weighted by their posterior mass exp(-(F_k - F))."""
-        var = result.theta_var[-1]
+    def _profile_excess(self, state: _State) -> float:
+        """rad^2 the newest theta's conditional posterior is wider than its curvature
+        says (``theta_profile``: a weak frame between the motion prior's peak and its
+        own data)."""
+        fr = state.frames[-1]
+        single = WindowData(fr.obs.xy[None], self._point_weights(fr.obs)[None],
+                            self.mount_pts, self.cuboid_pts)  # fmt: skip
+        local = LocalProblem(state, single, self.noise_px, self.config)
+        x_prev = state.frames[-2].x if len(state.frames) > 1 else None
+        return excess_theta_var(local, fr.x, x_prev, fr.dt_s, self.config)
+
+    def _spread(self, result, others: list[tuple[float, float]], excess: float = 0.0) -> float:
+        """sigma_theta of the newest frame: the posterior's (its Laplace variance plus
+        the profile's ``excess`` rad^2), widened by the other hypotheses (cost, theta
+        rad) weighted by their posterior mass exp(-(F_k - F))."""
+        var = result.theta_var[-1] + excess
         for cost, theta in others:
             p = float(np.exp(-max(cost - result.cost, 0.0)))
             d = wrap_pi(theta - result.x[-1, 0])
