@@ -33,8 +33,10 @@ the camera is also restarted from the new frame's single-frame fit and its mirro
 (the near-planar cuboid's depth reversal), each scored by the same cost.
 
 **Answer and refusal.** theta_new with sigma_theta from the posterior covariance
-(inverse Gauss-Newton information, sigma estimated), widened by the start-up
-hypotheses' spread weighted by their posterior mass.  A frame is refused for one of
+(inverse Gauss-Newton information, sigma estimated, the motion prior entering by its
+Fisher information), plus the excess of theta_new's profile posterior over that
+Gaussian (``theta_profile``: a weak frame held back by the motion prior's peak),
+widened by the start-up hypotheses' spread weighted by their posterior mass.  A frame is refused for one of
 two reasons: ``uncertain_angle`` when sigma_theta > ``max_angle_std_deg`` (the frame
 still informs the camera), or ``inconsistent_keypoints`` when fewer than
 ``min_inlier_points`` keypoints carry an outlier weight of at least ``outlier_weight`` (the frame is
