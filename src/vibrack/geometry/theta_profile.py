@@ -25,10 +25,10 @@ import numpy as np
 from vibrack.geometry.solver_config import SolverConfig
 
 #: the grid, in units of the curvature's sigma, and the widest it reaches (radians)
-_GRID_SIGMAS = np.linspace(-20.0, 20.0, 161)
+_GRID_SIGMAS = np.linspace(-20.0, 20.0, 81)
 _MAX_HALF_WIDTH_RAD = np.deg2rad(45.0)
 #: Gauss-Newton steps on (a, b) at each theta of the grid
-_OFFSET_STEPS = 4
+_OFFSET_STEPS = 3
 
 
 def profile_cost(local, thetas: np.ndarray, x: np.ndarray, x_prev, gamma: np.ndarray):
