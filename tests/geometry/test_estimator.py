@@ -35,10 +35,10 @@ def _z_scores(noise_px: float, sequences: int = 4, frames: int = 80) -> np.ndarr
 @pytest.mark.parametrize("noise_px", [1.0, 3.0])
 def test_the_stated_sigma_covers_the_errors(noise_px):
     """Coverage of the 1, 2 and 3 sigma intervals (a Gaussian's: 68 / 95 / 99.7 %).
-    Measured: 80 / 98 / 100 % at 1 px, 50 / 90 / 99 % at 3 px (a hold's frames share
+    Measured: 82 / 98 / 100 % at 1 px, 52 / 92 / 100 % at 3 px (a hold's frames share
     one camera error, so a few holds decide the lower figures); with the motion prior's
-    IRLS curvature in the covariance instead of its Fisher information, 76 / 97 / 100 %
-    and 47 / 86 / 98 %."""
+    IRLS curvature in the covariance instead of its Fisher information and no theta
+    profile, 76 / 97 / 100 % and 47 / 86 / 98 %."""
     z = _z_scores(noise_px)
     assert len(z) > 280
     assert np.mean(z <= 1) > 0.35 and np.mean(z <= 2) > 0.8

@@ -9,9 +9,12 @@ import numpy as np
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.estimator import SequenceEstimator
 from vibrack.geometry.sequences import SequenceSpec, generic_sequence
+from vibrack.geometry.solver_config import SolverConfig
 from vibrack.geometry.theta_profile import excess_theta_var, profile_cost
 from vibrack.geometry.window_prior import LocalProblem, _gammas
 from vibrack.geometry.window_terms import WindowData
+
+OFF = SolverConfig(theta_profile_sigmas=0.0)
 
 
 def _settled(noise_px: float, frames: int = 40):
@@ -62,3 +65,4 @@ def test_a_frame_between_the_motion_peak_and_its_data_is_less_sure():
     held_back = excess_theta_var(local, dragged, prev, 0.5, est.config)
     assert np.sqrt(held_back) > np.deg2rad(2.0), held_back
     assert held_back > 4 * at_data, (at_data, held_back)
+    assert excess_theta_var(local, dragged, prev, 0.5, OFF) == 0.0  # the profile left out

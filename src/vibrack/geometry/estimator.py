@@ -34,10 +34,11 @@ the camera is also restarted from the new frame's single-frame fit and its mirro
 
 **Answer and refusal.** theta_new with sigma_theta from the posterior covariance
 (inverse Gauss-Newton information, sigma estimated, the motion prior entering by its
-Fisher information), plus the excess of theta_new's profile posterior over that
-Gaussian (``theta_profile``: a weak frame held back by the motion prior's peak),
-widened by the start-up hypotheses' spread weighted by their posterior mass.  A frame is refused for one of
-two reasons: ``uncertain_angle`` when sigma_theta > ``max_angle_std_deg`` (the frame
+Fisher information), widened by the start-up hypotheses' spread weighted by their
+posterior mass and scaled by the frame's misfit (its Birge ratio), plus the excess of
+theta_new's profile posterior over that Gaussian (``theta_profile``: a weak frame held
+back by the motion prior's peak; a prior's pull, so not scaled by the misfit).  A
+frame is refused for one of two reasons: ``uncertain_angle`` when sigma_theta > ``max_angle_std_deg`` (the frame
 still informs the camera), or ``inconsistent_keypoints`` when fewer than
 ``min_inlier_points`` keypoints carry an outlier weight of at least ``outlier_weight`` (the frame is
 then not fused, and the state is as before).  ``SolverConfig`` holds every constant.
@@ -210,7 +211,7 @@ class SequenceEstimator:
         others = [(solved[k].cost, solved[k].x[-1, 0]) for k in order[1:]]
         kept = self._kept_hypotheses(cands, solved, order)
         excess = self._profile_excess(new_state)
-        answer_std = self._spread(result, others + modes[1:], excess) * self._misfit(result)
+        answer_std = self._spread(result, others + modes[1:], excess, self._misfit(result))
         was_known = self.camera_known
         self._commit(new_state, result)
         self._hypotheses += kept  # none once the window marginalises
@@ -273,15 +274,21 @@ class SequenceEstimator:
         x_prev = state.frames[-2].x if len(state.frames) > 1 else None
         return excess_theta_var(local, fr.x, x_prev, fr.dt_s, self.config)
 
-    def _spread(self, result, others: list[tuple[float, float]], excess: float = 0.0) -> float:
-        """sigma_theta of the newest frame: the posterior's (its Laplace variance plus
-        the profile's ``excess`` rad^2), widened by the other hypotheses (cost, theta
-        rad) weighted by their posterior mass exp(-(F_k - F))."""
-        var = result.theta_var[-1] + excess
+    def _spread(
+        self, result, others: list[tuple[float, float]], excess: float = 0.0, misfit: float = 1.0
+    ) -> float:
+        """sigma_theta of the newest frame (deg): the posterior's Laplace variance,
+        widened by the other hypotheses (cost, theta rad) weighted by their posterior
+        mass exp(-(F_k - F)), scaled by the frame's ``misfit`` (its Birge ratio: noise
+        the model does not explain widens the data's curvature), plus the profile's
+        ``excess`` rad^2 (the motion prior's non-Gaussian pull, not the data's noise,
+        so not scaled)."""
+        var = result.theta_var[-1]
         for cost, theta in others:
             p = float(np.exp(-max(cost - result.cost, 0.0)))
             d = wrap_pi(theta - result.x[-1, 0])
             var += p * d * d
+        var = misfit**2 * var + excess
         return float(np.rad2deg(np.sqrt(max(var, 0.0))))
 
     # ------------------------------------------------------------ hypotheses

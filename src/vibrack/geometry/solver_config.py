@@ -83,6 +83,10 @@ class SolverConfig:
             from the last answer or its own vanishing points is explained; else it is
             also started from ``bracket_deg`` (thetas, deg).
         iterations: Levenberg-Marquardt iterations per frame.
+        theta_profile_sigmas: half-width (in the curvature's sigmas) of the grid on which
+            the newest theta's profile posterior is evaluated (``theta_profile``; its
+            points half a sigma apart); 0 leaves the profile out.  It makes sigma honest
+            at turn onsets (tuning seeds, 3 px: answers beyond 3 sigma 1.8 -> 1.1 %).
     """
 
     window_frames: int = 24
@@ -120,6 +124,7 @@ class SolverConfig:
     explained_sigmas: float = 2.5
     bracket_deg: tuple[float, ...] = (-60.0, 0.0, 60.0)
     iterations: int = 6
+    theta_profile_sigmas: float = 20.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -192,8 +197,9 @@ def load_solver_config(path) -> SolverConfig:
 
 
 _MAY_BE_ZERO = frozenset(
-    {"camera_drift_sigma", "start_up_frames", "noise_floor_px", "view_error_correlation"}
-)
+    {"camera_drift_sigma", "start_up_frames", "noise_floor_px", "view_error_correlation",
+     "theta_profile_sigmas"}
+)  # fmt: skip
 #: fields whose numbers may be negative (angles)
 _SIGNED = frozenset({"bracket_deg", "first_frame_heading_turns_deg"})
 

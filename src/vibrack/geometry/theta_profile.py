@@ -24,8 +24,7 @@ import numpy as np
 
 from vibrack.geometry.solver_config import SolverConfig
 
-#: the grid, in units of the curvature's sigma, and the widest it reaches (radians)
-_GRID_SIGMAS = np.linspace(-20.0, 20.0, 81)
+#: the widest the grid reaches (radians); its points are half a curvature sigma apart
 _MAX_HALF_WIDTH_RAD = np.deg2rad(45.0)
 #: Gauss-Newton steps on (a, b) at each theta of the grid
 _OFFSET_STEPS = 3
@@ -87,9 +86,12 @@ def profile_cost(local, thetas: np.ndarray, x: np.ndarray, x_prev, gamma: np.nda
 def excess_theta_var(local, x: np.ndarray, x_prev, dt_s: float, config: SolverConfig) -> float:
     """rad^2 to add to the newest frame's Laplace variance of theta: the profile
     posterior's variance about x[0] less the variance its curvature there implies
-    (module docstring); 0 where the conditional is Gaussian."""
+    (module docstring); 0 where the conditional is Gaussian, and 0 when
+    ``config.theta_profile_sigmas`` is 0 (the profile left out)."""
     from vibrack.geometry.window_prior import _gammas
 
+    if config.theta_profile_sigmas <= 0:
+        return 0.0
     gamma = _gammas(dt_s, config)
     h = 1e-3  # rad: the curvature by central differences
     F0, Fm, Fp = profile_cost(local, x[0] + np.array([0.0, -h, h]), x, x_prev, gamma)
@@ -97,7 +99,9 @@ def excess_theta_var(local, x: np.ndarray, x_prev, dt_s: float, config: SolverCo
     if not np.isfinite(curv) or curv <= 0:
         return 0.0
     sigma = 1.0 / np.sqrt(curv)
-    offsets = _GRID_SIGMAS * min(sigma, _MAX_HALF_WIDTH_RAD / _GRID_SIGMAS[-1])
+    half = config.theta_profile_sigmas
+    grid = np.linspace(-half, half, int(round(4 * half)) + 1)  # half a sigma apart
+    offsets = grid * min(sigma, _MAX_HALF_WIDTH_RAD / half)
     F = profile_cost(local, x[0] + offsets, x, x_prev, gamma)
     p = np.exp(-(F - np.min(F)))
     var = float(np.sum(p * offsets**2) / np.sum(p))

@@ -156,7 +156,9 @@ def guessed_point_weights(kp: np.ndarray, min_conf: float = MIN_KEYPOINT_CONF) -
 #: pose model pulled cuboid points onto the wrong rods), or too few sure points of a
 #: rack that was found (a look through a crop closer to it may be surer: a camera's
 #: first frame is looked at whole); not a missing rack, nor an angle the camera cannot
-#: yet tell.  Measured in docs/experiments/solver-rules.md (Further looks).
+#: yet tell.  Measured in docs/experiments/solver-rules.md (Further looks).  These
+#: are also the refusals that leave the camera's state as it was
+#: (``SequenceEstimator.step``); a frame refused otherwise was fused.
 SECOND_LOOK_REASONS = frozenset({"inconsistent_keypoints", "missing_keypoints"})
 #: a frame still refused as ``inconsistent_keypoints`` with at most this many points
 #: called hidden is solved once more from every point, its hidden ones as guesses
@@ -179,10 +181,11 @@ def solve_with_second_look(
     none for the paper's recipe.
 
     A frame refused for its keypoints leaves the estimator's state as it was, so each
-    look is solved at the same camera.  Returns (result, the answering look's (kp, box,
-    n, mode), else None); when every look is refused too (or there is none) the first
-    refusal is returned, with ``second_look: "refused"`` in its record where a look was
-    tried.
+    look is solved at the same camera; a look refused as uncertain was fused, so it
+    ends the looks (each frame is fused once) and is returned with its keypoints.
+    Returns (result, the answering look's (kp, box, n, mode), else None); when every
+    look is refused for its keypoints too (or there is none) the first refusal is
+    returned, with ``second_look: "refused"`` in its record where a look was tried.
 
     Points below ``min_conf`` (with the visibility stage: called hidden) are left out,
     and taken back as guesses (``guessed_point_weights``) for the paper's recipe, for a
@@ -227,6 +230,12 @@ def solve_with_second_look(
         second = solve(looked[0])
         if second.ok:  # the first look the camera explains is the answer
             second.extra["second_look"] = "answered"
+            return second, looked
+        if second.reason not in SECOND_LOOK_REASONS:
+            # refused as uncertain, the look was fused: the frame is in the camera's
+            # state now, and a further look would fuse the same instant again, tied to
+            # this one by a motion prior over no time (so stated as sure as it is)
+            second.extra["second_look"] = "refused"
             return second, looked
     if looked_at:
         result.extra["second_look"] = "refused"
