@@ -12,7 +12,7 @@ hold sits 1-1.5 deg off with a stated sigma of 2-3 deg).
 A second recording (another fresh seed's run, its first 38 s, the rack turning to
 82.7 deg and held end-on) keeps the rule that a look refused as uncertain ends a
 frame's looks: such a look is fused, and at t = 35.5 s the pipeline once went on to
-the next crop, whose keypoints (placed up to 88 px off, a rack at 41.5 deg) were
+the next crop, whose keypoints (on the wrong rods, a rack at 41.5 deg) were
 solved with the same instant already in the window; the motion prior over no time
 tied the two, and the frame was answered 41.2 deg off with a stated sigma under 1 deg."""
 
