@@ -1,6 +1,9 @@
-"""The two lens models against OpenCV, and a camera's calibration from chessboard frames
-rendered through the simulator's lens (``sim.lens``), as ``vibrack calibrate-camera``
-makes it (``--fisheye`` for the wide model); the solvers undo the lens when given it."""
+"""The two lens models against OpenCV, and a camera's calibration from chessboard and
+ChArUco frames rendered through the simulator's lens (``sim.lens``), as ``vibrack
+calibrate-camera`` makes it (``--fisheye`` for the wide model, ``--charuco`` for the
+marked board); the solvers undo the lens when given it."""
+
+import json
 
 import cv2
 import numpy as np
@@ -70,20 +73,25 @@ def test_a_fisheye_camera_file_round_trips(tmp_path):
 def render_board(R, t, inner=(9, 6), square_m=0.04, lens=LENS):
     """A chessboard at pose (R, t) in the camera frame, rendered as a pinhole of the
     simulator's lens render and warped through the lens (``sim.lens.LensWarp``)."""
-    from vibrack.sim.lens import LensWarp
-
-    warp = LensWarp(INTR, lens, 640, 480)
     cols, rows = inner[0] + 1, inner[1] + 1
     px = 40  # texture pixels a square
     tex = np.kron((np.indices((rows + 2, cols + 2)).sum(0) % 2), np.ones((px, px)))
     tex = (255 * (1 - tex)).astype(np.uint8)
     tex[:px, :] = tex[-px:, :] = tex[:, :px] = tex[:, -px:] = 255  # a white margin
+    return render_texture(R, t, tex, 2 * px, square_m / px, lens)  # first inner corner at 0
+
+
+def render_texture(R, t, tex, origin_px, m_per_px, lens):
+    """A flat texture at pose (R, t), its pixel (origin_px, origin_px) at the board
+    frame's origin and ``m_per_px`` metres a texture pixel, through ``lens``."""
+    from vibrack.sim.lens import LensWarp
+
+    warp = LensWarp(INTR, lens, 640, 480)
     # texture pixel (u, v) -> board metres -> render pixels: a homography
-    s = square_m / px
     corners_tex = np.array(
         [[0, 0], [tex.shape[1], 0], [tex.shape[1], tex.shape[0]], [0, tex.shape[0]]], float
     )
-    board_xy = (corners_tex - px * 2) * s  # the first inner corner at the origin
+    board_xy = (corners_tex - origin_px) * m_per_px
     pts = np.column_stack([board_xy, np.zeros(4)]) @ R.T + t
     r = warp.render_intrinsics
     img_pts = pts[:, :2] / pts[:, 2:] * r.focal_px + [r.cx, r.cy]
@@ -147,6 +155,65 @@ def test_calibrate_camera_fits_a_fisheye_lens(tmp_path):
     )
     truth = CameraCalibration(640, 480, INTR.K, FISHEYE).undistort_px(grid)
     assert np.abs(cal.undistort_px(grid) - truth).max() < 1.5
+
+
+def test_a_charuco_board_counts_where_it_leaves_the_frame(tmp_path):
+    """A ChArUco board (OpenCV's, markers in the white squares), half of its views
+    reaching out of the frame, where a wide lens bends most: ``--charuco`` uses them,
+    a plain chessboard at the same poses loses them.  Measured on seeds 13-16 of these
+    renders: 12-14 views used (7-10 as a chessboard), 0.34-0.42 px RMS (the corners of
+    a 640 x 480 render located less well than the chessboard's, 0.09-0.15 px), the lens
+    undone to 0.12-0.45 px median and 1.0-3.1 px worst over the frame (the chessboard's
+    0.02-0.21 and 0.2-1.9 px from its fewer views)."""
+    from typer.testing import CliRunner
+
+    from vibrack.cli import app
+    from vibrack.geometry.chessboard import CharucoBoard
+
+    square_m, px, inner = 0.06, 60, (7, 5)
+    board = CharucoBoard(0.045, "DICT_4X4_50").opencv(inner, square_m)
+    tex = board.generateImage((10 * px, 8 * px), marginSize=px)
+    (tmp_path / "charuco").mkdir()
+    (tmp_path / "plain").mkdir()
+    rng = np.random.default_rng(13)
+    for k in range(14):
+        R, _ = cv2.Rodrigues(rng.uniform(-0.5, 0.5, 3))
+        partial = k % 2 == 1  # a third of the board past the frame's left or right edge
+        x = rng.choice([-0.75, 0.35]) if partial else rng.uniform(-0.5, 0.15)
+        t = np.array([x, rng.uniform(-0.4, 0.15), rng.uniform(0.55, 0.85)])
+        name = f"board_{k:02d}.png"
+        marked = render_texture(R, t, tex, px, square_m / px, LENS)
+        cv2.imwrite(str(tmp_path / "charuco" / name), marked)
+        cv2.imwrite(str(tmp_path / "plain" / name), render_board(R, t, inner, square_m))
+    out = tmp_path / "camera.yaml"
+    args = ["calibrate-camera", "--board", "7x5", "--square-mm", "60"]
+    marker = ["--charuco", "--marker-mm", "45", "--aruco-dict", "DICT_4X4_50"]
+    r = CliRunner().invoke(app, [*args, str(tmp_path / "charuco"), *marker, "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    used = json.loads(r.output.strip().splitlines()[-1])["images_used"]
+    assert used >= 12, r.output
+    cal = CameraCalibration.from_yaml(out)
+    assert cal.rms_px < 0.6
+    assert cal.K[0, 0] == pytest.approx(INTR.focal_px, rel=0.02)
+    grid = np.stack(np.meshgrid(np.linspace(64, 576, 8), np.linspace(48, 432, 6)), -1).reshape(
+        -1, 2
+    )
+    truth = CameraCalibration(640, 480, INTR.K, LENS).undistort_px(grid)
+    err = np.linalg.norm(cal.undistort_px(grid) - truth, axis=1)
+    assert np.median(err) < 1.0 and err.max() < 4.0, (np.median(err), err.max())
+    plain = CliRunner().invoke(
+        app, [*args, str(tmp_path / "plain"), "--out", str(tmp_path / "p.yaml")]
+    )
+    skipped = [
+        f"board_{k:02d}.png" for k in range(14) if f"skipped board_{k:02d}.png" in plain.output
+    ]
+    partial_lost = sum(int(n[6:8]) % 2 == 1 for n in skipped)
+    assert 14 - len(skipped) < used and partial_lost >= 4, plain.output
+    missing = CliRunner().invoke(app, [*args, str(tmp_path / "charuco"), "--charuco"])
+    assert missing.exit_code != 0 and "--charuco needs --marker-mm" in missing.output
+    wrong = [*args, str(tmp_path / "charuco"), *marker[:3], "--aruco-dict", "DICT_9X9"]
+    bad = CliRunner().invoke(app, wrong)
+    assert bad.exit_code != 0 and "is not OpenCV's" in bad.output
 
 
 def test_a_bad_camera_file_is_one_clear_error(tmp_path):

@@ -95,25 +95,39 @@ def calibrate(
 
 @app.command("calibrate-camera")
 def calibrate_camera(
-    images: Annotated[Path, typer.Argument(help="folder of chessboard photos from the camera")],
+    images: Annotated[Path, typer.Argument(help="folder of board photos from the camera")],
     out: Annotated[Path, typer.Option(help="camera YAML to write")] = Path("camera.yaml"),
     board: Annotated[str, typer.Option(help="inner corners per row x per column")] = "9x6",
     square_mm: Annotated[float, typer.Option(help="side of one square, millimetres")] = 25.0,
     fisheye: Annotated[
         bool, typer.Option(help="fit OpenCV's fisheye lens model (lenses wider than ~100 deg)")
     ] = False,
+    charuco: Annotated[
+        bool,
+        typer.Option(help="a ChArUco board (markers in the white squares): partial views count"),
+    ] = False,
+    marker_mm: Annotated[
+        float | None, typer.Option(help="ChArUco: side of one marker, millimetres")
+    ] = None,
+    aruco_dict: Annotated[
+        str, typer.Option(help="ChArUco: the markers' OpenCV dictionary")
+    ] = "DICT_5X5_100",
 ) -> None:
-    """Chessboard photos -> the camera's K and lens (OpenCV), for --camera elsewhere."""
+    """Board photos (chessboard or ChArUco) -> the camera's K and lens (OpenCV), for
+    --calibration elsewhere."""
     from vibrack.errors import VibrackError
-    from vibrack.geometry.chessboard import calibrate_from_folder
+    from vibrack.geometry.chessboard import CharucoBoard, calibrate_from_folder
 
     try:
         cols, rows = (int(v) for v in board.lower().split("x"))
     except ValueError:
         fail(f"--board {board!r}: give inner corners as COLSxROWS, e.g. 9x6")
+    if charuco and marker_mm is None:
+        fail("--charuco needs --marker-mm: the side of one marker as printed")
+    markers = CharucoBoard(marker_mm / 1000.0, aruco_dict) if charuco else None
     try:
         cal, used, skipped = calibrate_from_folder(
-            images, (cols, rows), square_mm / 1000.0, fisheye
+            images, (cols, rows), square_mm / 1000.0, fisheye, markers
         )
     except VibrackError as err:
         fail(str(err))
