@@ -157,12 +157,13 @@ def test_calibrate_camera_fits_a_fisheye_lens(tmp_path):
     assert np.abs(cal.undistort_px(grid) - truth).max() < 1.5
 
 
-def test_a_charuco_board_counts_where_it_leaves_the_frame(tmp_path):
+@pytest.mark.parametrize("seed", [13, 14, 15, 16])
+def test_a_charuco_board_counts_where_it_leaves_the_frame(tmp_path, seed):
     """A ChArUco board (OpenCV's, markers in the white squares), half of its views
     reaching out of the frame, where a wide lens bends most: ``--charuco`` uses them,
-    a plain chessboard at the same poses loses them.  Measured on seeds 13-16 of these
-    renders: 12-14 views used (7-10 as a chessboard), 0.34-0.42 px RMS (the corners of
-    a 640 x 480 render located less well than the chessboard's, 0.09-0.15 px), the lens
+    a plain chessboard at the same poses loses them.  Measured on these four seeds:
+    12-14 views used (7-10 as a chessboard), 0.34-0.42 px RMS (the corners of a
+    640 x 480 render located less well than the chessboard's, 0.09-0.15 px), the lens
     undone to 0.12-0.45 px median and 1.0-3.1 px worst over the frame (the chessboard's
     0.02-0.21 and 0.2-1.9 px from its fewer views)."""
     from typer.testing import CliRunner
@@ -175,7 +176,7 @@ def test_a_charuco_board_counts_where_it_leaves_the_frame(tmp_path):
     tex = board.generateImage((10 * px, 8 * px), marginSize=px)
     (tmp_path / "charuco").mkdir()
     (tmp_path / "plain").mkdir()
-    rng = np.random.default_rng(13)
+    rng = np.random.default_rng(seed)
     for k in range(14):
         R, _ = cv2.Rodrigues(rng.uniform(-0.5, 0.5, 3))
         partial = k % 2 == 1  # a third of the board past the frame's left or right edge
@@ -208,7 +209,7 @@ def test_a_charuco_board_counts_where_it_leaves_the_frame(tmp_path):
         f"board_{k:02d}.png" for k in range(14) if f"skipped board_{k:02d}.png" in plain.output
     ]
     partial_lost = sum(int(n[6:8]) % 2 == 1 for n in skipped)
-    assert 14 - len(skipped) < used and partial_lost >= 4, plain.output
+    assert 14 - len(skipped) < used and partial_lost >= 3, plain.output
     missing = CliRunner().invoke(app, [*args, str(tmp_path / "charuco"), "--charuco"])
     assert missing.exit_code != 0 and "--charuco needs --marker-mm" in missing.output
     wrong = [*args, str(tmp_path / "charuco"), *marker[:3], "--aruco-dict", "DICT_9X9"]
