@@ -10,7 +10,10 @@ given; then a wide lens (k1 = -0.25, 40-70 deg, so the lens does not fold) at 2 
 calibration not given and given. "beyond 3 sigma": answers off by more than three times
 their stated ``angle_std_deg``; "> 10 deg, sigma < 5": confident answers far off;
 "ms": the solver's median CPU milliseconds per frame once the camera is known, and over
-a camera's start-up frames (``SolverConfig.known_after_frames``), apart.
+a camera's start-up frames (``SolverConfig.known_after_frames``), apart.  Two tables:
+each frame's first answer (live, as a terminal answers), and with a camera's start-up
+frames answered again once it is known (``AngleEstimator.start_up_revisions``, as
+``vibrack estimate`` and ``evaluate`` answer them).
 """
 
 from __future__ import annotations
@@ -33,34 +36,46 @@ SEED = 71_000  # fresh: no solver choice was made on these
 
 def run_level(
     spec: SequenceSpec, sequences: int, frames: int, calibrated: bool = False, seed: int = SEED
-) -> dict:
-    errs, sig, refused, n = [], [], 0, 0
+) -> tuple[dict, dict]:
+    """(live, revised) figures of one row: each frame's first answer, as a terminal
+    gives it, and with a camera's start-up frames answered again once it is known
+    (``AngleEstimator.start_up_revisions``), as ``vibrack estimate`` gives them."""
+    live, revised, truths = [], [], []
     settled_ms, start_ms = [], []
     for k in range(sequences):
         rig, seq = generic_sequence(np.random.default_rng(seed + k), frames, spec, sequence=f"c{k}")
         cal = CameraCalibration(rig.W, rig.H, rig.camera.K, spec.lens) if calibrated else None
         est = AngleEstimator("robust", calibration=cal)
+        first = len(live)
+        index_of = {fr.obs.t: first + i for i, fr in enumerate(seq)}
         for i, fr in enumerate(seq):
             t0 = time.process_time()
             r = est.solve(fr.obs)
+            again = est.start_up_revisions(fr.obs.sequence)
             ms = 1000.0 * (time.process_time() - t0)
             (start_ms if i < DEFAULT_SOLVER_CONFIG.known_after_frames else settled_ms).append(ms)
-            n += 1
-            if not r.ok:
-                refused += 1
-                continue
-            errs.append(abs(rack_angle_error_deg(r.angle_deg, fr.angle_deg)))
-            sig.append(r.angle_std_deg if r.angle_std_deg is not None else np.nan)
-    e, s = np.array(errs), np.array(sig)
+            live.append(r)
+            revised.append(r)
+            truths.append(fr.angle_deg)
+            for rv in again:
+                revised[index_of[rv.t]] = rv
+    timing = {"ms_median": float(np.median(settled_ms)),
+              "ms_start_up_median": float(np.median(start_ms))}  # fmt: skip
+    return _figures(live, truths) | timing, _figures(revised, truths) | timing
+
+
+def _figures(results: list, truths: list) -> dict:
+    """mean, max, refusals, answers beyond 3 sigma and confident far answers."""
+    ok = [(r, t) for r, t in zip(results, truths, strict=True) if r.ok]
+    e = np.array([abs(rack_angle_error_deg(r.angle_deg, t)) for r, t in ok])
+    s = np.array([r.angle_std_deg if r.angle_std_deg is not None else np.nan for r, _ in ok])
     return {
         "mean": float(e.mean()) if len(e) else float("nan"),
         "max": float(e.max()) if len(e) else float("nan"),
-        "refused_pct": 100.0 * refused / max(n, 1),
+        "refused_pct": 100.0 * (len(results) - len(ok)) / max(len(results), 1),
         "beyond_3sigma_pct": 100.0 * float(np.mean(e > 3 * s)) if len(e) else float("nan"),
         "far_confident": int(np.sum((e > 10) & (s < 5))),
-        "frames": n,
-        "ms_median": float(np.median(settled_ms)),
-        "ms_start_up_median": float(np.median(start_ms)),
+        "frames": len(results),
     }
 
 
@@ -73,31 +88,31 @@ def main() -> None:
     rows = []
     for noise in (1.0, 2.0, 3.0):
         spec = SequenceSpec(noise_px=noise, outlier_rate=0.02)
-        rows.append(
-            (f"{noise:.0f} px, 2 % outliers", run_level(spec, a.sequences, a.frames, seed=a.seed))
-        )
+        rows.append((f"{noise:.0f} px, 2 % outliers", spec, False))
     lens = SequenceSpec(noise_px=2.0, outlier_rate=0.02, lens=Lens(k1=-0.25), fovy_deg=(40.0, 70.0))
     plain = SequenceSpec(noise_px=2.0, outlier_rate=0.02, fovy_deg=(40.0, 70.0))
-    rows.append(("2 px, 40-70 deg, no lens", run_level(plain, a.sequences, a.frames, seed=a.seed)))
-    rows.append(
-        ("2 px, 40-70 deg, lens k1 = -0.25, calibration not given",
-         run_level(lens, a.sequences, a.frames, seed=a.seed))
-    )  # fmt: skip
-    rows.append(
-        ("2 px, 40-70 deg, lens k1 = -0.25, calibration given",
-         run_level(lens, a.sequences, a.frames, True, seed=a.seed))
-    )  # fmt: skip
+    rows.append(("2 px, 40-70 deg, no lens", plain, False))
+    rows.append(("2 px, 40-70 deg, lens k1 = -0.25, calibration not given", lens, False))
+    rows.append(("2 px, 40-70 deg, lens k1 = -0.25, calibration given", lens, True))
+    measured = [
+        (name, *run_level(spec, a.sequences, a.frames, cal, a.seed)) for name, spec, cal in rows
+    ]
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores; {a.sequences} sequences x {a.frames} frames a row, seeds {a.seed}+\n"
     )
-    print(
-        "| keypoints | frames | mean ° | max ° | refused % | beyond 3σ % | > 10° with σ < 5° | ms (start-up) |"
-    )
-    print("|---|---|---|---|---|---|---|---|")
-    for name, r in rows:
-        print(f"| {name} | {r['frames']} | {r['mean']:.2f} | {r['max']:.2f} | {r['refused_pct']:.1f} "
-              f"| {r['beyond_3sigma_pct']:.1f} | {r['far_confident']} "
-              f"| {r['ms_median']:.1f} ({r['ms_start_up_median']:.1f}) |")  # fmt: skip
+    for title, k in (("live: each frame's first answer (a terminal)", 1),
+                     ("start-up frames answered again once the camera is known (vibrack estimate)", 2)):  # fmt: skip
+        print(f"{title}\n")
+        print(
+            "| keypoints | frames | mean ° | max ° | refused % | beyond 3σ % | > 10° with σ < 5° | ms (start-up) |"
+        )
+        print("|---|---|---|---|---|---|---|---|")
+        for row in measured:
+            name, r = row[0], row[k]
+            print(f"| {name} | {r['frames']} | {r['mean']:.2f} | {r['max']:.2f} | {r['refused_pct']:.1f} "
+                  f"| {r['beyond_3sigma_pct']:.1f} | {r['far_confident']} "
+                  f"| {r['ms_median']:.1f} ({r['ms_start_up_median']:.1f}) |")  # fmt: skip
+        print()
 
 
 if __name__ == "__main__":

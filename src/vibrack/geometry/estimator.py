@@ -275,18 +275,23 @@ class SequenceEstimator:
         return excess_theta_var(local, fr.x, x_prev, fr.dt_s, self.config)
 
     def _spread(
-        self, result, others: list[tuple[float, float]], excess: float = 0.0, misfit: float = 1.0
+        self,
+        result,
+        others: list[tuple[float, float]],
+        excess: float = 0.0,
+        misfit: float = 1.0,
+        k: int = -1,
     ) -> float:
-        """sigma_theta of the newest frame (deg): the posterior's Laplace variance,
-        widened by the other hypotheses (cost, theta rad) weighted by their posterior
-        mass exp(-(F_k - F)), scaled by the frame's ``misfit`` (its Birge ratio: noise
-        the model does not explain widens the data's curvature), plus the profile's
-        ``excess`` rad^2 (the motion prior's non-Gaussian pull, not the data's noise,
-        so not scaled)."""
-        var = result.theta_var[-1]
+        """sigma_theta of the window's frame ``k`` (deg; the newest by default): the
+        posterior's Laplace variance, widened by the other hypotheses (cost, their theta
+        of that frame, rad) weighted by their posterior mass exp(-(F_h - F)), scaled by
+        the frame's ``misfit`` (its Birge ratio: noise the model does not explain widens
+        the data's curvature), plus the profile's ``excess`` rad^2 (the motion prior's
+        non-Gaussian pull, not the data's noise, so not scaled)."""
+        var = result.theta_var[k]
         for cost, theta in others:
             p = float(np.exp(-max(cost - result.cost, 0.0)))
-            d = wrap_pi(theta - result.x[-1, 0])
+            d = wrap_pi(theta - result.x[k, 0])
             var += p * d * d
         var = misfit**2 * var + excess
         return float(np.rad2deg(np.sqrt(max(var, 0.0))))
@@ -467,20 +472,25 @@ class SequenceEstimator:
 
     def start_up_revisions(self) -> list[tuple[RackObservation, FrameAnswer | GeometryDegenerate]]:
         """Once the camera is known: the start-up frames still in the window answered
-        from it (their smoothed thetas; ``uncertain_angle`` where still too uncertain),
-        each once; else an empty list."""
+        from it (their smoothed thetas, sigma as ``step``'s without the profile term;
+        ``uncertain_angle`` where still too uncertain), each once; else an empty list."""
         if not (self._revised_ready and self._start_up and self.state is not None):
             return []
         state = self.state
         result = solve_window(state, self._data(state), self.noise_px, self.config, iterations=0)
+        # the other cameras still kept widen each revised answer as they widen a new one
+        rivals = []
+        for h in self._hypotheses[1:]:
+            cost = solve_window(h, self._data(h), self.noise_px, self.config, iterations=0).cost
+            rivals.append((cost, {id(fr.obs): fr.x[0] for fr in h.frames}))
         out = []
         by_id = {id(fr.obs): k for k, fr in enumerate(state.frames)}
         for obs in self._start_up:
             k = by_id.get(id(obs))
             if k is None:
                 continue
-            std = float(np.rad2deg(np.sqrt(max(result.theta_var[k], 0.0))))
-            std *= self._misfit(result, k)
+            others = [(cost, thetas[id(obs)]) for cost, thetas in rivals if id(obs) in thetas]
+            std = self._spread(result, others, misfit=self._misfit(result, k), k=k)
             x, r, w = state.frames[k].x, result.residual_px[k], result.weights[k]
             answer = self._frame_answer(state, x, r, w, std)
             if std > self.config.max_angle_std_deg:
