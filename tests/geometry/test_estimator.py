@@ -99,7 +99,8 @@ def test_the_covariance_takes_the_motion_priors_fisher_information():
     """sigma comes from the motion prior's expected information 1/(2 gamma^2) per step,
     whatever the step: the solve's IRLS curvature 2/(gamma^2 + d^2) is replaced in the
     theta and offset blocks of consecutive frames, and nothing else is touched."""
-    from vibrack.geometry.window_prior import _gammas, _motion_fisher_correction
+    from vibrack.geometry.motion_prior import MotionPrior
+    from vibrack.geometry.window_prior import _motion_fisher_correction
     from vibrack.geometry.window_terms import N_LOCAL, N_SHARED
 
     cfg = SolverConfig()
@@ -108,7 +109,7 @@ def test_the_covariance_takes_the_motion_priors_fisher_information():
     C = _motion_fisher_correction(x, dts, cfg)
     assert np.allclose(C, C.T) and not C[:N_SHARED].any()
     for i in range(2):
-        gamma = _gammas(dts[i + 1], cfg)
+        gamma = MotionPrior.of(dts[i + 1], cfg).hold
         d = x[i + 1] - x[i]
         for k in range(N_LOCAL):
             a, b = N_SHARED + N_LOCAL * i + k, N_SHARED + N_LOCAL * (i + 1) + k

@@ -8,10 +8,11 @@ import numpy as np
 
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.estimator import SequenceEstimator
+from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.sequences import SequenceSpec, generic_sequence
 from vibrack.geometry.solver_config import SolverConfig
 from vibrack.geometry.theta_profile import excess_theta_var, profile_cost
-from vibrack.geometry.window_prior import LocalProblem, _gammas
+from vibrack.geometry.window_prior import LocalProblem
 from vibrack.geometry.window_terms import WindowData
 
 OFF = SolverConfig(theta_profile_sigmas=0.0)
@@ -36,18 +37,18 @@ def _settled(noise_px: float, frames: int = 40):
 def test_the_profile_cost_is_the_local_problems_at_the_answer():
     est, st, local = _settled(1.0)
     x, x_prev = st.frames[-1].x, st.frames[-2].x
-    gamma = _gammas(st.frames[-1].dt_s, est.config)
-    F = profile_cost(local, np.array([x[0]]), x, x_prev, gamma)[0]
+    motion = MotionPrior.of(st.frames[-1].dt_s, est.config)
+    F = profile_cost(local, np.array([x[0]]), x, x_prev, motion)[0]
     # the offsets re-solved at the answer's theta cannot cost more than the answer's own
-    assert local._total(x, x_prev, gamma, False) + 1e-6 >= F
+    assert local._total(x, x_prev, motion, False) + 1e-6 >= F
 
 
 def test_nothing_is_added_where_the_conditional_is_gaussian():
     est, st, local = _settled(1.0)
     x = st.frames[-1].x
-    gamma = _gammas(st.frames[-1].dt_s, est.config)
+    motion = MotionPrior.of(st.frames[-1].dt_s, est.config)
     h = 1e-3
-    F = profile_cost(local, x[0] + np.array([-h, 0.0, h]), x, None, gamma)
+    F = profile_cost(local, x[0] + np.array([-h, 0.0, h]), x, None, motion)
     laplace = h**2 / (F[0] + F[2] - 2 * F[1])
     assert excess_theta_var(local, x, None, 0.5, est.config) < 0.1 * laplace
 

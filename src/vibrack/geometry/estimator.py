@@ -10,16 +10,16 @@ Keypoint j of frame i is observed as u_ij = pi(s, x_i; P_j) + n_ij (``window_ter
 **Posterior** over the window's frames W (the latest ``window_frames``):
 
     -log p = sum_{i in W, j} 1/2 rho(sqrt(c_ij) |u_ij - pi| / sigma)      (1) data
-           + sum_{i in W} sum_k log(1 + (x_ik - x_(i-1)k)^2 / gamma_k^2)  (2) motion
+           + sum_{i in W} sum_k -log p_k(x_ik - x_(i-1)k)                  (2) motion
            + 1/2 |z - z0|^2_Lambda + g.(z - z0)                             (3) prior
 
 (1) one noise model: isotropic Gaussian of scale sigma (pixels) estimated per camera
 from its recent residuals (median of the 2-D norms, a prior ``noise_prior_px`` worth
 ``noise_prior_weight`` points), c_ij the detector's confidences (the visibility stage
 has already set hidden points to 0), and one outlier model: the Cauchy kernel rho of
-scale ``outlier_scale`` sigmas.  (2) the motion prior: theta and the mount move with
-Cauchy-distributed steps of scale gamma = rate * dt (the rack mostly holds, and turns at
-the rotator's speed in the tails).  (3) a Gaussian prior on z = (s, x_first): at the
+scale ``outlier_scale`` sigmas.  (2) the motion prior (``motion_prior``): each step of
+theta and of the mount is Cauchy-distributed with scale gamma = rate * dt, a hold's
+small rates mixed with a move's at the machine's joint speeds (``move_share``).  (3) a Gaussian prior on z = (s, x_first): at the
 start the principal point near the image centre, log f around a mid field of view, an
 installed ``CameraPlacement`` on d when given; afterwards each frame leaving the window
 is marginalised into it by the Schur complement, with a small random walk on s

@@ -69,6 +69,10 @@ class SolverConfig:
         turn_rate_deg_s: the Cauchy scale of theta's change per second (the rack holds
             or turns; heavy tails let it turn at the rotator's full speed);
         mount_rate_m_s: the same for the mount's two in-plane coordinates.
+        move_share, move_turn_rate_deg_s, move_mount_rate_m_s: the motion prior's move
+            part (``geometry.motion_prior``): the share of steps taken while the machine
+            moves, and the Cauchy scales of theta's and the mount's change per second
+            then (the machine's joint speeds); a share of 0 leaves the part out.
         default_dt_s: the frame interval assumed when frames carry no times.
 
     Refusal (one rule, two reasons):
@@ -117,6 +121,9 @@ class SolverConfig:
     arm_plane_sigma_m: float = 5.0
     turn_rate_deg_s: float = 2.0
     mount_rate_m_s: float = 0.1
+    move_share: float = 0.0
+    move_turn_rate_deg_s: float = 20.0
+    move_mount_rate_m_s: float = 1.0
     default_dt_s: float = 0.5
     max_angle_std_deg: float = 10.0
     min_inlier_points: int = 4
@@ -137,6 +144,8 @@ class SolverConfig:
                     continue
                 if x < 0 or (x == 0 and f.name not in _MAY_BE_ZERO):
                     raise ValueError(f"solver config {f.name}={v!r}: give a positive number")
+        if not self.move_share < 1:
+            raise ValueError(f"solver config move_share={self.move_share!r}: give a share below 1")
         if not 0 < self.outlier_weight < 1:
             raise ValueError(f"solver config outlier_weight={self.outlier_weight}: give 0 < w < 1")
         if len(self.camera_drift_sigma) != 5:
@@ -198,7 +207,7 @@ def load_solver_config(path) -> SolverConfig:
 
 _MAY_BE_ZERO = frozenset(
     {"camera_drift_sigma", "start_up_frames", "noise_floor_px", "view_error_correlation",
-     "theta_profile_sigmas"}
+     "theta_profile_sigmas", "move_share"}
 )  # fmt: skip
 #: fields whose numbers may be negative (angles)
 _SIGNED = frozenset({"bracket_deg", "first_frame_heading_turns_deg"})

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.solver_config import SolverConfig
 
 #: the widest the grid reaches (radians); its points are half a curvature sigma apart
@@ -30,11 +31,11 @@ _MAX_HALF_WIDTH_RAD = np.deg2rad(45.0)
 _OFFSET_STEPS = 3
 
 
-def profile_cost(local, thetas: np.ndarray, x: np.ndarray, x_prev, gamma: np.ndarray):
-    """F(theta) (K,) for thetas (K,) rad: ``local``'s data term plus the Cauchy motion
-    term from ``x_prev`` (None: data only), the offsets (a, b) re-solved at each theta
-    from ``x``'s.  ``local`` is a ``window_prior.LocalProblem``; gamma (3,) the motion
-    scales (rad, m, m)."""
+def profile_cost(local, thetas: np.ndarray, x: np.ndarray, x_prev, motion):
+    """F(theta) (K,) for thetas (K,) rad: ``local``'s data term plus the motion term
+    from ``x_prev`` (None: data only; ``motion`` a ``motion_prior.MotionPrior``), the
+    offsets (a, b) re-solved at each theta from ``x``'s.  ``local`` is a
+    ``window_prior.LocalProblem``."""
     K = len(thetas)
     cos, sin = np.cos(thetas)[:, None, None], np.sin(thetas)[:, None, None]
     cub = cos * local.A[None] + sin * local.B[None] + local.C[None]
@@ -53,11 +54,12 @@ def profile_cost(local, thetas: np.ndarray, x: np.ndarray, x_prev, gamma: np.nda
         data = np.where(np.any(X[..., 2] <= 1e-3, axis=1), np.inf, data)
         if prev is not None:
             d = np.column_stack([thetas - prev[0], ab - prev[1:3]])
-            motion = np.sum(np.log1p((d / gamma) ** 2), axis=1)
+            step_cost, step_curv, _ = motion.terms(d)
+            motion_f = np.sum(step_cost, axis=1)
         else:
-            motion = np.zeros(K)
+            motion_f = np.zeros(K)
         if step == _OFFSET_STEPS:
-            return data + motion
+            return data + motion_f
         w = 1.0 / (1.0 + e2 / local.k2)
         k = (local.f * iz)[..., None] * local.sw[:, None]
         Ja = k * (Da[:2] - X[..., :2] * (iz * Da[2])[..., None])  # (K, n, 2)
@@ -69,7 +71,7 @@ def profile_cost(local, thetas: np.ndarray, x: np.ndarray, x_prev, gamma: np.nda
         gb = np.sum(w * np.sum(Jb * r, -1), 1)
         if prev is not None:
             dab = ab - prev[1:3]
-            curv = 2.0 / (gamma[1:] ** 2 + dab**2)
+            curv = step_curv[:, 1:]
             haa, hbb = haa + curv[:, 0], hbb + curv[:, 1]
             ga, gb = ga + curv[:, 0] * dab[:, 0], gb + curv[:, 1] * dab[:, 1]
         det = haa * hbb - hab * hab
@@ -88,13 +90,11 @@ def excess_theta_var(local, x: np.ndarray, x_prev, dt_s: float, config: SolverCo
     posterior's variance about x[0] less the variance its curvature there implies
     (module docstring); 0 where the conditional is Gaussian, and 0 when
     ``config.theta_profile_sigmas`` is 0 (the profile left out)."""
-    from vibrack.geometry.window_prior import _gammas
-
     if config.theta_profile_sigmas <= 0:
         return 0.0
-    gamma = _gammas(dt_s, config)
+    motion = MotionPrior.of(dt_s, config)
     h = 1e-3  # rad: the curvature by central differences
-    F0, Fm, Fp = profile_cost(local, x[0] + np.array([0.0, -h, h]), x, x_prev, gamma)
+    F0, Fm, Fp = profile_cost(local, x[0] + np.array([0.0, -h, h]), x, x_prev, motion)
     curv = (Fm + Fp - 2.0 * F0) / h**2
     if not np.isfinite(curv) or curv <= 0:
         return 0.0
@@ -102,7 +102,7 @@ def excess_theta_var(local, x: np.ndarray, x_prev, dt_s: float, config: SolverCo
     half = config.theta_profile_sigmas
     grid = np.linspace(-half, half, int(round(4 * half)) + 1)  # half a sigma apart
     offsets = grid * min(sigma, _MAX_HALF_WIDTH_RAD / half)
-    F = profile_cost(local, x[0] + offsets, x, x_prev, gamma)
+    F = profile_cost(local, x[0] + offsets, x, x_prev, motion)
     p = np.exp(-(F - np.min(F)))
     var = float(np.sum(p * offsets**2) / np.sum(p))
     return max(var - sigma**2, 0.0)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vibrack.geometry.least_squares import minimise_damped
+from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.solver_config import SolverConfig
 from vibrack.geometry.window_terms import (
     N_LOCAL,
@@ -88,29 +89,20 @@ class WindowPrior:
 
 
 def motion_terms(x_prev: np.ndarray, x: np.ndarray, dt_s: float, config: SolverConfig):
-    """(H (6, 6), gradient (6,)) over (x_prev, x) of the motion prior's Cauchy steps,
-    -log p = sum_k log(1 + d_k^2 / gamma_k^2), d = x - x_prev, by IRLS."""
+    """(H (6, 6), gradient (6,)) over (x_prev, x) of the motion prior's step
+    (``geometry.motion_prior``), by IRLS."""
     d = x - x_prev
-    denom = _gammas(dt_s, config) ** 2 + d**2
-    curv = np.diag(2.0 / denom)
-    grad = 2.0 * d / denom
+    _, w, _ = MotionPrior.of(dt_s, config).terms(d)
+    curv = np.diag(w)
+    grad = w * d
     return np.block([[curv, -curv], [-curv, curv]]), np.concatenate([-grad, grad])
 
 
 def motion_cost(xs: np.ndarray, dts: np.ndarray, config: SolverConfig) -> float:
-    """sum over consecutive frames of log(1 + d^2 / gamma^2)."""
+    """The motion prior's cost summed over consecutive frames."""
     if len(xs) < 2:
         return 0.0
-    d = np.diff(xs, axis=0)
-    gamma = _gammas(1.0, config)[None, :] * dts[1:, None]
-    return float(np.sum(np.log1p((d / gamma) ** 2)))
-
-
-def _gammas(dt_s: float, config: SolverConfig) -> np.ndarray:
-    rate = np.array(
-        [np.deg2rad(config.turn_rate_deg_s), config.mount_rate_m_s, config.mount_rate_m_s]
-    )
-    return rate * dt_s
+    return float(np.sum(MotionPrior.of(dts[1:], config).terms(np.diff(xs, axis=0))[0]))
 
 
 @dataclass
@@ -149,10 +141,9 @@ def _system(state, data, s, x, dts, sigma_px, config):
     L[ar, ar] = ne.H_ll
     gl = ne.g_l.copy()
     if N > 1:
-        gamma = _gammas(1.0, config)[None, :] * dts[1:, None]
         d = np.diff(x, axis=0)
-        denom = gamma**2 + d**2
-        curv, grad = 2.0 / denom, 2.0 * d / denom  # (N-1, 3)
+        _, curv, _ = MotionPrior.of(dts[1:], config).terms(d)
+        grad = curv * d  # (N-1, 3)
         eye = np.eye(N_LOCAL)[None]
         D = curv[:, :, None] * eye
         L[ar[1:], ar[1:]] += D
@@ -208,8 +199,9 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
 
 def _motion_fisher_correction(x: np.ndarray, dts: np.ndarray, config: SolverConfig) -> np.ndarray:
     """(P, P) to add to the solve's H so that its inverse is the posterior covariance
-    with the motion prior's Fisher information 1/(2 gamma^2) per step in place of the
-    IRLS curvature 2/(gamma^2 + d^2) that steers the solve.
+    with the motion prior's Fisher information per step in place of the IRLS curvature
+    that steers the solve (``geometry.motion_prior``; for the hold's Cauchy alone
+    1/(2 gamma^2) in place of 2/(gamma^2 + d^2)).
 
     The IRLS curvature of the Cauchy step at d = 0 is its peak, four times the expected
     information: it made a held answer as sure as if the rack could not have moved, so
@@ -221,8 +213,8 @@ def _motion_fisher_correction(x: np.ndarray, dts: np.ndarray, config: SolverConf
     out = np.zeros((P, P))
     if n < 2:
         return out
-    gamma = _gammas(1.0, config)[None, :] * dts[1:, None]
-    delta = (0.5 / gamma**2 - 2.0 / (gamma**2 + np.diff(x, axis=0) ** 2)).reshape(-1)
+    _, curv, fisher = MotionPrior.of(dts[1:], config).terms(np.diff(x, axis=0))
+    delta = (fisher - curv).reshape(-1)
     a = N_SHARED + np.arange(N_LOCAL * (n - 1))  # (frame i, component k), frames 0..n-2
     b = a + N_LOCAL  # the same component of frame i + 1
     np.add.at(out, (a, a), delta)
@@ -285,27 +277,27 @@ class LocalProblem:
         Jw = J * w[:, None, None]
         return cost, np.einsum("nik,nil->kl", Jw, J), np.einsum("nik,ni->k", Jw, r)
 
-    def _total(self, x, prev, gamma, jacobian: bool):
+    def _total(self, x, prev, motion: MotionPrior, jacobian: bool):
         out = self._data(x, jacobian)
         if prev is None:
             return out
         d = x - prev
-        denom = gamma**2 + d**2
-        m = float(np.sum(np.log1p(d**2 / gamma**2)))
+        cost, w, _ = motion.terms(d)
+        m = float(np.sum(cost))
         if not jacobian:
             return out + m
-        return out[0] + m, out[1] + np.diag(2.0 / denom), out[2] + 2.0 * d / denom
+        return out[0] + m, out[1] + np.diag(w), out[2] + w * d
 
     def solve(self, x0, x_prev=None, dt_s: float = 0.5, iterations: int = 10):
         """(x (3,), cost) from x0 by Levenberg-Marquardt."""
         prev = None if x_prev is None else np.asarray(x_prev, float)
-        gamma = _gammas(dt_s, self.config)
+        motion = MotionPrior.of(dt_s, self.config)
 
         def system(x):
-            return self._total(x, prev, gamma, True)[1:]
+            return self._total(x, prev, motion, True)[1:]
 
         x, c, _ = minimise_damped(
-            np.asarray(x0, float), system, lambda x: self._total(x, prev, gamma, False),
+            np.asarray(x0, float), system, lambda x: self._total(x, prev, motion, False),
             iterations, min_decrease=1e-4,
         )  # fmt: skip
         return x, c
