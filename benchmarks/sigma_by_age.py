@@ -16,6 +16,7 @@ estimator's tuning seeds.
 from __future__ import annotations
 
 import argparse
+from dataclasses import fields
 
 import numpy as np
 
@@ -76,7 +77,8 @@ def _override(text: str) -> tuple[str, float | int]:
     if not value:
         raise argparse.ArgumentTypeError(f"--set {text!r}: give KEY=VALUE, e.g. mount_rate_m_s=0.4")
     number = float(value)
-    return key, int(number) if number.is_integer() and key in ("iterations",) else number
+    whole = {f.name for f in fields(SolverConfig) if f.type in (int, "int")}
+    return key, int(number) if number.is_integer() and key in whole else number
 
 
 def main() -> None:
