@@ -1,13 +1,9 @@
-"""Reprojection fits of the rack model to its 10 keypoints (analytic Jacobians).
-
-Two models share one projection:
-
-* **free** (one frame, unknown camera): rack rotation R (3), translation t (3),
-  log focal length (1) and rack angle theta (1); principal point fixed (the image
-  centre, or a fused value).  8 parameters against up to 20 residuals.
-* **level** (a camera whose mount rotation R_b = [m, u x m, u] is known in its own
-  frame, e.g. fused over a sequence): theta about ``u`` measured from ``m`` and the
-  rack origin t (3), or its two coordinates in the arm plane m . t = d (2).
+"""The single-frame reprojection fit of the rack model to its 10 keypoints (analytic
+Jacobians): one frame, unknown camera, the **free** model: rack rotation R (3),
+translation t (3), log focal length (1) and rack angle theta (1); principal point
+fixed (the image centre, or a fused value).  8 parameters against up to 20 residuals.
+(A camera's sequence, its mount rotation shared by the frames, is fitted by
+``geometry.estimator``.)
 
 Residuals are sqrt(confidence) * (projected - observed) pixels of the visible
 keypoints, so the fit is the maximum-likelihood pose under isotropic pixel noise with
@@ -210,74 +206,6 @@ def fit_free(
         rms_px=_rms(lsq, proj),
         angle_std_deg=float(np.rad2deg(np.sqrt(max(cov[7, 7], 0.0)))),
         focal_std_px=float(f * np.sqrt(max(cov[6, 6], 0.0))),
-        lsq=lsq,
-    )
-
-
-def fit_level(
-    proj: RackProjector,
-    mount_R: np.ndarray,
-    t0: np.ndarray,
-    f: float,
-    theta0_deg: float,
-    arm_plane_offset_m: float | None = None,
-    loss: Loss = 3.0,
-) -> RackPoseFit:
-    """Fit theta and t with a known mount rotation (camera frame).
-
-    Args:
-        mount_R: (3, 3) mount -> camera rotation, columns (m, u x m, u).
-        t0: (3,) initial rack origin, camera frame, metres.
-        f: focal length, pixels.
-        theta0_deg: initial theta.
-        arm_plane_offset_m: if given, the rack origin is held in the arm plane
-            m . t = offset (the mount moves only in that plane), leaving 3 parameters.
-    """
-    Rb = np.asarray(mount_R, float)
-    nr = proj.n_ref
-    Xm = proj.mount @ Rb.T  # the mount points do not turn with theta
-    if arm_plane_offset_m is None:
-        T = np.eye(3)  # d t / d (local translation parameters)
-        base = np.zeros(3)
-        x0 = np.concatenate([[np.deg2rad(theta0_deg)], t0])
-    else:
-        T = Rb[:, 1:3]
-        base = arm_plane_offset_m * Rb[:, 0]
-        x0 = np.array([np.deg2rad(theta0_deg), t0 @ Rb[:, 1], t0 @ Rb[:, 2]])
-    P = x0.size
-    cuboid = proj.cuboid
-    n = nr + len(cuboid)
-    dX_translation = np.zeros((n, 3, P))  # d X / d x: the translation part is fixed
-    dX_translation[:, :, 1:] = T
-
-    def points(x):
-        t = base + T @ x[1:]
-        X = np.empty((n, 3))
-        np.add(Xm, t, out=X[:nr])
-        np.matmul(cuboid, (Rb @ _rz(x[0])).T, out=X[nr:])
-        X[nr:] += t
-        return X
-
-    def residual(x):
-        return proj.project(points(x), f, jacobian=False)[0]
-
-    def evaluate(x):
-        r, dr, _ = proj.project(points(x), f)
-        dX = dX_translation.copy()
-        dX[nr:, :, 0] = cuboid @ (Rb @ _drz(x[0])).T
-        return r, np.einsum("nij,njk->nik", dr, dX).reshape(-1, P)
-
-    lsq = levenberg_marquardt(evaluate, residual, lambda x, dx: x + dx, x0, loss=loss)
-    x = lsq.state
-    cov = _covariance(lsq.jtj)
-    return RackPoseFit(
-        R=Rb @ _rz(x[0]),
-        t=base + T @ x[1:],
-        focal_px=f,
-        rack_angle_deg=float(np.rad2deg(x[0])),
-        rms_px=_rms(lsq, proj),
-        angle_std_deg=float(np.rad2deg(np.sqrt(max(cov[0, 0], 0.0)))),
-        focal_std_px=0.0,
         lsq=lsq,
     )
 
