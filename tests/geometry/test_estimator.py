@@ -183,9 +183,71 @@ def test_a_solver_config_file_is_read_and_a_wrong_one_named(tmp_path):
         ("window_frames: 4\n", "window_frames"),
         ("camera_drift_sigma: [0, 0]\n", "camera_drift_sigma"),
         ("outlier_weight: 1.5\n", "outlier_weight"),
+        ("moving_model_mass: 2\n", "moving_model_mass"),
     ):
         bad = tmp_path / "bad.yaml"
         bad.write_text(text)
         with pytest.raises(ValueError, match=named) as err:
             load_solver_config(bad)
         assert "\n" not in str(err.value)
+
+
+def test_the_moving_model_term_widens_sigma_while_the_mount_moves():
+    """A camera's first cycle moves the mount, which the hold's mount prior pulls back
+    (the camera absorbs the pull): sigma gains theta's shift under a moving machine's
+    prior.  Answers are the same with and without the term (it widens sigma only);
+    at 3 px the first 24 frames' answers beyond 2 sigma fall (measured 5 -> 0 on these
+    three sequences) and the held frames at the end are widened little (medians
+    0.37-0.62 deg at the start, 0.00-0.03 deg at frames 40-49)."""
+    spec = SequenceSpec(noise_px=3.0, outlier_rate=0.02)
+    beyond_2, widened_start, widened_late = {0.0: 0, 1.0: 0}, [], []
+    for seed in (73_001, 73_003, 73_004):
+        _, seq = generic_sequence(np.random.default_rng(seed), 50, spec, sequence="c")
+        answers = {}
+        for mass in (0.0, 1.0):
+            est = SequenceEstimator(config=SolverConfig(moving_model_mass=mass))
+            rows = []
+            for fr in seq:
+                try:
+                    a = est.step(fr.obs)
+                    rows.append((a.rack_angle_deg, a.angle_std_deg))
+                except GeometryDegenerate:
+                    rows.append((np.nan, np.nan))
+            answers[mass] = np.array(rows)
+            err = np.array([abs(rack_angle_error_deg(a, fr.angle_deg)) if a == a else np.nan
+                            for a, fr in zip(answers[mass][:, 0], seq, strict=True)])  # fmt: skip
+            beyond_2[mass] += int(np.nansum(err[:24] > 2 * answers[mass][:24, 1]))
+        both = ~np.isnan(answers[0.0][:, 0]) & ~np.isnan(answers[1.0][:, 0])
+        assert np.allclose(answers[0.0][both, 0], answers[1.0][both, 0])
+        wider = answers[1.0][:, 1] - answers[0.0][:, 1]
+        assert np.all(wider[both] >= -1e-9)
+        widened_start.append(np.nanmedian(wider[:24]))
+        widened_late.append(np.nanmedian(wider[40:]))
+    assert beyond_2[1.0] <= 1 < 3 <= beyond_2[0.0], beyond_2
+    assert min(widened_start) > 0.2 and max(widened_late) < 0.1, (widened_start, widened_late)
+
+
+def test_one_gauss_newton_step_tracks_the_window_solved_as_a_moving_machines():
+    """``theta_shift_under``: the shift of each theta under another motion prior, one
+    Gauss-Newton step from the optimum, against the window solved again under that
+    prior (3 px, 20 frames of a first cycle: both shift the window's thetas by 1-2 deg,
+    measured within 0.5 deg of each other); no shift under the same prior."""
+    from vibrack.geometry.window_prior import solve_window, theta_shift_under
+
+    spec = SequenceSpec(noise_px=3.0, outlier_rate=0.02)
+    for seed in (73_001, 73_003):
+        _, seq = generic_sequence(np.random.default_rng(seed), 20, spec, sequence="c")
+        est = SequenceEstimator()
+        for fr in seq:
+            with contextlib.suppress(GeometryDegenerate):
+                est.step(fr.obs)
+        state, cfg = est.state, est.config
+        data = est._data(state)
+        here = solve_window(state, data, est.noise_px, cfg, iterations=0)
+        moving = replace(cfg, mount_rate_m_s=cfg.move_mount_rate_m_s)
+        dts = np.array([fr.dt_s for fr in state.frames])
+        one_step = np.rad2deg(theta_shift_under(here, dts, cfg, moving))
+        solved = np.rad2deg(solve_window(state, data, est.noise_px, moving).x[:, 0] - here.x[:, 0])
+        assert np.max(np.abs(solved)) > 0.9
+        assert np.max(np.abs(one_step - solved)) < 0.6, (one_step, solved)
+        assert np.abs(theta_shift_under(here, dts, cfg, cfg)).max() < 1e-9

@@ -37,11 +37,15 @@ the camera is also restarted from the new frame's single-frame fit and its mirro
 Fisher information), widened by the start-up hypotheses' spread weighted by their
 posterior mass and scaled by the frame's misfit (its Birge ratio), plus the excess of
 theta_new's profile posterior over that Gaussian (``theta_profile``: a weak frame held
-back by the motion prior's peak; a prior's pull, so not scaled by the misfit).  A
-frame is refused for one of two reasons: ``uncertain_angle`` when sigma_theta > ``max_angle_std_deg`` (the frame
-still informs the camera), or ``inconsistent_keypoints`` when fewer than
-``min_inlier_points`` keypoints carry an outlier weight of at least ``outlier_weight`` (the frame is
-then not fused, and the state is as before).  ``SolverConfig`` holds every constant.
+back by the motion prior's peak; a prior's pull, so not scaled by the misfit), plus
+``moving_model_mass`` times the square of theta_new's shift when the window is solved
+as a moving machine's (the mount's Cauchy at the move's rate: the hold's mount prior
+pulls a moving mount back and the camera absorbs the pull, a bias the curvature does
+not see; docs/experiments/start-up-sigma.md).  A frame is refused for one of two
+reasons: ``uncertain_angle`` when sigma_theta > ``max_angle_std_deg`` (the frame still
+informs the camera), or ``inconsistent_keypoints`` when fewer than ``min_inlier_points``
+keypoints carry an outlier weight of at least ``outlier_weight`` (the frame is then not
+fused, and the state is as before).  ``SolverConfig`` holds every constant.
 """
 
 from __future__ import annotations
@@ -70,7 +74,12 @@ from vibrack.geometry.robust_method import (
 )
 from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
 from vibrack.geometry.theta_profile import excess_theta_var
-from vibrack.geometry.window_prior import LocalProblem, WindowPrior, solve_window
+from vibrack.geometry.window_prior import (
+    LocalProblem,
+    WindowPrior,
+    solve_window,
+    theta_shift_under,
+)
 from vibrack.geometry.window_terms import N_SHARED, WindowData, mount_rotation
 from vibrack.keypoints import RackObservation
 from vibrack.rack import DEFAULT_RACK, RackDimensions, rot_z
@@ -210,7 +219,7 @@ class SequenceEstimator:
             )
         others = [(solved[k].cost, solved[k].x[-1, 0]) for k in order[1:]]
         kept = self._kept_hypotheses(cands, solved, order)
-        excess = self._profile_excess(new_state)
+        excess = self._profile_excess(new_state) + self._motion_model_var(new_state, result)[-1]
         answer_std = self._spread(result, others + modes[1:], excess, self._misfit(result))
         was_known = self.camera_known
         self._commit(new_state, result)
@@ -273,6 +282,18 @@ class SequenceEstimator:
         local = LocalProblem(state, single, self.noise_px, self.config)
         x_prev = state.frames[-2].x if len(state.frames) > 1 else None
         return excess_theta_var(local, fr.x, x_prev, fr.dt_s, self.config)
+
+    def _motion_model_var(self, state: _State, result) -> np.ndarray:
+        """rad^2 per window frame: ``moving_model_mass`` times the square of how far
+        each theta shifts when the window is solved as a moving machine's, the mount's
+        Cauchy at the move's rate ``move_mount_rate_m_s`` (module docstring, term (2);
+        one Gauss-Newton step from this optimum, ``theta_shift_under``)."""
+        c = self.config
+        if c.moving_model_mass <= 0:
+            return np.zeros(len(state.frames))
+        dts = np.array([fr.dt_s for fr in state.frames])
+        moving = replace(c, mount_rate_m_s=c.move_mount_rate_m_s)
+        return c.moving_model_mass * theta_shift_under(result, dts, c, moving) ** 2
 
     def _spread(
         self,
@@ -483,6 +504,7 @@ class SequenceEstimator:
         for h in self._hypotheses[1:]:
             cost = solve_window(h, self._data(h), self.noise_px, self.config, iterations=0).cost
             rivals.append((cost, {id(fr.obs): fr.x[0] for fr in h.frames}))
+        model_var = self._motion_model_var(state, result)
         out = []
         by_id = {id(fr.obs): k for k, fr in enumerate(state.frames)}
         for obs in self._start_up:
@@ -490,7 +512,7 @@ class SequenceEstimator:
             if k is None:
                 continue
             others = [(cost, thetas[id(obs)]) for cost, thetas in rivals if id(obs) in thetas]
-            std = self._spread(result, others, misfit=self._misfit(result, k), k=k)
+            std = self._spread(result, others, model_var[k], self._misfit(result, k), k=k)
             x, r, w = state.frames[k].x, result.residual_px[k], result.weights[k]
             answer = self._frame_answer(state, x, r, w, std)
             if std > self.config.max_angle_std_deg:

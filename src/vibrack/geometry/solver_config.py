@@ -91,6 +91,11 @@ class SolverConfig:
             the newest theta's profile posterior is evaluated (``theta_profile``; its
             points half a sigma apart); 0 leaves the profile out.  It makes sigma honest
             at turn onsets (tuning seeds, 3 px: answers beyond 3 sigma 1.8 -> 1.1 %).
+        moving_model_mass: sigma^2 gains this times the square of theta's shift when
+            the window is re-solved with the mount's Cauchy at ``move_mount_rate_m_s``
+            (a machine moving, which the hold's mount prior pulls back: the camera
+            absorbs the pull, and the posterior's curvature does not see that bias;
+            docs/experiments/start-up-sigma.md); 0 leaves it out.
     """
 
     window_frames: int = 24
@@ -132,6 +137,7 @@ class SolverConfig:
     bracket_deg: tuple[float, ...] = (-60.0, 0.0, 60.0)
     iterations: int = 6
     theta_profile_sigmas: float = 20.0
+    moving_model_mass: float = 1.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -146,6 +152,10 @@ class SolverConfig:
                     raise ValueError(f"solver config {f.name}={v!r}: give a positive number")
         if not self.move_share < 1:
             raise ValueError(f"solver config move_share={self.move_share!r}: give a share below 1")
+        if not self.moving_model_mass <= 1:
+            raise ValueError(
+                f"solver config moving_model_mass={self.moving_model_mass!r}: give a mass of at most 1"
+            )
         if not 0 < self.outlier_weight < 1:
             raise ValueError(f"solver config outlier_weight={self.outlier_weight}: give 0 < w < 1")
         if len(self.camera_drift_sigma) != 5:
@@ -207,7 +217,7 @@ def load_solver_config(path) -> SolverConfig:
 
 _MAY_BE_ZERO = frozenset(
     {"camera_drift_sigma", "start_up_frames", "noise_floor_px", "view_error_correlation",
-     "theta_profile_sigmas", "move_share"}
+     "theta_profile_sigmas", "move_share", "moving_model_mass"}
 )  # fmt: skip
 #: fields whose numbers may be negative (angles)
 _SIGNED = frozenset({"bracket_deg", "first_frame_heading_turns_deg"})

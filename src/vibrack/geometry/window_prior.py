@@ -108,8 +108,8 @@ def motion_cost(xs: np.ndarray, dts: np.ndarray, config: SolverConfig) -> float:
 @dataclass
 class WindowSolution:
     """s (7,), x (N, 3), total cost, the data term's IRLS weights (N, 10), pixel
-    residuals (N, 10, 2) and their norms (N, 10), and each frame's posterior variance
-    of theta (N,) rad^2."""
+    residuals (N, 10, 2) and their norms (N, 10), each frame's posterior variance of
+    theta (N,) rad^2, and the solve's information matrix (P = 7 + 3N)."""
 
     s: np.ndarray
     x: np.ndarray
@@ -117,6 +117,7 @@ class WindowSolution:
     weights: np.ndarray
     residual_vec_px: np.ndarray
     theta_var: np.ndarray
+    information: np.ndarray  # (P, P) the solve's Gauss-Newton H at (s, x)
 
     @property
     def residual_px(self) -> np.ndarray:
@@ -188,13 +189,38 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
     iterations = config.iterations if iterations is None else iterations
     z, c, H = minimise_damped(z0, system, cost, iterations)
     s, x = split(z)
-    H = H + _motion_fisher_correction(x, dts, config)
     try:
-        var = np.diag(np.linalg.inv(H))[N_SHARED::N_LOCAL]
+        cov = np.linalg.inv(H + _motion_fisher_correction(x, dts, config))
+        var = np.diag(cov)[N_SHARED::N_LOCAL]
     except np.linalg.LinAlgError:
         var = np.full(n, np.inf)
     ne = last["ne"]
-    return WindowSolution(s.copy(), x.copy(), c, ne.weights, ne.residual_vec_px, var)
+    return WindowSolution(s.copy(), x.copy(), c, ne.weights, ne.residual_vec_px, var, H)
+
+
+def theta_shift_under(solution: WindowSolution, dts: np.ndarray, config: SolverConfig,
+                      other: SolverConfig) -> np.ndarray:  # fmt: skip
+    """(N,) rad: how far each frame's theta moves when the window's motion prior is
+    ``other``'s instead of ``config``'s: one Gauss-Newton step of the other posterior
+    from this one's optimum (the data term's H is shared; only the motion term's IRLS
+    curvature and gradient change), its sensitivity to the motion model."""
+    x = solution.x
+    n = len(x)
+    if n < 2:
+        return np.zeros(n)
+    d = np.diff(x, axis=0)
+    _, w_here, _ = MotionPrior.of(dts[1:], config).terms(d)
+    _, w_other, _ = MotionPrior.of(dts[1:], other).terms(d)
+    dw = w_other - w_here
+    g = np.zeros(len(solution.information))
+    step = (dw * d).reshape(-1)
+    g[N_SHARED + N_LOCAL :] += step
+    g[N_SHARED:-N_LOCAL] -= step
+    try:
+        dz = -np.linalg.solve(solution.information + _step_blocks(dw, n), g)
+    except np.linalg.LinAlgError:
+        return np.full(n, np.inf)
+    return dz[N_SHARED::N_LOCAL]
 
 
 def _motion_fisher_correction(x: np.ndarray, dts: np.ndarray, config: SolverConfig) -> np.ndarray:
@@ -209,12 +235,18 @@ def _motion_fisher_correction(x: np.ndarray, dts: np.ndarray, config: SolverConf
     sequences 36.5 % of answers beyond 1 sigma at 2 px, where 31.7 % is Gaussian;
     docs/experiments/sequence-estimator.md)."""
     n = len(x)
+    if n < 2:
+        return np.zeros((N_SHARED + N_LOCAL * n,) * 2)
+    _, curv, fisher = MotionPrior.of(dts[1:], config).terms(np.diff(x, axis=0))
+    return _step_blocks(fisher - curv, n)
+
+
+def _step_blocks(per_step: np.ndarray, n: int) -> np.ndarray:
+    """(P, P) of a curvature per step and component (n - 1, 3) on the steps between
+    consecutive frames' x: + on both frames' diagonals, - between them."""
     P = N_SHARED + N_LOCAL * n
     out = np.zeros((P, P))
-    if n < 2:
-        return out
-    _, curv, fisher = MotionPrior.of(dts[1:], config).terms(np.diff(x, axis=0))
-    delta = (fisher - curv).reshape(-1)
+    delta = np.asarray(per_step, float).reshape(-1)
     a = N_SHARED + np.arange(N_LOCAL * (n - 1))  # (frame i, component k), frames 0..n-2
     b = a + N_LOCAL  # the same component of frame i + 1
     np.add.at(out, (a, a), delta)
