@@ -41,7 +41,7 @@ back by the motion prior's peak; a prior's pull, so not scaled by the misfit), p
 ``moving_model_mass`` times the square of theta_new's shift when the window is solved
 as a moving machine's (the mount's Cauchy at the move's rate: the hold's mount prior
 pulls a moving mount back and the camera absorbs the pull, a bias the curvature does
-not see; docs/experiments/start-up-sigma.md).  A frame is refused for one of two
+not see; docs/experiments/moving-machine-sigma.md).  A frame is refused for one of two
 reasons: ``uncertain_angle`` when sigma_theta > ``max_angle_std_deg`` (the frame still
 informs the camera), or ``inconsistent_keypoints`` when fewer than ``min_inlier_points``
 keypoints carry an outlier weight of at least ``outlier_weight`` (the frame is then not

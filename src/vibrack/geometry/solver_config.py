@@ -95,7 +95,7 @@ class SolverConfig:
             the window is re-solved with the mount's Cauchy at ``move_mount_rate_m_s``
             (a machine moving, which the hold's mount prior pulls back: the camera
             absorbs the pull, and the posterior's curvature does not see that bias;
-            docs/experiments/start-up-sigma.md); 0 leaves it out.
+            docs/experiments/moving-machine-sigma.md); 0 leaves it out.
     """
 
     window_frames: int = 24
