@@ -196,9 +196,9 @@ def test_the_moving_model_term_widens_sigma_while_the_mount_moves():
     """A camera's first cycle moves the mount, which the hold's mount prior pulls back
     (the camera absorbs the pull): sigma gains theta's shift under a moving machine's
     prior.  Answers are the same with and without the term (it widens sigma only);
-    at 3 px the first 24 frames' answers beyond 2 sigma fall (measured 5 -> 0 on these
+    at 3 px the first 24 frames' answers beyond 2 sigma fall (measured 7 -> 0 on these
     three sequences) and the held frames at the end are widened little (medians
-    0.37-0.62 deg at the start, 0.00-0.03 deg at frames 40-49)."""
+    0.37-0.56 deg at the start, 0.00-0.03 deg at frames 40-49)."""
     spec = SequenceSpec(noise_px=3.0, outlier_rate=0.02)
     beyond_2, widened_start, widened_late = {0.0: 0, 1.0: 0}, [], []
     for seed in (73_001, 73_003, 73_004):

@@ -92,7 +92,8 @@ class SolverConfig:
             points half a sigma apart); 0 leaves the profile out.  It makes sigma honest
             at turn onsets (tuning seeds, 3 px: answers beyond 3 sigma 1.8 -> 1.1 %).
         moving_model_mass: sigma^2 gains this times the square of theta's shift when
-            the window is re-solved with the mount's Cauchy at ``move_mount_rate_m_s``
+            the window is solved (one Gauss-Newton step from its answer) with the
+            mount's Cauchy at ``move_mount_rate_m_s``
             (a machine moving, which the hold's mount prior pulls back: the camera
             absorbs the pull, and the posterior's curvature does not see that bias;
             docs/experiments/moving-machine-sigma.md); 0 leaves it out.
