@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vibrack.geometry.solver_config import SolverConfig
+from vibrack.geometry.window_kernel import motion_kernel
 
 
 @dataclass(frozen=True)
@@ -59,16 +60,11 @@ class MotionPrior:
     def terms(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(cost, IRLS curvature w, Fisher information), each shaped like the steps
         d (..., 3) (module docstring); the gradient of the cost is w * d."""
-        d2 = np.asarray(d, float) ** 2
-        gh2 = self.hold**2
-        if self.move_share <= 0:
-            return np.log1p(d2 / gh2), 2.0 / (gh2 + d2), np.broadcast_to(0.5 / gh2, d2.shape)
-        pi, gm2 = self.move_share, self.move**2
-        part_hold = (1.0 - pi) / (self.hold * (1.0 + d2 / gh2))
-        part_move = pi / (self.move * (1.0 + d2 / gm2))
-        total = part_hold + part_move
-        at_zero = (1.0 - pi) / self.hold + pi / self.move
-        r = part_hold / total
-        w = r * 2.0 / (gh2 + d2) + (1.0 - r) * 2.0 / (gm2 + d2)
-        fisher = r * 0.5 / gh2 + (1.0 - r) * 0.5 / gm2
-        return np.log(at_zero / total), w, fisher
+        d, hold, move = np.asarray(d, float), self.hold, self.move
+        if d.shape != hold.shape:
+            d, hold, move = (np.ascontiguousarray(a) for a in np.broadcast_arrays(d, hold, move))
+        shape = d.shape
+        out = motion_kernel(
+            d.reshape(-1, 3), hold.reshape(-1, 3), move.reshape(-1, 3), self.move_share
+        )
+        return out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape)

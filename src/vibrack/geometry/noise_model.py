@@ -8,7 +8,7 @@ model, estimated from the camera's own frames.
   share of a repeated view's evidence a new frame of it adds;
 * a frame's misfit (Birge ratio), by which its sigma is widened.
 
-The Cauchy kernel itself (the outlier model's influence) is ``window_terms.cauchy``.
+The Cauchy kernel itself (the outlier model's influence) is in ``window_terms``.
 """
 
 from __future__ import annotations
@@ -97,14 +97,24 @@ def noise_scales(frames, residual_px: np.ndarray, noise_now: np.ndarray, config:
         return noise_now
     n_par = N_SHARED + N_LOCAL * len(frames)
     dof = np.sqrt(2 * n / max(2 * n - n_par, 0.5 * n)) / np.sqrt(2 * np.log(2))
-    pooled = float(np.nanmedian(r)) * dof
+    pooled = float(np.median(residual_px[seen])) * dof
     w0 = c.noise_prior_weight
     pooled = np.sqrt((w0 * c.noise_prior_px**2 + n * pooled**2) / (w0 + n))
     n_j = seen.sum(axis=0)
-    each = np.where(n_j > 0, np.nanmedian(np.where(n_j > 0, r, 0.0), axis=0), pooled) * dof
+    each = np.where(n_j > 0, _column_medians(r, n_j), pooled) * dof
     wk = c.keypoint_noise_weight
     sigma = np.sqrt((wk * pooled**2 + n_j * each**2) / (wk + n_j))
     return np.maximum(sigma, c.noise_floor_px)
+
+
+def _column_medians(r: np.ndarray, n_j: np.ndarray) -> np.ndarray:
+    """Each column's median of r (N, 10) over its n_j (10,) values that are not NaN (NaN
+    sorts last); 0 where a column has none."""
+    ordered = np.sort(r, axis=0)
+    lo, hi = np.maximum((n_j - 1) // 2, 0), np.maximum(n_j // 2, 0)
+    cols = np.arange(r.shape[1])
+    med = 0.5 * (ordered[lo, cols] + ordered[np.minimum(hi, len(r) - 1), cols])
+    return np.where(n_j > 0, med, 0.0)
 
 
 def birge_ratio(weights: np.ndarray, residual_px: np.ndarray, noise_px, config: SolverConfig):

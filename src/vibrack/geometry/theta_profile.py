@@ -24,6 +24,8 @@ import numpy as np
 
 from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.solver_config import SolverConfig
+from vibrack.geometry.window_kernel import profile_kernel
+from vibrack.geometry.window_terms import MIN_DEPTH_M
 
 #: the widest the grid reaches (radians); its points are half a curvature sigma apart
 _MAX_HALF_WIDTH_RAD = np.deg2rad(45.0)
@@ -36,53 +38,15 @@ def profile_cost(local, thetas: np.ndarray, x: np.ndarray, x_prev, motion):
     from ``x_prev`` (None: data only; ``motion`` a ``motion_prior.MotionPrior``), the
     offsets (a, b) re-solved at each theta from ``x``'s.  ``local`` is a
     ``window_prior.LocalProblem``."""
-    K = len(thetas)
-    cos, sin = np.cos(thetas)[:, None, None], np.sin(thetas)[:, None, None]
-    cub = cos * local.A[None] + sin * local.B[None] + local.C[None]
-    base = np.concatenate([np.broadcast_to(local.mount, (K, *local.mount.shape)), cub], axis=1)
-    base = base + local.Rb[:, 0] * local.d
-    Da, Db = local.Rb[:, 1], local.Rb[:, 2]
-    ab = np.tile(x[1:3], (K, 1))
-    prev = None if x_prev is None else np.asarray(x_prev, float)
-    for step in range(_OFFSET_STEPS + 1):
-        X = base + ab[:, 0, None, None] * Da + ab[:, 1, None, None] * Db
-        z = np.maximum(X[..., 2], 1e-3)
-        iz = 1.0 / z
-        r = (local.f * X[..., :2] * iz[..., None] + local.c - local.obs) * local.sw[:, None]
-        e2 = np.sum(r * r, axis=-1)  # (K, n)
-        data = 0.5 * np.sum(local.k2 * np.log1p(e2 / local.k2), axis=1)
-        data = np.where(np.any(X[..., 2] <= 1e-3, axis=1), np.inf, data)
-        if prev is not None:
-            d = np.column_stack([thetas - prev[0], ab - prev[1:3]])
-            step_cost, step_curv, _ = motion.terms(d)
-            motion_f = np.sum(step_cost, axis=1)
-        else:
-            motion_f = np.zeros(K)
-        if step == _OFFSET_STEPS:
-            return data + motion_f
-        w = 1.0 / (1.0 + e2 / local.k2)
-        k = (local.f * iz)[..., None] * local.sw[:, None]
-        Ja = k * (Da[:2] - X[..., :2] * (iz * Da[2])[..., None])  # (K, n, 2)
-        Jb = k * (Db[:2] - X[..., :2] * (iz * Db[2])[..., None])
-        haa = np.sum(w * np.sum(Ja * Ja, -1), 1)
-        hab = np.sum(w * np.sum(Ja * Jb, -1), 1)
-        hbb = np.sum(w * np.sum(Jb * Jb, -1), 1)
-        ga = np.sum(w * np.sum(Ja * r, -1), 1)
-        gb = np.sum(w * np.sum(Jb * r, -1), 1)
-        if prev is not None:
-            dab = ab - prev[1:3]
-            curv = step_curv[:, 1:]
-            haa, hbb = haa + curv[:, 0], hbb + curv[:, 1]
-            ga, gb = ga + curv[:, 0] * dab[:, 0], gb + curv[:, 1] * dab[:, 1]
-        det = haa * hbb - hab * hab
-        ok = det > 1e-12
-        det = np.where(ok, det, 1.0)
-        ab = ab - np.where(
-            ok[:, None],
-            np.column_stack([hbb * ga - hab * gb, haa * gb - hab * ga]) / det[:, None],
-            0,
-        )
-    raise AssertionError("unreachable")
+    has_prev = x_prev is not None
+    prev = np.asarray(x_prev, float) if has_prev else np.zeros(3)
+    hold = np.broadcast_to(motion.hold, (3,)).astype(float)
+    move = np.broadcast_to(motion.move, (3,)).astype(float)
+    return profile_kernel(
+        local.A, local.B, local.C, local._Da, local._Db, local.f, local.c, local.obs, local.sw,
+        local.k2, MIN_DEPTH_M, np.asarray(thetas, float), np.asarray(x[1:3], float), prev,
+        has_prev, hold, move, float(motion.move_share), _OFFSET_STEPS,
+    )  # fmt: skip
 
 
 def excess_theta_var(local, x: np.ndarray, x_prev, dt_s: float, config: SolverConfig) -> float:

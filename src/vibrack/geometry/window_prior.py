@@ -20,7 +20,10 @@ import numpy as np
 from vibrack.geometry.least_squares import minimise_damped
 from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.solver_config import SolverConfig
+from vibrack.geometry.window_kernel import local_kernel
 from vibrack.geometry.window_terms import (
+    BEHIND_COST,
+    MIN_DEPTH_M,
     N_LOCAL,
     N_SHARED,
     WindowData,
@@ -266,48 +269,37 @@ class LocalProblem:
     def __init__(self, state, data: WindowData, sigma_px, config: SolverConfig):
         s = state.s
         Rb = mount_rotation(state.R_b0, s)
-        self.Rb, self.f, self.c, self.d = Rb, float(np.exp(s[0])), s[1:3], s[6]
+        self.Rb, self.f, self.c, self.d = Rb, float(np.exp(s[0])), s[1:3].copy(), s[6]
         seen = data.conf[0] > 0
-        P = data.cuboid[seen[2:]]
+        P = np.zeros((10, 3))  # rack-frame cuboid points; the mount points do not turn
+        P[2:] = data.cuboid
+        P = P[seen]
         zeros = np.zeros(len(P))
+        # X = cos(theta) A + sin(theta) B + C + R_b (0, a, b), all (n, 3), seen points only
         self.A = np.column_stack([P[:, 0], P[:, 1], zeros]) @ Rb.T
         self.B = np.column_stack([-P[:, 1], P[:, 0], zeros]) @ Rb.T
-        self.C = np.column_stack([zeros, zeros, P[:, 2]]) @ Rb.T
-        self.mount = data.mount[seen[:2]] @ Rb.T
-        self.obs = data.xy[0][seen]
+        C = np.zeros((10, 3))
+        C[:2] = data.mount
+        C[2:, 2] = data.cuboid[:, 2]
+        self.C = (C[seen] + np.array([self.d, 0.0, 0.0])) @ Rb.T
+        self.obs = np.ascontiguousarray(data.xy[0][seen], dtype=float)
         self.sw = np.sqrt(data.conf[0][seen]) / np.broadcast_to(sigma_px, seen.shape)[seen]
         self.k2 = config.outlier_scale**2
         self.config = config
+        self._Da, self._Db = Rb[:, 1].copy(), Rb[:, 2].copy()
 
     def _points(self, x):
-        """(camera-frame points (n, 3), d X / d theta (n, 3))."""
+        """Camera-frame points (n, 3) of the seen keypoints."""
         c, s = np.cos(x[0]), np.sin(x[0])
-        shift = self.Rb @ np.array([self.d, x[1], x[2]])
-        cub = c * self.A + s * self.B + self.C
-        X = np.vstack([self.mount, cub]) + shift
-        dtheta = np.vstack([np.zeros_like(self.mount), c * self.B - s * self.A])
-        return X, dtheta
+        return c * self.A + s * self.B + self.C + (x[1] * self._Da + x[2] * self._Db)
 
     def _data(self, x, jacobian: bool):
-        X, dtheta = self._points(x)
-        z = np.maximum(X[:, 2], 1e-3)
-        iz = 1.0 / z
-        uv = self.f * X[:, :2] * iz[:, None]
-        r = (uv + self.c - self.obs) * self.sw[:, None]
-        e2 = np.einsum("ij,ij->i", r, r)
-        rho = self.k2 * np.log1p(e2 / self.k2)
-        rho = np.where(X[:, 2] <= 1e-3, 1e6, rho)
-        cost = 0.5 * float(rho.sum())
-        if not jacobian:
-            return cost
-        w = 1.0 / (1.0 + e2 / self.k2)
-        k = (self.f * iz * self.sw)[:, None]
-        J = np.empty((len(X), 2, 3))
-        for j, D in enumerate((dtheta, self.Rb[:, 1], self.Rb[:, 2])):
-            D = np.broadcast_to(D, X.shape)
-            J[:, :, j] = k * (D[:, :2] - X[:, :2] * (iz * D[:, 2])[:, None])
-        Jw = J * w[:, None, None]
-        return cost, np.einsum("nik,nil->kl", Jw, J), np.einsum("nik,ni->k", Jw, r)
+        """The data term's cost, and with ``jacobian`` its (H (3, 3), g (3,)) too."""
+        cost, H, g = local_kernel(
+            self.A, self.B, self.C, self._Da, self._Db, self.f, self.c, self.obs, self.sw,
+            self.k2, np.asarray(x, float), MIN_DEPTH_M, BEHIND_COST, jacobian,
+        )  # fmt: skip
+        return (cost, H, g) if jacobian else cost
 
     def _total(self, x, prev, motion: MotionPrior, jacobian: bool):
         out = self._data(x, jacobian)
@@ -337,8 +329,8 @@ class LocalProblem:
     def whitened_rms(self, x) -> float:
         """RMS of the whitened residuals (noise sigmas) of the points the kernel weighs
         above one half."""
-        X, _ = self._points(x)
-        z = np.maximum(X[:, 2], 1e-3)
+        X = self._points(x)
+        z = np.maximum(X[:, 2], MIN_DEPTH_M)
         r = (self.f * X[:, :2] / z[:, None] + self.c - self.obs) * self.sw[:, None]
         e2 = np.sum(r * r, axis=1)
         inl = e2 < self.k2
