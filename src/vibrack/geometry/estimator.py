@@ -32,32 +32,34 @@ then, until the window first marginalises, every frame that can start a camera a
 the camera is also restarted from the new frame's single-frame fit and its mirror pose
 (the near-planar cuboid's depth reversal), each scored by the same cost.
 
-**Answer and refusal.** theta_new with sigma_theta from the posterior covariance
-(inverse Gauss-Newton information, sigma estimated, the motion prior entering by its
-Fisher information), widened by the start-up hypotheses' spread weighted by their
-posterior mass and scaled by the frame's misfit (its Birge ratio), plus the excess of
-theta_new's profile posterior over that Gaussian (``theta_profile``: a weak frame held
-back by the motion prior's peak; a prior's pull, so not scaled by the misfit), plus
-``moving_model_mass`` times the square of theta_new's shift when the window is solved
-as a moving machine's (the mount's Cauchy at the move's rate: the hold's mount prior
-pulls a moving mount back and the camera absorbs the pull, a bias the curvature does
-not see; docs/experiments/moving-machine-sigma.md).  A frame is refused for one of two
-reasons: ``uncertain_angle`` when sigma_theta > ``max_angle_std_deg`` (the frame still
-informs the camera), or ``inconsistent_keypoints`` when fewer than ``min_inlier_points``
-keypoints carry an outlier weight of at least ``outlier_weight`` (the frame is then not
-fused, and the state is as before).  ``SolverConfig`` holds every constant.
+**Answer and refusal** (``answer_sigma``).  theta_new with sigma_theta from the posterior
+covariance (inverse Gauss-Newton information, the motion prior entering by its Fisher
+information), widened by the other hypotheses weighted by their posterior mass, scaled
+by the frame's misfit, plus the prior pulls the curvature does not see (the profile's
+excess, the moving-machine shift).  Refused as ``uncertain_angle`` (sigma_theta above
+``max_angle_std_deg``; still fused) or ``inconsistent_keypoints`` (too few inliers; not
+fused).  ``SolverConfig`` holds every constant.
 """
 
 from __future__ import annotations
 
 import contextlib
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
 from vibrack.errors import GeometryDegenerate
+from vibrack.geometry.answer_sigma import (
+    FrameAnswer,
+    check_inliers,
+    frame_answer,
+    moving_model_var,
+    spread_deg,
+    uncertain,
+)
 from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
+from vibrack.geometry.frame_modes import frame_modes
 from vibrack.geometry.noise_model import (
     birge_ratio,
     noise_scales,
@@ -66,19 +68,15 @@ from vibrack.geometry.noise_model import (
     view_weight,
     wrap_pi,
 )
-from vibrack.geometry.robust_method import (
-    fit_rack_vanishing_points,
-    oriented_axes,
-    solve_single_frame,
-    translation_given_rotation,
-)
+from vibrack.geometry.robust_method import solve_single_frame
 from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
 from vibrack.geometry.theta_profile import excess_theta_var
 from vibrack.geometry.window_prior import (
     LocalProblem,
+    WindowFrame,
     WindowPrior,
+    WindowState,
     solve_window,
-    theta_shift_under,
 )
 from vibrack.geometry.window_terms import N_SHARED, WindowData, mount_rotation
 from vibrack.keypoints import RackObservation
@@ -86,39 +84,6 @@ from vibrack.rack import DEFAULT_RACK, RackDimensions, rot_z
 
 #: the mirror of a pose: the cuboid's top face seen with its depth reversed
 _MIRROR = np.diag([1.0, 1.0, -1.0])
-
-
-@dataclass(frozen=True)
-class FrameAnswer:
-    """One frame's estimate: theta (deg, unwrapped), its 1-sigma (deg), the pose R
-    (3, 3), t (3,) (rack -> camera), RMS of the kept points (px), the 0-based keypoints
-    the outlier kernel weighs below ``outlier_weight``, each keypoint's noise scale
-    (10,) px."""
-
-    rack_angle_deg: float
-    angle_std_deg: float
-    R: np.ndarray
-    t: np.ndarray
-    rms_px: float
-    outliers: tuple[int, ...]
-    noise_px: np.ndarray
-
-
-@dataclass
-class _Frame:
-    obs: RackObservation
-    x: np.ndarray  # (3,) theta rad, a, b metres
-    dt_s: float  # since the window's previous frame
-    weight: float = 1.0  # its share of its view's evidence (term (1))
-
-
-@dataclass
-class _State:
-    R_b0: np.ndarray
-    s: np.ndarray
-    prior: WindowPrior
-    width_px: int
-    frames: list[_Frame] = field(default_factory=list)
 
 
 class SequenceEstimator:
@@ -133,7 +98,7 @@ class SequenceEstimator:
     ):
         self.dims, self.placement, self.config = dims, placement, config
         self.mount_pts, self.cuboid_pts = WindowData.model_points(dims)
-        self._hypotheses: list[_State] = []  # the best first
+        self._hypotheses: list[WindowState] = []  # the best first
         self.frames_fused = 0
         self.last_t: float | None = None
         self.noise_px = np.full(10, config.noise_prior_px)  # each keypoint's sigma
@@ -144,7 +109,7 @@ class SequenceEstimator:
 
     # ----------------------------------------------------------------- state
     @property
-    def state(self) -> _State | None:
+    def state(self) -> WindowState | None:
         """The best hypothesis of the camera and the window."""
         return self._hypotheses[0] if self._hypotheses else None
 
@@ -194,7 +159,7 @@ class SequenceEstimator:
         dt = c.default_dt_s
         if self.last_t is not None and obs.t is not None:
             dt = max(float(obs.t) - self.last_t, 1e-3)
-        cands: list[tuple[_State, list]] = []  # (a hypothesis with the frame, its modes)
+        cands: list[tuple[WindowState, list]] = []  # (a hypothesis with the frame, its modes)
         if self.state is None or self.frames_fused < c.start_up_frames:
             cands += self._restarts(obs, dt)  # a frame that cannot start a camera: refused
         elif self.frames_fused < c.restart_frames and len(self.state.frames) < c.window_frames:
@@ -209,18 +174,11 @@ class SequenceEstimator:
         order = [int(k) for k in np.argsort([r.cost for r in solved])]
         best = order[0]
         result, (new_state, modes) = solved[best], cands[best]
-        sure = np.ones(10, bool) if obs.guessed is None else ~obs.guessed
-        inliers = int(np.sum((result.weights[-1] >= c.outlier_weight) & sure))
-        if inliers < c.min_inlier_points:
-            raise GeometryDegenerate(
-                "inconsistent_keypoints",
-                f"only {inliers} of {int(vis.sum())} keypoints, seen and not guessed, fit one rigid rack with the "
-                f"camera (noise {np.median(self.noise_px):.1f} px): a wrong detection, not fused",
-            )
+        check_inliers(result, obs, self.noise_px, c)
         others = [(solved[k].cost, solved[k].x[-1, 0]) for k in order[1:]]
         kept = self._kept_hypotheses(cands, solved, order)
-        excess = self._profile_excess(new_state) + self._motion_model_var(new_state, result)[-1]
-        answer_std = self._spread(result, others + modes[1:], excess, self._misfit(result))
+        excess = self._profile_excess(new_state) + moving_model_var(result, _dts(new_state), c)[-1]
+        answer_std = spread_deg(result, others + modes[1:], excess, self._misfit(result))
         was_known = self.camera_known
         self._commit(new_state, result)
         self._hypotheses += kept  # none once the window marginalises
@@ -230,10 +188,10 @@ class SequenceEstimator:
         if self.camera_known and self._start_up:
             self._revised_ready = True
         if answer.angle_std_deg > c.max_angle_std_deg:
-            raise _uncertain(answer.angle_std_deg, c)
+            raise uncertain(answer.angle_std_deg, c)
         return answer
 
-    def _kept_hypotheses(self, cands, solved, order) -> list[_State]:
+    def _kept_hypotheses(self, cands, solved, order) -> list[WindowState]:
         """The runners-up kept beside the best while the camera starts up: up to
         ``start_up_hypotheses`` - 1 whose posterior mass exp(-(F - F_best)) is above
         ``min_hypothesis_mass`` and whose camera or answer differs from those kept
@@ -253,7 +211,7 @@ class SequenceEstimator:
                 kept.append(k)
         return [cands[k][0] for k in kept[1:]]
 
-    def _data(self, state: _State) -> WindowData:
+    def _data(self, state: WindowState) -> WindowData:
         frames = state.frames
         return WindowData(
             np.stack([fr.obs.xy for fr in frames]),
@@ -272,65 +230,26 @@ class SequenceEstimator:
     def _misfit(self, result, k: int = -1) -> float:
         return birge_ratio(result.weights[k], result.residual_px[k], self.noise_px, self.config)
 
-    def _profile_excess(self, state: _State) -> float:
+    def _profile_excess(self, state: WindowState) -> float:
         """rad^2 the newest theta's conditional posterior is wider than its curvature
         says (``theta_profile``: a weak frame between the motion prior's peak and its
         own data)."""
         fr = state.frames[-1]
-        single = WindowData(fr.obs.xy[None], self._point_weights(fr.obs)[None],
-                            self.mount_pts, self.cuboid_pts)  # fmt: skip
-        local = LocalProblem(state, single, self.noise_px, self.config)
+        local = LocalProblem(state, self._single(fr.obs), self.noise_px, self.config)
         x_prev = state.frames[-2].x if len(state.frames) > 1 else None
         return excess_theta_var(local, fr.x, x_prev, fr.dt_s, self.config)
 
-    def _motion_model_var(self, state: _State, result) -> np.ndarray:
-        """rad^2 per window frame: ``moving_model_mass`` times the square of how far
-        each theta shifts when the window is solved as a moving machine's, the mount's
-        Cauchy at the move's rate ``move_mount_rate_m_s`` (module docstring, term (2);
-        one Gauss-Newton step from this optimum, ``theta_shift_under``)."""
-        c = self.config
-        if c.moving_model_mass <= 0:
-            return np.zeros(len(state.frames))
-        dts = np.array([fr.dt_s for fr in state.frames])
-        moving = replace(c, mount_rate_m_s=c.move_mount_rate_m_s)
-        return c.moving_model_mass * theta_shift_under(result, dts, c, moving) ** 2
-
-    def _spread(
-        self,
-        result,
-        others: list[tuple[float, float]],
-        excess: float = 0.0,
-        misfit: float = 1.0,
-        k: int = -1,
-    ) -> float:
-        """sigma_theta of the window's frame ``k`` (deg; the newest by default): the
-        posterior's Laplace variance, widened by the other hypotheses (cost, their theta
-        of that frame, rad) weighted by their posterior mass exp(-(F_h - F)), scaled by
-        the frame's ``misfit`` (its Birge ratio: noise the model does not explain widens
-        the data's curvature), plus the profile's ``excess`` rad^2 (the motion prior's
-        non-Gaussian pull, not the data's noise, so not scaled)."""
-        var = result.theta_var[k]
-        for cost, theta in others:
-            p = float(np.exp(-max(cost - result.cost, 0.0)))
-            d = wrap_pi(theta - result.x[k, 0])
-            var += p * d * d
-        var = misfit**2 * var + excess
-        return float(np.rad2deg(np.sqrt(max(var, 0.0))))
-
     # ------------------------------------------------------------ hypotheses
-    def _restarts(self, obs: RackObservation, dt: float) -> list[tuple[_State, list]]:
+    def _restarts(self, obs: RackObservation, dt: float) -> list[tuple[WindowState, list]]:
         """Cameras started from the new frame's single-frame fit and its mirror (for a
         camera's first frame also with the mount's heading turned), the window's earlier
         frames re-solved at each (start-up only: nothing has been marginalised yet, so
         the prior is the initial one)."""
-        try:
-            hint = self.camera.focal_px if self.state is not None else None
-            weighted = replace(obs, confidence=self._point_weights(obs))
-            free, _ = solve_single_frame(weighted, self.dims, focal_hint_px=hint)
-        except GeometryDegenerate:
-            # while the camera starts up every frame must be one it could start from:
-            # refused, the pipeline looks again with the points called hidden as guesses
-            raise
+        # while the camera starts up every frame must be one it could start from; one
+        # that cannot is refused, and the pipeline looks again with hidden points guessed
+        hint = self.camera.focal_px if self.state is not None else None
+        weighted = replace(obs, confidence=self._point_weights(obs))
+        free, _ = solve_single_frame(weighted, self.dims, focal_hint_px=hint)
         out = []
         mount = free.R @ rot_z(-np.deg2rad(free.rack_angle_deg))
         starts = [mount, _MIRROR @ mount @ _MIRROR]
@@ -342,112 +261,57 @@ class SequenceEstimator:
             ]
         for R_b0 in starts:
             W, H = obs.image_size
-            s = np.array(
-                [
-                    np.log(free.focal_px),
-                    *image_centre(W, H),
-                    0.0,
-                    0.0,
-                    0.0,
-                    float(R_b0[:, 0] @ free.t),
-                ]
-            )
-            state = _State(R_b0, s, self._initial_prior(obs, s[6]), W)
+            s = np.r_[np.log(free.focal_px), image_centre(W, H), 0.0, 0.0, 0.0, R_b0[:, 0] @ free.t]
+            state = WindowState(R_b0, s, self._initial_prior(obs, s[6]), W)
             earlier = self.state.frames if self.state is not None else []
             for fr in earlier:
                 modes = self._modes(state, fr.obs, fr.dt_s)
                 x = modes[0][1].copy()
                 w = self._view_weight(x, [f.x for f in state.frames])
-                state.frames.append(_Frame(fr.obs, x, fr.dt_s, w))
+                state.frames.append(WindowFrame(fr.obs, x, fr.dt_s, w))
             modes = self._modes(state, obs, dt, np.deg2rad(free.rack_angle_deg))
             x = modes[0][1].copy()
             state.frames.append(
-                _Frame(obs, x, dt, self._view_weight(x, [f.x for f in state.frames]))
+                WindowFrame(obs, x, dt, self._view_weight(x, [f.x for f in state.frames]))
             )
             out.append((state, [(m[0], m[1][0]) for m in modes]))
         return out
 
-    def _extended(self, state: _State, obs: RackObservation, dt: float) -> tuple[_State, list]:
+    def _extended(
+        self, state: WindowState, obs: RackObservation, dt: float
+    ) -> tuple[WindowState, list]:
         """The current state with the new frame appended at its best mode."""
         modes = self._modes(state, obs, dt)
-        frames = [_Frame(fr.obs, fr.x.copy(), fr.dt_s, fr.weight) for fr in state.frames]
-        new = _State(state.R_b0, state.s.copy(), state.prior, state.width_px, frames)
+        frames = [WindowFrame(fr.obs, fr.x.copy(), fr.dt_s, fr.weight) for fr in state.frames]
+        new = WindowState(state.R_b0, state.s.copy(), state.prior, state.width_px, frames)
         x = modes[0][1].copy()
-        new.frames.append(_Frame(obs, x, dt, self._view_weight(x, self._views)))
+        new.frames.append(WindowFrame(obs, x, dt, self._view_weight(x, self._views)))
         return new, [(m[0], m[1][0]) for m in modes]
 
-    def _modes(self, state: _State, obs, dt: float, theta_hint=None) -> list:
-        """[(cost, x)], best first: the new frame's x at the state's camera, solved under
-        its data and motion terms from the last answer, its own vanishing points and a
-        hint; a bracket of theta when none fits within 2.5 noise sigmas.  Starts that end
-        within 0.5 deg of a better one are one mode."""
-        c = self.config
+    def _modes(self, state: WindowState, obs, dt: float, theta_hint=None) -> list:
+        """The new frame's modes at the state's camera, best first (``frame_modes``)."""
         s = state.s
         cam = Intrinsics(float(np.exp(s[0])), float(s[1]), float(s[2]))
-        Rb = mount_rotation(state.R_b0, s)
         x_prev = state.frames[-1].x if state.frames else None
-        single = WindowData(obs.xy[None], self._point_weights(obs)[None],
-                            self.mount_pts, self.cuboid_pts)  # fmt: skip
-        local = LocalProblem(state, single, self.noise_px, c)
-        good = c.explained_sigmas
+        local = LocalProblem(state, self._single(obs), self.noise_px, self.config)
+        Rb = mount_rotation(state.R_b0, s)
+        return frame_modes(local, obs, cam, Rb, x_prev, dt, self.dims, self.config, theta_hint)
 
-        def solve(x0):
-            return local.solve(x0, x_prev, dt)
-
-        modes = []
-        if x_prev is not None:
-            # the held mode, and the mode the frame's data alone prefer (they part when
-            # the rack starts to turn: both are scored, and both inform sigma)
-            modes.append(solve(x_prev))
-            data_only, _ = local.solve(x_prev)
-            if local.whitened_rms(data_only) <= good:
-                modes.append(solve(data_only))
-        if theta_hint is not None:
-            modes.append(solve(self._start_at(obs, cam, Rb, float(theta_hint))))
-        if not modes or min(local.whitened_rms(x) for x, _ in modes) > good:
-            vp = self._vp_theta(obs, cam, Rb, x_prev)
-            near = 0.0 if x_prev is None else x_prev[0]
-            thetas = [] if vp is None else [vp]
-            thetas += [near + wrap_pi(np.deg2rad(b) - near) for b in c.bracket_deg]
-            modes += [solve(self._start_at(obs, cam, Rb, th)) for th in thetas]
-        modes.sort(key=lambda m: m[1])
-        distinct: list[tuple[float, np.ndarray]] = []
-        for x, cost in modes:
-            if all(abs(wrap_pi(x[0] - y[0])) > np.deg2rad(0.5) for _, y in distinct):
-                distinct.append((cost, x))
-        return distinct
+    def _single(self, obs: RackObservation) -> WindowData:
+        return WindowData(obs.xy[None], self._point_weights(obs)[None], self.mount_pts,
+                          self.cuboid_pts)  # fmt: skip
 
     def fit_at_camera(self, obs: RackObservation) -> tuple[float, float]:
         """(theta deg, RMS of its kept points in noise sigmas) of a frame's best mode at
         the camera as it stands, without fusing it (a diagnostic of refused frames)."""
         if self.state is None:
             raise GeometryDegenerate("missing_keypoints", "no camera yet")
-        single = WindowData(
-            obs.xy[None], self._point_weights(obs)[None], self.mount_pts, self.cuboid_pts
-        )
         x = self._modes(self.state, obs, self.config.default_dt_s)[0][1]
-        rms = LocalProblem(self.state, single, self.noise_px, self.config).whitened_rms(x)
-        return float(np.rad2deg(x[0])), rms
-
-    def _vp_theta(self, obs, cam: Intrinsics, Rb, x_near) -> float | None:
-        """theta (rad) of the rack's axes from its vanishing points at this camera, the
-        representative nearest ``x_near``'s; None without two VP groups."""
-        vps = fit_rack_vanishing_points(obs)
-        R = oriented_axes(obs, vps, cam.K_inv) if len(vps) >= 2 else None
-        if R is None:
-            return None
-        u, m = Rb[:, 2], Rb[:, 0]
-        xr = R[:, 0] - u * (u @ R[:, 0])
-        th = float(np.arctan2(np.cross(m, xr) @ u, m @ xr))
-        return th if x_near is None else float(x_near[0] + wrap_pi(th - x_near[0]))
-
-    def _start_at(self, obs, cam: Intrinsics, Rb, theta: float) -> np.ndarray:
-        """x = (theta, a, b) with the origin by linear least squares at this theta."""
-        t = translation_given_rotation(obs, Rb @ rot_z(theta), cam, self.dims)
-        return np.array([theta, t @ Rb[:, 1], t @ Rb[:, 2]])
+        local = LocalProblem(self.state, self._single(obs), self.noise_px, self.config)
+        return float(np.rad2deg(x[0])), local.whitened_rms(x)
 
     # ---------------------------------------------------------------- commit
-    def _commit(self, state: _State, result) -> None:
+    def _commit(self, state: WindowState, result) -> None:
         """Keep the solved window; marginalise frames beyond ``window_frames``;
         update the noise scale from the new frame's residuals."""
         c = self.config
@@ -463,26 +327,14 @@ class SequenceEstimator:
         self.noise_px = noise_scales(frames, result.residual_px[-len(frames) :], self.noise_px, c)
         self.view_correlation = view_correlation(frames, result.residual_vec_px[-len(frames) :], c)
 
-    def _answer(self, state: _State, result, std_deg: float) -> FrameAnswer:
+    def _answer(self, state: WindowState, result, std_deg: float) -> FrameAnswer:
         x = state.frames[-1].x
         return self._frame_answer(state, x, result.residual_px[-1], result.weights[-1], std_deg)
 
     def _frame_answer(self, state, x, residual_px, weights, std_deg) -> FrameAnswer:
         Rb = mount_rotation(state.R_b0, state.s)
-        t = Rb @ np.array([state.s[6], x[1], x[2]])
-        seen = residual_px[weights > 0] if np.any(weights > 0) else residual_px
-        rms = float(np.sqrt(np.mean(seen**2))) if len(seen) else 0.0
-        outliers = tuple(
-            int(j) for j in np.flatnonzero((weights > 0) & (weights < self.config.outlier_weight))
-        )
-        return FrameAnswer(
-            float(np.rad2deg(x[0])),
-            std_deg,
-            Rb @ rot_z(x[0]),
-            t,
-            rms,
-            outliers,
-            self.noise_px.copy(),
+        return frame_answer(
+            Rb, state.s[6], x, residual_px, weights, std_deg, self.noise_px, self.config
         )
 
     # ----------------------------------------------------- start-up revisions
@@ -504,7 +356,7 @@ class SequenceEstimator:
         for h in self._hypotheses[1:]:
             cost = solve_window(h, self._data(h), self.noise_px, self.config, iterations=0).cost
             rivals.append((cost, {id(fr.obs): fr.x[0] for fr in h.frames}))
-        model_var = self._motion_model_var(state, result)
+        model_var = moving_model_var(result, _dts(state), self.config)
         out = []
         by_id = {id(fr.obs): k for k, fr in enumerate(state.frames)}
         for obs in self._start_up:
@@ -512,11 +364,11 @@ class SequenceEstimator:
             if k is None:
                 continue
             others = [(cost, thetas[id(obs)]) for cost, thetas in rivals if id(obs) in thetas]
-            std = self._spread(result, others, model_var[k], self._misfit(result, k), k=k)
+            std = spread_deg(result, others, model_var[k], self._misfit(result, k), k=k)
             x, r, w = state.frames[k].x, result.residual_px[k], result.weights[k]
             answer = self._frame_answer(state, x, r, w, std)
             if std > self.config.max_angle_std_deg:
-                answer = _uncertain(std, self.config)
+                answer = uncertain(std, self.config)
             out.append((obs, answer))
         self._start_up = []
         return out
@@ -526,12 +378,8 @@ class SequenceEstimator:
         self._start_up = []
 
 
-def _uncertain(std_deg: float, config: SolverConfig) -> GeometryDegenerate:
-    return GeometryDegenerate(
-        "uncertain_angle",
-        f"theta only known to +/-{std_deg:.0f} deg (limit {config.max_angle_std_deg:.0f}): "
-        "the camera's first frames, or a rack seen end-on",
-    )
+def _dts(state: WindowState) -> np.ndarray:
+    return np.array([fr.dt_s for fr in state.frames])
 
 
 def _distinct(a, b, config: SolverConfig) -> bool:

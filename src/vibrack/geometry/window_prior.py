@@ -13,7 +13,7 @@ Tingleff, 2004, sec. 3.2), the Cauchy kernels by iterative re-weighting.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from vibrack.geometry.window_terms import (
     normal_equations,
     reprojection_cost,
 )
+from vibrack.keypoints import RackObservation
 
 _NZ = N_SHARED + N_LOCAL
 
@@ -257,6 +258,29 @@ def _step_blocks(per_step: np.ndarray, n: int) -> np.ndarray:
     out[a, b] -= delta
     out[b, a] -= delta
     return out
+
+
+@dataclass
+class WindowFrame:
+    """One frame of a window: its observation, x, the time since the frame before, and
+    its weight in the data term."""
+
+    obs: RackObservation
+    x: np.ndarray  # (3,) theta rad, a, b metres
+    dt_s: float  # since the window's previous frame
+    weight: float = 1.0  # its share of its view's evidence (term (1))
+
+
+@dataclass
+class WindowState:
+    """One camera hypothesis: R_b0 (3, 3), s (7,), the prior on (s, x_first), the image
+    width (px) and the window's frames, oldest first."""
+
+    R_b0: np.ndarray
+    s: np.ndarray
+    prior: WindowPrior
+    width_px: int
+    frames: list[WindowFrame] = field(default_factory=list)
 
 
 class LocalProblem:
