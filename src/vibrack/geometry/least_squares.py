@@ -286,13 +286,14 @@ def minimise_damped(
             except np.linalg.LinAlgError:
                 lam *= 10
                 continue
-            c_new = cost(x + dx)
+            x_new = x + dx
+            c_new = cost(x_new)
             if c_new < c_now:
                 break
             lam *= 5
         else:
             break
-        x, lam = x + dx, max(lam / 5, 1e-7)
+        x, lam = x_new, max(lam / 5, 1e-7)
         done = c_now - c_new < min_decrease
         c_now = c_new
         H, g = system(x)

@@ -244,3 +244,34 @@ def profile_kernel(A, B, C, Da, Db, f, c, obs, sw, k2, min_depth, thetas, ab0, p
             if det > 1e-12:
                 a, b = a - (hbb * ga - hab * gb) / det, b - (haa * gb - hab * ga) / det
     return out
+
+
+@njit(cache=True)
+def assemble_window(H_ss, H_sl, H_ll, g_s, g_l, step_w, steps):
+    """The window's H (P, P) and gradient (P,), P = 7 + 3N, from the reprojection
+    blocks (``window_kernel``'s) and the motion prior's IRLS curvature step_w (N - 1, 3)
+    on the steps (N - 1, 3) between consecutive frames (block-tridiagonal in the
+    frames)."""
+    N = H_ll.shape[0]
+    P = 7 + 3 * N
+    H = np.zeros((P, P))
+    g = np.zeros(P)
+    H[:7, :7] = H_ss
+    g[:7] = g_s
+    for i in range(N):
+        o = 7 + 3 * i
+        H[:7, o : o + 3] = H_sl[i]
+        H[o : o + 3, :7] = H_sl[i].T
+        H[o : o + 3, o : o + 3] = H_ll[i]
+        g[o : o + 3] = g_l[i]
+    for i in range(N - 1):
+        o = 7 + 3 * i
+        for k in range(3):
+            w = step_w[i, k]
+            H[o + k, o + k] += w
+            H[o + 3 + k, o + 3 + k] += w
+            H[o + k, o + 3 + k] -= w
+            H[o + 3 + k, o + k] -= w
+            g[o + k] -= w * steps[i, k]
+            g[o + 3 + k] += w * steps[i, k]
+    return H, g

@@ -20,16 +20,16 @@ import numpy as np
 from vibrack.geometry.least_squares import minimise_damped
 from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.solver_config import SolverConfig
-from vibrack.geometry.window_kernel import local_kernel
+from vibrack.geometry.window_kernel import assemble_window, local_kernel
 from vibrack.geometry.window_terms import (
     BEHIND_COST,
     MIN_DEPTH_M,
     N_LOCAL,
     N_SHARED,
+    NormalEquations,
     WindowData,
     mount_rotation,
     normal_equations,
-    reprojection_cost,
 )
 from vibrack.keypoints import RackObservation
 
@@ -128,47 +128,17 @@ class WindowSolution:
         return np.linalg.norm(self.residual_vec_px, axis=-1)
 
 
-def _total_cost(state, data, s, x, dts, sigma_px, config) -> float:
-    return (
-        reprojection_cost(data, state.R_b0, s, x, sigma_px, config.outlier_scale)
-        + motion_cost(x, dts, config)
-        + state.prior.cost(np.concatenate([s, x[0]]))
-    )
-
-
-def _system(state, data, s, x, dts, sigma_px, config):
-    """(H, gradient, normal equations) of the whole window at (s, x); the locals'
-    block is block-tridiagonal (the motion prior links neighbours)."""
-    N = len(x)
-    ne = normal_equations(data, state.R_b0, s, x, sigma_px, config.outlier_scale)
-    ar = np.arange(N)
-    L = np.zeros((N, N, N_LOCAL, N_LOCAL))
-    L[ar, ar] = ne.H_ll
-    gl = ne.g_l.copy()
-    if N > 1:
-        d = np.diff(x, axis=0)
-        _, curv, _ = MotionPrior.of(dts[1:], config).terms(d)
-        grad = curv * d  # (N-1, 3)
-        eye = np.eye(N_LOCAL)[None]
-        D = curv[:, :, None] * eye
-        L[ar[1:], ar[1:]] += D
-        L[ar[:-1], ar[:-1]] += D
-        L[ar[1:], ar[:-1]] -= D
-        L[ar[:-1], ar[1:]] -= D
-        gl[1:] += grad
-        gl[:-1] -= grad
-    n = N_SHARED + N_LOCAL * N
-    H = np.empty((n, n))
-    H[:N_SHARED, :N_SHARED] = ne.H_ss
-    Hsl = ne.H_sl.transpose(1, 0, 2).reshape(N_SHARED, -1)
-    H[:N_SHARED, N_SHARED:] = Hsl
-    H[N_SHARED:, :N_SHARED] = Hsl.T
-    H[N_SHARED:, N_SHARED:] = L.transpose(0, 2, 1, 3).reshape(N_LOCAL * N, N_LOCAL * N)
-    g = np.concatenate([ne.g_s, gl.reshape(-1)])
+def _system(state, ne: NormalEquations, s, x, dts, config):
+    """(H, gradient) of the whole window at (s, x) from its reprojection term's normal
+    equations ``ne``; the locals' block is block-tridiagonal (the motion prior links
+    neighbours)."""
+    d = np.diff(x, axis=0)
+    step_w = MotionPrior.of(dts[1:], config).terms(d)[1] if len(x) > 1 else np.zeros((0, 3))
+    H, g = assemble_window(ne.H_ss, ne.H_sl, ne.H_ll, ne.g_s, ne.g_l, step_w, d)
     p = state.prior
     H[:_NZ, :_NZ] += p.L
     g[:_NZ] += p.g + p.L @ (np.concatenate([s, x[0]]) - p.z0)
-    return H, g, ne
+    return H, g
 
 
 def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterations=None):
@@ -182,17 +152,25 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
     def split(z):
         return z[:N_SHARED], z[N_SHARED:].reshape(n, N_LOCAL)
 
-    def system(z):
-        H, g, last["ne"] = _system(state, data, *split(z), dts, sigma_px, config)
-        return H, g
-
     def cost(z):
-        return _total_cost(state, data, *split(z), dts, sigma_px, config)
+        """The posterior's cost at z; its reprojection term's normal equations are kept
+        for ``system`` at the step taken."""
+        s, x = split(z)
+        ne = normal_equations(data, state.R_b0, s, x, sigma_px, config.outlier_scale)
+        last["z"], last["ne"] = z, ne
+        return ne.cost + motion_cost(x, dts, config) + state.prior.cost(z[:_NZ])
+
+    def system(z):
+        if last.get("z") is not z:
+            cost(z)
+        return _system(state, last["ne"], *split(z), dts, config)
 
     z0 = np.concatenate([state.s, x0.reshape(-1)])
     iterations = config.iterations if iterations is None else iterations
     z, c, H = minimise_damped(z0, system, cost, iterations)
     s, x = split(z)
+    if last["z"] is not z:  # the last trial step was not taken
+        cost(z)
     try:
         cov = np.linalg.inv(H + _motion_fisher_correction(x, dts, config))
         var = np.diag(cov)[N_SHARED::N_LOCAL]
