@@ -7,7 +7,9 @@ independent of the simulator), measured on seeds no choice was made on (the defa
 Rows: 1 / 2 / 3 px keypoint noise with 2 % gross outliers and 10 % of frames missing a
 point or two, camera left or right of the arm, 40-95 deg field of view, no placement
 given; then a wide lens (k1 = -0.25, 40-70 deg, so the lens does not fold) at 2 px, its
-calibration not given and given. "beyond 3 sigma": answers off by more than three times
+calibration not given and given; then the arm's inclinometers given with each frame
+(``RackObservation.arm_m``, 1 cm error) at 1 / 2 / 3 px, and at 2 px with readings 5 %
+short (a machine geometry fitted wrong). "beyond 3 sigma": answers off by more than three times
 their stated ``angle_std_deg``; "> 10 deg, sigma < 5": confident answers far off;
 "ms": the solver's median CPU milliseconds per frame once the camera is known, and over
 a camera's start-up frames (``SolverConfig.known_after_frames``), apart.  Two tables:
@@ -94,6 +96,11 @@ def main() -> None:
     rows.append(("2 px, 40-70 deg, no lens", plain, False))
     rows.append(("2 px, 40-70 deg, lens k1 = -0.25, calibration not given", lens, False))
     rows.append(("2 px, 40-70 deg, lens k1 = -0.25, calibration given", lens, True))
+    for noise in (1.0, 2.0, 3.0):
+        spec = SequenceSpec(noise_px=noise, outlier_rate=0.02, arm_sigma_m=0.01)
+        rows.append((f"{noise:.0f} px, 2 % outliers, the arm's inclinometers", spec, False))
+    short = SequenceSpec(noise_px=2.0, outlier_rate=0.02, arm_sigma_m=0.01, arm_gain=0.95)
+    rows.append(("2 px, 2 % outliers, the arm's readings 5 % short", short, False))
     measured = [
         (name, *run_level(spec, a.sequences, a.frames, cal, a.seed)) for name, spec, cal in rows
     ]

@@ -39,6 +39,10 @@ class RackObservation:
         guessed: (10,) bool, the points taken as guesses (placed by the pose model but
             called hidden: ``vibrack.pipeline.looks.guessed_point_weights``), or None when none
             was; a camera's start-up frames are answered again without them.
+        arm_m: (2,) the mount pin's reach and height in the arm plane (metres) from the
+            boom and stick inclinometers taken with the frame (``terminal.rods``), or
+            None; NaN where a reading is missing.  The sequence estimator uses the
+            steps between frames (``geometry.motion_prior``).
     """
 
     xy: np.ndarray
@@ -49,9 +53,17 @@ class RackObservation:
     t: float | None = None
     extra: dict = field(default_factory=dict)
     guessed: np.ndarray | None = None
+    arm_m: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.xy = np.asarray(self.xy, dtype=float)
+        if self.arm_m is not None:
+            self.arm_m = np.asarray(self.arm_m, dtype=float)
+            if self.arm_m.shape != (2,):
+                raise InputFormatError(
+                    "invalid_input",
+                    f"arm_m must be [reach, height] in metres, got {self.arm_m.tolist()}",
+                )
         self.confidence = np.asarray(self.confidence, dtype=float)
         if self.guessed is not None:
             self.guessed = np.asarray(self.guessed, dtype=bool).reshape(NUM_KEYPOINTS)
@@ -112,7 +124,14 @@ def parse_keypoints_record(record: Any) -> RackObservation:
     t = record.get("t")
     if t is not None and not _is_number(t):
         raise InputFormatError("invalid_input", "t must be a number (seconds)")
-    known = {"id", "image_size", "keypoints", "sequence", "t"}
+    arm = record.get("arm_m")
+    if arm is not None and not (
+        isinstance(arm, list | tuple)
+        and len(arm) == 2
+        and all(_is_number(v) or v is None for v in arm)
+    ):
+        raise InputFormatError("invalid_input", "arm_m must be [reach, height] in metres")
+    known = {"id", "image_size", "keypoints", "sequence", "t", "arm_m"}
     return RackObservation(
         xy=arr[:, :2],
         confidence=arr[:, 2],
@@ -121,6 +140,7 @@ def parse_keypoints_record(record: Any) -> RackObservation:
         sequence=None if seq is None else str(seq),
         t=None if t is None else float(t),
         extra={k: v for k, v in record.items() if k not in known},
+        arm_m=None if arm is None else [_num(v) for v in arm],
     )
 
 

@@ -106,7 +106,7 @@ def test_the_covariance_takes_the_motion_priors_fisher_information():
     cfg = SolverConfig()
     x = np.array([[0.1, 0.0, 1.0], [0.1, 0.02, 1.0], [0.5, 0.02, 1.3]])  # a hold, then a turn
     dts = np.array([0.5, 0.5, 0.25])
-    C = _motion_fisher_correction(x, dts, cfg)
+    C = _motion_fisher_correction(x, MotionPrior.of(dts[1:], cfg))
     assert np.allclose(C, C.T) and not C[:N_SHARED].any()
     for i in range(2):
         gamma = MotionPrior.of(dts[i + 1], cfg).hold
@@ -245,9 +245,8 @@ def test_one_gauss_newton_step_tracks_the_window_solved_as_a_moving_machines():
         data = est._data(state)
         here = solve_window(state, data, est.noise_px, cfg, iterations=0)
         moving = replace(cfg, mount_rate_m_s=cfg.move_mount_rate_m_s)
-        dts = np.array([fr.dt_s for fr in state.frames])
-        one_step = np.rad2deg(theta_shift_under(here, dts, cfg, moving))
+        one_step = np.rad2deg(theta_shift_under(here, state.frames, cfg, moving))
         solved = np.rad2deg(solve_window(state, data, est.noise_px, moving).x[:, 0] - here.x[:, 0])
         assert np.max(np.abs(solved)) > 0.9
         assert np.max(np.abs(one_step - solved)) < 0.6, (one_step, solved)
-        assert np.abs(theta_shift_under(here, dts, cfg, cfg)).max() < 1e-9
+        assert np.abs(theta_shift_under(here, state.frames, cfg, cfg)).max() < 1e-9

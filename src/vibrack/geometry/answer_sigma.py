@@ -71,15 +71,16 @@ def spread_deg(
     return float(np.rad2deg(np.sqrt(max(var, 0.0))))
 
 
-def moving_model_var(result: WindowSolution, dts_s: np.ndarray, config: SolverConfig) -> np.ndarray:
+def moving_model_var(result: WindowSolution, frames, config: SolverConfig) -> np.ndarray:
     """rad^2 per window frame (N,): ``moving_model_mass`` times the square of how far
     each theta shifts when the window is solved as a moving machine's, the mount's
     Cauchy at the move's rate ``move_mount_rate_m_s`` (one Gauss-Newton step from this
-    optimum; docs/experiments/moving-machine-sigma.md)."""
+    optimum; docs/experiments/moving-machine-sigma.md).  Where the arm's sensors measure
+    the mount's steps the two models agree on them, and the term vanishes there."""
     if config.moving_model_mass <= 0:
         return np.zeros(len(result.x))
     moving = replace(config, mount_rate_m_s=config.move_mount_rate_m_s)
-    return config.moving_model_mass * theta_shift_under(result, dts_s, config, moving) ** 2
+    return config.moving_model_mass * theta_shift_under(result, frames, config, moving) ** 2
 
 
 def check_inliers(result: WindowSolution, obs: RackObservation, noise_px, config: SolverConfig):

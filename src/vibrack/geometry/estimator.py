@@ -76,6 +76,7 @@ from vibrack.geometry.window_prior import (
     WindowFrame,
     WindowPrior,
     WindowState,
+    arm_step_m,
     solve_window,
 )
 from vibrack.geometry.window_terms import N_SHARED, WindowData, mount_rotation
@@ -177,7 +178,7 @@ class SequenceEstimator:
         check_inliers(result, obs, self.noise_px, c)
         others = [(solved[k].cost, solved[k].x[-1, 0]) for k in order[1:]]
         kept = self._kept_hypotheses(cands, solved, order)
-        excess = self._profile_excess(new_state) + moving_model_var(result, _dts(new_state), c)[-1]
+        excess = self._profile_excess(new_state) + moving_model_var(result, new_state.frames, c)[-1]
         answer_std = spread_deg(result, others + modes[1:], excess, self._misfit(result))
         was_known = self.camera_known
         self._commit(new_state, result)
@@ -236,8 +237,11 @@ class SequenceEstimator:
         own data)."""
         fr = state.frames[-1]
         local = LocalProblem(state, self._single(fr.obs), self.noise_px, self.config)
-        x_prev = state.frames[-2].x if len(state.frames) > 1 else None
-        return excess_theta_var(local, fr.x, x_prev, fr.dt_s, self.config)
+        if len(state.frames) < 2:
+            return excess_theta_var(local, fr.x, None, fr.dt_s, self.config)
+        prev = state.frames[-2]
+        arm = arm_step_m(prev.obs, fr.obs)
+        return excess_theta_var(local, fr.x, prev.x, fr.dt_s, self.config, arm)
 
     # ------------------------------------------------------------ hypotheses
     def _restarts(self, obs: RackObservation, dt: float) -> list[tuple[WindowState, list]]:
@@ -293,9 +297,10 @@ class SequenceEstimator:
         s = state.s
         cam = Intrinsics(float(np.exp(s[0])), float(s[1]), float(s[2]))
         x_prev = state.frames[-1].x if state.frames else None
+        arm = arm_step_m(state.frames[-1].obs, obs) if state.frames else None
         local = LocalProblem(state, self._single(obs), self.noise_px, self.config)
         Rb = mount_rotation(state.R_b0, s)
-        return frame_modes(local, obs, cam, Rb, x_prev, dt, self.dims, self.config, theta_hint)
+        return frame_modes(local, obs, cam, Rb, x_prev, dt, self.dims, self.config, theta_hint, arm)
 
     def _single(self, obs: RackObservation) -> WindowData:
         return WindowData(obs.xy[None], self._point_weights(obs)[None], self.mount_pts,
@@ -356,7 +361,7 @@ class SequenceEstimator:
         for h in self._hypotheses[1:]:
             cost = solve_window(h, self._data(h), self.noise_px, self.config, iterations=0).cost
             rivals.append((cost, {id(fr.obs): fr.x[0] for fr in h.frames}))
-        model_var = moving_model_var(result, _dts(state), self.config)
+        model_var = moving_model_var(result, state.frames, self.config)
         out = []
         by_id = {id(fr.obs): k for k, fr in enumerate(state.frames)}
         for obs in self._start_up:
@@ -376,10 +381,6 @@ class SequenceEstimator:
     def drop_start_up(self) -> None:
         """Let the start-up frames keep their first answers."""
         self._start_up = []
-
-
-def _dts(state: WindowState) -> np.ndarray:
-    return np.array([fr.dt_s for fr in state.frames])
 
 
 def _distinct(a, b, config: SolverConfig) -> bool:

@@ -39,23 +39,30 @@ def frame_modes(
     dims: RackDimensions,
     config: SolverConfig,
     theta_hint: float | None = None,
+    arm_step: np.ndarray | None = None,
 ) -> list[tuple[float, np.ndarray]]:
     """[(cost, x (3,))], best first: the frame's x at the camera (``cam``, mount
     rotation ``Rb`` (3, 3)), solved under its data and motion terms from the last
     answer ``x_prev``, from the mode its data alone prefer, from a hint (rad), and,
     when none of these fits within ``config.explained_sigmas`` noise sigmas, from its
-    own vanishing points and a bracket of theta (``config.bracket_deg``)."""
+    own vanishing points and a bracket of theta (``config.bracket_deg``).  ``arm_step``
+    (2,) m: the mount's step since ``x_prev``'s frame as the arm's sensors measured it
+    (NaN where not), or None."""
     good = config.explained_sigmas
 
     def solve(x0):
-        return local.solve(x0, x_prev, dt_s)
+        return local.solve(x0, x_prev, dt_s, arm_step_m=arm_step)
 
     modes = []
     if x_prev is not None:
-        # the held mode, and the mode the frame's data alone prefer (they part when
-        # the rack starts to turn: both are scored, and both inform sigma)
-        modes.append(solve(x_prev))
-        data_only, _ = local.solve(x_prev)
+        # the held mode (the mount where the arm's sensors moved it), and the mode the
+        # frame's data alone prefer (they part when the rack starts to turn: both are
+        # scored, and both inform sigma)
+        held = x_prev.copy()
+        if arm_step is not None:
+            held[1:] += np.where(np.isfinite(arm_step), arm_step, 0.0)
+        modes.append(solve(held))
+        data_only, _ = local.solve(held)
         if local.whitened_rms(data_only) <= good:
             modes.append(solve(data_only))
     if theta_hint is not None:

@@ -22,6 +22,13 @@ uses, docs/experiments/honest-sigma.md) are
 A single Cauchy pulls a moving rack back with a force 2 / d that a step of ten
 hold-scales still feels; the move part lets a step the machine can take cost little
 more than a hold's.
+
+**The arm's sensors.** Where the boom and stick inclinometers give the mount's position
+in the arm plane with both frames of a step (``RackObservation.arm_m``, reach and
+height, ``terminal.rods``), the step of (a, b) is measured: its prior is then one
+Cauchy of scale ``arm_sensor_sigma_m`` centred on the measured step (the mount moves
+with the camera's upper structure, so a's and b's steps are the pin's), for the hold
+and the move alike.  A move is then informative instead of pulled back.
 """
 
 from __future__ import annotations
@@ -36,14 +43,18 @@ from vibrack.geometry.window_kernel import motion_kernel
 
 @dataclass(frozen=True)
 class MotionPrior:
-    """The step prior for time steps dt (scalar or (N,)): scales (..., 3) rad, m, m."""
+    """The step prior for time steps dt (scalar or (N,)): scales (..., 3) rad, m, m,
+    and the steps' centres (..., 3) (the measured steps of a and b, else 0)."""
 
     hold: np.ndarray
     move: np.ndarray
     move_share: float
+    centre: np.ndarray
 
     @classmethod
-    def of(cls, dt_s, config: SolverConfig) -> MotionPrior:
+    def of(cls, dt_s, config: SolverConfig, arm_step_m=None) -> MotionPrior:
+        """``arm_step_m``: the measured steps of (a, b) (..., 2) m, NaN where a frame of
+        the step has no arm reading, or None."""
         dt = np.asarray(dt_s, float)[..., None]
         hold = np.array(
             [np.deg2rad(config.turn_rate_deg_s), config.mount_rate_m_s, config.mount_rate_m_s]
@@ -55,12 +66,29 @@ class MotionPrior:
                 config.move_mount_rate_m_s,
             ]
         )
-        return cls(hold * dt, move * dt, float(config.move_share))
+        hold, move = hold * dt, move * dt
+        centre = np.zeros(hold.shape)
+        if arm_step_m is not None:
+            step = np.asarray(arm_step_m, float)
+            measured = np.isfinite(step)
+            sigma = config.arm_sensor_sigma_m
+            centre = np.zeros(np.broadcast_shapes(hold.shape, measured.shape[:-1] + (3,)))
+            hold = np.broadcast_to(hold, centre.shape).copy()
+            move = np.broadcast_to(move, centre.shape).copy()
+            hold[..., 1:] = np.where(measured, sigma, hold[..., 1:])
+            move[..., 1:] = np.where(measured, sigma, move[..., 1:])
+            centre[..., 1:] = np.where(measured, step, 0.0)
+        return cls(hold, move, float(config.move_share), centre)
+
+    def residual(self, d: np.ndarray) -> np.ndarray:
+        """The steps d (..., 3) less their centres: what the Cauchy scales measure (the
+        gradient of the cost is w * residual)."""
+        return np.asarray(d, float) - self.centre
 
     def terms(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(cost, IRLS curvature w, Fisher information), each shaped like the steps
-        d (..., 3) (module docstring); the gradient of the cost is w * d."""
-        d, hold, move = np.asarray(d, float), self.hold, self.move
+        d (..., 3) (module docstring); the gradient of the cost is w * residual(d)."""
+        d, hold, move = self.residual(d), self.hold, self.move
         if d.shape != hold.shape:
             d, hold, move = (np.ascontiguousarray(a) for a in np.broadcast_arrays(d, hold, move))
         shape = d.shape

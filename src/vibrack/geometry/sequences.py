@@ -5,8 +5,11 @@ Beyond ``synthetic.cab_sequence`` (the rig and the vibration cycles it drives): 
 camera left or right of the arm, a vertical field of view of 40-95 deg on a 4:3 or 16:9
 sensor, a lens (OpenCV radial-tangential, ``vibrack.calibration.Lens``), Gaussian
 keypoint noise, gross outliers (a point 20-80 px off, as a detector's wrong rod), and
-occlusion (a frame loses up to two points to a person or the boom). The rack holds
-while vibrating and turns between insertions. Ground truth per frame: the exact angle,
+occlusion (a frame loses up to two points to a person or the boom), and, where asked,
+the arm's inclinometer reading of the mount's reach and height (``RackObservation.arm_m``,
+Gaussian error, drawn from a stream of its own so the keypoints are those of the same
+seed without it). The rack holds while vibrating and turns between insertions. Ground
+truth per frame: the exact angle,
 pose, camera and pixels (``SyntheticFrame``); ``outliers`` marks the corrupted points.
 """
 
@@ -35,6 +38,8 @@ class SequenceSpec:
     lens: Lens = field(default_factory=Lens)
     fovy_deg: tuple[float, float] = (40.0, 95.0)
     side: str | None = None  # "left", "right" of the arm, or None: either
+    arm_sigma_m: float | None = None  # the arm sensors' error of reach and height; None: none
+    arm_gain: float = 1.0  # the readings' scale (a machine geometry fitted a few % wrong)
 
 
 @dataclass(frozen=True)
@@ -100,7 +105,16 @@ def generic_sequence(
 ) -> tuple[GenericRig, list[SyntheticFrame]]:
     """(the rig, its frames): a camera of ``spec`` watching vibration cycles."""
     rig = GenericRig.draw(rng, spec)
+    arm_rng = rng.spawn(1)[0]  # does not advance rng: the same keypoints with or without
+
+    def frame(rng, rig, theta, reach, mount_height, *rest):
+        out = _frame(rng, rig, theta, reach, mount_height, *rest)
+        if spec.arm_sigma_m is not None:
+            truth = spec.arm_gain * np.array([reach, mount_height])
+            out.obs.arm_m = truth + arm_rng.normal(0.0, spec.arm_sigma_m, 2)
+        return out
+
     frames = cab_sequence(
-        rng, n_frames, spec.noise_px, fps=fps, rig=rig, sequence=sequence, frame_fn=_frame
+        rng, n_frames, spec.noise_px, fps=fps, rig=rig, sequence=sequence, frame_fn=frame
     )
     return rig, frames

@@ -73,6 +73,11 @@ class SolverConfig:
             part (``geometry.motion_prior``): the share of steps taken while the machine
             moves, and the Cauchy scales of theta's and the mount's change per second
             then (the machine's joint speeds); a share of 0 leaves the part out.
+        arm_sensor_sigma_m: the Cauchy scale of a measured step of the mount in the
+            arm plane, where both frames carry the boom and stick inclinometers' reading
+            (``RackObservation.arm_m``; ``geometry.motion_prior``): the sensors' error
+            (0.1 deg over a 5.7 m boom is 1 cm) and the time between a frame and its
+            reading.
         default_dt_s: the frame interval assumed when frames carry no times.
 
     Refusal (one rule, two reasons):
@@ -130,6 +135,7 @@ class SolverConfig:
     move_share: float = 0.0
     move_turn_rate_deg_s: float = 20.0
     move_mount_rate_m_s: float = 1.0
+    arm_sensor_sigma_m: float = 0.03
     default_dt_s: float = 0.5
     max_angle_std_deg: float = 10.0
     min_inlier_points: int = 4

@@ -39,7 +39,8 @@ def profile_cost(local, thetas: np.ndarray, x: np.ndarray, x_prev, motion):
     offsets (a, b) re-solved at each theta from ``x``'s.  ``local`` is a
     ``window_prior.LocalProblem``."""
     has_prev = x_prev is not None
-    prev = np.asarray(x_prev, float) if has_prev else np.zeros(3)
+    # the step's centre moves the previous x: the kernel measures steps from there
+    prev = np.asarray(x_prev, float) + motion.centre if has_prev else np.zeros(3)
     hold = np.broadcast_to(motion.hold, (3,)).astype(float)
     move = np.broadcast_to(motion.move, (3,)).astype(float)
     return profile_kernel(
@@ -49,14 +50,15 @@ def profile_cost(local, thetas: np.ndarray, x: np.ndarray, x_prev, motion):
     )  # fmt: skip
 
 
-def excess_theta_var(local, x: np.ndarray, x_prev, dt_s: float, config: SolverConfig) -> float:
+def excess_theta_var(local, x: np.ndarray, x_prev, dt_s: float, config: SolverConfig,
+                     arm_step_m=None) -> float:  # fmt: skip
     """rad^2 to add to the newest frame's Laplace variance of theta: the profile
     posterior's variance about x[0] less the variance its curvature there implies
     (module docstring); 0 where the conditional is Gaussian, and 0 when
     ``config.theta_profile_sigmas`` is 0 (the profile left out)."""
     if config.theta_profile_sigmas <= 0:
         return 0.0
-    motion = MotionPrior.of(dt_s, config)
+    motion = MotionPrior.of(dt_s, config, arm_step_m)
     h = 1e-3  # rad: the curvature by central differences
     F0, Fm, Fp = profile_cost(local, x[0] + np.array([0.0, -h, h]), x, x_prev, motion)
     curv = (Fm + Fp - 2.0 * F0) / h**2

@@ -73,7 +73,8 @@ class WindowPrior:
         H[A, A] += ne.H_ll[0]
         b[S] += ne.g_s
         b[A] += ne.g_l[0]
-        hm, gm = motion_terms(x0, x1, state.frames[1].dt_s, config)
+        first_step = window_motion(state.frames[:2], config)
+        hm, gm = motion_terms(x0, x1, first_step)
         H[N_SHARED:, N_SHARED:] += hm
         b[N_SHARED:] += gm
         keep = np.r_[0:N_SHARED, _NZ:n]
@@ -92,21 +93,45 @@ class WindowPrior:
         return WindowPrior(0.5 * (L_new + L_new.T), np.zeros(_NZ), mean)
 
 
-def motion_terms(x_prev: np.ndarray, x: np.ndarray, dt_s: float, config: SolverConfig):
+def arm_step_m(earlier: RackObservation, later: RackObservation) -> np.ndarray | None:
+    """The mount's measured step (2,) m between two frames' arm readings, NaN where one
+    is missing; None when neither frame has one."""
+    if earlier.arm_m is None and later.arm_m is None:
+        return None
+    nan = np.full(2, np.nan)
+    return (nan if later.arm_m is None else later.arm_m) - (
+        nan if earlier.arm_m is None else earlier.arm_m
+    )
+
+
+def window_motion(frames, config: SolverConfig) -> MotionPrior:
+    """The motion prior of the N - 1 steps between a window's N frames (their dt and,
+    where the frames carry them, the arm's measured steps)."""
+    dts = np.array([fr.dt_s for fr in frames[1:]])
+    arm = None
+    if any(fr.obs.arm_m is not None for fr in frames):
+        readings = np.array(
+            [np.full(2, np.nan) if fr.obs.arm_m is None else fr.obs.arm_m for fr in frames]
+        )
+        arm = np.diff(readings, axis=0)
+    return MotionPrior.of(dts, config, arm)
+
+
+def motion_terms(x_prev: np.ndarray, x: np.ndarray, motion: MotionPrior):
     """(H (6, 6), gradient (6,)) over (x_prev, x) of the motion prior's step
-    (``geometry.motion_prior``), by IRLS."""
-    d = x - x_prev
-    _, w, _ = MotionPrior.of(dt_s, config).terms(d)
-    curv = np.diag(w)
-    grad = w * d
+    (``geometry.motion_prior``; ``motion`` of that one step), by IRLS."""
+    d = (x - x_prev)[None]
+    _, w, _ = motion.terms(d)
+    curv = np.diag(w[0])
+    grad = (w * motion.residual(d))[0]
     return np.block([[curv, -curv], [-curv, curv]]), np.concatenate([-grad, grad])
 
 
-def motion_cost(xs: np.ndarray, dts: np.ndarray, config: SolverConfig) -> float:
+def motion_cost(xs: np.ndarray, motion: MotionPrior) -> float:
     """The motion prior's cost summed over consecutive frames."""
     if len(xs) < 2:
         return 0.0
-    return float(np.sum(MotionPrior.of(dts[1:], config).terms(np.diff(xs, axis=0))[0]))
+    return float(np.sum(motion.terms(np.diff(xs, axis=0))[0]))
 
 
 @dataclass
@@ -128,13 +153,16 @@ class WindowSolution:
         return np.linalg.norm(self.residual_vec_px, axis=-1)
 
 
-def _system(state, ne: NormalEquations, s, x, dts, config):
+def _system(state, ne: NormalEquations, s, x, motion: MotionPrior):
     """(H, gradient) of the whole window at (s, x) from its reprojection term's normal
     equations ``ne``; the locals' block is block-tridiagonal (the motion prior links
     neighbours)."""
-    d = np.diff(x, axis=0)
-    step_w = MotionPrior.of(dts[1:], config).terms(d)[1] if len(x) > 1 else np.zeros((0, 3))
-    H, g = assemble_window(ne.H_ss, ne.H_sl, ne.H_ll, ne.g_s, ne.g_l, step_w, d)
+    if len(x) > 1:
+        d = np.diff(x, axis=0)
+        step_w, r = motion.terms(d)[1], motion.residual(d)
+    else:
+        step_w = r = np.zeros((0, 3))
+    H, g = assemble_window(ne.H_ss, ne.H_sl, ne.H_ll, ne.g_s, ne.g_l, step_w, r)
     p = state.prior
     H[:_NZ, :_NZ] += p.L
     g[:_NZ] += p.g + p.L @ (np.concatenate([s, x[0]]) - p.z0)
@@ -145,7 +173,7 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
     """Levenberg-Marquardt on the window's posterior from the state's (s, x); the
     posterior variance of each frame's theta from the inverse information."""
     x0 = np.stack([fr.x for fr in state.frames])
-    dts = np.array([fr.dt_s for fr in state.frames])
+    motion = window_motion(state.frames, config)
     n = len(x0)
     last: dict = {}
 
@@ -158,12 +186,12 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
         s, x = split(z)
         ne = normal_equations(data, state.R_b0, s, x, sigma_px, config.outlier_scale)
         last["z"], last["ne"] = z, ne
-        return ne.cost + motion_cost(x, dts, config) + state.prior.cost(z[:_NZ])
+        return ne.cost + motion_cost(x, motion) + state.prior.cost(z[:_NZ])
 
     def system(z):
         if last.get("z") is not z:
             cost(z)
-        return _system(state, last["ne"], *split(z), dts, config)
+        return _system(state, last["ne"], *split(z), motion)
 
     z0 = np.concatenate([state.s, x0.reshape(-1)])
     iterations = config.iterations if iterations is None else iterations
@@ -172,7 +200,7 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
     if last["z"] is not z:  # the last trial step was not taken
         cost(z)
     try:
-        cov = np.linalg.inv(H + _motion_fisher_correction(x, dts, config))
+        cov = np.linalg.inv(H + _motion_fisher_correction(x, motion))
         var = np.diag(cov)[N_SHARED::N_LOCAL]
     except np.linalg.LinAlgError:
         var = np.full(n, np.inf)
@@ -180,7 +208,7 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
     return WindowSolution(s.copy(), x.copy(), c, ne.weights, ne.residual_vec_px, var, H)
 
 
-def theta_shift_under(solution: WindowSolution, dts: np.ndarray, config: SolverConfig,
+def theta_shift_under(solution: WindowSolution, frames, config: SolverConfig,
                       other: SolverConfig) -> np.ndarray:  # fmt: skip
     """(N,) rad: how far each frame's theta moves when the window's motion prior is
     ``other``'s instead of ``config``'s: one Gauss-Newton step of the other posterior
@@ -191,11 +219,10 @@ def theta_shift_under(solution: WindowSolution, dts: np.ndarray, config: SolverC
     if n < 2:
         return np.zeros(n)
     d = np.diff(x, axis=0)
-    _, w_here, _ = MotionPrior.of(dts[1:], config).terms(d)
-    _, w_other, _ = MotionPrior.of(dts[1:], other).terms(d)
-    dw = w_other - w_here
+    here, there = window_motion(frames, config), window_motion(frames, other)
+    dw = there.terms(d)[1] - here.terms(d)[1]
     g = np.zeros(len(solution.information))
-    step = (dw * d).reshape(-1)
+    step = (dw * here.residual(d)).reshape(-1)
     g[N_SHARED + N_LOCAL :] += step
     g[N_SHARED:-N_LOCAL] -= step
     try:
@@ -205,7 +232,7 @@ def theta_shift_under(solution: WindowSolution, dts: np.ndarray, config: SolverC
     return dz[N_SHARED::N_LOCAL]
 
 
-def _motion_fisher_correction(x: np.ndarray, dts: np.ndarray, config: SolverConfig) -> np.ndarray:
+def _motion_fisher_correction(x: np.ndarray, motion: MotionPrior) -> np.ndarray:
     """(P, P) to add to the solve's H so that its inverse is the posterior covariance
     with the motion prior's Fisher information per step in place of the IRLS curvature
     that steers the solve (``geometry.motion_prior``; for the hold's Cauchy alone
@@ -219,7 +246,7 @@ def _motion_fisher_correction(x: np.ndarray, dts: np.ndarray, config: SolverConf
     n = len(x)
     if n < 2:
         return np.zeros((N_SHARED + N_LOCAL * n,) * 2)
-    _, curv, fisher = MotionPrior.of(dts[1:], config).terms(np.diff(x, axis=0))
+    _, curv, fisher = motion.terms(np.diff(x, axis=0))
     return _step_blocks(fisher - curv, n)
 
 
@@ -312,12 +339,13 @@ class LocalProblem:
         m = float(np.sum(cost))
         if not jacobian:
             return out + m
-        return out[0] + m, out[1] + np.diag(w), out[2] + w * d
+        return out[0] + m, out[1] + np.diag(w), out[2] + w * motion.residual(d)
 
-    def solve(self, x0, x_prev=None, dt_s: float = 0.5, iterations: int = 10):
-        """(x (3,), cost) from x0 by Levenberg-Marquardt."""
+    def solve(self, x0, x_prev=None, dt_s: float = 0.5, iterations: int = 10, arm_step_m=None):
+        """(x (3,), cost) from x0 by Levenberg-Marquardt; ``arm_step_m`` (2,) the
+        mount's measured step since ``x_prev``'s frame, or None."""
         prev = None if x_prev is None else np.asarray(x_prev, float)
-        motion = MotionPrior.of(dt_s, self.config)
+        motion = MotionPrior.of(dt_s, self.config, arm_step_m)
 
         def system(x):
             return self._total(x, prev, motion, True)[1:]

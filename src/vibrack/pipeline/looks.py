@@ -206,6 +206,7 @@ def solve_with_second_look(
             sequence=sequence,
             t=frame.t_s,
             guessed=(weights > 0) & (sure == 0) if guesses else None,
+            arm_m=frame.meta.get("arm_m"),
         )
         return estimator.solve(obs)
 

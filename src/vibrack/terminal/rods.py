@@ -48,6 +48,16 @@ class RodPlacement:
     rows_heading_deg: float
 
 
+def mount_pin_in_arm_plane(geom: MachineGeometry, boom_pitch_deg: float, stick_pitch_deg: float):
+    """(reach, height) m of the mount pin from the swing axis at ground level, in the arm
+    plane, from the boom and stick inclinometers (pitches to the horizontal, the
+    stick's absolute)."""
+    a, s = np.deg2rad(boom_pitch_deg), np.deg2rad(stick_pitch_deg)
+    reach = geom.boom_foot_m[0] + geom.boom_m * np.cos(a) + geom.stick_m * np.cos(s)
+    height = geom.boom_foot_m[1] + geom.boom_m * np.sin(a) + geom.stick_m * np.sin(s)
+    return float(reach), float(height)
+
+
 def place_rods(
     geom: MachineGeometry,
     antenna_xyz_m,
@@ -64,9 +74,7 @@ def place_rods(
     ax, ay, az = geom.antenna_m
     axis_xy = np.asarray(antenna_xyz_m[:2], float) - ax * fwd - ay * left
     ground_z = float(antenna_xyz_m[2]) - az
-    a, s = np.deg2rad(boom_pitch_deg), np.deg2rad(stick_pitch_deg)
-    reach = geom.boom_foot_m[0] + geom.boom_m * np.cos(a) + geom.stick_m * np.cos(s)
-    height = geom.boom_foot_m[1] + geom.boom_m * np.sin(a) + geom.stick_m * np.sin(s)
+    reach, height = mount_pin_in_arm_plane(geom, boom_pitch_deg, stick_pitch_deg)
     pin = np.array([*(axis_xy + reach * fwd), ground_z + height])
     rows = psi - np.pi / 2 + np.deg2rad(rack_angle_deg)
     c, sn = np.cos(rows), np.sin(rows)

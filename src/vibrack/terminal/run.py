@@ -24,7 +24,7 @@ from vibrack.pipeline import AnglePipeline
 from vibrack.pipeline.sources import Frame
 from vibrack.terminal.insertions import InsertionDetector
 from vibrack.terminal.outbox import Outbox
-from vibrack.terminal.rods import MachineGeometry, place_rods, rod_depth_m
+from vibrack.terminal.rods import MachineGeometry, mount_pin_in_arm_plane, place_rods, rod_depth_m
 
 RTK_FIXED = 4
 
@@ -74,6 +74,10 @@ class TerminalLoop:
     def step(self, frame: Frame, sensors, phase: str | None = None) -> None:
         """One camera frame with the sensor reading taken with it (``SensorReading``);
         ``phase``: what the machine is doing, where it knows (the simulator does)."""
+        # the arm's inclinometers tell the sequence estimator how the mount moved
+        frame.meta["arm_m"] = mount_pin_in_arm_plane(
+            self.cfg.geometry, sensors.inclinometer_boom_deg, sensors.inclinometer_stick_deg
+        )
         est = self.pipeline.process(frame)
         self.stats["frames"] += 1
         angle = est.filtered_deg if est.filtered_deg is not None else None
