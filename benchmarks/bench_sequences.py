@@ -2,7 +2,11 @@
 independent of the simulator), measured on seeds no choice was made on (the defaults of
 ``SolverConfig`` were chosen on seeds 72 000+; ``--seed`` runs others).
 
-    python benchmarks/bench_sequences.py [--sequences 12] [--frames 120]
+    python benchmarks/bench_sequences.py [--sequences 12] [--frames 120] [--seed S]
+        [--rows all|plain|lens|arm] [--set FIELD=VALUE ...]
+
+``--set`` overrides a ``SolverConfig`` field (a number) for every row, ``--rows`` runs a
+group of rows only: how a default was chosen on the tuning seeds (``--seed 72000``).
 
 Rows: 1 / 2 / 3 px keypoint noise with 2 % gross outliers and 10 % of frames missing a
 point or two, camera left or right of the arm, 40-95 deg field of view, no placement
@@ -24,6 +28,7 @@ import argparse
 import os
 import platform
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -31,13 +36,18 @@ from vibrack.angles import rack_angle_error_deg
 from vibrack.calibration import CameraCalibration, Lens
 from vibrack.geometry import AngleEstimator
 from vibrack.geometry.sequences import SequenceSpec, generic_sequence
-from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG
+from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
 
 SEED = 71_000  # fresh: no solver choice was made on these
 
 
 def run_level(
-    spec: SequenceSpec, sequences: int, frames: int, calibrated: bool = False, seed: int = SEED
+    spec: SequenceSpec,
+    sequences: int,
+    frames: int,
+    calibrated: bool = False,
+    seed: int = SEED,
+    config: SolverConfig = DEFAULT_SOLVER_CONFIG,
 ) -> tuple[dict, dict]:
     """(live, revised) figures of one row: each frame's first answer, as a terminal
     gives it, and with a camera's start-up frames answered again once it is known
@@ -47,7 +57,7 @@ def run_level(
     for k in range(sequences):
         rig, seq = generic_sequence(np.random.default_rng(seed + k), frames, spec, sequence=f"c{k}")
         cal = CameraCalibration(rig.W, rig.H, rig.camera.K, spec.lens) if calibrated else None
-        est = AngleEstimator("robust", calibration=cal)
+        est = AngleEstimator("robust", calibration=cal, config=config)
         first = len(live)
         index_of = {fr.obs.t: first + i for i, fr in enumerate(seq)}
         for i, fr in enumerate(seq):
@@ -86,27 +96,40 @@ def main() -> None:
     ap.add_argument("--sequences", type=int, default=12)
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--seed", type=int, default=SEED, help="first seed (72000: the tuning set)")
+    ap.add_argument("--rows", choices=("all", "plain", "lens", "arm"), default="all")
+    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="override a SolverConfig field for every row")  # fmt: skip
     a = ap.parse_args()
-    rows = []
+    overrides = {}
+    for item in a.set:
+        field, _, value = item.partition("=")
+        overrides[field] = float(value)
+    config = replace(DEFAULT_SOLVER_CONFIG, **overrides)
+    groups = []
     for noise in (1.0, 2.0, 3.0):
         spec = SequenceSpec(noise_px=noise, outlier_rate=0.02)
-        rows.append((f"{noise:.0f} px, 2 % outliers", spec, False))
+        groups.append(("plain", f"{noise:.0f} px, 2 % outliers", spec, False))
     lens = SequenceSpec(noise_px=2.0, outlier_rate=0.02, lens=Lens(k1=-0.25), fovy_deg=(40.0, 70.0))
     plain = SequenceSpec(noise_px=2.0, outlier_rate=0.02, fovy_deg=(40.0, 70.0))
-    rows.append(("2 px, 40-70 deg, no lens", plain, False))
-    rows.append(("2 px, 40-70 deg, lens k1 = -0.25, calibration not given", lens, False))
-    rows.append(("2 px, 40-70 deg, lens k1 = -0.25, calibration given", lens, True))
+    groups.append(("lens", "2 px, 40-70 deg, no lens", plain, False))
+    groups.append(("lens", "2 px, 40-70 deg, lens k1 = -0.25, calibration not given", lens, False))
+    groups.append(("lens", "2 px, 40-70 deg, lens k1 = -0.25, calibration given", lens, True))
     for noise in (1.0, 2.0, 3.0):
         spec = SequenceSpec(noise_px=noise, outlier_rate=0.02, arm_sigma_m=0.01)
-        rows.append((f"{noise:.0f} px, 2 % outliers, the arm's inclinometers", spec, False))
+        groups.append(
+            ("arm", f"{noise:.0f} px, 2 % outliers, the arm's inclinometers", spec, False)
+        )
     short = SequenceSpec(noise_px=2.0, outlier_rate=0.02, arm_sigma_m=0.01, arm_gain=0.95)
-    rows.append(("2 px, 2 % outliers, the arm's readings 5 % short", short, False))
+    groups.append(("arm", "2 px, 2 % outliers, the arm's readings 5 % short", short, False))
+    rows = [row[1:] for row in groups if a.rows in ("all", row[0])]
     measured = [
-        (name, *run_level(spec, a.sequences, a.frames, cal, a.seed)) for name, spec, cal in rows
+        (name, *run_level(spec, a.sequences, a.frames, cal, a.seed, config))
+        for name, spec, cal in rows
     ]
     print(
-        f"machine: {platform.machine()}, {os.cpu_count()} cores; {a.sequences} sequences x {a.frames} frames a row, seeds {a.seed}+\n"
+        f"machine: {platform.machine()}, {os.cpu_count()} cores; {a.sequences} sequences x {a.frames} frames a row, seeds {a.seed}+"
     )
+    print(f"solver config overrides: {overrides or 'none'}\n")
     for title, k in (("live: each frame's first answer (a terminal)", 1),
                      ("start-up frames answered again once the camera is known (vibrack estimate)", 2)):  # fmt: skip
         print(f"{title}\n")
