@@ -4,21 +4,20 @@ a missing reading leaves the machine's prior, the moving-machine term vanishes w
 every step is measured, and on generated sequences the readings make the answers
 better.  Seeds 73 300+ are fixed test data."""
 
-import contextlib
-
 import numpy as np
 import pytest
 
 from vibrack.angles import rack_angle_error_deg
-from vibrack.errors import GeometryDegenerate, InputFormatError
+from vibrack.errors import InputFormatError
 from vibrack.geometry import AngleEstimator
 from vibrack.geometry.answer_sigma import moving_model_var
-from vibrack.geometry.estimator import SequenceEstimator
 from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.sequences import SequenceSpec, generic_sequence
 from vibrack.geometry.solver_config import SolverConfig
 from vibrack.geometry.window_prior import solve_window
 from vibrack.keypoints import RackObservation, parse_keypoints_record
+
+from .fed import fed_estimator
 
 CFG = SolverConfig()
 
@@ -47,12 +46,7 @@ def test_the_observation_carries_the_reading_and_rejects_a_bad_one():
 
 
 def test_the_moving_machine_term_vanishes_where_the_arm_measures_every_step():
-    spec = SequenceSpec(noise_px=2.0, outlier_rate=0.0, arm_sigma_m=0.01)
-    _, seq = generic_sequence(np.random.default_rng(73_300), 20, spec, sequence="c")
-    est = SequenceEstimator()
-    for fr in seq:
-        with contextlib.suppress(GeometryDegenerate):
-            est.step(fr.obs)
+    est = fed_estimator(73_300, 20, SequenceSpec(noise_px=2.0, arm_sigma_m=0.01))
     st = est.state
     result = solve_window(st, est._data(st), est.noise_px, CFG, iterations=0)
     assert np.all(moving_model_var(result, st.frames, CFG) == 0.0)

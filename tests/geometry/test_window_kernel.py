@@ -3,28 +3,21 @@ finite differences of their own costs, on a window the estimator solved on a
 generated sequence (2 % outliers, so some points sit in the Cauchy kernel's tail):
 the gradients are the exact gradients, the Hessians the IRLS Gauss-Newton ones."""
 
-import contextlib
-
 import numpy as np
 import pytest
 
-from vibrack.errors import GeometryDegenerate
-from vibrack.geometry.estimator import SequenceEstimator
 from vibrack.geometry.motion_prior import MotionPrior
-from vibrack.geometry.sequences import SequenceSpec, generic_sequence
+from vibrack.geometry.sequences import SequenceSpec
 from vibrack.geometry.theta_profile import profile_cost
 from vibrack.geometry.window_prior import LocalProblem
 from vibrack.geometry.window_terms import N_LOCAL, N_SHARED, normal_equations, reprojection_cost
 
+from .fed import fed_estimator
+
 
 @pytest.fixture(scope="module")
 def solved():
-    spec = SequenceSpec(noise_px=2.0, outlier_rate=0.02)
-    _, seq = generic_sequence(np.random.default_rng(73_200), 24, spec, sequence="c")
-    est = SequenceEstimator()
-    for fr in seq:
-        with contextlib.suppress(GeometryDegenerate):
-            est.step(fr.obs)
+    est = fed_estimator(73_200, 24, SequenceSpec(noise_px=2.0, outlier_rate=0.02))
     st = est.state
     x = np.stack([fr.x for fr in st.frames]) + 0.01  # off the optimum: a gradient to see
     return est, st, est._data(st), x
