@@ -27,6 +27,37 @@ def test_null_coordinates_mean_missing():
     assert not obs.visible[3] and obs.visible.sum() == 9
 
 
+def test_a_sequence_with_null_coordinates_is_solved_without_a_traceback():
+    """A keypoints file writes a missing point as [null, null, 0]. Its coordinates were
+    read as NaN and kept, and a camera's start-up frame then fed them, weighted 0, to
+    the vanishing-point fit, where 0 x NaN is NaN: the SVD failed and ``vibrack angle``
+    stopped with a traceback at the first such frame of a sequence (found on a
+    generated sequence written as a file). A missing point's NaN is now 0."""
+    from vibrack.geometry import AngleEstimator
+    from vibrack.geometry.sequences import SequenceSpec, generic_sequence
+
+    _, seq = generic_sequence(
+        np.random.default_rng(5), 14, SequenceSpec(noise_px=2.0), sequence="c"
+    )
+    est = AngleEstimator()
+    nulls = 0
+    for fr in seq:
+        rec = observation_to_record(fr.obs)
+        for k, c in enumerate(fr.obs.confidence):
+            if c == 0:
+                rec["keypoints"][k] = [None, None, 0.0]
+                nulls += 1
+        result = est.solve(parse_keypoints_line(json.dumps(rec)))
+        assert result.ok or result.reason in ("uncertain_angle", "missing_keypoints")
+    assert nulls > 0
+
+
+def test_the_arms_reading_round_trips():
+    rec = dict(GOOD, sequence="cam", arm_m=[6.2, None])
+    obs = parse_keypoints_line(json.dumps(rec))
+    assert observation_to_record(obs)["arm_m"] == [6.2, None]
+
+
 @pytest.mark.parametrize(
     "line, message",
     [

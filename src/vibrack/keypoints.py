@@ -79,6 +79,9 @@ class RackObservation:
         visible = self.confidence > 0
         if not np.all(np.isfinite(self.xy[visible])) or not np.all(np.isfinite(self.confidence)):
             raise InputFormatError("invalid_input", "keypoints contain NaN or infinity")
+        # a missing point's coordinates are ignored; a null read as NaN must not reach
+        # the weighted fits, where 0 x NaN is NaN
+        self.xy = np.where(visible[:, None] | np.isfinite(self.xy), self.xy, 0.0)
         if np.any(self.confidence < 0) or np.any(self.confidence > 1):
             raise InputFormatError("invalid_input", "keypoint confidences must lie in [0, 1]")
         w, h = self.image_size
@@ -165,6 +168,8 @@ def observation_to_record(obs: RackObservation) -> dict:
         rec["sequence"] = obs.sequence
     if obs.t is not None:
         rec["t"] = obs.t
+    if obs.arm_m is not None:
+        rec["arm_m"] = [float(v) if math.isfinite(v) else None for v in obs.arm_m]
     rec.update(obs.extra)
     return rec
 
