@@ -95,18 +95,32 @@ def _time_ours(
     return elapsed, seen
 
 
-def _time_solver(seen: list) -> float:
-    """The sequence estimator alone on keypoints already found: ms per frame."""
+def _time_solver(seen: list) -> dict:
+    """The sequence estimator alone on keypoints already found, ms a frame: the mean
+    over all frames (``solver_ms``), the median once each camera is known and the median
+    over its start-up frames (``SolverConfig.known_after_frames``), apart."""
     from vibrack.geometry import AngleEstimator
+    from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG
     from vibrack.keypoints import RackObservation
 
     est = AngleEstimator()
-    t0 = time.perf_counter()
+    known, start_up, frames_of = [], [], {}
     for i, (kp, size, cam) in enumerate(seen):
         conf = np.where(kp[:, 2] >= 0.3, 1.0, 0.0)
+        t0 = time.perf_counter()
         est.solve(RackObservation(kp[:, :2], conf, size, sequence=cam, t=i / 4))
         est.start_up_revisions(cam)  # a camera's first frames answered again, as in feed
-    return 1e3 * (time.perf_counter() - t0) / max(len(seen), 1)
+        ms = 1e3 * (time.perf_counter() - t0)
+        frames_of[cam] = frames_of.get(cam, 0) + 1
+        (start_up if frames_of[cam] <= DEFAULT_SOLVER_CONFIG.known_after_frames else known).append(
+            ms
+        )
+    every = known + start_up
+    return {
+        "solver_ms": float(np.mean(every)) if every else 0.0,
+        "solver_median_ms": float(np.median(known)) if known else float("nan"),
+        "solver_start_up_median_ms": float(np.median(start_up)) if start_up else float("nan"),
+    }
 
 
 def _ultralytics_worker(conn, pt_path: str, size: int, threads: int, files: list[str]) -> None:
@@ -179,7 +193,9 @@ def bench(
 
     Returns ``ours_fps`` / ``ultralytics_predict_fps`` (the medians over the passes), the
     per-pass lists ``*_passes``, ``ours_ahead_passes`` (passes where ours was at least
-    as fast as Ultralytics'), ``solver_ms`` and the set-up (``threads``: our pose
+    as fast as Ultralytics'), the solver alone (``solver_ms``: the mean a frame;
+    ``solver_median_ms`` once a camera is known, ``solver_start_up_median_ms`` over its
+    start-up frames) and the set-up (``threads``: our pose
     model's ONNX Runtime threads; Ultralytics runs torch on every core, its default).
     ``detect_ahead``: ours
     detects each frame while it solves the one before (``vibrack.pipeline.prefetch``), as
@@ -214,7 +230,7 @@ def bench(
         "passes": passes,
         "ours_fps": float(np.median(ours)),
         "ours_fps_passes": ours,
-        "solver_ms": _time_solver(seen),
+        **_time_solver(seen),
         "model_input_px": detector.size,
         "pose_model": Path(onnx_path).name,
         "pose_model_8bit": is_quantized(onnx_path),

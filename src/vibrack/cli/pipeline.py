@@ -273,7 +273,9 @@ def bench_cmd(
         )
     typer.echo(
         f"\n{out['frames']} frames, {out['cameras']} camera(s); "
-        f"solver alone: {out['solver_ms']:.2f} ms/frame; model input {out['model_input_px']} px; "
+        f"solver alone: {out['solver_ms']:.2f} ms/frame (median {out['solver_median_ms']:.2f} once "
+        f"the camera is known, {out['solver_start_up_median_ms']:.1f} over its start-up frames); "
+        f"model input {out['model_input_px']} px; "
         f"ONNX Runtime threads: pose model {out['threads']}, each refiner stage "
         f"{out['refiner_threads']}{theirs_threads}; {out['machine']}"
     )

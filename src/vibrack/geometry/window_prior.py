@@ -347,13 +347,20 @@ class LocalProblem:
         prev = None if x_prev is None else np.asarray(x_prev, float)
         motion = MotionPrior.of(dt_s, self.config, arm_step_m)
 
+        last: dict = {}
+
+        def cost(x):  # with its H and g, kept for ``system`` at the step taken
+            last["x"], last["out"] = x, self._total(x, prev, motion, True)
+            return last["out"][0]
+
         def system(x):
-            return self._total(x, prev, motion, True)[1:]
+            if last.get("x") is not x:
+                cost(x)
+            return last["out"][1:]
 
         x, c, _ = minimise_damped(
-            np.asarray(x0, float), system, lambda x: self._total(x, prev, motion, False),
-            iterations, min_decrease=1e-4,
-        )  # fmt: skip
+            np.asarray(x0, float), system, cost, iterations, min_decrease=1e-4
+        )
         return x, c
 
     def whitened_rms(self, x) -> float:
