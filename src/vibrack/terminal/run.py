@@ -8,8 +8,12 @@ transport (MQTT or HTTP) when the link allows, so a dropped link loses nothing.
 GNSS readings without an RTK fix (NMEA quality 4) are flagged in the telemetry and not
 used to place rods.
 
+Each frame goes to the pipeline with the mount pin's reach and height from the boom and
+stick inclinometers read with it (``frame.meta["arm_m"]``, ``RackObservation.arm_m``): the
+angle solver takes the mount's steps between frames as measured.
+
 Sources: the simulator (``SimulatedMachine``: its camera frames and its sensors) or, on a
-real machine, a camera with serial sensor readers (not built yet).
+real machine, a camera with the serial sensor readers (``terminal.serial_readers``).
 """
 
 from __future__ import annotations
