@@ -13,7 +13,7 @@ point or two, camera left or right of the arm, 40-95 deg field of view, no place
 given; then a wide lens (k1 = -0.25, 40-70 deg, so the lens does not fold) at 2 px, its
 calibration not given and given; then the arm's inclinometers given with each frame
 (``RackObservation.arm_m``, 1 cm error) at 1 / 2 / 3 px, and at 2 px with readings 5 %
-short (a machine geometry fitted wrong). "beyond 3 sigma": answers off by more than three times
+short (a machine geometry fitted wrong) and taken 0.1 s before their frames. "beyond 3 sigma": answers off by more than three times
 their stated ``angle_std_deg``; "> 10 deg, sigma < 5": confident answers far off;
 "ms": the solver's median CPU milliseconds per frame once the camera is known, and over
 a camera's start-up frames (``SolverConfig.known_after_frames``), apart.  Two tables:
@@ -121,6 +121,8 @@ def main() -> None:
         )
     short = SequenceSpec(noise_px=2.0, outlier_rate=0.02, arm_sigma_m=0.01, arm_gain=0.95)
     groups.append(("arm", "2 px, 2 % outliers, the arm's readings 5 % short", short, False))
+    late = SequenceSpec(noise_px=2.0, outlier_rate=0.02, arm_sigma_m=0.01, arm_lag_s=0.1)
+    groups.append(("arm", "2 px, 2 % outliers, the arm's readings 0.1 s late", late, False))
     rows = [row[1:] for row in groups if a.rows in ("all", row[0])]
     measured = [
         (name, *run_level(spec, a.sequences, a.frames, cal, a.seed, config))
