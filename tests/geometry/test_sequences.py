@@ -1,6 +1,8 @@
 """The generic cab-sequence generator: seeded, its corruption as specified and marked,
 its lens OpenCV's."""
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 
@@ -36,3 +38,19 @@ def test_the_lens_is_opencvs_and_occlusion_drops_points():
         P = DEFAULT_RACK.keypoints_rack(f.angle_deg) @ f.R.T + f.t
         ref, _ = cv2.projectPoints(P, np.zeros(3), np.zeros(3), rig.camera.K, lens.coefficients)
         assert np.abs(X[seen] - ref.reshape(-1, 2)[seen]).max() < 1e-6
+
+
+def test_the_arms_readings_leave_the_keypoints_alone_and_may_come_late():
+    """The readings come from a stream of their own (the keypoints are those of the
+    same seed without them); a reading a whole frame late is the previous frame's
+    pin; the mount moves in the sequence, so the two differ."""
+    plain = generic_sequence(np.random.default_rng(3), 30, SequenceSpec())[1]
+    exact = SequenceSpec(arm_sigma_m=1e-9)
+    now = generic_sequence(np.random.default_rng(3), 30, exact)[1]
+    late = generic_sequence(np.random.default_rng(3), 30, replace(exact, arm_lag_s=0.5))[1]
+    assert all(np.array_equal(a.obs.xy, b.obs.xy) for a, b in zip(plain, now, strict=True))
+    assert plain[0].obs.arm_m is None
+    for k in range(1, 30):
+        assert np.allclose(late[k].obs.arm_m, now[k - 1].obs.arm_m, atol=1e-6)
+    steps = np.diff([fr.obs.arm_m for fr in now], axis=0)
+    assert np.abs(steps).max() > 0.1
