@@ -25,7 +25,8 @@ from vibrack.terminal.rods import MachineGeometry, mount_pin_in_arm_plane
 
 
 def run(frames: list, noise_px: float, use_arm: bool, geom: MachineGeometry) -> dict:
-    """mean, max (deg) and refusals (%) of one pass over the frames."""
+    """mean, max (deg), refusals (%) and the worst frame (index, stated σ deg) of one
+    pass over the frames."""
     rng = np.random.default_rng(5)  # the same keypoint noise with and without the arm
 
     def noisy(frame):
@@ -36,8 +37,8 @@ def run(frames: list, noise_px: float, use_arm: bool, geom: MachineGeometry) -> 
         return kp, box, n, mode
 
     pipe = AnglePipeline(noisy, sequence="cab")
-    errors, refused = [], 0
-    for fr in frames:
+    errors, stds, where, refused = [], [], [], 0
+    for k, fr in enumerate(frames):
         sensors = fr.meta["sim"].sensors
         fr.meta.pop("arm_m", None)
         if use_arm:
@@ -47,13 +48,17 @@ def run(frames: list, noise_px: float, use_arm: bool, geom: MachineGeometry) -> 
         est = pipe.process(fr)
         if est.result.ok:
             errors.append(abs(rack_angle_error_deg(est.result.angle_deg, fr.meta["sim"].angle_deg)))
+            stds.append(est.result.angle_std_deg)
+            where.append(k)
         else:
             refused += 1
     e = np.array(errors)
+    worst = int(np.argmax(e))
     return {
         "mean": float(e.mean()),
         "max": float(e.max()),
         "refused": 100.0 * refused / len(frames),
+        "worst": f"{where[worst]} (σ {stds[worst]:.1f})",
     }
 
 
@@ -64,8 +69,10 @@ def main() -> None:
     ap.add_argument("--noise", type=float, nargs="+", default=[2.0, 3.0])
     a = ap.parse_args()
     geom = MachineGeometry()
-    print("| seed | keypoint noise | mean °, without / with the arm | max ° | refused % |")
-    print("|---|---|---|---|---|")
+    print(
+        "| seed | keypoint noise | mean °, without / with the arm | max ° | refused % | worst frame |"
+    )
+    print("|---|---|---|---|---|---|")
     for seed in a.seeds:
         sc = Scenario(seed=seed, fps=2.0, frames=a.frames, camera={"width": 640, "height": 640},
                       distractors={"people": 0, "machines": 0, "buckets": 0})  # fmt: skip
@@ -73,7 +80,8 @@ def main() -> None:
         for noise in a.noise:
             off, on = run(frames, noise, False, geom), run(frames, noise, True, geom)
             print(f"| {seed} | {noise:.0f} px | {off['mean']:.2f} / {on['mean']:.2f} "
-                  f"| {off['max']:.1f} / {on['max']:.1f} | {off['refused']:.1f} / {on['refused']:.1f} |",
+                  f"| {off['max']:.1f} / {on['max']:.1f} | {off['refused']:.1f} / {on['refused']:.1f} "
+                  f"| {off['worst']} / {on['worst']} |",
                   flush=True)  # fmt: skip
 
 

@@ -40,7 +40,7 @@ def test_the_profile_cost_is_the_local_problems_at_the_answer():
     motion = MotionPrior.of(st.frames[-1].dt_s, est.config)
     F = profile_cost(local, np.array([x[0]]), x, x_prev, motion)[0]
     # the offsets re-solved at the answer's theta cannot cost more than the answer's own
-    assert local._total(x, x_prev, motion, False) + 1e-6 >= F
+    assert local._total(x, x_prev, motion)[0] + 1e-6 >= F
 
 
 def test_nothing_is_added_where_the_conditional_is_gaussian():

@@ -10,7 +10,7 @@ from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.sequences import SequenceSpec
 from vibrack.geometry.theta_profile import profile_cost
 from vibrack.geometry.window_prior import LocalProblem
-from vibrack.geometry.window_terms import N_LOCAL, N_SHARED, normal_equations, reprojection_cost
+from vibrack.geometry.window_terms import N_LOCAL, N_SHARED, normal_equations
 
 from .fed import fed_estimator
 
@@ -44,12 +44,10 @@ def test_the_window_gradient_is_the_costs_and_H_is_gauss_newtons(solved):
         zp, zm = z0.copy(), z0.copy()
         zp[p] += h
         zm[p] -= h
-        grad[p] = (
-            reprojection_cost(data, st.R_b0, *split(zp), sigma, k)
-            - reprojection_cost(data, st.R_b0, *split(zm), sigma, k)
-        ) / (2 * h)
-        rp = normal_equations(data, st.R_b0, *split(zp), sigma, k).residual_vec_px
-        rm = normal_equations(data, st.R_b0, *split(zm), sigma, k).residual_vec_px
+        plus = normal_equations(data, st.R_b0, *split(zp), sigma, k)
+        minus = normal_equations(data, st.R_b0, *split(zm), sigma, k)
+        grad[p] = (plus.cost - minus.cost) / (2 * h)
+        rp, rm = plus.residual_vec_px, minus.residual_vec_px
         J[:, p] = ((rp - rm) * sw[..., None]).reshape(-1) / (2 * h)
     g = np.concatenate([ne.g_s, ne.g_l.reshape(-1)])
     assert g == pytest.approx(grad, rel=1e-4, abs=1e-3 * np.abs(grad).max())
@@ -70,19 +68,20 @@ def test_a_frames_local_term_has_the_costs_gradient(solved):
                          est.noise_px, est.config)  # fmt: skip
     motion = MotionPrior.of(0.5, est.config)
     prev = x[-2]
-    cost, H, g = local._total(x[-1], prev, motion, True)
+    cost, H, g = local._total(x[-1], prev, motion)
     h = 1e-6
     for p in range(N_LOCAL):
         dx = np.eye(N_LOCAL)[p] * h
-        fd = (local._total(x[-1] + dx, prev, motion, False)
-              - local._total(x[-1] - dx, prev, motion, False)) / (2 * h)  # fmt: skip
+        fd = (local._total(x[-1] + dx, prev, motion)[0]
+              - local._total(x[-1] - dx, prev, motion)[0]) / (2 * h)  # fmt: skip
         assert g[p] == pytest.approx(fd, rel=1e-4, abs=1e-6)
     assert np.allclose(H, H.T) and np.all(np.linalg.eigvalsh(H) > 0)
     # the same data term as the window's, for the frame alone
     one = type(data)(data.xy[-1:], data.conf[-1:], data.mount, data.cuboid)
-    assert local._data(x[-1], False) == pytest.approx(
-        reprojection_cost(one, st.R_b0, st.s, x[-1:], est.noise_px, est.config.outlier_scale)
-    )
+    window_cost = normal_equations(
+        one, st.R_b0, st.s, x[-1:], est.noise_px, est.config.outlier_scale
+    ).cost
+    assert local._data(x[-1])[0] == pytest.approx(window_cost)
 
 
 def test_the_profile_is_the_local_cost_minimised_over_the_offsets(solved):
@@ -97,7 +96,7 @@ def test_the_profile_is_the_local_cost_minimised_over_the_offsets(solved):
     F = profile_cost(local, thetas, best, x[-2], motion)
     for th, f in zip(thetas, F, strict=True):
         grid = [
-            local._total(np.array([th, best[1] + da, best[2] + db]), x[-2], motion, False)
+            local._total(np.array([th, best[1] + da, best[2] + db]), x[-2], motion)[0]
             for da in np.linspace(-0.02, 0.02, 41)
             for db in np.linspace(-0.02, 0.02, 41)
         ]

@@ -107,17 +107,17 @@ def generic_sequence(
     """(the rig, its frames): a camera of ``spec`` watching vibration cycles."""
     rig = GenericRig.draw(rng, spec)
     arm_rng = rng.spawn(1)[0]  # does not advance rng: the same keypoints with or without
-    before: list[np.ndarray] = []  # the previous frame's (reach, height)
+    last = {}  # the previous frame's (reach, height)
 
     def frame(rng, rig, theta, reach, mount_height, *rest):
         out = _frame(rng, rig, theta, reach, mount_height, *rest)
         now = np.array([reach, mount_height])
         if spec.arm_sigma_m is not None:
             # a late reading: where the mount was arm_lag_s earlier, between the frames
-            w = min(spec.arm_lag_s * fps, 1.0) if before else 0.0
-            truth = spec.arm_gain * ((1.0 - w) * now + w * (before[-1] if before else now))
+            w = min(spec.arm_lag_s * fps, 1.0)
+            truth = spec.arm_gain * ((1.0 - w) * now + w * last.get("pin", now))
             out.obs.arm_m = truth + arm_rng.normal(0.0, spec.arm_sigma_m, 2)
-        before[:] = [now]
+        last["pin"] = now
         return out
 
     frames = cab_sequence(

@@ -17,17 +17,16 @@ from numba import njit
 
 @njit(cache=True)
 def window_kernel(xy, conf, mount, cuboid, frame_w, Rb, Jr, f, c, d, x, sigma, k2, behind_cost,
-                  min_depth, jacobian):  # fmt: skip
+                  min_depth):  # fmt: skip
     """The window's reprojection term at (s, x) over N frames of 10 keypoints.
 
     Args: xy (N, 10, 2) px, conf (N, 10) (0: not seen), mount (2, 3) mount frame,
     cuboid (8, 3) rack frame, frame_w (N,), Rb (3, 3) mount -> camera, Jr (3, 3) the
     right Jacobian of SO(3) at omega, f px, c (2,) px, d m, x (N, 3) (theta rad, a, b m),
     sigma (10,) px, k2 the squared Cauchy scale, the cost of a seen point behind the
-    camera, the least depth (m), and whether to form the Gauss-Newton blocks.
+    camera and the least depth (m).
 
-    Returns: H_ss (7, 7), H_sl (N, 7, 3), H_ll (N, 3, 3), g_s (7,), g_l (N, 3) (zero
-    without ``jacobian``), the cost 0.5 sum_i w_i sum_j rho, the IRLS weights (N, 10) and
+    Returns: H_ss (7, 7), H_sl (N, 7, 3), H_ll (N, 3, 3), g_s (7,), g_l (N, 3), the cost 0.5 sum_i w_i sum_j rho, the IRLS weights (N, 10) and
     the pixel residuals (N, 10, 2), both 0 where a point is not seen or is behind.
     """
     N = x.shape[0]
@@ -75,8 +74,6 @@ def window_kernel(xy, conf, mount, cuboid, frame_w, Rb, Jr, f, c, d, x, sigma, k
             w = 1.0 / (1.0 + e2 / k2)
             weights[i, j] = w
             r_out[i, j, 0], r_out[i, j, 1] = px, py
-            if not jacobian:
-                continue
             # d u / d Y = A R_b with A = [[f/z, 0, -rx/z], [0, f/z, -ry/z]]
             for m in range(3):
                 AR[0, m] = (f * Rb[0, m] - rx * Rb[2, m]) * iz
@@ -118,12 +115,11 @@ def window_kernel(xy, conf, mount, cuboid, frame_w, Rb, Jr, f, c, d, x, sigma, k
 
 
 @njit(cache=True)
-def local_kernel(A, B, C, Da, Db, f, c, obs, sw, k2, x, min_depth, behind_cost, jacobian):
+def local_kernel(A, B, C, Da, Db, f, c, obs, sw, k2, x, min_depth, behind_cost):
     """One frame's data term at a fixed camera (``window_prior.LocalProblem``): seen
     points X = cos(theta) A + sin(theta) B + C + a Da + b Db, A, B, C (n, 3) camera
     frame, Da, Db (3,), f px, c (2,) px, obs (n, 2) px, sw (n,) sqrt(conf) / sigma per
-    px, x = (theta rad, a, b m).  Returns (cost, H (3, 3), g (3,)); H and g are zero
-    without ``jacobian``."""
+    px, x = (theta rad, a, b m).  Returns (cost, H (3, 3), g (3,))."""
     n = A.shape[0]
     ct, st = np.cos(x[0]), np.sin(x[0])
     H = np.zeros((3, 3))
@@ -146,8 +142,6 @@ def local_kernel(A, B, C, Da, Db, f, c, obs, sw, k2, x, min_depth, behind_cost, 
         e1 = (f * ry + c[1] - obs[j, 1]) * sw[j]
         e2 = e0 * e0 + e1 * e1
         cost += k2 * np.log1p(e2 / k2)
-        if not jacobian:
-            continue
         w = 1.0 / (1.0 + e2 / k2)
         for m in range(3):
             D[m, 0] = ct * B[j, m] - st * A[j, m]

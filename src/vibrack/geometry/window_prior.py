@@ -93,15 +93,17 @@ class WindowPrior:
         return WindowPrior(0.5 * (L_new + L_new.T), np.zeros(_NZ), mean)
 
 
+def _arm_reading(obs: RackObservation) -> np.ndarray:
+    """A frame's arm reading (2,) m, NaN where it has none."""
+    return np.full(2, np.nan) if obs.arm_m is None else obs.arm_m
+
+
 def arm_step_m(earlier: RackObservation, later: RackObservation) -> np.ndarray | None:
     """The mount's measured step (2,) m between two frames' arm readings, NaN where one
     is missing; None when neither frame has one."""
     if earlier.arm_m is None and later.arm_m is None:
         return None
-    nan = np.full(2, np.nan)
-    return (nan if later.arm_m is None else later.arm_m) - (
-        nan if earlier.arm_m is None else earlier.arm_m
-    )
+    return _arm_reading(later) - _arm_reading(earlier)
 
 
 def window_motion(frames, config: SolverConfig) -> MotionPrior:
@@ -110,10 +112,7 @@ def window_motion(frames, config: SolverConfig) -> MotionPrior:
     dts = np.array([fr.dt_s for fr in frames[1:]])
     arm = None
     if any(fr.obs.arm_m is not None for fr in frames):
-        readings = np.array(
-            [np.full(2, np.nan) if fr.obs.arm_m is None else fr.obs.arm_m for fr in frames]
-        )
-        arm = np.diff(readings, axis=0)
+        arm = np.diff([_arm_reading(fr.obs) for fr in frames], axis=0)
     return MotionPrior.of(dts, config, arm)
 
 
@@ -298,7 +297,7 @@ class LocalProblem:
     def __init__(self, state, data: WindowData, sigma_px, config: SolverConfig):
         s = state.s
         Rb = mount_rotation(state.R_b0, s)
-        self.Rb, self.f, self.c, self.d = Rb, float(np.exp(s[0])), s[1:3].copy(), s[6]
+        self.f, self.c = float(np.exp(s[0])), s[1:3].copy()
         seen = data.conf[0] > 0
         P = np.zeros((10, 3))  # rack-frame cuboid points; the mount points do not turn
         P[2:] = data.cuboid
@@ -310,7 +309,7 @@ class LocalProblem:
         C = np.zeros((10, 3))
         C[:2] = data.mount
         C[2:, 2] = data.cuboid[:, 2]
-        self.C = (C[seen] + np.array([self.d, 0.0, 0.0])) @ Rb.T
+        self.C = (C[seen] + np.array([s[6], 0.0, 0.0])) @ Rb.T
         self.obs = np.ascontiguousarray(data.xy[0][seen], dtype=float)
         self.sw = np.sqrt(data.conf[0][seen]) / np.broadcast_to(sigma_px, seen.shape)[seen]
         self.k2 = config.outlier_scale**2
@@ -322,24 +321,21 @@ class LocalProblem:
         c, s = np.cos(x[0]), np.sin(x[0])
         return c * self.A + s * self.B + self.C + (x[1] * self._Da + x[2] * self._Db)
 
-    def _data(self, x, jacobian: bool):
-        """The data term's cost, and with ``jacobian`` its (H (3, 3), g (3,)) too."""
-        cost, H, g = local_kernel(
+    def _data(self, x):
+        """The data term's (cost, H (3, 3), g (3,)) at x."""
+        return local_kernel(
             self.A, self.B, self.C, self._Da, self._Db, self.f, self.c, self.obs, self.sw,
-            self.k2, np.asarray(x, float), MIN_DEPTH_M, BEHIND_COST, jacobian,
+            self.k2, np.asarray(x, float), MIN_DEPTH_M, BEHIND_COST,
         )  # fmt: skip
-        return (cost, H, g) if jacobian else cost
 
-    def _total(self, x, prev, motion: MotionPrior, jacobian: bool):
-        out = self._data(x, jacobian)
+    def _total(self, x, prev, motion: MotionPrior):
+        """(cost, H, g) of the data term and, from ``prev``, the motion term."""
+        cost, H, g = self._data(x)
         if prev is None:
-            return out
+            return cost, H, g
         d = x - prev
-        cost, w, _ = motion.terms(d)
-        m = float(np.sum(cost))
-        if not jacobian:
-            return out + m
-        return out[0] + m, out[1] + np.diag(w), out[2] + w * motion.residual(d)
+        step_cost, w, _ = motion.terms(d)
+        return cost + float(np.sum(step_cost)), H + np.diag(w), g + w * motion.residual(d)
 
     def solve(self, x0, x_prev=None, dt_s: float = 0.5, iterations: int = 10, arm_step_m=None):
         """(x (3,), cost) from x0 by Levenberg-Marquardt; ``arm_step_m`` (2,) the
@@ -350,7 +346,7 @@ class LocalProblem:
         last: dict = {}
 
         def cost(x):  # with its H and g, kept for ``system`` at the step taken
-            last["x"], last["out"] = x, self._total(x, prev, motion, True)
+            last["x"], last["out"] = x, self._total(x, prev, motion)
             return last["out"][0]
 
         def system(x):

@@ -72,24 +72,6 @@ def _sigmas(sigma_px) -> np.ndarray:
     return np.ascontiguousarray(np.broadcast_to(np.asarray(sigma_px, float), (10,)))
 
 
-def _terms(data: WindowData, R_b0, s, x, sigma_px, k: float, jacobian: bool):
-    s = np.asarray(s, float)
-    return window_kernel(
-        np.ascontiguousarray(data.xy, dtype=float), np.ascontiguousarray(data.conf, dtype=float),
-        np.ascontiguousarray(data.mount, dtype=float), np.ascontiguousarray(data.cuboid, dtype=float),
-        np.ascontiguousarray(data.weights(), dtype=float), mount_rotation(R_b0, s),
-        right_jacobian_so3(s[3:6]), float(np.exp(s[0])), s[1:3].copy(), float(s[6]),
-        np.ascontiguousarray(x, dtype=float), _sigmas(sigma_px), float(k * k), BEHIND_COST,
-        MIN_DEPTH_M, jacobian,
-    )  # fmt: skip
-
-
-def reprojection_cost(data, R_b0, s, x, sigma_px, k: float) -> float:
-    """0.5 * sum of rho over the window's seen points (BEHIND_COST for each seen point
-    behind the camera: never a good fit), each frame's sum times its weight."""
-    return float(_terms(data, R_b0, s, x, sigma_px, k, False)[5])
-
-
 @dataclass
 class NormalEquations:
     """Gauss-Newton blocks of the reprojection term: H_ss (7, 7), H_sl (N, 7, 3),
@@ -112,6 +94,15 @@ class NormalEquations:
 
 
 def normal_equations(data: WindowData, R_b0, s, x, sigma_px, k: float) -> NormalEquations:
-    """The window's reprojection term linearised at (s, x) (module docstring); sigma_px
-    a scalar or each keypoint's (10,)."""
-    return NormalEquations(*_terms(data, R_b0, s, x, sigma_px, k, True))
+    """The window's reprojection term linearised at (s, x) (module docstring), with its
+    cost; sigma_px a scalar or each keypoint's (10,)."""
+    s = np.asarray(s, float)
+    out = window_kernel(
+        np.ascontiguousarray(data.xy, dtype=float), np.ascontiguousarray(data.conf, dtype=float),
+        np.ascontiguousarray(data.mount, dtype=float), np.ascontiguousarray(data.cuboid, dtype=float),
+        np.ascontiguousarray(data.weights(), dtype=float), mount_rotation(R_b0, s),
+        right_jacobian_so3(s[3:6]), float(np.exp(s[0])), s[1:3].copy(), float(s[6]),
+        np.ascontiguousarray(x, dtype=float), _sigmas(sigma_px), float(k * k), BEHIND_COST,
+        MIN_DEPTH_M,
+    )  # fmt: skip
+    return NormalEquations(*out)
