@@ -1,18 +1,25 @@
 """The newest theta's profile posterior (``geometry.theta_profile``): nothing added where
 the conditional posterior is Gaussian, its excess where a weak frame sits between the
-motion prior's peak and its own data (a rack that began to turn)."""
+motion prior's peak and its own data (a rack that began to turn), and while a camera
+starts up, with the camera re-solved at each theta."""
 
 import contextlib
 
 import numpy as np
+import pytest
 
 from vibrack.errors import GeometryDegenerate
 from vibrack.geometry.estimator import SequenceEstimator
 from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.sequences import SequenceSpec, generic_sequence
 from vibrack.geometry.solver_config import SolverConfig
-from vibrack.geometry.theta_profile import excess_theta_var, profile_cost
-from vibrack.geometry.window_prior import LocalProblem
+from vibrack.geometry.theta_profile import (
+    camera_free_excess_var,
+    excess_theta_var,
+    profile_cost,
+    start_up_grid_rad,
+)
+from vibrack.geometry.window_prior import LocalProblem, WindowFrame, WindowState, solve_window
 from vibrack.geometry.window_terms import WindowData
 
 OFF = SolverConfig(theta_profile_sigmas=0.0)
@@ -67,3 +74,53 @@ def test_a_frame_between_the_motion_peak_and_its_data_is_less_sure():
     assert np.sqrt(held_back) > np.deg2rad(2.0), held_back
     assert held_back > 4 * at_data, (at_data, held_back)
     assert excess_theta_var(local, dragged, prev, 0.5, OFF) == 0.0  # the profile left out
+
+
+def test_a_pinned_window_holds_its_newest_theta():
+    """``solve_window``'s pin: at the answer's own theta it costs nothing more; pinned
+    10 deg away the newest theta stays there and the rest re-solves to a higher cost."""
+    est, st, _ = _settled(1.0, frames=6)
+    data = est._data(st)
+    free = solve_window(st, data, est.noise_px, est.config)
+    at = solve_window(st, data, est.noise_px, est.config, pin_theta=(free.x[-1, 0], 1e8))
+    assert at.cost == pytest.approx(free.cost, abs=1e-3)
+    target = free.x[-1, 0] + np.deg2rad(10.0)
+    moved = [WindowFrame(fr.obs, fr.x.copy(), fr.dt_s, fr.weight) for fr in st.frames]
+    moved[-1].x[0] = target
+    trial = WindowState(st.R_b0, st.s.copy(), st.prior, st.width_px, moved)
+    away = solve_window(trial, data, est.noise_px, est.config, pin_theta=(target, 1e8))
+    assert away.x[-1, 0] == pytest.approx(target, abs=1e-5)
+    assert away.cost > free.cost + 1.0
+
+
+def test_the_start_up_grid_covers_the_half_turn():
+    for sigma_deg in (0.5, 5.0, 40.0):
+        g = np.rad2deg(start_up_grid_rad(np.deg2rad(sigma_deg)))
+        assert 0.0 in g and np.all(np.diff(g) > 0) and np.all(np.abs(g) < 90.0)
+        assert np.max(np.diff(g)) <= max(10.0 + 1e-9, 0.5 * sigma_deg + 1e-9)
+        assert g.min() < -70.0 and g.max() > 70.0
+
+
+def test_a_settled_camera_adds_little_with_the_camera_free():
+    """Where the window pins the camera down the camera-free profile is about Gaussian:
+    nothing much beyond the Laplace variance (and nothing with the profile left out).
+    After 40 frames of four generated cameras at 1 px the excess was 0-0.23 of it."""
+    est, st, _ = _settled(1.0, frames=40)
+    data = est._data(st)
+    sol = solve_window(st, data, est.noise_px, est.config, iterations=0)
+    excess = camera_free_excess_var(st, data, est.noise_px, est.config, sol)
+    assert excess < 0.5 * sol.theta_var[-1], (excess, sol.theta_var[-1])
+    assert camera_free_excess_var(st, data, est.noise_px, OFF, sol) == 0.0
+
+
+def test_a_cameras_first_frame_is_not_sure_of_a_wrong_answer():
+    """A camera's first frame (2 px, a generated camera right of the arm): the window
+    put theta 52 deg off and its curvature, at a fixed camera, said +/-9.3 deg, where
+    the keypoints' information allows no better than +/-16 deg
+    (``evaluate.information_bound``).  Re-solving the camera at each theta shows a
+    second basin 70 deg away and a plateau between: the frame is refused as uncertain."""
+    spec = SequenceSpec(noise_px=2.0, outlier_rate=0.02)
+    _, seq = generic_sequence(np.random.default_rng(71_003), 1, spec, sequence="c")
+    with pytest.raises(GeometryDegenerate) as refused:
+        SequenceEstimator().step(seq[0].obs)
+    assert refused.value.reason == "uncertain_angle"

@@ -70,7 +70,7 @@ from vibrack.geometry.noise_model import (
 )
 from vibrack.geometry.robust_method import solve_single_frame
 from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
-from vibrack.geometry.theta_profile import excess_theta_var
+from vibrack.geometry.theta_profile import camera_free_excess_var, excess_theta_var
 from vibrack.geometry.window_prior import (
     LocalProblem,
     WindowFrame,
@@ -178,7 +178,8 @@ class SequenceEstimator:
         check_inliers(result, obs, self.noise_px, c)
         others = [(solved[k].cost, solved[k].x[-1, 0]) for k in order[1:]]
         kept = self._kept_hypotheses(cands, solved, order)
-        excess = self._profile_excess(new_state) + moving_model_var(result, new_state.frames, c)[-1]
+        excess = self._profile_excess(new_state, result)
+        excess += moving_model_var(result, new_state.frames, c)[-1]
         answer_std = spread_deg(result, others + modes[1:], excess, self._misfit(result))
         was_known = self.camera_known
         self._commit(new_state, result)
@@ -231,10 +232,13 @@ class SequenceEstimator:
     def _misfit(self, result, k: int = -1) -> float:
         return birge_ratio(result.weights[k], result.residual_px[k], self.noise_px, self.config)
 
-    def _profile_excess(self, state: WindowState) -> float:
+    def _profile_excess(self, state: WindowState, result) -> float:
         """rad^2 the newest theta's conditional posterior is wider than its curvature
         says (``theta_profile``: a weak frame between the motion prior's peak and its
-        own data)."""
+        own data; while the camera starts up, with the camera free)."""
+        if not self.camera_known:
+            data = self._data(state)
+            return camera_free_excess_var(state, data, self.noise_px, self.config, result)
         fr = state.frames[-1]
         local = LocalProblem(state, self._single(fr.obs), self.noise_px, self.config)
         if len(state.frames) < 2:

@@ -16,6 +16,14 @@ variance about the answer, sum p (theta - theta_hat)^2 with p = exp(-(F - F_min)
 is compared with the variance its curvature at the answer implies; where the profile
 is wider, the difference is added to the window's variance (``excess_theta_var``).
 Where the conditional is Gaussian the two agree and nothing is added.
+
+While a camera starts up its own state is as uncertain as theta, and the conditional
+at a fixed camera misses the trade between them: a camera's first frame stated
++/-9 deg on an answer 52 deg off, where the information in its keypoints allows no
+better than +/-16 deg (``evaluate.information_bound``).  Until the camera is known the
+profile is therefore taken with the whole window re-solved at each theta (camera,
+every frame; ``camera_free_excess_var``), on a grid half a Laplace sigma apart within
+three of them and every ``_COARSE_STEP_DEG`` beyond, over theta's whole half-turn.
 """
 
 from __future__ import annotations
@@ -25,12 +33,17 @@ import numpy as np
 from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.solver_config import SolverConfig
 from vibrack.geometry.window_kernel import profile_kernel
+from vibrack.geometry.window_prior import WindowFrame, WindowState, solve_window
 from vibrack.geometry.window_terms import MIN_DEPTH_M
 
 #: the widest the grid reaches (radians); its points are half a curvature sigma apart
 _MAX_HALF_WIDTH_RAD = np.deg2rad(45.0)
 #: Gauss-Newton steps on (a, b) at each theta of the grid
 _OFFSET_STEPS = 3
+#: the camera-free profile's grid beyond three Laplace sigmas (deg), and the stiffness
+#: (rad^-2) that holds the newest theta at a grid point while the window is re-solved
+_COARSE_STEP_DEG = 10.0
+_PIN_STIFFNESS = 1e8
 
 
 def profile_cost(local, thetas: np.ndarray, x: np.ndarray, x_prev, motion):
@@ -72,3 +85,47 @@ def excess_theta_var(local, x: np.ndarray, x_prev, dt_s: float, config: SolverCo
     p = np.exp(-(F - np.min(F)))
     var = float(np.sum(p * offsets**2) / np.sum(p))
     return max(var - sigma**2, 0.0)
+
+
+def start_up_grid_rad(sigma_rad: float) -> np.ndarray:
+    """Offsets (rad, sorted, 0 included) of the camera-free profile's grid about the
+    answer: half a Laplace sigma apart within three sigmas, every ``_COARSE_STEP_DEG``
+    beyond, within theta's half-turn (-90, 90) deg."""
+    half_turn = np.pi / 2
+    dense = 0.5 * sigma_rad * np.arange(-6, 7)
+    coarse = np.deg2rad(np.arange(-90.0 + _COARSE_STEP_DEG, 90.0, _COARSE_STEP_DEG))
+    coarse = coarse[np.abs(coarse) > 3 * sigma_rad]
+    grid = np.concatenate([dense[np.abs(dense) < half_turn], coarse])
+    return np.unique(grid)
+
+
+def camera_free_excess_var(state, data, sigma_px, config: SolverConfig, solution) -> float:
+    """rad^2 to add to the newest frame's Laplace variance of theta while the camera
+    starts up: the variance about the answer of its profile posterior with the camera
+    and every frame of the window re-solved at each theta (module docstring), less the
+    Laplace variance; 0 when ``config.theta_profile_sigmas`` is 0.  ``solution`` is the
+    window's ``WindowSolution`` at ``state``, ``data`` its ``WindowData``."""
+    if config.theta_profile_sigmas <= 0:
+        return 0.0
+    laplace = float(solution.theta_var[-1])
+    if not np.isfinite(laplace) or laplace <= 0:
+        return 0.0
+    offsets = start_up_grid_rad(np.sqrt(laplace))
+    theta_hat = float(solution.x[-1, 0])
+    cost = {0.0: solution.cost}
+    for side in (offsets[offsets > 0], offsets[offsets < 0][::-1]):
+        s, x = solution.s, solution.x  # each point starts from its neighbour's solution
+        for off in side:
+            frames = [WindowFrame(fr.obs, xi.copy(), fr.dt_s, fr.weight)
+                      for fr, xi in zip(state.frames, x, strict=True)]  # fmt: skip
+            frames[-1].x[0] = theta_hat + off
+            trial = WindowState(state.R_b0, s.copy(), state.prior, state.width_px, frames)
+            pin = (theta_hat + off, _PIN_STIFFNESS)
+            r = solve_window(trial, data, sigma_px, config, pin_theta=pin)
+            cost[float(off)] = r.cost - 0.5 * _PIN_STIFFNESS * (r.x[-1, 0] - pin[0]) ** 2
+            s, x = r.s, r.x
+    grid = np.array(sorted(cost))
+    F = np.array([cost[g] for g in grid])
+    p = np.exp(-(F - np.min(F)))
+    var = float(np.trapezoid(p * grid**2, grid) / np.trapezoid(p, grid))
+    return max(var - laplace, 0.0)

@@ -168,13 +168,18 @@ def _system(state, ne: NormalEquations, s, x, motion: MotionPrior):
     return H, g
 
 
-def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterations=None):
+def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterations=None,
+                 pin_theta: tuple[float, float] | None = None):  # fmt: skip
     """Levenberg-Marquardt on the window's posterior from the state's (s, x); the
-    posterior variance of each frame's theta from the inverse information."""
+    posterior variance of each frame's theta from the inverse information.
+    ``pin_theta`` (theta rad, stiffness rad^-2) adds 1/2 k (theta_newest - theta)^2 to
+    the cost (``theta_profile``'s conditional posterior; the solution's cost includes it)."""
     x0 = np.stack([fr.x for fr in state.frames])
     motion = window_motion(state.frames, config)
     n = len(x0)
     last: dict = {}
+    pin_at, pin_k = pin_theta if pin_theta is not None else (0.0, 0.0)
+    pin_index = N_SHARED + N_LOCAL * (n - 1)
 
     def split(z):
         return z[:N_SHARED], z[N_SHARED:].reshape(n, N_LOCAL)
@@ -185,12 +190,16 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
         s, x = split(z)
         ne = normal_equations(data, state.R_b0, s, x, sigma_px, config.outlier_scale)
         last["z"], last["ne"] = z, ne
-        return ne.cost + motion_cost(x, motion) + state.prior.cost(z[:_NZ])
+        pin = 0.5 * pin_k * (z[pin_index] - pin_at) ** 2
+        return ne.cost + motion_cost(x, motion) + state.prior.cost(z[:_NZ]) + pin
 
     def system(z):
         if last.get("z") is not z:
             cost(z)
-        return _system(state, last["ne"], *split(z), motion)
+        H, g = _system(state, last["ne"], *split(z), motion)
+        H[pin_index, pin_index] += pin_k
+        g[pin_index] += pin_k * (z[pin_index] - pin_at)
+        return H, g
 
     z0 = np.concatenate([state.s, x0.reshape(-1)])
     iterations = config.iterations if iterations is None else iterations
