@@ -8,7 +8,9 @@ import contextlib
 import numpy as np
 import pytest
 
+from vibrack.angles import rack_angle_error_deg
 from vibrack.errors import GeometryDegenerate
+from vibrack.geometry import AngleEstimator
 from vibrack.geometry.estimator import SequenceEstimator
 from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.sequences import SequenceSpec, generic_sequence
@@ -124,3 +126,23 @@ def test_a_cameras_first_frame_is_not_sure_of_a_wrong_answer():
     with pytest.raises(GeometryDegenerate) as refused:
         SequenceEstimator().step(seq[0].obs)
     assert refused.value.reason == "uncertain_angle"
+
+
+def test_a_revised_start_up_answer_widens_with_the_camera_free():
+    """A camera's start-up frame answered again once the camera is known (3 px): its
+    smoothed theta was 6.7 deg off with sigma 2.0 deg (3.4 sigma), the curvature at a
+    camera that eight frames had not yet pinned down.  Its profile with the camera
+    re-solved at each theta widens sigma to about 3 deg, so the answer is within 3 sigma."""
+    spec = SequenceSpec(noise_px=3.0, outlier_rate=0.02)
+    _, seq = generic_sequence(np.random.default_rng(72_018), 40, spec, sequence="c")
+    est = AngleEstimator("robust")
+    truth = {fr.obs.t: fr.angle_deg for fr in seq}
+    revised = {}
+    for fr in seq:
+        est.solve(fr.obs)
+        revised.update({rv.t: rv for rv in est.start_up_revisions("c")})
+    rv = revised[2.0]
+    assert rv.ok
+    error = abs(rack_angle_error_deg(rv.angle_deg, truth[2.0]))
+    assert error > 5.0  # the frame is still a hard one
+    assert error < 3.0 * rv.angle_std_deg, (error, rv.angle_std_deg)

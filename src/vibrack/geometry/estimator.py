@@ -59,14 +59,13 @@ from vibrack.geometry.answer_sigma import (
     uncertain,
 )
 from vibrack.geometry.camera import CameraPlacement, Intrinsics, image_centre
-from vibrack.geometry.frame_modes import frame_modes
+from vibrack.geometry.frame_modes import distinct_solutions, frame_modes
 from vibrack.geometry.noise_model import (
     birge_ratio,
     noise_scales,
     point_weights,
     view_correlation,
     view_weight,
-    wrap_pi,
 )
 from vibrack.geometry.robust_method import solve_single_frame
 from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
@@ -209,7 +208,7 @@ class SequenceEstimator:
                 break
             if np.exp(-(solved[k].cost - best.cost)) < c.min_hypothesis_mass:
                 break
-            if all(_distinct(solved[k], solved[j], c) for j in kept):
+            if all(distinct_solutions(solved[k], solved[j], c) for j in kept):
                 kept.append(k)
         return [cands[k][0] for k in kept[1:]]
 
@@ -354,12 +353,14 @@ class SequenceEstimator:
 
     def start_up_revisions(self) -> list[tuple[RackObservation, FrameAnswer | GeometryDegenerate]]:
         """Once the camera is known: the start-up frames still in the window answered
-        from it (their smoothed thetas, sigma as ``step``'s without the profile term;
-        ``uncertain_angle`` where still too uncertain), each once; else an empty list."""
+        from it (their smoothed thetas, sigma as ``step``'s with each one's profile
+        taken with the camera free; ``uncertain_angle`` where still too uncertain), each
+        once; else an empty list."""
         if not (self._revised_ready and self._start_up and self.state is not None):
             return []
         state = self.state
-        result = solve_window(state, self._data(state), self.noise_px, self.config, iterations=0)
+        data = self._data(state)
+        result = solve_window(state, data, self.noise_px, self.config, iterations=0)
         # the other cameras still kept widen each revised answer as they widen a new one
         rivals = []
         for h in self._hypotheses[1:]:
@@ -373,7 +374,10 @@ class SequenceEstimator:
             if k is None:
                 continue
             others = [(cost, thetas[id(obs)]) for cost, thetas in rivals if id(obs) in thetas]
-            std = spread_deg(result, others, model_var[k], self._misfit(result, k), k=k)
+            excess = model_var[k] + camera_free_excess_var(
+                state, data, self.noise_px, self.config, result, k
+            )
+            std = spread_deg(result, others, excess, self._misfit(result, k), k=k)
             x, r, w = state.frames[k].x, result.residual_px[k], result.weights[k]
             answer = self._frame_answer(state, x, r, w, std)
             if std > self.config.max_angle_std_deg:
@@ -385,17 +389,6 @@ class SequenceEstimator:
     def drop_start_up(self) -> None:
         """Let the start-up frames keep their first answers."""
         self._start_up = []
-
-
-def _distinct(a, b, config: SolverConfig) -> bool:
-    """Two window solutions that differ in the newest theta, the arm-plane offset or
-    the focal length by more than ``config.distinct_hypotheses``."""
-    theta_deg, offset_m, log_focal = config.distinct_hypotheses
-    return (
-        abs(wrap_pi(a.x[-1, 0] - b.x[-1, 0])) > np.deg2rad(theta_deg)
-        or abs(a.s[6] - b.s[6]) > offset_m
-        or abs(a.s[0] - b.s[0]) > log_focal
-    )
 
 
 __all__ = ["FrameAnswer", "SequenceEstimator", "N_SHARED"]

@@ -6,7 +6,8 @@ several modes: the rack held (the motion prior's peak), the rack where its own
 keypoints put it (the two part when the rack starts to turn), and, for a weak or
 end-on frame, other thetas its data fit nearly as well.  Each start is solved by the
 frame's local problem (``window_prior.LocalProblem``) and the distinct results are
-kept, best first; all of them are scored and all inform sigma.
+kept, best first; all of them are scored and all inform sigma.  Whole window solutions
+(the start-up's camera hypotheses) count as distinct by ``distinct_solutions``.
 """
 
 from __future__ import annotations
@@ -98,3 +99,14 @@ def start_at(obs, cam: Intrinsics, Rb, theta: float, dims: RackDimensions) -> np
     """x = (theta, a, b) with the rack's origin by linear least squares at this theta."""
     t = translation_given_rotation(obs, Rb @ rot_z(theta), cam, dims)
     return np.array([theta, t @ Rb[:, 1], t @ Rb[:, 2]])
+
+
+def distinct_solutions(a, b, config: SolverConfig) -> bool:
+    """Two window solutions that differ in the newest theta, the arm-plane offset or
+    the focal length by more than ``config.distinct_hypotheses``."""
+    theta_deg, offset_m, log_focal = config.distinct_hypotheses
+    return (
+        abs(wrap_pi(a.x[-1, 0] - b.x[-1, 0])) > np.deg2rad(theta_deg)
+        or abs(a.s[6] - b.s[6]) > offset_m
+        or abs(a.s[0] - b.s[0]) > log_focal
+    )

@@ -99,30 +99,32 @@ def start_up_grid_rad(sigma_rad: float) -> np.ndarray:
     return np.unique(grid)
 
 
-def camera_free_excess_var(state, data, sigma_px, config: SolverConfig, solution) -> float:
-    """rad^2 to add to the newest frame's Laplace variance of theta while the camera
-    starts up: the variance about the answer of its profile posterior with the camera
-    and every frame of the window re-solved at each theta (module docstring), less the
-    Laplace variance; 0 when ``config.theta_profile_sigmas`` is 0.  ``solution`` is the
-    window's ``WindowSolution`` at ``state``, ``data`` its ``WindowData``."""
+def camera_free_excess_var(state, data, sigma_px, config: SolverConfig, solution,
+                           k: int = -1) -> float:  # fmt: skip
+    """rad^2 to add to window frame k's Laplace variance of theta (the newest by
+    default) while the camera starts up: the variance about its answer of its profile
+    posterior with the camera and every frame of the window re-solved at each theta
+    (module docstring), less the Laplace variance; 0 when ``config.theta_profile_sigmas``
+    is 0.  ``solution`` is the window's ``WindowSolution`` at ``state``, ``data`` its
+    ``WindowData``."""
     if config.theta_profile_sigmas <= 0:
         return 0.0
-    laplace = float(solution.theta_var[-1])
+    laplace = float(solution.theta_var[k])
     if not np.isfinite(laplace) or laplace <= 0:
         return 0.0
     offsets = start_up_grid_rad(np.sqrt(laplace))
-    theta_hat = float(solution.x[-1, 0])
+    theta_hat = float(solution.x[k, 0])
     cost = {0.0: solution.cost}
     for side in (offsets[offsets > 0], offsets[offsets < 0][::-1]):
         s, x = solution.s, solution.x  # each point starts from its neighbour's solution
         for off in side:
             frames = [WindowFrame(fr.obs, xi.copy(), fr.dt_s, fr.weight)
                       for fr, xi in zip(state.frames, x, strict=True)]  # fmt: skip
-            frames[-1].x[0] = theta_hat + off
+            frames[k].x[0] = theta_hat + off
             trial = WindowState(state.R_b0, s.copy(), state.prior, state.width_px, frames)
             pin = (theta_hat + off, _PIN_STIFFNESS)
-            r = solve_window(trial, data, sigma_px, config, pin_theta=pin)
-            cost[float(off)] = r.cost - 0.5 * _PIN_STIFFNESS * (r.x[-1, 0] - pin[0]) ** 2
+            r = solve_window(trial, data, sigma_px, config, pin_theta=pin, pin_frame=k)
+            cost[float(off)] = r.cost - 0.5 * _PIN_STIFFNESS * (r.x[k, 0] - pin[0]) ** 2
             s, x = r.s, r.x
     grid = np.array(sorted(cost))
     F = np.array([cost[g] for g in grid])

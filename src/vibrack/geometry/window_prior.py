@@ -169,17 +169,18 @@ def _system(state, ne: NormalEquations, s, x, motion: MotionPrior):
 
 
 def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterations=None,
-                 pin_theta: tuple[float, float] | None = None):  # fmt: skip
+                 pin_theta: tuple[float, float] | None = None, pin_frame: int = -1):  # fmt: skip
     """Levenberg-Marquardt on the window's posterior from the state's (s, x); the
     posterior variance of each frame's theta from the inverse information.
-    ``pin_theta`` (theta rad, stiffness rad^-2) adds 1/2 k (theta_newest - theta)^2 to
-    the cost (``theta_profile``'s conditional posterior; the solution's cost includes it)."""
+    ``pin_theta`` (theta rad, stiffness rad^-2) adds 1/2 k (theta_k - theta)^2 to the
+    cost for window frame k = ``pin_frame`` (``theta_profile``'s conditional posterior;
+    the solution's cost includes it)."""
     x0 = np.stack([fr.x for fr in state.frames])
     motion = window_motion(state.frames, config)
     n = len(x0)
     last: dict = {}
     pin_at, pin_k = pin_theta if pin_theta is not None else (0.0, 0.0)
-    pin_index = N_SHARED + N_LOCAL * (n - 1)
+    pin_index = N_SHARED + N_LOCAL * (pin_frame % n)
 
     def split(z):
         return z[:N_SHARED], z[N_SHARED:].reshape(n, N_LOCAL)
