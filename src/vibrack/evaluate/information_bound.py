@@ -116,19 +116,16 @@ def causal_theta_bound_deg(
         theta, mount = fr.angle_deg, mounts[i]
 
         def px(camera=zero, d_theta=0.0, d_mount=(0.0, 0.0), theta=theta, mount=mount, used=used):
-            return keypoints_px(rig, camera, theta + d_theta, mount + np.asarray(d_mount), dims)[
-                used
-            ].ravel()
+            uv = keypoints_px(rig, camera, theta + d_theta, mount + np.asarray(d_mount), dims)
+            return uv[used].ravel()
 
         J = np.zeros((2 * int(used.sum()), size))
         for k in range(_N_CAMERA):
             step = np.zeros(_N_CAMERA)
             step[k] = _CAMERA_STEP[k]
             J[:, k] = (px(zero + step) - px(zero - step)) / (2 * step[k])
-        t_col = _N_CAMERA + theta_id[i]
-        J[:, t_col] = (px(d_theta=_THETA_STEP_DEG) - px(d_theta=-_THETA_STEP_DEG)) / (
-            2 * _THETA_STEP_DEG
-        )
+        h = _THETA_STEP_DEG
+        J[:, _N_CAMERA + theta_id[i]] = (px(d_theta=h) - px(d_theta=-h)) / (2 * h)
         m_col = _N_CAMERA + n_theta + 2 * mount_id[i]
         for k in range(2):
             dm = np.zeros(2)

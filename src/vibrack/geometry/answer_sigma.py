@@ -9,7 +9,9 @@ with the Laplace variance from the solve's information (``window_prior.solve_win
 the other hypotheses h (start-up cameras, a frame's other modes) weighted by their
 posterior mass p_h = exp(-(F_h - F)), the frame's misfit (its Birge ratio,
 ``noise_model.birge_ratio``), and the excess: the newest theta's profile beyond the
-Gaussian (``theta_profile``: a weak frame held back by the motion prior's peak) plus
+Gaussian (``theta_profile``: a weak frame held back by the motion prior's peak; until
+the camera is known, and for the start-up frames answered again, with the camera
+re-solved at each theta, the trade between an unknown camera and theta) plus
 ``moving_model_mass`` times the square of theta's shift when the window is solved as a
 moving machine's (``window_prior.theta_shift_under``: the hold's mount prior pulls a
 moving mount back and the camera absorbs the pull, a bias the curvature does not see),

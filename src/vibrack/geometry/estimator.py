@@ -36,7 +36,8 @@ the camera is also restarted from the new frame's single-frame fit and its mirro
 covariance (inverse Gauss-Newton information, the motion prior entering by its Fisher
 information), widened by the other hypotheses weighted by their posterior mass, scaled
 by the frame's misfit, plus the prior pulls the curvature does not see (the profile's
-excess, the moving-machine shift).  Refused as ``uncertain_angle`` (sigma_theta above
+excess, with the camera re-solved at each theta until it is known; the moving-machine
+shift).  Refused as ``uncertain_angle`` (sigma_theta above
 ``max_angle_std_deg``; still fused) or ``inconsistent_keypoints`` (too few inliers; not
 fused).  ``SolverConfig`` holds every constant.
 """
