@@ -205,7 +205,10 @@ def test_the_moving_model_term_widens_sigma_while_the_mount_moves():
         _, seq = generic_sequence(np.random.default_rng(seed), 50, spec, sequence="c")
         answers = {}
         for mass in (0.0, 1.0):
-            est = SequenceEstimator(config=SolverConfig(moving_model_mass=mass))
+            # the term in isolation: the window marginalises from frame 24 on, so the
+            # first cycle's moves have left it by frames 40-49
+            config = SolverConfig(moving_model_mass=mass, first_window_frames=24)
+            est = SequenceEstimator(config=config)
             rows = []
             for fr in seq:
                 try:

@@ -20,6 +20,11 @@ class SolverConfig:
     Window and marginalisation:
         window_frames: frames optimised jointly; older ones are marginalised into the
             prior (Schur complement).
+        first_window_frames: the window a camera's frames fill before the first is
+            marginalised (then down to ``window_frames`` at once): a frame marginalised
+            is linearised for good, so not before the camera has seen about one full
+            vibration cycle (move, insert, hold, pull out: 22-35 s, 44-70 frames at
+            2 fps), whose turn pins the camera down.
         start_up_frames: frames during which each new frame's single-frame fits (and
             their mirror poses) are tried as restarts of the camera, scored by the cost.
         restart_frames: after ``start_up_frames``, frames that can start a camera alone
@@ -105,6 +110,7 @@ class SolverConfig:
     """
 
     window_frames: int = 24
+    first_window_frames: int = 72
     start_up_frames: int = 6
     restart_frames: int = 24
     start_up_hypotheses: int = 3
