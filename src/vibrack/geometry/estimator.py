@@ -8,7 +8,7 @@ x_i = (theta_i, a_i, b_i): the rack angle and the origin's two in-plane coordina
 Keypoint j of frame i is observed as u_ij = pi(s, x_i; P_j) + n_ij (``window_terms``).
 
 **Posterior** over the window's frames W (the latest ``window_frames``; a camera's
-first ``first_window_frames``, about one vibration cycle, before any is marginalised):
+first ``first_window_frames`` before any is marginalised, where that is longer):
 
     -log p = sum_{i in W, j} 1/2 rho(sqrt(c_ij) |u_ij - pi| / sigma)      (1) data
            + sum_{i in W} sum_k -log p_k(x_ik - x_(i-1)k)                  (2) motion

@@ -21,10 +21,12 @@ class SolverConfig:
         window_frames: frames optimised jointly; older ones are marginalised into the
             prior (Schur complement).
         first_window_frames: the window a camera's frames fill before the first is
-            marginalised (then down to ``window_frames`` at once): a frame marginalised
-            is linearised for good, so not before the camera has seen about one full
-            vibration cycle (move, insert, hold, pull out: 22-35 s, 44-70 frames at
-            2 fps), whose turn pins the camera down.
+            marginalised (then down to ``window_frames`` at once; a marginalised frame
+            is linearised for good).  72, one vibration cycle at 2 fps, cut the
+            generated cameras' confident far answers at 3 px from 42 to 18, but widens
+            sigma (the moving-model term sees the first cycle's moves) and refuses more
+            of an end-on hold on the simulator: not the default (the same as
+            ``window_frames``; docs/experiments/information-bound.md).
         start_up_frames: frames during which each new frame's single-frame fits (and
             their mirror poses) are tried as restarts of the camera, scored by the cost.
         restart_frames: after ``start_up_frames``, frames that can start a camera alone
@@ -110,7 +112,7 @@ class SolverConfig:
     """
 
     window_frames: int = 24
-    first_window_frames: int = 72
+    first_window_frames: int = 24
     start_up_frames: int = 6
     restart_frames: int = 24
     start_up_hypotheses: int = 3
