@@ -108,7 +108,6 @@ class SequenceEstimator:
         self._views: deque[np.ndarray] = deque(maxlen=config.view_memory_frames)
         self.view_correlation = config.view_error_correlation
         self._revised_ready = False
-        self._marginalised = False  # the first frame has left the window
 
     # ----------------------------------------------------------------- state
     @property
@@ -326,10 +325,10 @@ class SequenceEstimator:
         """Keep the solved window; marginalise frames beyond ``window_frames``;
         update the noise scale from the new frame's residuals."""
         c = self.config
+        # until the first marginalisation the window holds every frame fused so far
         first = max(c.window_frames, c.first_window_frames)
-        if len(state.frames) > first or self._marginalised:
-            self._marginalised = True
-        while self._marginalised and len(state.frames) > c.window_frames:
+        limit = c.window_frames if self.frames_fused + 1 > first else first
+        while len(state.frames) > limit:
             state.prior = state.prior.marginalise_first(state, self._data(state), self.noise_px, c)
             state.frames.pop(0)
         self._hypotheses = [state]
