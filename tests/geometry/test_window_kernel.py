@@ -81,7 +81,7 @@ def test_a_frames_local_term_has_the_costs_gradient(solved):
     window_cost = normal_equations(
         one, st.R_b0, st.s, x[-1:], est.noise_px, est.config.outlier_scale
     ).cost
-    assert local._data(x[-1])[0] == pytest.approx(window_cost)
+    assert local._total(x[-1], None, None)[0] == pytest.approx(window_cost)
 
 
 def test_the_profile_is_the_local_cost_minimised_over_the_offsets(solved):

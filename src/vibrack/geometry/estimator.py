@@ -66,6 +66,7 @@ from vibrack.geometry.noise_model import (
     birge_ratio,
     noise_scales,
     point_weights,
+    stacked_point_weights,
     view_correlation,
     view_weight,
 )
@@ -216,9 +217,14 @@ class SequenceEstimator:
 
     def _data(self, state: WindowState) -> WindowData:
         frames = state.frames
+        guessed = [fr.obs.guessed for fr in frames]
+        flags = None
+        if any(g is not None for g in guessed):
+            flags = np.stack([np.zeros(10, bool) if g is None else g for g in guessed])
+        conf = np.stack([fr.obs.confidence for fr in frames])
         return WindowData(
             np.stack([fr.obs.xy for fr in frames]),
-            np.stack([self._point_weights(fr.obs) for fr in frames]),
+            stacked_point_weights(conf, flags, self.noise_px, self.config),
             self.mount_pts,
             self.cuboid_pts,
             np.array([fr.weight for fr in frames]),

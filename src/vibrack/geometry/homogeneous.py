@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from vibrack.errors import GeometryDegenerate
 
@@ -126,28 +127,79 @@ def fit_vanishing_points(
         GeometryDegenerate: a group with fewer than 2 weighted segments, or a
             weighted segment of zero length.
     """
-    w = np.asarray(weights, float)
-    if np.any((w > 0).sum(axis=1) < 2):
+    w = np.ascontiguousarray(weights, dtype=float)
+    v, res, n, fault = _vanishing_points_kernel(
+        np.ascontiguousarray(starts, dtype=float), np.ascontiguousarray(ends, dtype=float), w,
+        np.ascontiguousarray(transform, dtype=float),
+    )  # fmt: skip
+    if fault == 1:
         raise GeometryDegenerate("missing_keypoints", "a vanishing point needs two segments")
-    seg_len = np.linalg.norm(ends - starts, axis=2)
-    if np.any((seg_len < 1e-9) & (w > 0)):
+    if fault == 2:
         raise GeometryDegenerate("coincident_keypoints", "a segment has zero length")
-    T = transform
-    ps = to_homogeneous(starts) @ T.T
-    qs = to_homogeneous(ends) @ T.T
-    lines = normalize_line(np.cross(ps, qs))
-    length2 = np.sum((qs[..., :2] - ps[..., :2]) ** 2, axis=2)
-    _, _, vt = np.linalg.svd(lines * np.sqrt(w * length2)[..., None])
-    v = vt[:, -1, :] @ np.linalg.inv(T).T  # points map back as T^-1 v
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    # consistency: RMS endpoint distance (px) to the line midpoint -> VP (Rother,
-    # "A new approach to vanishing point detection", Image Vis. Comput. 2002)
-    mids = to_homogeneous((starts + ends) / 2.0)
-    cons = normalize_line(np.cross(mids, v[:, None, :]))
-    d2 = np.sum(cons * to_homogeneous(ends), axis=2) ** 2
-    res = np.sqrt(np.sum(w * d2, axis=1) / np.maximum(w.sum(axis=1), 1e-300))
-    n = (w > 0).sum(axis=1)
     return [
         VanishingPointFit(point=v[g], residual_px=float(res[g]), n_segments=int(n[g]))
         for g in range(len(v))
     ]
+
+
+@njit(cache=True)
+def _unit_line(a, b, out):
+    """out (3,) = a x b scaled as ``normalize_line`` scales a line."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    ab = np.sqrt(out[0] ** 2 + out[1] ** 2)
+    full = max(np.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2), 1e-300)
+    scale = ab if ab > 1e-12 * full else full
+    out /= scale
+
+
+@njit(cache=True)
+def _vanishing_points_kernel(starts, ends, w, T):
+    """The arithmetic of ``fit_vanishing_points``, compiled (a dozen array calls on
+    (3, 4, 3) arrays cost more than their flops): each group's lines, through the
+    Hartley-normalised endpoints, weighted by sqrt(w) times their normalised length,
+    the smallest right singular vector mapped back by T^-1, and Rother's consistency
+    residual.  Returns (v (G, 3) unit, residual (G,) px, segments (G,), fault: 0, or 1
+    a group with fewer than two segments, 2 a zero-length segment)."""
+    G, n = w.shape
+    v_out = np.zeros((G, 3))
+    res = np.zeros(G)
+    count = np.zeros(G, np.int64)
+    for g in range(G):
+        for k in range(n):
+            count[g] += w[g, k] > 0
+        if count[g] < 2:
+            return v_out, res, count, 1
+    for g in range(G):
+        for k in range(n):
+            dx, dy = ends[g, k, 0] - starts[g, k, 0], ends[g, k, 1] - starts[g, k, 1]
+            if w[g, k] > 0 and np.sqrt(dx * dx + dy * dy) < 1e-9:
+                return v_out, res, count, 2
+    T_inv = np.linalg.inv(T)
+    p, q, line, mid = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    M = np.empty((n, 3))
+    for g in range(G):
+        for k in range(n):
+            for r in range(3):
+                p[r] = T[r, 0] * starts[g, k, 0] + T[r, 1] * starts[g, k, 1] + T[r, 2]
+                q[r] = T[r, 0] * ends[g, k, 0] + T[r, 1] * ends[g, k, 1] + T[r, 2]
+            _unit_line(p, q, line)
+            length = np.sqrt(w[g, k] * ((q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2))
+            for r in range(3):
+                M[k, r] = line[r] * length
+        vt = np.linalg.svd(M)[2]
+        for r in range(3):
+            v_out[g, r] = vt[2, 0] * T_inv[r, 0] + vt[2, 1] * T_inv[r, 1] + vt[2, 2] * T_inv[r, 2]
+        v_out[g] /= np.sqrt(np.sum(v_out[g] ** 2))
+        num, den = 0.0, 0.0
+        for k in range(n):
+            mid[0] = (starts[g, k, 0] + ends[g, k, 0]) / 2.0
+            mid[1] = (starts[g, k, 1] + ends[g, k, 1]) / 2.0
+            mid[2] = 1.0
+            _unit_line(mid, v_out[g], line)
+            d = line[0] * ends[g, k, 0] + line[1] * ends[g, k, 1] + line[2]
+            num += w[g, k] * d * d
+            den += w[g, k]
+        res[g] = np.sqrt(num / max(den, 1e-300))
+    return v_out, res, count, 0

@@ -268,21 +268,26 @@ def minimise_damped(
     iterations: int,
     min_decrease: float = 1e-3,
     cost0: float | None = None,
+    linear_solve: Callable[[np.ndarray, np.ndarray], np.ndarray] = np.linalg.solve,
 ) -> tuple[np.ndarray, float, np.ndarray]:
     """Levenberg-Marquardt on a scalar cost given its Gauss-Newton model: ``system(x)``
     returns (H (P, P), gradient (P,)), ``cost(x)`` the cost; the same damping schedule
     as ``levenberg_marquardt_batch`` (Marquardt's diagonal scaling).  Stops after
     ``iterations``, when no damped step lowers the cost, or when one lowers it by less
-    than ``min_decrease``.  Returns (x, cost, H at x)."""
+    than ``min_decrease``.  ``linear_solve(A, b)`` solves the damped system (one that
+    knows H's sparsity; it raises ``LinAlgError`` where A is singular).  Returns (x,
+    cost, H at x)."""
     x = np.asarray(x0, float).copy()
     c_now = cost(x) if cost0 is None else cost0
     H, g = system(x)
     lam = 1e-3
     for _ in range(iterations):
-        D = np.diag(np.maximum(np.diag(H), 1e-9))
+        D = np.maximum(np.diag(H), 1e-9)
         while lam < 1e8:
+            damped = H.copy()
+            damped.flat[:: len(D) + 1] += lam * D
             try:
-                dx = -np.linalg.solve(H + lam * D, g)
+                dx = -linear_solve(damped, g)
             except np.linalg.LinAlgError:
                 lam *= 10
                 continue

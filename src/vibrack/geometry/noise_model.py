@@ -33,10 +33,16 @@ def point_weights(obs: RackObservation, noise_px: np.ndarray, config: SolverConf
     """(10,) each point's weight in term (1): the detector's confidence, 0 where not
     seen; a point taken as a guess (placed by the pose model, called hidden by the
     visibility stage) weighs as if its scale were ``guessed_noise_px``."""
-    conf = np.where(obs.visible, obs.confidence, 0.0)
-    if obs.guessed is not None and obs.guessed.any():
+    return stacked_point_weights(obs.confidence, obs.guessed, noise_px, config)
+
+
+def stacked_point_weights(confidence, guessed, noise_px, config: SolverConfig) -> np.ndarray:
+    """``point_weights`` of confidences (..., 10) (0: not seen) and guessed flags
+    (..., 10) or None."""
+    conf = np.asarray(confidence, float)
+    if guessed is not None and guessed.any():
         guess = (noise_px / config.guessed_noise_px) ** 2
-        conf = np.where(obs.guessed & obs.visible, np.minimum(conf, guess), conf)
+        conf = np.where(guessed & (conf > 0), np.minimum(conf, guess), conf)
     return conf
 
 
@@ -90,7 +96,7 @@ def noise_scales(frames, residual_px: np.ndarray, noise_now: np.ndarray, config:
     keypoint's towards the pooled one (worth ``keypoint_noise_weight`` frames): a
     detector finds the rack's junctions far better than the mount's ends."""
     c = config
-    seen = np.stack([np.where(fr.obs.visible, fr.obs.confidence, 0.0) > 0 for fr in frames])
+    seen = np.stack([fr.obs.confidence for fr in frames]) > 0
     r = np.where(seen, residual_px, np.nan)
     n = int(seen.sum())
     if not n:

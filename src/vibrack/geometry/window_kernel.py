@@ -115,11 +115,14 @@ def window_kernel(xy, conf, mount, cuboid, frame_w, Rb, Jr, f, c, d, x, sigma, k
 
 
 @njit(cache=True)
-def local_kernel(A, B, C, Da, Db, f, c, obs, sw, k2, x, min_depth, behind_cost):
+def local_kernel(A, B, C, Da, Db, f, c, obs, sw, k2, x, min_depth, behind_cost, prev, has_prev,
+                 hold, move, centre, share):  # fmt: skip
     """One frame's data term at a fixed camera (``window_prior.LocalProblem``): seen
     points X = cos(theta) A + sin(theta) B + C + a Da + b Db, A, B, C (n, 3) camera
     frame, Da, Db (3,), f px, c (2,) px, obs (n, 2) px, sw (n,) sqrt(conf) / sigma per
-    px, x = (theta rad, a, b m).  Returns (cost, H (3, 3), g (3,))."""
+    px, x = (theta rad, a, b m); with ``has_prev`` plus the motion prior's step from
+    ``prev`` (3,) (scales hold, move (3,), the steps' centres (3,), move share).
+    Returns (cost, H (3, 3), g (3,))."""
     n = A.shape[0]
     ct, st = np.cos(x[0]), np.sin(x[0])
     H = np.zeros((3, 3))
@@ -153,7 +156,16 @@ def local_kernel(A, B, C, Da, Db, f, c, obs, sw, k2, x, min_depth, behind_cost):
             g[p] += w * (J[0, p] * e0 + J[1, p] * e1)
             for q in range(3):
                 H[p, q] += w * (J[0, p] * J[0, q] + J[1, p] * J[1, q])
-    return 0.5 * cost, H, g
+    if not has_prev:
+        return 0.5 * cost, H, g
+    motion = 0.0
+    for k in range(3):
+        dk = x[k] - prev[k] - centre[k]
+        ck, wk, _ = step_terms(dk, hold[k], move[k], share)
+        motion += ck
+        H[k, k] += wk
+        g[k] += wk * dk
+    return 0.5 * cost + motion, H, g
 
 
 @njit(cache=True)

@@ -21,6 +21,7 @@ from vibrack.geometry.least_squares import minimise_damped
 from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.solver_config import SolverConfig
 from vibrack.geometry.window_kernel import assemble_window, local_kernel
+from vibrack.geometry.window_linear import arrow_solve, theta_variances
 from vibrack.geometry.window_terms import (
     BEHIND_COST,
     MIN_DEPTH_M,
@@ -34,6 +35,9 @@ from vibrack.geometry.window_terms import (
 from vibrack.keypoints import RackObservation
 
 _NZ = N_SHARED + N_LOCAL
+#: the local problem's stand-ins when a frame has no previous one (its motion term off)
+_NO_STEP = np.zeros(N_LOCAL)
+_NO_MOTION = MotionPrior(np.ones(N_LOCAL), np.ones(N_LOCAL), 0.0, np.zeros(N_LOCAL))
 
 
 @dataclass(frozen=True)
@@ -204,13 +208,12 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
 
     z0 = np.concatenate([state.s, x0.reshape(-1)])
     iterations = config.iterations if iterations is None else iterations
-    z, c, H = minimise_damped(z0, system, cost, iterations)
+    z, c, H = minimise_damped(z0, system, cost, iterations, linear_solve=arrow_solve)
     s, x = split(z)
     if last["z"] is not z:  # the last trial step was not taken
         cost(z)
     try:
-        cov = np.linalg.inv(H + _motion_fisher_correction(x, motion))
-        var = np.diag(cov)[N_SHARED::N_LOCAL]
+        var = theta_variances(H + _motion_fisher_correction(x, motion))
     except np.linalg.LinAlgError:
         var = np.full(n, np.inf)
     ne = last["ne"]
@@ -235,7 +238,7 @@ def theta_shift_under(solution: WindowSolution, frames, config: SolverConfig,
     g[N_SHARED + N_LOCAL :] += step
     g[N_SHARED:-N_LOCAL] -= step
     try:
-        dz = -np.linalg.solve(solution.information + _step_blocks(dw, n), g)
+        dz = -arrow_solve(solution.information + _step_blocks(dw, n), g)
     except np.linalg.LinAlgError:
         return np.full(n, np.inf)
     return dz[N_SHARED::N_LOCAL]
@@ -267,8 +270,8 @@ def _step_blocks(per_step: np.ndarray, n: int) -> np.ndarray:
     delta = np.asarray(per_step, float).reshape(-1)
     a = N_SHARED + np.arange(N_LOCAL * (n - 1))  # (frame i, component k), frames 0..n-2
     b = a + N_LOCAL  # the same component of frame i + 1
-    np.add.at(out, (a, a), delta)
-    np.add.at(out, (b, b), delta)
+    out[a, a] += delta  # each index once per line, so no np.add.at is needed
+    out[b, b] += delta
     out[a, b] -= delta
     out[b, a] -= delta
     return out
@@ -331,21 +334,17 @@ class LocalProblem:
         c, s = np.cos(x[0]), np.sin(x[0])
         return c * self.A + s * self.B + self.C + (x[1] * self._Da + x[2] * self._Db)
 
-    def _data(self, x):
-        """The data term's (cost, H (3, 3), g (3,)) at x."""
+    def _total(self, x, prev, motion: MotionPrior | None):
+        """(cost, H, g) of the data term and, from ``prev`` (3,) under ``motion``, the
+        motion term."""
+        has_prev = prev is not None
+        if not has_prev:
+            prev, motion = _NO_STEP, _NO_MOTION
         return local_kernel(
             self.A, self.B, self.C, self._Da, self._Db, self.f, self.c, self.obs, self.sw,
-            self.k2, np.asarray(x, float), MIN_DEPTH_M, BEHIND_COST,
+            self.k2, np.asarray(x, float), MIN_DEPTH_M, BEHIND_COST, prev, has_prev,
+            motion.hold, motion.move, motion.centre, motion.move_share,
         )  # fmt: skip
-
-    def _total(self, x, prev, motion: MotionPrior):
-        """(cost, H, g) of the data term and, from ``prev``, the motion term."""
-        cost, H, g = self._data(x)
-        if prev is None:
-            return cost, H, g
-        d = x - prev
-        step_cost, w, _ = motion.terms(d)
-        return cost + float(np.sum(step_cost)), H + np.diag(w), g + w * motion.residual(d)
 
     def solve(self, x0, x_prev=None, dt_s: float = 0.5, iterations: int = 10, arm_step_m=None):
         """(x (3,), cost) from x0 by Levenberg-Marquardt; ``arm_step_m`` (2,) the
