@@ -46,7 +46,6 @@ fused).  ``SolverConfig`` holds every constant.
 from __future__ import annotations
 
 import contextlib
-from collections import deque
 from dataclasses import replace
 
 import numpy as np
@@ -106,7 +105,7 @@ class SequenceEstimator:
         self.last_t: float | None = None
         self.noise_px = np.full(10, config.noise_prior_px)  # each keypoint's sigma
         self._start_up: list[RackObservation] = []
-        self._views: deque[np.ndarray] = deque(maxlen=config.view_memory_frames)
+        self._views = np.empty((0, 3))  # the latest view_memory_frames answers' x, oldest first
         self.view_correlation = config.view_error_correlation
         self._revised_ready = False
 
@@ -169,7 +168,10 @@ class SequenceEstimator:
             with contextlib.suppress(GeometryDegenerate):  # restarts where the frame can
                 cands += self._restarts(obs, dt)
         cands += [self._extended(h, obs, dt) for h in self._hypotheses]
-        solved = [solve_window(st, self._data(st), self.noise_px, c) for st, _ in cands]
+        datas = [self._data(st) for st, _ in cands]
+        solved = [
+            solve_window(st, d, self.noise_px, c) for (st, _), d in zip(cands, datas, strict=True)
+        ]
         for (st, _), r in zip(cands, solved, strict=True):
             st.s = r.s
             for fr, x in zip(st.frames, r.x, strict=True):
@@ -184,7 +186,7 @@ class SequenceEstimator:
         excess += moving_model_var(result, new_state.frames, c)[-1]
         answer_std = spread_deg(result, others + modes[1:], excess, self._misfit(result))
         was_known = self.camera_known
-        self._commit(new_state, result)
+        self._commit(new_state, result, datas[best])
         self._hypotheses += kept  # none once the window marginalises
         answer = self._answer(new_state, result, answer_std)
         if not was_known:
@@ -327,19 +329,23 @@ class SequenceEstimator:
         return float(np.rad2deg(x[0])), local.whitened_rms(x)
 
     # ---------------------------------------------------------------- commit
-    def _commit(self, state: WindowState, result) -> None:
-        """Keep the solved window; marginalise frames beyond ``window_frames``;
-        update the noise scale from the new frame's residuals."""
+    def _commit(self, state: WindowState, result, data: WindowData) -> None:
+        """Keep the solved window (its observations ``data``); marginalise frames
+        beyond ``window_frames``; update the noise scale from the new frame's
+        residuals."""
         c = self.config
         # until the first marginalisation the window holds every frame fused so far
         first = max(c.window_frames, c.first_window_frames)
         limit = c.window_frames if self.frames_fused + 1 > first else first
-        while len(state.frames) > limit:
-            state.prior = state.prior.marginalise_first(state, self._data(state), self.noise_px, c)
+        for k in range(len(state.frames) - limit):  # frame k of data is now the window's first
+            first = WindowData(data.xy[k:], data.conf[k:], data.mount, data.cuboid,
+                               data.weights()[k:])  # fmt: skip
+            state.prior = state.prior.marginalise_first(state, first, self.noise_px, c)
             state.frames.pop(0)
         self._hypotheses = [state]
         self.frames_fused += 1
-        self._views.append(state.frames[-1].x.copy())
+        views = np.vstack([self._views, state.frames[-1].x])
+        self._views = views[-self.config.view_memory_frames :]
         obs = state.frames[-1].obs
         self.last_t = None if obs.t is None else float(obs.t)
         frames = self.state.frames

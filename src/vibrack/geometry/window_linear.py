@@ -181,9 +181,61 @@ def _theta_variances(H):
         block_inv, ok = _inv3(forward[i] + backward - D)
         if not ok:
             return var, False
-        y = Z[_NL * i]
-        var[i] = block_inv[0, 0] + np.dot(y, _mm(S_inv, y.reshape(-1, 1))[:, 0])
+        camera = 0.0  # y S^-1 y' of the frame's theta row y of B^-1 C
+        for a in range(_NS):
+            for b in range(_NS):
+                camera += Z[_NL * i, a] * S_inv[a, b] * Z[_NL * i, b]
+        var[i] = block_inv[0, 0] + camera
     return var, True
+
+
+@njit(cache=True)
+def first_frame_marginalised(H, b, z_here, drift_var):
+    """The prior on (s, x_1) (L (10, 10), mean (10,)) from the joint quadratic
+    1/2 dz' H dz + b' dz of (s, x_0, x_1) (H (13, 13), b (13,)) at z = (s, x_0, x_1):
+    the Schur complement of x_0, its mean z_here - L^-1 g at z_here = (s, x_1), and
+    the camera's random walk (variances drift_var (7,)) added to the covariance of s
+    (``window_prior.WindowPrior.marginalise_first``)."""
+    keep = np.empty(_NS + _NL, np.int64)
+    for k in range(_NS):
+        keep[k] = k
+    for k in range(_NL):
+        keep[_NS + k] = _NS + _NL + k
+    nk = _NS + _NL
+    Hmm = H[_NS : _NS + _NL, _NS : _NS + _NL].copy()
+    for k in range(_NL):
+        Hmm[k, k] += 1e-12
+    Hmm_inv = np.linalg.inv(Hmm)
+    hr = np.empty((nk, _NL))  # H_km H_mm^-1
+    for r in range(nk):
+        for c in range(_NL):
+            acc = 0.0
+            for k in range(_NL):
+                acc += H[keep[r], _NS + k] * Hmm_inv[k, c]
+            hr[r, c] = acc
+    L = np.empty((nk, nk))
+    g = np.empty(nk)
+    for r in range(nk):
+        acc = b[keep[r]]
+        for k in range(_NL):
+            acc -= hr[r, k] * b[_NS + k]
+        g[r] = acc
+        for c in range(nk):
+            acc = H[keep[r], keep[c]]
+            for k in range(_NL):
+                acc -= hr[r, k] * H[keep[c], _NS + k]
+            L[r, c] = acc
+    for k in range(nk):
+        L[k, k] += 1e-12
+    cov = np.linalg.inv(L)
+    mean = z_here.copy()
+    for r in range(nk):
+        for c in range(nk):
+            mean[r] -= cov[r, c] * g[c]
+    for k in range(_NS):
+        cov[k, k] += drift_var[k]
+    L_new = np.linalg.inv(cov)
+    return 0.5 * (L_new + L_new.T), mean
 
 
 def arrow_solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:

@@ -21,7 +21,11 @@ from vibrack.geometry.least_squares import minimise_damped
 from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.solver_config import SolverConfig
 from vibrack.geometry.window_kernel import assemble_window, local_kernel
-from vibrack.geometry.window_linear import arrow_solve, theta_variances
+from vibrack.geometry.window_linear import (
+    arrow_solve,
+    first_frame_marginalised,
+    theta_variances,
+)
 from vibrack.geometry.window_terms import (
     BEHIND_COST,
     MIN_DEPTH_M,
@@ -81,20 +85,11 @@ class WindowPrior:
         hm, gm = motion_terms(x0, x1, first_step)
         H[N_SHARED:, N_SHARED:] += hm
         b[N_SHARED:] += gm
-        keep = np.r_[0:N_SHARED, _NZ:n]
-        Hkk, Hkm, Hmm = H[np.ix_(keep, keep)], H[np.ix_(keep, range(N_SHARED, _NZ))], H[A, A]
-        Hmm_inv = np.linalg.inv(Hmm + 1e-12 * np.eye(N_LOCAL))
-        L = Hkk - Hkm @ Hmm_inv @ Hkm.T
-        g = b[keep] - Hkm @ Hmm_inv @ b[A]
-        z_here = np.concatenate([s, x1])
-        cov = np.linalg.inv(L + 1e-12 * np.eye(_NZ))
-        mean = z_here - cov @ g
         drift = np.asarray(config.camera_drift_sigma, float)
         q = np.array([drift[0], drift[1], drift[2], drift[3], drift[3], drift[3], drift[4]])
         q[1:3] *= state.width_px  # the principal point's drift is a fraction of the width
-        cov[:N_SHARED, :N_SHARED] += np.diag(q**2)
-        L_new = np.linalg.inv(cov)
-        return WindowPrior(0.5 * (L_new + L_new.T), np.zeros(_NZ), mean)
+        L, mean = first_frame_marginalised(H, b, np.concatenate([s, x1]), q**2)
+        return WindowPrior(L, np.zeros(_NZ), mean)
 
 
 def _arm_reading(obs: RackObservation) -> np.ndarray:
