@@ -27,6 +27,7 @@ fused, and the state stays as it was).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -81,8 +82,15 @@ def moving_model_var(result: WindowSolution, frames, config: SolverConfig) -> np
     the mount's steps the two models agree on them, and the term vanishes there."""
     if config.moving_model_mass <= 0:
         return np.zeros(len(result.x))
-    moving = replace(config, mount_rate_m_s=config.move_mount_rate_m_s)
+    moving = _as_moving(config)
     return config.moving_model_mass * theta_shift_under(result, frames, config, moving) ** 2
+
+
+@lru_cache(maxsize=8)
+def _as_moving(config: SolverConfig) -> SolverConfig:
+    """The config with the hold's mount rate set to a move's (made once per config: a
+    frozen config validates every field when made)."""
+    return replace(config, mount_rate_m_s=config.move_mount_rate_m_s)
 
 
 def check_inliers(result: WindowSolution, obs: RackObservation, noise_px, config: SolverConfig):

@@ -16,13 +16,23 @@ from numba import njit
 
 
 @njit(cache=True)
-def window_kernel(xy, conf, mount, cuboid, frame_w, Rb, Jr, f, c, d, x, sigma, k2, behind_cost,
+def right_jacobian_so3(w):
+    """J_r(w) (3, 3): exp([w + dw]x) = exp([w]x) exp([J_r dw]x) to first order."""
+    th = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if th < 1e-8:
+        return np.eye(3) - 0.5 * W
+    return np.eye(3) - (1 - np.cos(th)) / th**2 * W + (th - np.sin(th)) / th**3 * (W @ W)
+
+
+@njit(cache=True)
+def window_kernel(xy, conf, mount, cuboid, frame_w, Rb, omega, f, c, d, x, sigma, k2, behind_cost,
                   min_depth):  # fmt: skip
     """The window's reprojection term at (s, x) over N frames of 10 keypoints.
 
     Args: xy (N, 10, 2) px, conf (N, 10) (0: not seen), mount (2, 3) mount frame,
-    cuboid (8, 3) rack frame, frame_w (N,), Rb (3, 3) mount -> camera, Jr (3, 3) the
-    right Jacobian of SO(3) at omega, f px, c (2,) px, d m, x (N, 3) (theta rad, a, b m),
+    cuboid (8, 3) rack frame, frame_w (N,), Rb (3, 3) mount -> camera, omega (3,) its
+    rotation vector from R_b0, f px, c (2,) px, d m, x (N, 3) (theta rad, a, b m),
     sigma (10,) px, k2 the squared Cauchy scale, the cost of a seen point behind the
     camera and the least depth (m).
 
@@ -30,6 +40,7 @@ def window_kernel(xy, conf, mount, cuboid, frame_w, Rb, Jr, f, c, d, x, sigma, k
     the pixel residuals (N, 10, 2), both 0 where a point is not seen or is behind.
     """
     N = x.shape[0]
+    Jr = right_jacobian_so3(omega)
     H_ss = np.zeros((7, 7))
     H_sl = np.zeros((N, 7, 3))
     H_ll = np.zeros((N, 3, 3))

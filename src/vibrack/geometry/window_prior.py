@@ -120,9 +120,12 @@ def motion_terms(x_prev: np.ndarray, x: np.ndarray, motion: MotionPrior):
     (``geometry.motion_prior``; ``motion`` of that one step), by IRLS."""
     d = (x - x_prev)[None]
     _, w, _ = motion.terms(d)
-    curv = np.diag(w[0])
     grad = (w * motion.residual(d))[0]
-    return np.block([[curv, -curv], [-curv, curv]]), np.concatenate([-grad, grad])
+    H = np.zeros((2 * N_LOCAL, 2 * N_LOCAL))
+    k = np.arange(N_LOCAL)
+    H[k, k] = H[k + N_LOCAL, k + N_LOCAL] = w[0]
+    H[k, k + N_LOCAL] = H[k + N_LOCAL, k] = -w[0]
+    return H, np.concatenate([-grad, grad])
 
 
 def motion_cost(xs: np.ndarray, motion: MotionPrior) -> float:

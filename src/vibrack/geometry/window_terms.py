@@ -33,15 +33,6 @@ MIN_DEPTH_M = 1e-3
 BEHIND_COST = 1e6
 
 
-def right_jacobian_so3(w: np.ndarray) -> np.ndarray:
-    """J_r(w) (3, 3): exp([w + dw]x) = exp([w]x) exp([J_r dw]x) to first order."""
-    th = float(np.linalg.norm(w))
-    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    if th < 1e-8:
-        return np.eye(3) - 0.5 * W
-    return np.eye(3) - (1 - np.cos(th)) / th**2 * W + (th - np.sin(th)) / th**3 * (W @ W)
-
-
 @dataclass
 class WindowData:
     """The window's observations, stacked: xy (N, 10, 2) pixels, conf (N, 10) (0 for a
@@ -101,7 +92,7 @@ def normal_equations(data: WindowData, R_b0, s, x, sigma_px, k: float) -> Normal
         np.ascontiguousarray(data.xy, dtype=float), np.ascontiguousarray(data.conf, dtype=float),
         np.ascontiguousarray(data.mount, dtype=float), np.ascontiguousarray(data.cuboid, dtype=float),
         np.ascontiguousarray(data.weights(), dtype=float), mount_rotation(R_b0, s),
-        right_jacobian_so3(s[3:6]), float(np.exp(s[0])), s[1:3].copy(), float(s[6]),
+        s[3:6].copy(), float(np.exp(s[0])), s[1:3].copy(), float(s[6]),
         np.ascontiguousarray(x, dtype=float), _sigmas(sigma_px), float(k * k), BEHIND_COST,
         MIN_DEPTH_M,
     )  # fmt: skip
