@@ -101,3 +101,42 @@ def test_the_profile_is_the_local_cost_minimised_over_the_offsets(solved):
             for db in np.linspace(-0.02, 0.02, 41)
         ]
         assert f <= min(grid) + 1e-3 * abs(min(grid))
+
+
+def test_the_windows_posterior_gradient_is_its_costs_with_every_term(solved):
+    """``window_posterior`` (one compiled evaluation of the reprojection, motion and
+    prior terms and a pinned theta, as ``solve_window`` runs it): its gradient is the
+    finite difference of its own cost, and its cost is the terms' sum."""
+    from vibrack.geometry.window_kernel import window_posterior
+    from vibrack.geometry.window_prior import window_motion
+    from vibrack.geometry.window_terms import BEHIND_COST, MIN_DEPTH_M, mount_rotation
+
+    est, st, data, x = solved
+    n = len(x)
+    motion = window_motion(st.frames, est.config)
+    steps = [np.ascontiguousarray(np.broadcast_to(a, (n - 1, 3)), dtype=float)
+             for a in (motion.hold, motion.move, motion.centre)]  # fmt: skip
+    sigma = np.broadcast_to(est.noise_px, (10,)).astype(float)
+    k2 = float(est.config.outlier_scale**2)
+    pin = N_SHARED + N_LOCAL * (n - 1)
+
+    def evaluate(z):
+        s, xx = z[:N_SHARED], np.ascontiguousarray(z[N_SHARED:].reshape(n, N_LOCAL))
+        return window_posterior(
+            data.xy, data.conf, data.mount, data.cuboid, data.weights(),
+            mount_rotation(st.R_b0, s), s, xx, sigma, k2, BEHIND_COST, MIN_DEPTH_M, *steps,
+            float(motion.move_share), st.prior.L, st.prior.g, st.prior.z0, pin, 0.3, 50.0,
+        )  # fmt: skip
+
+    z0 = _z(st.s, x)
+    cost, H, g, _, _ = evaluate(z0)
+    h = 1e-6
+    fd = np.array([(evaluate(z0 + h * e)[0] - evaluate(z0 - h * e)[0]) / (2 * h)
+                   for e in np.eye(len(z0))])  # fmt: skip
+    assert g == pytest.approx(fd, rel=1e-4, abs=1e-3 * np.abs(fd).max())
+    data_term = normal_equations(data, st.R_b0, st.s, x, est.noise_px, est.config.outlier_scale)
+    motion_term = np.sum(motion.terms(np.diff(x, axis=0))[0])
+    pinned = 0.5 * 50.0 * (x[-1, 0] - 0.3) ** 2
+    want = data_term.cost + motion_term + st.prior.cost(z0[: N_SHARED + N_LOCAL]) + pinned
+    assert cost == pytest.approx(want, rel=1e-12)
+    assert np.allclose(H, H.T)

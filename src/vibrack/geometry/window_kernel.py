@@ -292,3 +292,46 @@ def assemble_window(H_ss, H_sl, H_ll, g_s, g_l, step_w, steps):
             g[o + k] -= w * steps[i, k]
             g[o + 3 + k] += w * steps[i, k]
     return H, g
+
+
+@njit(cache=True)
+def window_posterior(xy, conf, mount, cuboid, frame_w, Rb, s, x, sigma, k2, behind_cost,
+                     min_depth, hold, move, centre, share, L, gp, z0, pin_index, pin_at,
+                     pin_k):  # fmt: skip
+    """The window's whole posterior at (s (7,), x (N, 3)) for one Levenberg-Marquardt
+    evaluation: term (1) (``window_kernel``'s arguments, the camera from s), term (2)
+    on the steps between frames (scales hold, move and centres centre (N - 1, 3), move
+    share), term (3) 1/2 dz' L dz + gp' dz with dz = (s, x_0) - z0 (L (10, 10)), and
+    1/2 pin_k (z[pin_index] - pin_at)^2.  Returns (cost, H (P, P), g (P,), the IRLS
+    weights (N, 10), the pixel residuals (N, 10, 2))."""
+    H_ss, H_sl, H_ll, g_s, g_l, data, weights, r_out = window_kernel(
+        xy, conf, mount, cuboid, frame_w, Rb, s[3:6].copy(), np.exp(s[0]), s[1:3].copy(),
+        s[6], x, sigma, k2, behind_cost, min_depth,
+    )  # fmt: skip
+    N = x.shape[0]
+    step_w = np.empty((max(N - 1, 0), 3))
+    steps = np.empty((max(N - 1, 0), 3))
+    motion = 0.0
+    for i in range(N - 1):
+        for k in range(3):
+            dk = x[i + 1, k] - x[i, k] - centre[i, k]
+            ck, wk, _ = step_terms(dk, hold[i, k], move[i, k], share)
+            motion += ck
+            step_w[i, k], steps[i, k] = wk, dk
+    H, g = assemble_window(H_ss, H_sl, H_ll, g_s, g_l, step_w, steps)
+    nz = L.shape[0]
+    dz = np.empty(nz)
+    for a in range(nz):
+        dz[a] = (s[a] if a < 7 else x[0, a - 7]) - z0[a]
+    prior = 0.0
+    for a in range(nz):
+        Ld = 0.0
+        for b in range(nz):
+            Ld += L[a, b] * dz[b]
+            H[a, b] += L[a, b]
+        prior += 0.5 * dz[a] * Ld + gp[a] * dz[a]
+        g[a] += gp[a] + Ld
+    zp = s[pin_index] if pin_index < 7 else x[(pin_index - 7) // 3, (pin_index - 7) % 3]
+    H[pin_index, pin_index] += pin_k
+    g[pin_index] += pin_k * (zp - pin_at)
+    return data + motion + prior + 0.5 * pin_k * (zp - pin_at) ** 2, H, g, weights, r_out

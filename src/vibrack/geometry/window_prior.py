@@ -20,7 +20,7 @@ import numpy as np
 from vibrack.geometry.least_squares import minimise_damped
 from vibrack.geometry.motion_prior import MotionPrior
 from vibrack.geometry.solver_config import SolverConfig
-from vibrack.geometry.window_kernel import assemble_window, local_kernel
+from vibrack.geometry.window_kernel import local_kernel, window_posterior
 from vibrack.geometry.window_linear import (
     arrow_solve,
     first_frame_marginalised,
@@ -31,7 +31,6 @@ from vibrack.geometry.window_terms import (
     MIN_DEPTH_M,
     N_LOCAL,
     N_SHARED,
-    NormalEquations,
     WindowData,
     mount_rotation,
     normal_equations,
@@ -128,13 +127,6 @@ def motion_terms(x_prev: np.ndarray, x: np.ndarray, motion: MotionPrior):
     return H, np.concatenate([-grad, grad])
 
 
-def motion_cost(xs: np.ndarray, motion: MotionPrior) -> float:
-    """The motion prior's cost summed over consecutive frames."""
-    if len(xs) < 2:
-        return 0.0
-    return float(np.sum(motion.terms(np.diff(xs, axis=0))[0]))
-
-
 @dataclass
 class WindowSolution:
     """s (7,), x (N, 3), total cost, the data term's IRLS weights (N, 10), pixel
@@ -154,22 +146,6 @@ class WindowSolution:
         return np.linalg.norm(self.residual_vec_px, axis=-1)
 
 
-def _system(state, ne: NormalEquations, s, x, motion: MotionPrior):
-    """(H, gradient) of the whole window at (s, x) from its reprojection term's normal
-    equations ``ne``; the locals' block is block-tridiagonal (the motion prior links
-    neighbours)."""
-    if len(x) > 1:
-        d = np.diff(x, axis=0)
-        step_w, r = motion.terms(d)[1], motion.residual(d)
-    else:
-        step_w = r = np.zeros((0, 3))
-    H, g = assemble_window(ne.H_ss, ne.H_sl, ne.H_ll, ne.g_s, ne.g_l, step_w, r)
-    p = state.prior
-    H[:_NZ, :_NZ] += p.L
-    g[:_NZ] += p.g + p.L @ (np.concatenate([s, x[0]]) - p.z0)
-    return H, g
-
-
 def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterations=None,
                  pin_theta: tuple[float, float] | None = None, pin_frame: int = -1):  # fmt: skip
     """Levenberg-Marquardt on the window's posterior from the state's (s, x); the
@@ -187,22 +163,32 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
     def split(z):
         return z[:N_SHARED], z[N_SHARED:].reshape(n, N_LOCAL)
 
+    motion_args = tuple(
+        np.ascontiguousarray(np.broadcast_to(a, (max(n - 1, 0), N_LOCAL)), dtype=float)
+        for a in (motion.hold, motion.move, motion.centre)
+    )
+    p = state.prior
+    xy, conf, weights = (np.ascontiguousarray(a, dtype=float)
+                         for a in (data.xy, data.conf, data.weights()))  # fmt: skip
+    sigma = np.ascontiguousarray(np.broadcast_to(np.asarray(sigma_px, float), (10,)))
+
     def cost(z):
-        """The posterior's cost at z; its reprojection term's normal equations are kept
-        for ``system`` at the step taken."""
+        """The posterior's cost at z; its H and gradient are kept for ``system`` at the
+        step taken."""
         s, x = split(z)
-        ne = normal_equations(data, state.R_b0, s, x, sigma_px, config.outlier_scale)
-        last["z"], last["ne"] = z, ne
-        pin = 0.5 * pin_k * (z[pin_index] - pin_at) ** 2
-        return ne.cost + motion_cost(x, motion) + state.prior.cost(z[:_NZ]) + pin
+        out = window_posterior(
+            xy, conf, data.mount, data.cuboid, weights, mount_rotation(state.R_b0, s), s,
+            np.ascontiguousarray(x), sigma, float(config.outlier_scale**2), BEHIND_COST,
+            MIN_DEPTH_M, *motion_args, float(motion.move_share), p.L, p.g, p.z0, pin_index,
+            float(pin_at), float(pin_k),
+        )  # fmt: skip
+        last["z"], last["out"] = z, out
+        return out[0]
 
     def system(z):
         if last.get("z") is not z:
             cost(z)
-        H, g = _system(state, last["ne"], *split(z), motion)
-        H[pin_index, pin_index] += pin_k
-        g[pin_index] += pin_k * (z[pin_index] - pin_at)
-        return H, g
+        return last["out"][1], last["out"][2]
 
     z0 = np.concatenate([state.s, x0.reshape(-1)])
     iterations = config.iterations if iterations is None else iterations
@@ -214,8 +200,8 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
         var = theta_variances(H + _motion_fisher_correction(x, motion))
     except np.linalg.LinAlgError:
         var = np.full(n, np.inf)
-    ne = last["ne"]
-    return WindowSolution(s.copy(), x.copy(), c, ne.weights, ne.residual_vec_px, var, H)
+    _, _, _, weights, residual_vec_px = last["out"]
+    return WindowSolution(s.copy(), x.copy(), c, weights, residual_vec_px, var, H)
 
 
 def theta_shift_under(solution: WindowSolution, frames, config: SolverConfig,

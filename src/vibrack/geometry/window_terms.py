@@ -12,8 +12,10 @@ and its pixel u = f X_xy / X_z + c.  Residuals are whitened, sqrt(conf) (u - obs
 sigma_j (each keypoint's noise scale, a scalar or (10,)), and each point's 2-D
 residual e goes through a Cauchy kernel rho(e) = k^2 log(1 + |e|^2 / k^2) (Hartley & Zisserman, 2nd ed., sec. A6.8): its IRLS weight
 1 / (1 + |e|^2 / k^2) is the outlier model.  ``normal_equations`` returns the
-Gauss-Newton information of the window; the estimator adds its priors.  The
-arithmetic, point by point, is compiled (``window_kernel.window_kernel``).
+Gauss-Newton information of this term alone (a frame's, as it is marginalised); the
+window's solve evaluates it with the priors in one compiled call
+(``window_kernel.window_posterior``).  The arithmetic, point by point, is compiled
+(``window_kernel.window_kernel``).
 """
 
 from __future__ import annotations
