@@ -65,7 +65,6 @@ from vibrack.geometry.noise_model import (
     birge_ratio,
     noise_scales,
     point_weights,
-    stacked_point_weights,
     view_correlation,
     view_weight,
 )
@@ -218,22 +217,15 @@ class SequenceEstimator:
         return [cands[k][0] for k in kept[1:]]
 
     def _data(self, state: WindowState) -> WindowData:
-        frames = state.frames
-        guessed = [fr.obs.guessed for fr in frames]
-        flags = None
-        if any(g is not None for g in guessed):
-            flags = np.stack([np.zeros(10, bool) if g is None else g for g in guessed])
-        conf = np.stack([fr.obs.confidence for fr in frames])
+        obs = [fr.obs for fr in state.frames]
+        conf = point_weights(obs, self.noise_px, self.config)
+        weights = np.array([fr.weight for fr in state.frames])
         return WindowData(
-            np.stack([fr.obs.xy for fr in frames]),
-            stacked_point_weights(conf, flags, self.noise_px, self.config),
-            self.mount_pts,
-            self.cuboid_pts,
-            np.array([fr.weight for fr in frames]),
+            np.stack([o.xy for o in obs]), conf, self.mount_pts, self.cuboid_pts, weights
         )
 
     def _point_weights(self, obs: RackObservation) -> np.ndarray:
-        return point_weights(obs, self.noise_px, self.config)
+        return point_weights([obs], self.noise_px, self.config)[0]
 
     def _view_weight(self, x: np.ndarray, earlier) -> float:
         return view_weight(x, earlier, self.view_correlation, self.config)
@@ -330,17 +322,14 @@ class SequenceEstimator:
 
     # ---------------------------------------------------------------- commit
     def _commit(self, state: WindowState, result, data: WindowData) -> None:
-        """Keep the solved window (its observations ``data``); marginalise frames
-        beyond ``window_frames``; update the noise scale from the new frame's
-        residuals."""
+        """Keep the solved window (observations ``data``); marginalise frames beyond
+        ``window_frames``; update the noise scale from the new frame's residuals."""
         c = self.config
         # until the first marginalisation the window holds every frame fused so far
         first = max(c.window_frames, c.first_window_frames)
         limit = c.window_frames if self.frames_fused + 1 > first else first
         for k in range(len(state.frames) - limit):  # frame k of data is now the window's first
-            first = WindowData(data.xy[k:], data.conf[k:], data.mount, data.cuboid,
-                               data.weights()[k:])  # fmt: skip
-            state.prior = state.prior.marginalise_first(state, first, self.noise_px, c)
+            state.prior = state.prior.marginalise_first(state, data, self.noise_px, c, k)
             state.frames.pop(0)
         self._hypotheses = [state]
         self.frames_fused += 1

@@ -17,7 +17,6 @@ import numpy as np
 
 from vibrack.geometry.solver_config import SolverConfig
 from vibrack.geometry.window_terms import N_LOCAL, N_SHARED
-from vibrack.keypoints import RackObservation
 
 
 def wrap_pi_array(a: np.ndarray) -> np.ndarray:
@@ -29,21 +28,18 @@ def wrap_pi(a: float) -> float:
     return float(wrap_pi_array(np.asarray(a, float)))
 
 
-def point_weights(obs: RackObservation, noise_px: np.ndarray, config: SolverConfig) -> np.ndarray:
-    """(10,) each point's weight in term (1): the detector's confidence, 0 where not
-    seen; a point taken as a guess (placed by the pose model, called hidden by the
-    visibility stage) weighs as if its scale were ``guessed_noise_px``."""
-    return stacked_point_weights(obs.confidence, obs.guessed, noise_px, config)
-
-
-def stacked_point_weights(confidence, guessed, noise_px, config: SolverConfig) -> np.ndarray:
-    """``point_weights`` of confidences (..., 10) (0: not seen) and guessed flags
-    (..., 10) or None."""
-    conf = np.asarray(confidence, float)
-    if guessed is not None and guessed.any():
-        guess = (noise_px / config.guessed_noise_px) ** 2
-        conf = np.where(guessed & (conf > 0), np.minimum(conf, guess), conf)
-    return conf
+def point_weights(observations, noise_px: np.ndarray, config: SolverConfig) -> np.ndarray:
+    """(N, 10) each point's weight in term (1) for N observations: the detector's
+    confidence, 0 where not seen; a point taken as a guess (placed by the pose model,
+    called hidden by the visibility stage) weighs as if its scale were
+    ``guessed_noise_px``."""
+    conf = np.stack([obs.confidence for obs in observations])
+    guessed = [obs.guessed for obs in observations]
+    if all(g is None or not g.any() for g in guessed):
+        return conf
+    flags = np.stack([np.zeros(10, bool) if g is None else g for g in guessed])
+    guess = (noise_px / config.guessed_noise_px) ** 2
+    return np.where(flags & (conf > 0), np.minimum(conf, guess), conf)
 
 
 def same_view(xa: np.ndarray, xb: np.ndarray, config: SolverConfig) -> np.ndarray:

@@ -62,10 +62,13 @@ class WindowPrior:
         d = z - self.z0
         return float(0.5 * d @ self.L @ d + self.g @ d)
 
-    def marginalise_first(self, state, data: WindowData, sigma_px: float, config: SolverConfig):
-        """The prior on (s, x_1) once frame 0 leaves the window (module docstring)."""
+    def marginalise_first(self, state, data: WindowData, sigma_px: float, config: SolverConfig,
+                          k: int = 0):  # fmt: skip
+        """The prior on (s, x_1) once frame 0 leaves the window (module docstring);
+        ``data``'s frame k is the window's frame 0."""
         s, x0, x1 = state.s, state.frames[0].x, state.frames[1].x
-        first = WindowData(data.xy[:1], data.conf[:1], data.mount, data.cuboid, data.weights()[:1])
+        first = WindowData(data.xy[k : k + 1], data.conf[k : k + 1], data.mount, data.cuboid,
+                           data.weights()[k : k + 1])  # fmt: skip
         ne = normal_equations(first, state.R_b0, s, x0[None], sigma_px, config.outlier_scale)
         n = N_SHARED + 2 * N_LOCAL  # (s, x0, x1)
         H, b = np.zeros((n, n)), np.zeros(n)
