@@ -169,7 +169,8 @@ def test_a_refused_frame_leaves_the_state_as_it_was():
 
 def test_a_solver_config_file_is_read_and_a_wrong_one_named(tmp_path):
     """A YAML ``solver:`` section sets the fields it names; an unknown key, a negative
-    number or a window shorter than the start-up is one line naming the field."""
+    number, a count that is not whole or a window shorter than the start-up is one
+    line naming the field."""
     from vibrack.geometry.solver_config import load_solver_config
 
     good = tmp_path / "solver.yaml"
@@ -177,6 +178,8 @@ def test_a_solver_config_file_is_read_and_a_wrong_one_named(tmp_path):
     cfg = load_solver_config(good)
     assert cfg.window_frames == 16 and cfg.bracket_deg == (-45.0, 0.0, 45.0)
     assert cfg.turn_rate_deg_s == SolverConfig().turn_rate_deg_s
+    counted = SolverConfig(first_window_frames=72.0)  # as a benchmark's --set gives it
+    assert counted.first_window_frames == 72 and isinstance(counted.first_window_frames, int)
     for text, named in (
         ("window_frame: 16\n", "window_frame"),
         ("turn_rate_deg_s: -1\n", "turn_rate_deg_s"),
@@ -184,6 +187,7 @@ def test_a_solver_config_file_is_read_and_a_wrong_one_named(tmp_path):
         ("camera_drift_sigma: [0, 0]\n", "camera_drift_sigma"),
         ("outlier_weight: 1.5\n", "outlier_weight"),
         ("moving_model_mass: 2\n", "moving_model_mass"),
+        ("first_window_frames: 72.5\n", "first_window_frames"),  # a count: whole
     ):
         bad = tmp_path / "bad.yaml"
         bad.write_text(text)

@@ -165,6 +165,10 @@ class SolverConfig:
                     continue
                 if x < 0 or (x == 0 and f.name not in _MAY_BE_ZERO):
                     raise ValueError(f"solver config {f.name}={v!r}: give a positive number")
+            if f.type == "int":  # a count of frames, points or steps: 24.0 is 24, 24.5 is wrong
+                if v != int(v):
+                    raise ValueError(f"solver config {f.name}={v!r}: give a whole number")
+                object.__setattr__(self, f.name, int(v))
         if not self.move_share < 1:
             raise ValueError(f"solver config move_share={self.move_share!r}: give a share below 1")
         if not self.moving_model_mass <= 1:
