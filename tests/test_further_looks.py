@@ -3,11 +3,13 @@ the training crops' extremes) on recorded detections of a fresh seed's end-on ho
 (a fresh seed's run: the rack held at theta = 83.8 deg for 25 s, where the pose model,
 through the tracker's middle crop, often pulls cuboid points onto the wrong rods).
 
-Measured on this recording: of the hold's 55 frames with a rack, 6 refused with no
-further look (answers up to 6.5 deg off), 2 with the mirrored look alone and with the
-other crops too, whose answers are 1.1 deg mean and 1.8 deg worst (the sequence
+Measured on this recording (``python benchmarks/bench_end_on_hold.py``, which replays
+it; 2026-12-25, AMD EPYC): of the hold's 55 frames with a rack, 10 refused with no
+further look (answers up to 4.1 deg off), 5 with the mirrored look alone, 3 with the
+other crops too, whose answers are 1.1 deg mean and 1.9 deg worst (the sequence
 estimator weighs the repeated end-on view's shared detection error as one look, so the
-hold sits 1-1.5 deg off with a stated sigma of 2-3 deg).
+hold sits 1-1.5 deg off with a stated sigma of 2-3 deg).  An Intel Xeon at an earlier
+commit gave 6 / 2 / 2.
 
 A second recording (another fresh seed's run, its first 38 s, the rack turning to
 82.7 deg and held end-on) keeps the rule that a look refused as uncertain ends a
@@ -16,6 +18,7 @@ the next crop, whose keypoints (on the wrong rods, a rack at 41.5 deg) were
 solved with the same instant already in the window; the motion prior over no time
 tied the two, and the frame was answered 41.2 deg off with a stated sigma under 1 deg."""
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,46 +28,10 @@ from vibrack.geometry import AngleEstimator
 from vibrack.pipeline import solve_with_second_look
 from vibrack.pipeline.sources import Frame
 
-RECORDING = Path(__file__).parent / "data" / "end_on_hold_further_looks.npz"
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from bench_end_on_hold import Recorded, replay  # noqa: E402
+
 AFTER_UNCERTAIN = Path(__file__).parent / "data" / "further_look_after_uncertain.npz"
-HOLD_S = (10.0, 37.5)  # the end-on hold, from the simulator's phases
-
-
-class Recorded:
-    """The recorded further looks of each frame (K, 10, 3; NaN: no rack in that look)."""
-
-    def __init__(self, looks: np.ndarray, tried: int | None):
-        self.looks = looks[:tried]
-
-    def looks_again(self, _frame):
-        for kp in self.looks:
-            yield None if np.isnan(kp).all() else (kp, None, 1, "recorded")
-
-
-def replay(tried: int | None):
-    """(refused frames in the hold, |errors| of the hold's answers) with the first
-    ``tried`` further looks (None: all)."""
-    from vibrack.sim.model import installed_camera_placement
-    from vibrack.sim.scenario import load_scenario
-
-    rec = np.load(RECORDING)
-    seed = int(rec["seed"])
-    est = AngleEstimator(placement=installed_camera_placement(load_scenario(None, seed=seed)))
-    W, H = (int(v) for v in rec["size"])
-    image = np.zeros((H, W, 1), np.uint8)  # the solver reads the frame's size only
-    refused, errors = 0, []
-    for i, (t, truth) in enumerate(zip(rec["t"], rec["truth"], strict=True)):
-        kp = rec["kp"][i].astype(float)
-        if np.isnan(kp).all():
-            continue  # no rack: no look to replay
-        looks = Recorded(rec["kp_looks"][i].astype(float), tried)
-        r, _ = solve_with_second_look(est, kp, Frame(i, float(t), image), looks, "r")
-        if HOLD_S[0] <= t <= HOLD_S[1]:
-            if r.ok:
-                errors.append(abs(float(rack_angle_error_deg(r.angle_deg, truth))))
-            else:
-                refused += 1
-    return refused, np.array(errors)
 
 
 def test_the_other_crops_answer_an_end_on_hold_the_mirrored_look_leaves_refused():
