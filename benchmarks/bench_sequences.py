@@ -14,7 +14,10 @@ given; then a wide lens (k1 = -0.25, 40-70 deg, so the lens does not fold) at 2 
 calibration not given and given; then the arm's inclinometers given with each frame
 (``RackObservation.arm_m``, 1 cm error) at 1 / 2 / 3 px, and at 2 px with readings 5 %
 short (a machine geometry fitted wrong) and taken 0.1 s before their frames. "beyond 3 sigma": answers off by more than three times
-their stated ``angle_std_deg``; "> 10 deg, sigma < 5": confident answers far off;
+their stated ``angle_std_deg``; "> 10 deg, sigma < 5": confident answers far off, and
+in brackets how many a calibrated Gaussian sigma would give by chance (the sum over
+those answers of P(|z| > 10 / sigma): at 3 px a few hundred answers have sigma between
+3.3 and 5 deg, so a few are 10 deg off with no fault of sigma);
 "ms": the solver's median CPU milliseconds per frame once the camera is known, and over
 a camera's start-up frames (``SolverConfig.known_after_frames``), apart.  Two tables:
 each frame's first answer (live, as a terminal answers), and with a camera's start-up
@@ -31,6 +34,7 @@ import time
 from dataclasses import replace
 
 import numpy as np
+from scipy.stats import norm
 
 from vibrack.angles import rack_angle_error_deg
 from vibrack.calibration import CameraCalibration, Lens
@@ -87,6 +91,8 @@ def _figures(results: list, truths: list) -> dict:
         "refused_pct": 100.0 * (len(results) - len(ok)) / max(len(results), 1),
         "beyond_3sigma_pct": 100.0 * float(np.mean(e > 3 * s)) if len(e) else float("nan"),
         "far_confident": int(np.sum((e > 10) & (s < 5))),
+        # what a calibrated Gaussian sigma gives by chance: sum of P(|z| > 10 / sigma)
+        "far_confident_expected": float(np.sum(2 * norm.sf(10 / s[s < 5]))) if len(s) else 0.0,
         "frames": len(results),
     }
 
@@ -136,13 +142,13 @@ def main() -> None:
                      ("start-up frames answered again once the camera is known (vibrack estimate)", 2)):  # fmt: skip
         print(f"{title}\n")
         print(
-            "| keypoints | frames | mean ° | max ° | refused % | beyond 3σ % | > 10° with σ < 5° | ms (start-up) |"
+            "| keypoints | frames | mean ° | max ° | refused % | beyond 3σ % | > 10° with σ < 5° (a calibrated σ's chance) | ms (start-up) |"
         )
         print("|---|---|---|---|---|---|---|---|")
         for row in measured:
             name, r = row[0], row[k]
             print(f"| {name} | {r['frames']} | {r['mean']:.2f} | {r['max']:.2f} | {r['refused_pct']:.1f} "
-                  f"| {r['beyond_3sigma_pct']:.1f} | {r['far_confident']} "
+                  f"| {r['beyond_3sigma_pct']:.1f} | {r['far_confident']} ({r['far_confident_expected']:.1f}) "
                   f"| {r['ms_median']:.1f} ({r['ms_start_up_median']:.1f}) |")  # fmt: skip
         print()
 
