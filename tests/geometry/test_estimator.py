@@ -257,3 +257,29 @@ def test_one_gauss_newton_step_tracks_the_window_solved_as_a_moving_machines():
         assert np.max(np.abs(solved)) > 0.9
         assert np.max(np.abs(one_step - solved)) < 0.6, (one_step, solved)
         assert np.abs(theta_shift_under(here, state.frames, cfg, cfg)).max() < 1e-9
+
+
+def test_the_window_grows_while_the_rack_holds_and_shrinks_when_it_turns():
+    """``hold_window_frames``: while the newest frame repeats the view of the one before
+    it the window keeps its oldest frames (the turn before the hold), up to the limit;
+    once the rack turns it is marginalised down to ``window_frames``.  Off by default."""
+    import contextlib
+
+    from vibrack.errors import GeometryDegenerate
+    from vibrack.geometry.estimator import SequenceEstimator
+    from vibrack.geometry.sequences import SequenceSpec, generic_sequence
+
+    _, seq = generic_sequence(np.random.default_rng(73_300), 120, SequenceSpec(noise_px=1.0))
+    lengths = {}
+    for limit in (24, 48):
+        est = SequenceEstimator(config=SolverConfig(hold_window_frames=limit))
+        lengths[limit] = []
+        for fr in seq:
+            with contextlib.suppress(GeometryDegenerate):
+                est.step(fr.obs)
+            lengths[limit].append(len(est.state.frames) if est.state is not None else 0)
+    assert max(lengths[24]) == 24
+    grown = np.array(lengths[48])
+    assert grown.max() == 48 and np.any(grown[np.argmax(grown) :] == 24), grown.tolist()
+    with pytest.raises(ValueError, match="hold_window_frames"):
+        SolverConfig(hold_window_frames=12)

@@ -65,6 +65,7 @@ from vibrack.geometry.noise_model import (
     birge_ratio,
     noise_scales,
     point_weights,
+    same_view,
     view_correlation,
     view_weight,
 )
@@ -273,16 +274,12 @@ class SequenceEstimator:
             s = np.r_[np.log(free.focal_px), image_centre(W, H), 0.0, 0.0, 0.0, R_b0[:, 0] @ free.t]
             state = WindowState(R_b0, s, self._initial_prior(obs, s[6]), W)
             earlier = self.state.frames if self.state is not None else []
-            for fr in earlier:
-                modes = self._modes(state, fr.obs, fr.dt_s)
+            steps = [(fr.obs, fr.dt_s, None) for fr in earlier]  # then the new frame's
+            for o, step, hint in [*steps, (obs, dt, np.deg2rad(free.rack_angle_deg))]:
+                modes = self._modes(state, o, step, hint)
                 x = modes[0][1].copy()
                 w = self._view_weight(x, [f.x for f in state.frames])
-                state.frames.append(WindowFrame(fr.obs, x, fr.dt_s, w))
-            modes = self._modes(state, obs, dt, np.deg2rad(free.rack_angle_deg))
-            x = modes[0][1].copy()
-            state.frames.append(
-                WindowFrame(obs, x, dt, self._view_weight(x, [f.x for f in state.frames]))
-            )
+                state.frames.append(WindowFrame(o, x, step, w))
             out.append((state, [(m[0], m[1][0]) for m in modes]))
         return out
 
@@ -323,11 +320,13 @@ class SequenceEstimator:
     # ---------------------------------------------------------------- commit
     def _commit(self, state: WindowState, result, data: WindowData) -> None:
         """Keep the solved window (observations ``data``); marginalise frames beyond
-        ``window_frames``; update the noise scale from the new frame's residuals."""
-        c = self.config
-        # until the first marginalisation the window holds every frame fused so far
+        ``window_frames`` (``first_window_frames`` at first, up to ``hold_window_frames``
+        while the rack holds); update the noise scale from the new frame's residuals."""
+        c, fr = self.config, state.frames
         first = max(c.window_frames, c.first_window_frames)
         limit = c.window_frames if self.frames_fused + 1 > first else first
+        if len(fr) > 1 and same_view(fr[-1].x, fr[-2].x, c):
+            limit = max(limit, min(len(fr), c.hold_window_frames))
         for k in range(len(state.frames) - limit):  # frame k of data is now the window's first
             state.prior = state.prior.marginalise_first(state, data, self.noise_px, c, k)
             state.frames.pop(0)

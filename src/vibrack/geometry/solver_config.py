@@ -27,6 +27,12 @@ class SolverConfig:
             sigma (the moving-model term sees the first cycle's moves) and refuses more
             of an end-on hold on the simulator: not the default (the same as
             ``window_frames``; docs/experiments/information-bound.md).
+        hold_window_frames: while the rack holds (the newest frame repeats the view
+            of the one before it: ``view_theta_deg``, ``view_shift_m``) the window may
+            grow to this many frames instead of marginalising its oldest, so the frames
+            of the turn before a hold are not linearised for good at a camera the hold
+            cannot correct (docs/experiments/hold-window.md); the same as
+            ``window_frames`` (the default) turns it off.
         start_up_frames: frames during which each new frame's single-frame fits (and
             their mirror poses) are tried as restarts of the camera, scored by the cost.
         restart_frames: after ``start_up_frames``, frames that can start a camera alone
@@ -113,6 +119,7 @@ class SolverConfig:
 
     window_frames: int = 24
     first_window_frames: int = 24
+    hold_window_frames: int = 24
     start_up_frames: int = 6
     restart_frames: int = 24
     start_up_hypotheses: int = 3
@@ -186,6 +193,11 @@ class SolverConfig:
             raise ValueError(
                 f"solver config window_frames={self.window_frames}: give at least 2 and "
                 f"no fewer than start_up_frames ({self.start_up_frames})"
+            )
+        if self.hold_window_frames < self.window_frames:
+            raise ValueError(
+                f"solver config hold_window_frames={self.hold_window_frames}: give at least "
+                f"window_frames ({self.window_frames}); equal turns the hold's window off"
             )
         if self.known_after_frames > self.window_frames:
             raise ValueError(
