@@ -6,7 +6,7 @@ replays the robust solver over the cache in a few seconds, scoring exactly as
 ``vibrack evaluate`` does (same runs, same confidence threshold, Table 1 / Table 2)::
 
     python benchmarks/cached_detections.py cache --seed 2024 --out det_2024.npz [--weights X.onnx] [--refiner A.onnx,B.onnx] [--no-mirror]
-    python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--no-second-look] [--worst 6] [--live-start-up] [--holds]
+    python benchmarks/cached_detections.py replay det_2024.npz [--no-placement] [--no-second-look] [--worst 6] [--live-start-up] [--holds] [--set FIELD=VALUE]
     python benchmarks/cached_detections.py solver-time det_2024.npz [--rounds 2]
 
 The replay lists the worst frames, the frames answered from the second look and every
@@ -123,9 +123,11 @@ def replay(
     start_up: bool = True,
     max_looks: int | None = None,
     holds: bool = False,
+    config=None,
 ) -> dict:
     """Run the robust solver over a cache; print and return Table 1's sum row and the hold
-    (``max_looks``: try only the first that many further looks of a refused frame; None all)."""
+    (``max_looks``: try only the first that many further looks of a refused frame; None all;
+    ``config``: a ``SolverConfig``, None the default)."""
     from vibrack.evaluate.run import NO_RACK, FrameScore, RunResult, abs_err_deg, table1, table2
     from vibrack.geometry import AngleEstimator
     from vibrack.pipeline import (
@@ -189,7 +191,7 @@ def replay(
             for j, r in held.flush() if held else ():
                 score(j, r)
             current = run
-            est = AngleEstimator("robust", placement=placed if placement else None)
+            est = AngleEstimator("robust", placement=placed if placement else None, config=config)
             held = StartUpHold(est, f"run{run}", MAX_START_UP_HOLD_S if start_up else None)
             smooth = OneEuroAngleFilter()
         kp, (W, H), t = z["kp"][i], z["size"][i], float(z["t"][i])
@@ -378,6 +380,8 @@ def main() -> None:
         help="a camera's first answers as given live (not answered again once it is known)",
     )
     r.add_argument("--holds", action="store_true", help="also every vibration cycle's hold")
+    r.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a SolverConfig field (a number)")  # fmt: skip
     t = sub.add_parser("solver-time", help="CPU time of the robust solver alone on a cache")
     t.add_argument("cache", type=Path)
     t.add_argument("--rounds", type=int, default=2)
@@ -396,9 +400,12 @@ def main() -> None:
     else:
         if not a.cache.is_file():
             ap.error(f"{a.cache}: no such cache (make one with the cache command)")
+        from vibrack.geometry.solver_config import SolverConfig
+
+        overrides = {k: float(v) for k, _, v in (item.partition("=") for item in a.set)}
         replay(
             a.cache, not a.no_placement, a.worst, a.scenario, not a.no_second_look,
-            not a.live_start_up, a.looks, a.holds,
+            not a.live_start_up, a.looks, a.holds, SolverConfig(**overrides),
         )  # fmt: skip
 
 
