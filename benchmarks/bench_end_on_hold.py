@@ -16,14 +16,17 @@ row: the hold's frames with a rack refused, and the |error| of its answers.
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator
-from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
+from vibrack.geometry.solver_config import (
+    DEFAULT_SOLVER_CONFIG,
+    SolverConfig,
+    config_from_assignments,
+)
 from vibrack.pipeline import solve_with_second_look
 from vibrack.pipeline.sources import Frame
 
@@ -70,14 +73,6 @@ def replay(tried: int | None, config: SolverConfig = DEFAULT_SOLVER_CONFIG):
     return refused, np.array(errors)
 
 
-def _variant(text: str) -> dict:
-    out = {}
-    for item in filter(None, text.split(",")):
-        field, _, value = item.partition("=")
-        out[field.strip()] = float(value)
-    return out
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variant", action="append", default=[], metavar="FIELD=VALUE,...",
@@ -86,7 +81,10 @@ def main() -> None:
     print("| solver config | further looks | refused in the hold | mean error ° | max error ° |")
     print("|---|---|---|---|---|")
     for text in ["", *a.variant]:
-        config = replace(DEFAULT_SOLVER_CONFIG, **_variant(text))
+        try:
+            config = config_from_assignments(filter(None, text.split(",")))
+        except ValueError as err:
+            ap.error(str(err))
         for name, tried in LOOKS.items():
             refused, errors = replay(tried, config)
             print(

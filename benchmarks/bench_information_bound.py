@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-from dataclasses import replace
 
 import numpy as np
 
@@ -31,7 +30,11 @@ from vibrack.angles import rack_angle_error_deg
 from vibrack.evaluate.information_bound import MEAN_ABS_PER_SIGMA, causal_theta_bound_deg
 from vibrack.geometry import AngleEstimator
 from vibrack.geometry.sequences import SequenceSpec, generic_sequence
-from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
+from vibrack.geometry.solver_config import (
+    DEFAULT_SOLVER_CONFIG,
+    SolverConfig,
+    config_from_assignments,
+)
 
 SEED = 71_000  # as bench_sequences.py: no solver choice was made on these
 
@@ -100,15 +103,14 @@ def main() -> None:
     ap.add_argument("--trace", type=int, metavar="SEED", help="one sequence, frame by frame")
     ap.add_argument("--noise", type=float, default=3.0, help="the trace's keypoint noise (px)")
     a = ap.parse_args()
-    overrides = {}
-    for item in a.set:
-        field, _, value = item.partition("=")
-        overrides[field] = int(value) if value.isdigit() else float(value)
-    config = replace(DEFAULT_SOLVER_CONFIG, **overrides)
+    try:
+        config = config_from_assignments(a.set)
+    except ValueError as err:
+        ap.error(str(err))
     if a.trace is not None:
         trace(a.trace, a.noise, a.frames, config)
         return
-    print(f"solver config overrides: {overrides or 'none'}")
+    print(f"solver config overrides: {', '.join(a.set) or 'none'}")
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; {a.sequences} sequences x "
           f"{a.frames} frames a row, seeds {a.seed}+\n")  # fmt: skip
     print("| keypoints | frames | live mean ° | bound ° | ratio | after start-up ° | its bound ° "

@@ -31,7 +31,6 @@ import argparse
 import os
 import platform
 import time
-from dataclasses import replace
 
 import numpy as np
 from scipy.stats import norm
@@ -40,7 +39,11 @@ from vibrack.angles import rack_angle_error_deg
 from vibrack.calibration import CameraCalibration, Lens
 from vibrack.geometry import AngleEstimator
 from vibrack.geometry.sequences import SequenceSpec, generic_sequence
-from vibrack.geometry.solver_config import DEFAULT_SOLVER_CONFIG, SolverConfig
+from vibrack.geometry.solver_config import (
+    DEFAULT_SOLVER_CONFIG,
+    SolverConfig,
+    config_from_assignments,
+)
 
 SEED = 71_000  # fresh: no solver choice was made on these
 
@@ -106,11 +109,10 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="override a SolverConfig field for every row")  # fmt: skip
     a = ap.parse_args()
-    overrides = {}
-    for item in a.set:
-        field, _, value = item.partition("=")
-        overrides[field] = float(value)
-    config = replace(DEFAULT_SOLVER_CONFIG, **overrides)
+    try:
+        config = config_from_assignments(a.set)
+    except ValueError as err:
+        ap.error(str(err))
     groups = []
     for noise in (1.0, 2.0, 3.0):
         spec = SequenceSpec(noise_px=noise, outlier_rate=0.02)
@@ -137,7 +139,7 @@ def main() -> None:
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores; {a.sequences} sequences x {a.frames} frames a row, seeds {a.seed}+"
     )
-    print(f"solver config overrides: {overrides or 'none'}\n")
+    print(f"solver config overrides: {', '.join(a.set) or 'none'}\n")
     for title, k in (("live: each frame's first answer (a terminal)", 1),
                      ("start-up frames answered again once the camera is known (vibrack estimate)", 2)):  # fmt: skip
         print(f"{title}\n")

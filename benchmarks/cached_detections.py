@@ -400,12 +400,15 @@ def main() -> None:
     else:
         if not a.cache.is_file():
             ap.error(f"{a.cache}: no such cache (make one with the cache command)")
-        from vibrack.geometry.solver_config import SolverConfig
+        from vibrack.geometry.solver_config import config_from_assignments
 
-        overrides = {k: float(v) for k, _, v in (item.partition("=") for item in a.set)}
+        try:
+            config = config_from_assignments(a.set)
+        except ValueError as err:
+            ap.error(str(err))
         replay(
             a.cache, not a.no_placement, a.worst, a.scenario, not a.no_second_look,
-            not a.live_start_up, a.looks, a.holds, SolverConfig(**overrides),
+            not a.live_start_up, a.looks, a.holds, config,
         )  # fmt: skip
 
 

@@ -16,14 +16,13 @@ estimator's tuning seeds.
 from __future__ import annotations
 
 import argparse
-from dataclasses import fields
 
 import numpy as np
 
 from vibrack.angles import rack_angle_error_deg
 from vibrack.geometry import AngleEstimator
 from vibrack.geometry.sequences import SequenceSpec, generic_sequence
-from vibrack.geometry.solver_config import SolverConfig
+from vibrack.geometry.solver_config import SolverConfig, config_from_assignments
 
 
 def answers(spec: SequenceSpec, config: SolverConfig, seeds: range, frames: int) -> list:
@@ -72,15 +71,6 @@ def by_age(rows: list, known_after: int) -> list[dict]:
     return out
 
 
-def _override(text: str) -> tuple[str, float | int]:
-    key, _, value = text.partition("=")
-    if not value:
-        raise argparse.ArgumentTypeError(f"--set {text!r}: give KEY=VALUE, e.g. mount_rate_m_s=0.4")
-    number = float(value)
-    whole = {f.name for f in fields(SolverConfig) if f.type in (int, "int")}
-    return key, int(number) if number.is_integer() and key in whole else number
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--noise", type=float, default=3.0, help="keypoint noise, px")
@@ -88,15 +78,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=72_000)
     ap.add_argument("--sequences", type=int, default=24)
     ap.add_argument("--frames", type=int, default=120)
-    ap.add_argument("--set", type=_override, action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     a = ap.parse_args()
     try:
-        config = SolverConfig.from_mapping(dict(a.set))
+        config = config_from_assignments(a.set)
     except ValueError as err:
         ap.error(str(err))
     spec = SequenceSpec(noise_px=a.noise, outlier_rate=a.outliers)
     rows = answers(spec, config, range(a.seed, a.seed + a.sequences), a.frames)
-    overrides = ", ".join(f"{k}={v}" for k, v in a.set) or "defaults"
+    overrides = ", ".join(a.set) or "defaults"
     print(f"{a.noise:g} px, {100 * a.outliers:g} % outliers, seeds {a.seed}+ x {a.sequences}, "
           f"{a.frames} frames; solver config: {overrides}\n")  # fmt: skip
     live = np.array([(e, s) for revised, _, e, s in rows if not revised]).reshape(-1, 2)

@@ -180,6 +180,13 @@ def test_a_solver_config_file_is_read_and_a_wrong_one_named(tmp_path):
     assert cfg.turn_rate_deg_s == SolverConfig().turn_rate_deg_s
     counted = SolverConfig(first_window_frames=72.0)  # as a benchmark's --set gives it
     assert counted.first_window_frames == 72 and isinstance(counted.first_window_frames, int)
+    from vibrack.geometry.solver_config import config_from_assignments
+
+    set_ = config_from_assignments(["window_frames=36", " move_share = 0.1"])
+    assert (set_.window_frames, set_.move_share) == (36, 0.1)
+    for bad, named in (("window_frames", "FIELD=NUMBER"), ("window_frame=3", "window_frame")):
+        with pytest.raises(ValueError, match=named):
+            config_from_assignments([bad])
     for text, named in (
         ("window_frame: 16\n", "window_frame"),
         ("turn_rate_deg_s: -1\n", "turn_rate_deg_s"),
@@ -281,5 +288,3 @@ def test_the_window_grows_while_the_rack_holds_and_shrinks_when_it_turns():
     assert max(lengths[24]) == 24
     grown = np.array(lengths[48])
     assert grown.max() == 48 and np.any(grown[np.argmax(grown) :] == 24), grown.tolist()
-    with pytest.raises(ValueError, match="hold_window_frames"):
-        SolverConfig(hold_window_frames=12)

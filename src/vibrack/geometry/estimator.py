@@ -327,18 +327,19 @@ class SequenceEstimator:
         limit = c.window_frames if self.frames_fused + 1 > first else first
         if len(fr) > 1 and same_view(fr[-1].x, fr[-2].x, c):
             limit = max(limit, min(len(fr), c.hold_window_frames))
-        for k in range(len(state.frames) - limit):  # frame k of data is now the window's first
+        gone = max(len(fr) - limit, 0)
+        for k in range(gone):  # frame k of data is now the window's first
             state.prior = state.prior.marginalise_first(state, data, self.noise_px, c, k)
-            state.frames.pop(0)
+            fr.pop(0)
         self._hypotheses = [state]
         self.frames_fused += 1
         views = np.vstack([self._views, state.frames[-1].x])
         self._views = views[-self.config.view_memory_frames :]
         obs = state.frames[-1].obs
         self.last_t = None if obs.t is None else float(obs.t)
-        frames = self.state.frames
-        self.noise_px = noise_scales(frames, result.residual_px[-len(frames) :], self.noise_px, c)
-        self.view_correlation = view_correlation(frames, result.residual_vec_px[-len(frames) :], c)
+        seen = data.conf[gone:] > 0
+        self.noise_px = noise_scales(seen, result.residual_px[gone:], self.noise_px, c)
+        self.view_correlation = view_correlation(fr, result.residual_vec_px[gone:], c)
 
     def _answer(self, state: WindowState, result, std_deg: float) -> FrameAnswer:
         x = state.frames[-1].x

@@ -84,20 +84,21 @@ def view_correlation(frames, residual_vec_px: np.ndarray, config: SolverConfig) 
     return float(np.clip(rho, 0.0, 0.95))
 
 
-def noise_scales(frames, residual_px: np.ndarray, noise_now: np.ndarray, config: SolverConfig):
-    """sigma_j of each keypoint (10,) from the window's residual norms (N, 10).  The
+def noise_scales(seen: np.ndarray, residual_px: np.ndarray, noise_now: np.ndarray,
+                 config: SolverConfig):  # fmt: skip
+    """sigma_j of each keypoint (10,) from the window's residual norms (N, 10) of the
+    points seen (N, 10) (their weights in term (1) above 0).  The
     median 2-D norm of Gaussian residuals is sigma sqrt(2 ln 2), scaled by
     sqrt(R / (R - P)) for the P parameters fitted to R residuals.  The pooled scale is
     shrunk towards ``noise_prior_px`` (worth ``noise_prior_weight`` points), and each
     keypoint's towards the pooled one (worth ``keypoint_noise_weight`` frames): a
     detector finds the rack's junctions far better than the mount's ends."""
     c = config
-    seen = np.stack([fr.obs.confidence for fr in frames]) > 0
     r = np.where(seen, residual_px, np.nan)
     n = int(seen.sum())
     if not n:
         return noise_now
-    n_par = N_SHARED + N_LOCAL * len(frames)
+    n_par = N_SHARED + N_LOCAL * len(seen)
     dof = np.sqrt(2 * n / max(2 * n - n_par, 0.5 * n)) / np.sqrt(2 * np.log(2))
     pooled = float(np.median(residual_px[seen])) * dof
     w0 = c.noise_prior_weight

@@ -31,8 +31,8 @@ class SolverConfig:
             of the one before it: ``view_theta_deg``, ``view_shift_m``) the window may
             grow to this many frames instead of marginalising its oldest, so the frames
             of the turn before a hold are not linearised for good at a camera the hold
-            cannot correct (docs/experiments/hold-window.md); the same as
-            ``window_frames`` (the default) turns it off.
+            cannot correct (docs/experiments/hold-window.md); at most ``window_frames``
+            (the default, 24) turns it off.
         start_up_frames: frames during which each new frame's single-frame fits (and
             their mirror poses) are tried as restarts of the camera, scored by the cost.
         restart_frames: after ``start_up_frames``, frames that can start a camera alone
@@ -194,11 +194,6 @@ class SolverConfig:
                 f"solver config window_frames={self.window_frames}: give at least 2 and "
                 f"no fewer than start_up_frames ({self.start_up_frames})"
             )
-        if self.hold_window_frames < self.window_frames:
-            raise ValueError(
-                f"solver config hold_window_frames={self.hold_window_frames}: give at least "
-                f"window_frames ({self.window_frames}); equal turns the hold's window off"
-            )
         if self.known_after_frames > self.window_frames:
             raise ValueError(
                 f"solver config known_after_frames={self.known_after_frames}: at most "
@@ -225,6 +220,19 @@ class SolverConfig:
             if isinstance(values.get(key), list):
                 values[key] = tuple(values[key])
         return cls(**values)
+
+
+def config_from_assignments(items) -> SolverConfig:
+    """A config from ``FIELD=NUMBER`` strings (a benchmark's ``--set``), the defaults
+    elsewhere; a malformed item or an unknown field is a one-line ``ValueError``."""
+    values = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        try:
+            values[key.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"{item!r}: give FIELD=NUMBER, e.g. window_frames=36") from None
+    return SolverConfig.from_mapping(values)
 
 
 def load_solver_config(path) -> SolverConfig:

@@ -69,8 +69,8 @@ def _inv3(M):
 def _frames_eliminated(H, R):
     """B^-1 [R_l | C] (3N, m + 7) for H's frame block B and its camera border C
     (3N, 7), R (P, m); the forward pivots (N, 3, 3); and success.  Written as loops
-    over the 3 x 3 blocks, allocating nothing per block: at these sizes the calls, not
-    the flops, would set the time."""
+    over the 3 x 3 blocks into buffers made once (a pivot's inverse aside): at these
+    sizes array calls, not flops, would set the time."""
     N = (H.shape[0] - _NS) // _NL
     m = R.shape[1]
     w = m + _NS

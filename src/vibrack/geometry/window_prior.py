@@ -32,6 +32,7 @@ from vibrack.geometry.window_terms import (
     N_LOCAL,
     N_SHARED,
     WindowData,
+    keypoint_sigmas,
     mount_rotation,
     normal_equations,
 )
@@ -173,7 +174,7 @@ def solve_window(state, data: WindowData, sigma_px, config: SolverConfig, iterat
     p = state.prior
     xy, conf, weights = (np.ascontiguousarray(a, dtype=float)
                          for a in (data.xy, data.conf, data.weights()))  # fmt: skip
-    sigma = np.ascontiguousarray(np.broadcast_to(np.asarray(sigma_px, float), (10,)))
+    sigma = keypoint_sigmas(sigma_px)
 
     def cost(z):
         """The posterior's cost at z; its H and gradient are kept for ``system`` at the

@@ -61,7 +61,8 @@ def mount_rotation(R_b0: np.ndarray, s: np.ndarray) -> np.ndarray:
     return R_b0 @ rodrigues(s[3:6])
 
 
-def _sigmas(sigma_px) -> np.ndarray:
+def keypoint_sigmas(sigma_px) -> np.ndarray:
+    """Each keypoint's noise scale (10,) px, contiguous, from a scalar or a (10,)."""
     return np.ascontiguousarray(np.broadcast_to(np.asarray(sigma_px, float), (10,)))
 
 
@@ -95,7 +96,7 @@ def normal_equations(data: WindowData, R_b0, s, x, sigma_px, k: float) -> Normal
         np.ascontiguousarray(data.mount, dtype=float), np.ascontiguousarray(data.cuboid, dtype=float),
         np.ascontiguousarray(data.weights(), dtype=float), mount_rotation(R_b0, s),
         s[3:6].copy(), float(np.exp(s[0])), s[1:3].copy(), float(s[6]),
-        np.ascontiguousarray(x, dtype=float), _sigmas(sigma_px), float(k * k), BEHIND_COST,
+        np.ascontiguousarray(x, dtype=float), keypoint_sigmas(sigma_px), float(k * k), BEHIND_COST,
         MIN_DEPTH_M,
     )  # fmt: skip
     return NormalEquations(*out)
