@@ -1,7 +1,8 @@
-"""Detector benchmarks: the paper's Table 3 (YOLOv8-Pose vs LSKA-YOLOv8-Pose at the same
-scale, data and budget) and CPU latency of the ONNX Runtime detector.
+"""Detector benchmarks: the paper's Table 3 (YOLOv8-Pose vs LSKA-YOLOv8-Pose, and today's
+YOLO11-Pose, at the same scale, data and budget) and CPU latency of the ONNX Runtime detector.
 
-    # Table 3: train both for the same epochs on the same data, evaluate on held-out data
+    # Table 3: train YOLOv8-Pose, LSKA-YOLOv8-Pose and YOLO11-Pose for the same epochs on
+    # the same data, score on held-out data (and the look benchmark: --looks-frames 30)
     python benchmarks/bench_detector.py table3 --train data/sim/data.yaml --val data/sim_val \
         --scale n --epochs 16 --imgsz 320
     # latency of one model: full frame vs track-and-crop, 2 threads
@@ -26,56 +27,72 @@ import cv2
 import numpy as np
 
 
+def looks_scores(weights: Path, imgsz: int, frames: int) -> dict:
+    """The pose model alone (no refiner) on the look benchmark's test seeds, every
+    condition but the Cycles render (a process of its own): mean and worst AP50, median
+    keypoint px over the conditions."""
+    from vibrack.detect.onnx_export import to_onnx
+    from vibrack.detect.runtime import rack_detector
+    from vibrack.evaluate.looks import CONDITIONS, evaluate_looks
+    from vibrack.pipeline import detector_keypoints
+
+    names = [n for n in CONDITIONS if n != "cycles"]
+    kp = detector_keypoints(rack_detector(to_onnx(weights, imgsz), None))
+    rows = evaluate_looks(kp, names, "test", frames, 1)
+    ap50 = np.array([r["ap50"] or 0.0 for r in rows.values()])
+    px = [r["kpt_err_px"] for r in rows.values() if r["kpt_err_px"] is not None]
+    return {
+        "looks_ap50_mean": float(ap50.mean()),
+        "looks_ap50_min": float(ap50.min()),
+        "looks_ap50_min_condition": names[int(ap50.argmin())],
+        "looks_px_median": float(np.median(px)) if px else float("nan"),
+        "looks": rows,
+    }
+
+
 def table3(args) -> None:
+    """Each model trained from its YAML on the same crops, seed and epochs, then scored
+    whole-frame without the refiner on ``--val`` and (``--looks-frames``) the look benchmark."""
     from vibrack.detect.evaluate import evaluate_detector
 
     rows = []
-    for model in (f"yolov8{args.scale}-pose", f"yolov8{args.scale}-pose-lska"):
+    for model in args.models.replace("{scale}", args.scale).split(","):
         name = f"table3_{model}"
-        cmd = [
-            sys.executable,
-            "-m",
-            "vibrack.cli",
-            "train",
-            "--data",
-            str(args.train),
-            "--model",
-            model,
-            "--epochs",
-            str(args.epochs),
-            "--imgsz",
-            str(args.imgsz),
-            "--seed",
-            str(args.seed),
-            "--project",
-            str(args.project),
-            "--name",
-            name,
-            "--device",
-            args.device,
-        ]
+        best = Path(args.project) / name / "weights" / "best.pt"
+        cmd = [sys.executable, "-m", "vibrack.cli", "train", "--data", str(args.train),
+               "--model", model, "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
+               "--seed", str(args.seed), "--project", str(args.project), "--name", name,
+               "--device", args.device]  # fmt: skip
         t0 = time.perf_counter()
-        subprocess.run(cmd, check=True)  # its own process: see tests/conftest.py on torch and EGL
+        if not (args.reuse and best.is_file()):
+            subprocess.run(
+                cmd, check=True
+            )  # its own process: see tests/conftest.py on torch and EGL
         hours = (time.perf_counter() - t0) / 3600
-        s = evaluate_detector(
-            args.val,
-            Path(args.project) / name / "weights" / "best.pt",
-            imgsz=args.imgsz,
-            quiet=True,
-        )
+        s = evaluate_detector(args.val, best, imgsz=args.imgsz, quiet=True)
+        if args.looks_frames:
+            s.update(looks_scores(best, args.imgsz, args.looks_frames))
         rows.append((model, s, hours))
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, device {args.device}; "
         f"{args.epochs} epochs at {args.imgsz} px, seed {args.seed}\n"
     )
+    looks = " looks AP50 mean | looks AP50 worst | looks px median |" if args.looks_frames else ""
     print(
-        "| model | AP50 | AP50-95 | AR | kpt err px | params M | ONNX MB | latency ms (2 threads) | train h |"
+        "| model | AP50 | AP50-95 | AR | kpt err px | params M | ONNX MB | latency ms (2 threads) "
+        f"| train h |{looks}"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|" + "---|" * (3 if args.looks_frames else 0))
     for model, s, hours in rows:
+        extra = (
+            f" {s['looks_ap50_mean']:.3f} | {s['looks_ap50_min']:.3f} ({s['looks_ap50_min_condition']})"
+            f" | {s['looks_px_median']:.2f} |"
+            if args.looks_frames
+            else ""
+        )
         print(
             f"| {model} | {s['ap50']:.3f} | {s['ap50_95']:.3f} | {s['ar']:.3f} | {s['kpt_err_px']:.2f} | "
-            f"{s['params_m']:.2f} | {s['size_mb']:.1f} | {s['latency_ms']:.1f} | {hours:.2f} |"
+            f"{s['params_m']:.2f} | {s['size_mb']:.1f} | {s['latency_ms']:.1f} | {hours:.2f} |{extra}"
         )
 
 
@@ -146,6 +163,16 @@ def main() -> None:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu")
     t.add_argument("--project", type=Path, default=Path("runs/table3"))
+    t.add_argument(
+        "--models",
+        default="yolov8{scale}-pose,yolov8{scale}-pose-lska,yolo11{scale}-pose",
+        help="comma-separated model names ({scale} is --scale)",
+    )
+    t.add_argument(
+        "--looks-frames", type=int, default=0,
+        help="also score each on the look benchmark's test seeds, this many frames a condition",
+    )  # fmt: skip
+    t.add_argument("--reuse", action="store_true", help="score a model already trained, not again")
     t.set_defaults(fn=table3)
     lat = sub.add_parser("latency")
     lat.add_argument("--weights", type=Path, required=True)

@@ -88,6 +88,18 @@ def test_user_mistakes_print_one_line_and_exit_2(tmp_path):
         assert proc.stderr.startswith("error: ") and len(proc.stderr.strip().splitlines()) == 1
 
 
+def test_training_rates_and_look_strength_are_checked_before_any_work(tmp_path):
+    (tmp_path / "data.yaml").write_text("path: .\ntrain: images/train\nval: images/val\n")
+    data = str(tmp_path / "data.yaml")
+    for args, named in (
+        (["train", "--data", data, "--lr0", "0"], "--lr0 0.0"),
+        (["train", "--data", data, "--look-strength", "1.5"], "--look-strength 1.5"),
+        (["train-refiner", "--data", str(tmp_path), "--look-strength", "-0.1"], "--look-strength"),
+    ):
+        res = runner.invoke(app, args)
+        assert res.exit_code == 2 and named in res.output, res.output
+
+
 def test_calibrate_one_line_per_file_and_failures_in_band(tmp_path, york_urban_dir):
     good = sorted(york_urban_dir.glob("*.json"))[0]
     bad = tmp_path / "bad.json"

@@ -96,6 +96,16 @@ def test_bad_settings_are_named():
     with pytest.raises(ValueError, match="no field 'hue'"):
         look_augmentation_from({"hue": 0.3})
     assert look_augmentation_from(DEFAULT.to_record()) == DEFAULT
+    with pytest.raises(ValueError, match="look strength 1.5"):
+        DEFAULT.scaled(1.5)
+
+
+def test_scaled_strength_scales_every_probability_and_keeps_ranges():
+    half = DEFAULT.scaled(0.5)
+    assert half.greyscale_p == pytest.approx(DEFAULT.greyscale_p / 2)
+    assert half.jpeg_p == pytest.approx(DEFAULT.jpeg_p / 2)
+    assert half.jpeg_quality == DEFAULT.jpeg_quality and half.hue_deg == DEFAULT.hue_deg
+    assert DEFAULT.scaled(1.0) == DEFAULT and not DEFAULT.scaled(0.0).active
 
 
 def test_a_patch_stage_fine_tunes_from_its_onnx_file():

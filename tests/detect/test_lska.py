@@ -61,6 +61,25 @@ def test_lska_yamls_build_and_carry_the_modules(scale):
     assert out is not None
 
 
+def test_the_ultralytics_peer_builds_offline_with_the_racks_keypoints():
+    """YOLO11-Pose (Table 3's peer) comes from Ultralytics' own YAML, at the named scale,
+    with the data set's 10 keypoints and one class in place of COCO's 17 and 80."""
+    from ultralytics.nn.tasks import PoseModel
+
+    model = PoseModel(model_yaml("yolo11n-pose"), nc=1, data_kpt_shape=(10, 3), verbose=False)
+    assert tuple(model.kpt_shape) == (10, 3)
+    assert model.yaml["scale"] == "n"
+    lska = yolo_params("yolov8n-pose-lska")
+    assert 0.5 * lska < sum(p.numel() for p in model.parameters()) < 1.5 * lska
+
+
+def yolo_params(name: str) -> int:
+    register()
+    from ultralytics import YOLO
+
+    return sum(p.numel() for p in YOLO(str(model_yaml(name)), task="pose").model.parameters())
+
+
 def test_unknown_model_names_are_listed():
     with pytest.raises(FileNotFoundError, match="yolov8n-pose-lska"):
         model_yaml("yolov9-pose")

@@ -48,17 +48,34 @@ def train(
             help="train without the camera-look effects (greyscale, hue, blur, noise, JPEG)",
         ),
     ] = False,
+    look_strength: Annotated[
+        float, typer.Option(help="how often each camera-look effect is drawn, 0-1 of the recipe's")
+    ] = 1.0,
+    lr0: Annotated[
+        float | None,
+        typer.Option(
+            help="AdamW at this initial rate (otherwise Ultralytics chooses: AdamW at 0.002 for "
+            "runs under 10 000 steps)"
+        ),
+    ] = None,
 ) -> None:
     """Train a keypoint model (from YAML, offline, seeded), with the look augmentation
     (``detect/augment.py``) unless told not to."""
     if not data.is_file() and not resume:
         fail(f"{data}: no such data set file (make one with: vibrack simulate --out DIR)")
+    if lr0 is not None and not lr0 > 0:
+        fail(f"--lr0 {lr0}: give a positive learning rate")
+    if not 0.0 <= look_strength <= 1.0:
+        fail(f"--look-strength {look_strength}: give a number in [0, 1]")
     try:
         from vibrack.detect.augment import DEFAULT, NONE
         from vibrack.detect.train import train_pose
     except ModuleNotFoundError as err:
         fail(f"training needs the detector extra: pip install -e '.[detect]' ({err})")
+    # Ultralytics' optimizer="auto" ignores lr0, so a given rate names the optimizer too
+    rate = {} if lr0 is None else {"lr0": lr0, "optimizer": "AdamW"}
     try:
+        look = NONE if no_look_augmentation else DEFAULT.scaled(look_strength)
         run = train_pose(
             data,
             model,
@@ -66,12 +83,13 @@ def train(
             project,
             name,
             resume,
-            look=NONE if no_look_augmentation else DEFAULT,
+            look=look,
             epochs=epochs,
             imgsz=imgsz,
             batch=batch,
             seed=seed,
             device=device,
+            **rate,
         )
     except (FileNotFoundError, ValueError) as err:
         fail(str(err))
@@ -286,6 +304,9 @@ def train_refiner_cmd(
         bool,
         typer.Option("--no-look-augmentation", help="train without the camera-look effects"),
     ] = False,
+    look_strength: Annotated[
+        float, typer.Option(help="how often each camera-look effect is drawn, 0-1 of the recipe's")
+    ] = 1.0,
 ) -> None:
     """Train a keypoint refiner stage (or the visibility stage) and export it to ONNX."""
     outs = {
@@ -302,12 +323,14 @@ def train_refiner_cmd(
         fail(f"--width {width}: give a positive number of channels (16 is the shipped one)")
     if init is not None and not init.is_file():
         fail(f"--init {init}: no such stage file")
+    if not 0.0 <= look_strength <= 1.0:
+        fail(f"--look-strength {look_strength}: give a number in [0, 1]")
     with user_errors("training needs torch: pip install torch==2.14.1 -e '.[test]'"):
         from vibrack.detect.augment import DEFAULT, NONE
         from vibrack.detect.refine_train import train_refiner
         from vibrack.detect.visibility_train import train_visibility
 
-        look = NONE if no_look_augmentation else DEFAULT
+        look = NONE if no_look_augmentation else DEFAULT.scaled(look_strength)
         if stage == "visibility":
             res = train_visibility(
                 data, out, epochs=epochs, seed=seed, threads=threads,

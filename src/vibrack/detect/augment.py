@@ -23,7 +23,7 @@ recipe of the models trained before it).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
@@ -78,6 +78,21 @@ class LookAugmentation:
     def active(self) -> bool:
         """Whether any effect can be drawn."""
         return any(getattr(self, f.name) > 0 for f in fields(self) if f.name.endswith("_p"))
+
+    def scaled(self, strength: float) -> LookAugmentation:
+        """The same effects, each drawn ``strength`` times as often (0: none, 1: these).
+
+        A last low-rate pass on plain frames at half strength keeps the looks learnt
+        while giving the clean look more of the batches (look-augmentation-end-on.md).
+
+        Raises:
+            ValueError: ``strength`` outside [0, 1]."""
+        if not 0.0 <= strength <= 1.0:
+            raise ValueError(f"look strength {strength}: give a number in [0, 1]")
+        probs = {
+            f.name: getattr(self, f.name) * strength for f in fields(self) if f.name.endswith("_p")
+        }
+        return replace(self, **probs)
 
     def to_record(self) -> dict:
         """The settings as plain JSON values (model cards, training reports)."""

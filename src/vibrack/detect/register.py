@@ -31,10 +31,19 @@ def offline_ultralytics() -> None:
             target.write_bytes(Path(font_manager.findfont("DejaVu Sans")).read_bytes())
 
 
-def model_yaml(name: str) -> Path:
-    """Path of a shipped model YAML, e.g. ``yolov8n-pose-lska`` or ``yolov8n-pose``."""
-    path = MODELS_DIR / (name if name.endswith(".yaml") else f"{name}.yaml")
+#: today's Ultralytics peers, built from Ultralytics' own YAML (its scale read from the
+#: name); the data set's kpt_shape and class count replace the YAML's COCO ones
+ULTRALYTICS_PEERS = ("yolo11n-pose", "yolo11s-pose", "yolo11m-pose")
+
+
+def model_yaml(name: str) -> Path | str:
+    """Path of a shipped model YAML, e.g. ``yolov8n-pose-lska`` or ``yolov8n-pose``, or the
+    name Ultralytics resolves in its own package for a peer (``yolo11n-pose.yaml``)."""
+    stem = name.removesuffix(".yaml")
+    if stem in ULTRALYTICS_PEERS:
+        return f"{stem}.yaml"
+    path = MODELS_DIR / f"{stem}.yaml"
     if not path.is_file():
-        known = ", ".join(sorted(p.stem for p in MODELS_DIR.glob("*.yaml")))
+        known = ", ".join([*sorted(p.stem for p in MODELS_DIR.glob("*.yaml")), *ULTRALYTICS_PEERS])
         raise FileNotFoundError(f"no model {name!r}: choose one of {known}")
     return path
