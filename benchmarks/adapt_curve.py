@@ -1,7 +1,7 @@
 """The site-adaptation curve: error on a look no training saw, against labelled frames N.
 
-The held-out look: the randomised look with the rack painted purple, a paint no preset
-draws (``sim.scenario.HELD_OUT_PAINTS``), so no training frame of the shipped models
+The held-out look: the randomised look (or, ``--look plain``, the plain one) with the
+rack painted purple, a paint no preset draws (``sim.scenario.HELD_OUT_PAINTS``), so no training frame of the shipped models
 shows it.  A pool of its frames stands in for a site's labelled frames (the simulator's
 own COCO file, what CVAT would export); for each N, ``vibrack adapt`` runs on N of them
 (spread over the pool, 80 % trained on) mixed with as many simulated frames of the
@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,14 +32,18 @@ os.environ.setdefault("YOLO_OFFLINE", "1")
 
 #: seeds of the held-out look: its labelled pool, its test episodes, its unlabelled clip
 POOL_SEED, TEST_SEED, CLIP_SEED, CLEAN_SEED = 2300, 2400, 2500, 2401
-LOOK = {"preset": "randomised", "rack_paints": ["purple"]}
+#: the held-out paint, on the randomised look (light, fog, lens, field of view drawn per
+#: camera) or on the plain one (a single change from the shipped models' training look)
+LOOKS = {
+    "randomised": {"preset": "randomised", "rack_paints": ["purple"]},
+    "plain": {"preset": "plain", "rack_paints": ["purple"]},
+}
 
 
-def scenario(seed: int, frames: int, sequences: int, fps: float, look=None, **kw):
+def scenario(seed: int, frames: int, sequences: int, fps: float, look: dict, **kw):
     from vibrack.sim.scenario import Scenario
 
-    return Scenario(seed=seed, frames=frames, sequences=sequences, fps=fps,
-                    look=LOOK if look is None else look, **kw)  # fmt: skip
+    return Scenario(seed=seed, frames=frames, sequences=sequences, fps=fps, look=look, **kw)
 
 
 def subset_coco(pool: Path, n: int, out: Path) -> Path:
@@ -75,7 +80,6 @@ def adapt(work: Path, name: str, *source: str, sim: Path, epochs: int, refiner_e
     """``vibrack adapt`` in its own process (MuJoCo's EGL context, made here to render,
     and torch's CUDA bindings do not share one); (pose model, stages, run state)."""
     import subprocess
-    import sys
 
     from vibrack.detect.adapt import STAGE_FILES
 
@@ -112,7 +116,10 @@ def main() -> None:
     ap.add_argument("--test-frames", type=int, default=40, help="frames per test episode")
     ap.add_argument("--video", action="store_true", help="also the pseudo-label row")
     ap.add_argument("--plot", type=Path, default=None)
+    ap.add_argument("--look", choices=sorted(LOOKS), default="randomised",
+                    help="the preset the purple rack is drawn on")  # fmt: skip
     a = ap.parse_args()
+    look = LOOKS[a.look]
     from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS
     from vibrack.sim.dataset import simulate
 
@@ -120,8 +127,8 @@ def main() -> None:
     a.work.mkdir(parents=True, exist_ok=True)
     pool = a.work / "pool"
     if not (pool / "annotations.json").is_file():
-        simulate(scenario(POOL_SEED, 20, -(-max(ns) // 20), 0.5), pool, quiet=True)
-    test = scenario(TEST_SEED, a.test_frames, 1, 2.0)
+        simulate(scenario(POOL_SEED, 20, -(-max(ns) // 20), 0.5, look), pool, quiet=True)
+    test = scenario(TEST_SEED, a.test_frames, 1, 2.0, look)
     common = dict(sim=a.sim.resolve(), epochs=a.epochs, refiner_epochs=a.refiner_epochs)
     results = {
         "clean": score(
@@ -141,7 +148,7 @@ def main() -> None:
     if a.video:
         clip = a.work / "clip"
         if not (clip / "data.yaml").is_file():
-            simulate(scenario(CLIP_SEED, 120, 1, 2.0, val_fraction=0.0), clip, quiet=True)
+            simulate(scenario(CLIP_SEED, 120, 1, 2.0, look, val_fraction=0.0), clip, quiet=True)
         try:
             pose, stages, state = adapt(
                 a.work, "adapt_video", "--video", str(clip / "images" / "train"), **common
@@ -153,7 +160,7 @@ def main() -> None:
         except RuntimeError as err:  # too few sure frames: the table says so
             done = json.loads((a.work / "adapt_video" / "adapt.json").read_text())["done"]
             results["video_failed"] = {"error": str(err), "pseudo": done.get("pseudo")}
-    print(f"held-out look: randomised, rack paint purple (never drawn); test: {a.test_runs} episodes of {a.test_frames} "
+    print(f"held-out look: {a.look}, rack paint purple (never drawn); test: {a.test_runs} episodes of {a.test_frames} "
           f"frames (seed {TEST_SEED}); adapt: {a.epochs} pose epochs, {a.refiner_epochs} per patch stage\n")  # fmt: skip
     print(
         "| detector | labelled frames N | AP50 | keypoint px | angle mean ° | angle max ° | refused in sight % | > 10° off % |"
@@ -212,5 +219,6 @@ def plot(results: dict, ns: list[int], path: Path) -> None:
 if __name__ == "__main__":
     from results import recorded
 
-    with recorded("adapt_curve"):
+    plain = "--look" in sys.argv and sys.argv[sys.argv.index("--look") + 1 :][:1] == ["plain"]
+    with recorded("adapt_curve_plain" if plain else "adapt_curve"):
         main()
