@@ -145,6 +145,7 @@ def main() -> None:
             a.work, f"adapt_{n}", "--coco", str(coco), "--images", str(pool), **common
         )
         results[str(n)] = score(pose, stages, test, a.test_runs)
+        print(row("adapted", n, results[str(n)]), flush=True)  # kept if a later step fails
     if a.video:
         clip = a.work / "clip"
         if not (clip / "data.yaml").is_file():
@@ -158,7 +159,8 @@ def main() -> None:
                 "pseudo": state["done"]["pseudo"],
             }
         except RuntimeError as err:  # too few sure frames: the table says so
-            done = json.loads((a.work / "adapt_video" / "adapt.json").read_text())["done"]
+            state = a.work / "adapt_video" / "adapt.json"
+            done = json.loads(state.read_text())["done"] if state.is_file() else {}
             results["video_failed"] = {"error": str(err), "pseudo": done.get("pseudo")}
     print(f"held-out look: {a.look}, rack paint purple (never drawn); test: {a.test_runs} episodes of {a.test_frames} "
           f"frames (seed {TEST_SEED}); adapt: {a.epochs} pose epochs, {a.refiner_epochs} per patch stage\n")  # fmt: skip
