@@ -19,6 +19,11 @@ from vibrack.cli.core import (
     user_errors,
 )
 
+#: ``--look-strength`` of the training commands (``LookAugmentation.scaled``)
+LookStrength = Annotated[
+    float, typer.Option(help="how often each camera-look effect is drawn, 0-1 of the recipe's")
+]
+
 
 @app.command()
 def train(
@@ -48,9 +53,7 @@ def train(
             help="train without the camera-look effects (greyscale, hue, blur, noise, JPEG)",
         ),
     ] = False,
-    look_strength: Annotated[
-        float, typer.Option(help="how often each camera-look effect is drawn, 0-1 of the recipe's")
-    ] = 1.0,
+    look_strength: LookStrength = 1.0,
     lr0: Annotated[
         float | None,
         typer.Option(
@@ -304,9 +307,7 @@ def train_refiner_cmd(
         bool,
         typer.Option("--no-look-augmentation", help="train without the camera-look effects"),
     ] = False,
-    look_strength: Annotated[
-        float, typer.Option(help="how often each camera-look effect is drawn, 0-1 of the recipe's")
-    ] = 1.0,
+    look_strength: LookStrength = 1.0,
 ) -> None:
     """Train a keypoint refiner stage (or the visibility stage) and export it to ONNX."""
     outs = {
