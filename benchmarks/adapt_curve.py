@@ -1,8 +1,8 @@
 """The site-adaptation curve: error on a look no training saw, against labelled frames N.
 
 The held-out look: the randomised look (or, ``--look plain``, the plain one) with the
-rack painted purple, a paint no preset draws (``sim.scenario.HELD_OUT_PAINTS``), so no training frame of the shipped models
-shows it.  A pool of its frames stands in for a site's labelled frames (the simulator's
+rack painted purple, a paint no preset draws (``sim.scenario.HELD_OUT_PAINTS``), so no
+training frame of the shipped models shows it.  A pool of its frames stands in for a site's labelled frames (the simulator's
 own COCO file, what CVAT would export); for each N, ``vibrack adapt`` runs on N of them
 (spread over the pool, 80 % trained on) mixed with as many simulated frames of the
 shipped training data (``--sim``), and the adapted detector is scored end to end on
@@ -221,6 +221,9 @@ def plot(results: dict, ns: list[int], path: Path) -> None:
 if __name__ == "__main__":
     from results import recorded
 
-    plain = "--look" in sys.argv and sys.argv[sys.argv.index("--look") + 1 :][:1] == ["plain"]
-    with recorded("adapt_curve_plain" if plain else "adapt_curve"):
+    # each look its own results file: read --look before main() parses the rest
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--look", default="randomised")
+    look_name = pre.parse_known_args()[0].look
+    with recorded("adapt_curve" if look_name == "randomised" else f"adapt_curve_{look_name}"):
         main()

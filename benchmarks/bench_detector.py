@@ -46,7 +46,6 @@ def looks_scores(weights: Path, imgsz: int, frames: int) -> dict:
         "looks_ap50_min": float(ap50.min()),
         "looks_ap50_min_condition": names[int(ap50.argmin())],
         "looks_px_median": float(np.median(px)) if px else float("nan"),
-        "looks": rows,
     }
 
 
@@ -63,12 +62,12 @@ def table3(args) -> None:
                "--model", model, "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
                "--seed", str(args.seed), "--project", str(args.project), "--name", name,
                "--device", args.device]  # fmt: skip
-        t0 = time.perf_counter()
+        hours = None  # a model reused, not trained here
         if not (args.reuse and best.is_file()):
-            subprocess.run(
-                cmd, check=True
-            )  # its own process: see tests/conftest.py on torch and EGL
-        hours = (time.perf_counter() - t0) / 3600
+            t0 = time.perf_counter()
+            # its own process: see tests/conftest.py on torch and EGL
+            subprocess.run(cmd, check=True)
+            hours = (time.perf_counter() - t0) / 3600
         s = evaluate_detector(args.val, best, imgsz=args.imgsz, quiet=True)
         if args.looks_frames:
             s.update(looks_scores(best, args.imgsz, args.looks_frames))
@@ -92,7 +91,8 @@ def table3(args) -> None:
         )
         print(
             f"| {model} | {s['ap50']:.3f} | {s['ap50_95']:.3f} | {s['ar']:.3f} | {s['kpt_err_px']:.2f} | "
-            f"{s['params_m']:.2f} | {s['size_mb']:.1f} | {s['latency_ms']:.1f} | {hours:.2f} |{extra}"
+            f"{s['params_m']:.2f} | {s['size_mb']:.1f} | {s['latency_ms']:.1f} | "
+            f"{'–' if hours is None else f'{hours:.2f}'} |{extra}"
         )
 
 

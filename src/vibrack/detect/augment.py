@@ -82,8 +82,8 @@ class LookAugmentation:
     def scaled(self, strength: float) -> LookAugmentation:
         """The same effects, each drawn ``strength`` times as often (0: none, 1: these).
 
-        A last low-rate pass on plain frames at half strength keeps the looks learnt
-        while giving the clean look more of the batches (look-augmentation-end-on.md).
+        E.g. a last low-rate pass on plain frames at half strength
+        (docs/experiments/look-augmentation-plain-pass.md).
 
         Raises:
             ValueError: ``strength`` outside [0, 1]."""
