@@ -6,6 +6,10 @@ model card quotes and ``tests/detect/test_shipped_models.py`` recomputes, so a s
 file that does not meet its card fails CI.
 
     python benchmarks/card_small_set.py [--weights W] [--refiner A,B,C] [--out weights/card_small_set.json]
+    python benchmarks/card_small_set.py --looks weights/looks --out weights/looks/card_small_set.json
+
+The first card is the pose model and refiner alone; with ``--looks`` the pipeline's
+default, the two detectors chosen per camera (``vibrack.pipeline.detector_choice``).
 """
 
 from __future__ import annotations
@@ -21,13 +25,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 SMALL_SET = (("clean", "greyscale", "ir_night", "paint_grey", "jpeg_q15", "fog"), 10, 1, "val")
 
 
-def small_set_rows(weights: Path, refiner) -> dict:
-    from vibrack.detect.runtime import rack_detector
+def small_set_rows(weights: Path, refiner, looks: Path | None = None) -> dict:
     from vibrack.evaluate.looks import evaluate_looks
-    from vibrack.pipeline import detector_keypoints
+    from vibrack.pipeline.detector_choice import site_keypoints
 
     names, frames, runs, split = SMALL_SET
-    kp = detector_keypoints(rack_detector(weights, refiner))
+    kp = site_keypoints(weights, refiner, looks)
     return evaluate_looks(kp, list(names), split, frames, runs)
 
 
@@ -38,14 +41,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS)
     ap.add_argument("--refiner", default=",".join(map(str, DEFAULT_REFINER)))
+    ap.add_argument("--looks", type=Path, default=None, help="the all-looks detector's folder")
     ap.add_argument("--out", type=Path, default=Path("weights/card_small_set.json"))
     a = ap.parse_args()
     stages = tuple(Path(p) for p in a.refiner.split(","))
-    rows = small_set_rows(a.weights, stages)
+    rows = small_set_rows(a.weights, stages, a.looks)
     names, frames, runs, split = SMALL_SET
     print(f"small set: {frames} frames x {runs} run of each condition, {split} seeds\n")
     print(table_markdown(rows))
-    a.out.write_text(json.dumps({"weights": str(a.weights), "refiner": a.refiner, "frames": frames,
+    repo = Path(__file__).resolve().parents[1]
+
+    def named(path):  # the repository's files by their path in it, not this machine's
+        path = Path(path).resolve()
+        return str(path.relative_to(repo)) if path.is_relative_to(repo) else str(path)
+
+    a.out.write_text(json.dumps({"weights": named(a.weights), "refiner": ",".join(named(p) for p in stages),
+                                 "looks": None if a.looks is None else named(a.looks), "frames": frames,
                                  "runs": runs, "split": split, "conditions": rows}, indent=1))  # fmt: skip
 
 

@@ -100,6 +100,25 @@ def test_training_rates_and_look_strength_are_checked_before_any_work(tmp_path):
         assert res.exit_code == 2 and named in res.output, res.output
 
 
+def test_a_missing_looks_detector_is_one_line_before_any_work(tmp_path):
+    """Every command that runs the detector takes --looks-detector; a folder that is not
+    there, or one without the detector's files, stops it with one line that says what
+    to give."""
+    (tmp_path / "clip.mp4").write_bytes(b"")
+    for args in (
+        ["estimate", str(tmp_path / "clip.mp4")],
+        ["evaluate-looks", "--out", str(tmp_path / "looks"), "--conditions", "clean"],
+        ["demo", "--out", str(tmp_path / "demo")],
+    ):
+        res = runner.invoke(app, [*args, "--looks-detector", str(tmp_path / "nope")])
+        assert res.exit_code == 2 and "no such folder" in res.output, res.output
+    (tmp_path / "empty").mkdir()
+    res = runner.invoke(app, ["demo", "--out", str(tmp_path / "demo"), "--looks-detector",
+                              str(tmp_path / "empty")])  # fmt: skip
+    assert res.exit_code == 2 and "rack_pose_int8.onnx: no such file" in res.output, res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
 def test_calibrate_one_line_per_file_and_failures_in_band(tmp_path, york_urban_dir):
     good = sorted(york_urban_dir.glob("*.json"))[0]
     bad = tmp_path / "bad.json"

@@ -1,7 +1,9 @@
 """The shipped models load and meet their card's figures on its fixed small set.
 
 ``weights/card_small_set.json`` holds the figures of the shipped detector on a few frames
-of six looks (``benchmarks/card_small_set.py``); here they are measured again.  The
+of six looks (``benchmarks/card_small_set.py``), ``weights/looks/card_small_set.json`` those
+of the pipeline's default, the shipped detector and the all-looks one chosen per camera
+(``pipeline.detector_choice``); here they are measured again.  The
 tolerances allow for ONNX Runtime's int8 kernels differing between CPUs, not for a model
 that changed.  On the looks the detector holds (the card's AP50 >= 0.95) a keypoint moves
 by a few hundredths of a pixel and can flip one frame's answer: 0.3 px and one frame in
@@ -16,21 +18,27 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "benchmarks"))
 
 CARD = REPO / "weights" / "card_small_set.json"
+#: the card of the pipeline's default: the pair chosen per camera (pipeline.detector_choice)
+PAIR_CARD = REPO / "weights" / "looks" / "card_small_set.json"
 #: a look the detector holds on (the look benchmark's AP50 target)
 HOLDS_AP50 = 0.95
 
 
-def test_shipped_models_meet_their_card():
+@pytest.mark.parametrize("card_path", [CARD, PAIR_CARD], ids=["pose-and-refiner", "with-looks"])
+def test_shipped_models_meet_their_card(card_path):
     from card_small_set import SMALL_SET, small_set_rows
-    from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS
+    from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS, LOOKS_DIR
 
-    card = json.loads(CARD.read_text())
+    card = json.loads(card_path.read_text())
     assert (card["frames"], card["runs"], card["split"]) == SMALL_SET[1:]
-    rows = small_set_rows(DEFAULT_WEIGHTS, DEFAULT_REFINER)
+    looks = LOOKS_DIR if card.get("looks") else None
+    rows = small_set_rows(DEFAULT_WEIGHTS, DEFAULT_REFINER, looks)
     for name, want in card["conditions"].items():
         got = rows[name]
         assert got["ap50"] >= want["ap50"] - 0.05, name

@@ -25,7 +25,8 @@ from vibrack.datasets.yolo import sequence_of
 from vibrack.detect.quantize import is_quantized
 from vibrack.detect.refine import REFINER_THREADS
 from vibrack.detect.runtime import POSE_THREADS, rack_detector
-from vibrack.pipeline import AnglePipeline, detector_keypoints, run_pipeline
+from vibrack.pipeline import AnglePipeline, run_pipeline
+from vibrack.pipeline.detector_choice import site_keypoints
 from vibrack.pipeline.sources import Frame
 
 #: the seed of the bench's own frames (benchmarks/scenarios/bench_one_camera.yaml's)
@@ -55,9 +56,7 @@ def bench_frames(n: int, seed: int = BENCH_SEED, quiet: bool = False) -> Path:
     return out / "images"
 
 
-def _time_ours(
-    files: list[Path], detector, keypoints, detect_ahead: bool = True
-) -> tuple[float, list]:
+def _time_ours(files: list[Path], keypoints, detect_ahead: bool = True) -> tuple[float, list]:
     """One pass of our pipeline over ``files`` in order, as ``vibrack estimate`` runs it
     (``run_pipeline``: each frame detected while the one before is solved, unless not
     ``detect_ahead``; a camera's start-up frames answered again once its camera is
@@ -81,8 +80,7 @@ def _time_ours(
 
     t0 = time.perf_counter()
     for camera, numbered in cameras.items():
-        if hasattr(detector, "reset"):
-            detector.reset()
+        keypoints.reset()  # a fresh track (and detector choice) for each camera
         pipe = AnglePipeline(keypoints, sequence=f"bench/{camera}")
         frames = decoded(camera, numbered)
         for est in run_pipeline(frames, pipe, detect_ahead=detect_ahead):
@@ -185,6 +183,7 @@ def bench(
     refiner: Path | None = None,
     passes: int = 1,
     detect_ahead: bool = True,
+    looks: Path | None = None,
 ) -> dict:
     """Frames/s of our pipeline and of Ultralytics' predict over the first ``n`` frames,
     ``passes`` times, taking turns (ours, theirs, ours, ...: a shared machine's load,
@@ -206,18 +205,18 @@ def bench(
         raise FileNotFoundError(f"{images_dir}: no .jpg frames")
     if passes < 1:
         raise ValueError(f"passes={passes}: give at least one pass")
-    detector = rack_detector(onnx_path, refiner, threads=threads)
-    keypoints = detector_keypoints(detector)
+    size = rack_detector(onnx_path, None, track=False).size  # the pose model's input side
+    keypoints = site_keypoints(onnx_path, refiner, looks, threads=threads)
     theirs_timed = None
     # Ultralytics as it runs by default: torch's threads on every core
     theirs_threads = os.cpu_count() or 1
     if pt_path is not None:
-        theirs_timed = _UltralyticsTimed(pt_path, detector.size, theirs_threads, files)
+        theirs_timed = _UltralyticsTimed(pt_path, size, theirs_threads, files)
     ours, theirs, seen = [], [], []
     try:
         for _ in range(passes):
             # a fresh camera each pass
-            seconds, seen = _time_ours(files, detector, keypoints, detect_ahead)
+            seconds, seen = _time_ours(files, keypoints, detect_ahead)
             ours.append(len(files) / seconds)
             if theirs_timed is not None:
                 theirs.append(len(files) / theirs_timed.run())
@@ -231,10 +230,11 @@ def bench(
         "ours_fps": float(np.median(ours)),
         "ours_fps_passes": ours,
         **_time_solver(seen),
-        "model_input_px": detector.size,
+        "model_input_px": size,
         "pose_model": Path(onnx_path).name,
         "pose_model_8bit": is_quantized(onnx_path),
         "refiner": refiner is not None,
+        "looks_detector": looks is not None,
         "threads": threads,
         "refiner_threads": REFINER_THREADS,
         "detect_ahead": detect_ahead,

@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS, refiner_name
+from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS, LOOKS_DIR, refiner_name
 from vibrack.errors import VibrackError
 
 PAPER_MEAN_ERROR_DEG = 6.97  # Ren et al. 2024, Table 1 (sum of three validation runs)
@@ -68,15 +68,16 @@ def run_demo(
     weights: Path | None = None,
     refiner=DEFAULT_REFINER,
     look: str = "plain",
+    looks: Path | None = LOOKS_DIR,
 ) -> dict:
     """Run the demo, write its files into ``out`` and return the summary; ``look``: the
     scenario's look preset (``plain``, the look the shipped models were trained on, or
-    ``randomised``)."""
+    ``randomised``); ``looks``: the all-looks detector's folder chosen beside the pose
+    model per camera (``pipeline.detector_choice``), None for the one detector."""
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, before mujoco loads
-    from vibrack.detect.runtime import rack_detector
     from vibrack.evaluate.report import write_report
     from vibrack.evaluate.run import evaluate_runs
-    from vibrack.pipeline import detector_keypoints
+    from vibrack.pipeline.detector_choice import site_keypoints
     from vibrack.sim.model import installed_camera_placement
     from vibrack.sim.scenario import Scenario
 
@@ -90,7 +91,7 @@ def run_demo(
     sc = Scenario.model_validate({"seed": seed, "look": {"preset": look}})
     sc = sc.model_copy(update={"frames": int(seconds * sc.fps)})
     placement = installed_camera_placement(sc)  # as measured when the camera was fitted
-    kp = detector_keypoints(rack_detector(weights, refiner))
+    kp = site_keypoints(weights, refiner, looks)
     on_frame, close = _clip_writer(out / "demo.mp4", sc.fps)
     try:
         with Progress(console=console) as progress:
@@ -109,7 +110,8 @@ def run_demo(
         result,
         1,
         out,
-        f"vibrack demo: detector {weights.name}, refiner {refiner_name(refiner)}, seed {seed}",
+        f"vibrack demo: detector {weights.name}, refiner {refiner_name(refiner)}, "
+        f"all-looks detector {looks or 'none'}, seed {seed}",
         placement,
     )
     paper = summary["paper_recipe"]

@@ -2,7 +2,7 @@
 
 Output, one object per line: ``{"type": "frame", "frame", "t", "status", "angle_deg",
 "reason", "focal_px", "principal_point", ..., "filtered_deg", "racks_in_view",
-"detector_mode", "keypoints", "box_xyxy"}`` for every processed frame, then
+"detector_mode" (with ``@looks`` where the all-looks detector answered), "keypoints", "box_xyxy"}`` for every processed frame, then
 ``{"type": "second", "second", "angle_deg", "filtered_deg", "frames", "resultant"}`` for
 every second (the paper's per-second mean, and the mean of the 1-euro-filtered frames),
 then ``{"type": "summary", ...}``.  A failed frame's ``filtered_deg`` is the last
@@ -23,14 +23,13 @@ import numpy as np
 from rich.progress import Progress
 
 from vibrack.camera import CameraPlacement
-from vibrack.detect.runtime import rack_detector
 from vibrack.pipeline import (
     AnglePipeline,
     FrameEstimate,
-    detector_keypoints,
     per_second,
     run_pipeline_frames,
 )
+from vibrack.pipeline.detector_choice import site_keypoints
 from vibrack.pipeline.sources import open_source
 from vibrack.rack import EDGE_GROUPS
 from vibrack.viz.draw import RackAnnotator
@@ -90,11 +89,11 @@ def estimate_source(
     placement: CameraPlacement | None = None,
     calibration=None,
     config=None,
+    looks: Path | None = None,
 ) -> dict:
     src = open_source(source, fps)
-    detector = rack_detector(weights, refiner, track=track)
     pipe = AnglePipeline(
-        detector_keypoints(detector),
+        site_keypoints(weights, refiner, looks, track=track),
         method=method,
         sequence=str(source),
         placement=placement,

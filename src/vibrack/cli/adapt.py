@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from vibrack.cli.core import app, fail, shipped, user_errors
+from vibrack.cli.core import DEFAULT_LOOKS, LOOKS_HELP, app, fail, looks_path, shipped, user_errors
 
 
 @app.command()
@@ -46,6 +46,9 @@ def adapt(
     base_pose: Annotated[Path, typer.Option(help="the pose model to start from (.pt)")] = Path(
         "weights/rack_pose.pt"
     ),
+    looks_detector: Annotated[
+        str, typer.Option(help=LOOKS_HELP + "; with --video, beside the base model while labelling")
+    ] = DEFAULT_LOOKS,
 ) -> None:
     """Fine-tune the detector on a site's labelled frames (or its video's pseudo-labels):
     import, train, export, quantize, evaluate, model card, in one resumable run (run it
@@ -63,6 +66,7 @@ def adapt(
     base_pose = shipped(base_pose)
     if not base_pose.is_file():
         fail(f"{base_pose}: no such pose model to start from (--base-pose)")
+    looks = looks_path(looks_detector) if video is not None else None
     with user_errors("adapting needs the training extras: pip install torch==2.14.1 -e '.[test]'"):
         from rich.progress import Progress
 
@@ -77,6 +81,7 @@ def adapt(
                 sim_per_site=sim_per_site,
                 base_pose=str(base_pose.resolve()),
                 base_stages=tuple(str(shipped(Path("weights") / f).resolve()) for f in STAGE_FILES),
+                labelling_looks=None if looks is None else str(looks.resolve()),
                 epochs=epochs,
                 refiner_epochs=refiner_epochs,
                 imgsz=imgsz,

@@ -105,6 +105,16 @@ DEFAULT_REFINER = (
 )
 
 
+#: every command's all-looks detector, run beside the pose model and chosen per camera
+#: where its keypoints fit the rack better (``vibrack.pipeline.detector_choice``)
+DEFAULT_LOOKS = "weights/looks"
+#: help of every command's --looks-detector option
+LOOKS_HELP = (
+    "a second detector's folder (weights/looks/README.md), chosen per camera where its "
+    "keypoints fit one rigid rack better (IR, other paints, haze), or none for one detector"
+)
+
+
 #: the folder the shipped ``weights/`` sit in (the checkout an editable install runs from)
 SHIPPED_ROOT = Path(__file__).resolve().parents[3]
 
@@ -135,6 +145,19 @@ def refiner_path(value: str) -> tuple[Path, ...] | None:
                 "(train one with vibrack train-refiner, or --refiner none)"
             )
     return paths
+
+
+def looks_path(value: str) -> Path | None:
+    """The --looks-detector option: the all-looks detector's folder, or None for
+    ``none``; a folder that is not there is an error."""
+    if value.strip().lower() == "none":
+        return None
+    path = Path(value.strip())
+    if not path.exists() and not path.is_absolute() and (SHIPPED_ROOT / path).is_dir():
+        path = SHIPPED_ROOT / path
+    if not path.is_dir():
+        fail(f"--looks-detector {value}: no such folder (give weights/looks, or none)")
+    return path
 
 
 def read_lines(path: Path):

@@ -9,11 +9,14 @@ from typing import Annotated
 import typer
 
 from vibrack.cli.core import (
+    DEFAULT_LOOKS,
     DEFAULT_POSE,
     DEFAULT_REFINER,
+    LOOKS_HELP,
     REFINER_HELP,
     app,
     fail,
+    looks_path,
     refiner_path,
     shipped,
     user_errors,
@@ -29,6 +32,7 @@ def evaluate_looks_cmd(
         Path | None, typer.Option(help=f"ONNX pose model (default {DEFAULT_POSE})")
     ] = None,
     refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
+    looks_detector: Annotated[str, typer.Option(help=LOOKS_HELP)] = DEFAULT_LOOKS,
     conditions: Annotated[
         str, typer.Option(help="comma-separated conditions, or 'all' (vibrack.evaluate.looks)")
     ] = "all",
@@ -37,6 +41,10 @@ def evaluate_looks_cmd(
     ] = "test",
     frames: Annotated[int, typer.Option(help="frames per run of each condition")] = 60,
     runs: Annotated[int, typer.Option(help="runs (episodes) per condition")] = 1,
+    first_episode: Annotated[
+        int,
+        typer.Option(help="each condition's first episode (fresh ones: past those used so far)"),
+    ] = 0,
 ) -> None:
     """The look benchmark: AP, keypoint px and end-to-end angle errors per picture condition."""
     weights = shipped(weights or Path(DEFAULT_POSE))
@@ -48,7 +56,6 @@ def evaluate_looks_cmd(
         import cv2
         from rich.progress import Progress
 
-        from vibrack.detect.runtime import rack_detector
         from vibrack.evaluate.looks import (
             CONDITIONS,
             condition_scenario,
@@ -56,7 +63,7 @@ def evaluate_looks_cmd(
             table_markdown,
             write_results,
         )
-        from vibrack.pipeline import detector_keypoints
+        from vibrack.pipeline.detector_choice import site_keypoints
         from vibrack.viz.draw import contact_sheet
 
         names = (
@@ -69,7 +76,9 @@ def evaluate_looks_cmd(
             fail(f"--conditions {','.join(unknown)}: unknown; choose from {', '.join(CONDITIONS)}")
         if split not in ("test", "val"):
             fail(f"--split {split}: give 'test' or 'val'")
-        kp = detector_keypoints(rack_detector(weights, refiner_path(refiner)))
+        if first_episode < 0:
+            fail(f"--first-episode {first_episode}: give 0 or more")
+        kp = site_keypoints(weights, refiner_path(refiner), looks_path(looks_detector))
         examples = {}
 
         def keep(name, frame):
@@ -79,13 +88,16 @@ def evaluate_looks_cmd(
             total = runs * sum(condition_scenario(n, split, frames).frames for n in names)
             task = progress.add_task("conditions", total=total)
             rows = evaluate_looks(kp, names, split, frames, runs,
-                                  progress=lambda: progress.advance(task), on_example=keep)  # fmt: skip
+                                  progress=lambda: progress.advance(task), on_example=keep,
+                                  first_episode=first_episode)  # fmt: skip
         meta = {
             "weights": str(weights),
             "refiner": refiner,
+            "looks_detector": looks_detector,
             "split": split,
             "frames": frames,
             "runs": runs,
+            "first_episode": first_episode,
         }
         write_results(rows, out, meta)
         if examples:

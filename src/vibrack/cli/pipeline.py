@@ -11,13 +11,16 @@ import typer
 from vibrack.camera import PLACEMENT_TOLERANCE_M
 from vibrack.cli.core import (
     CAMERA_HELP,
+    DEFAULT_LOOKS,
     DEFAULT_POSE,
     DEFAULT_REFINER,
+    LOOKS_HELP,
     REFINER_HELP,
     SOLVER_HELP,
     app,
     camera_option,
     fail,
+    looks_path,
     placement_option,
     refiner_path,
     shipped,
@@ -46,6 +49,7 @@ def estimate(
         bool, typer.Option("--no-track", help="run the model on whole frames only")
     ] = False,
     refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
+    looks_detector: Annotated[str, typer.Option(help=LOOKS_HELP)] = DEFAULT_LOOKS,
     camera_left_of_arm_m: Annotated[
         float | None,
         typer.Option(
@@ -83,6 +87,7 @@ def estimate(
             placement,
             lens,
             config,
+            looks_path(looks_detector),
         )
     typer.echo(
         f"{summary['frames']} frames ({summary['ok']} with an angle, {summary['corrupt']} corrupt skipped, "
@@ -110,6 +115,7 @@ def evaluate(
         bool, typer.Option("--oracle-keypoints", help="the ablation: exact keypoints, no detector")
     ] = False,
     refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
+    looks_detector: Annotated[str, typer.Option(help=LOOKS_HELP)] = DEFAULT_LOOKS,
     no_placement: Annotated[
         bool,
         typer.Option(
@@ -145,10 +151,9 @@ def evaluate(
         placement = None if no_placement else installed_camera_placement(sc)
         kp = None
         if not oracle_keypoints:
-            from vibrack.detect.runtime import rack_detector
-            from vibrack.pipeline import detector_keypoints
+            from vibrack.pipeline.detector_choice import site_keypoints
 
-            kp = detector_keypoints(rack_detector(weights, refiner_path(refiner)))
+            kp = site_keypoints(weights, refiner_path(refiner), looks_path(looks_detector))
         with Progress() as progress:
             task = progress.add_task("evaluating", total=runs * sc.frames)
             result = evaluate_runs(
@@ -202,6 +207,7 @@ def bench_cmd(
     frames: Annotated[int, typer.Option(help="frames to time")] = 200,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
+    looks_detector: Annotated[str, typer.Option(help=LOOKS_HELP)] = DEFAULT_LOOKS,
     passes: Annotated[
         int,
         typer.Option(help="passes over the frames, ours and Ultralytics' in turn (medians)"),
@@ -238,7 +244,7 @@ def bench_cmd(
         try:
             out = bench(
                 images, weights, pt, frames, refiner=refiner_path(refiner), passes=passes,
-                detect_ahead=detect_ahead,
+                detect_ahead=detect_ahead, looks=looks_path(looks_detector),
             )  # fmt: skip
         except (FileNotFoundError, RuntimeError) as err:
             fail(str(err))
@@ -303,6 +309,7 @@ def demo(
             "weather, lenses: see docs/simulator.md)"
         ),
     ] = "plain",
+    looks_detector: Annotated[str, typer.Option(help=LOOKS_HELP)] = DEFAULT_LOOKS,
 ) -> None:
     """The main job: simulate a vibration sequence, detect, estimate, report (no server)."""
     from vibrack.apps.demo import run_demo
@@ -314,6 +321,7 @@ def demo(
         weights = shipped(weights) if weights is not None else None
         if look not in ("plain", "randomised"):
             fail(f"--look {look}: give 'plain' or 'randomised'")
-        run_demo(out, seed=seed, seconds=seconds, weights=weights, refiner=refiner_file, look=look)
+        run_demo(out, seed=seed, seconds=seconds, weights=weights, refiner=refiner_file, look=look,
+                 looks=looks_path(looks_detector))  # fmt: skip
     except VibrackError as err:
         fail(str(err))

@@ -10,11 +10,14 @@ import typer
 
 from vibrack.cli.core import (
     CAMERA_HELP,
+    DEFAULT_LOOKS,
     DEFAULT_REFINER,
+    LOOKS_HELP,
     REFINER_HELP,
     app,
     camera_option,
     fail,
+    looks_path,
     placement_option,
     refiner_path,
     shipped,
@@ -198,6 +201,7 @@ def terminal(
     ] = None,
     weights: Annotated[Path | None, typer.Option(help="ONNX pose model for the camera")] = None,
     refiner: Annotated[str, typer.Option(help=REFINER_HELP)] = DEFAULT_REFINER,
+    looks_detector: Annotated[str, typer.Option(help=LOOKS_HELP)] = DEFAULT_LOOKS,
     oracle: Annotated[
         bool, typer.Option("--oracle", help="simulator only: exact keypoints instead of a model")
     ] = False,
@@ -281,7 +285,7 @@ def terminal(
     ):
         import time
 
-        from vibrack.pipeline import AnglePipeline, detector_keypoints, oracle_keypoints
+        from vibrack.pipeline import AnglePipeline, oracle_keypoints
         from vibrack.pipeline.sources import SimulatorSource
         from vibrack.sim.model import installed_camera_placement
         from vibrack.sim.scenario import Scenario
@@ -296,9 +300,10 @@ def terminal(
         if oracle:
             keypoints = oracle_keypoints
         else:
-            from vibrack.detect.runtime import rack_detector
+            from vibrack.pipeline.detector_choice import site_keypoints
 
-            keypoints = detector_keypoints(rack_detector(weights, refiner_path(refiner)))
+            looks = looks_path(looks_detector)
+            keypoints = site_keypoints(weights, refiner_path(refiner), looks)
         box = Outbox(outbox, machine)
         if mqtt:
             from vibrack.server.broker import BrokerAccess

@@ -60,7 +60,9 @@ class AdaptPlan:
     tell a resumed run from another one.
 
     ``sim_per_site``: simulated training frames per site training frame (from ``sim``,
-    a ``vibrack simulate`` folder; 0 or no ``sim``: site frames only).  ``epochs``: the
+    a ``vibrack simulate`` folder; 0 or no ``sim``: site frames only).
+    ``labelling_looks``: the all-looks detector's folder chosen beside the base model per
+    camera while the video is labelled (``pipeline.detector_choice``), or None.  ``epochs``: the
     pose model's; ``refiner_epochs``: each patch stage's.  ``imgsz``: training crop side,
     ``export_imgsz``: the run-time model's input (pixels)."""
 
@@ -71,6 +73,7 @@ class AdaptPlan:
     sim_per_site: float = 1.0
     base_pose: str = "weights/rack_pose.pt"
     base_stages: tuple[str, ...] = tuple(f"weights/{f}" for f in STAGE_FILES)
+    labelling_looks: str | None = None
     epochs: int = 30
     refiner_epochs: int = 4
     imgsz: int = 320
@@ -170,7 +173,9 @@ class AdaptRun:
                 "invalid_input",
                 f"{shipped_int8}: the deployed pose model that labels the video is missing",
             )
-        rep = pseudo_label_video(self.plan.video, pseudo, shipped_int8, stages)
+        looks = self.plan.labelling_looks
+        rep = pseudo_label_video(self.plan.video, pseudo, shipped_int8, stages,
+                                 looks=None if looks is None else Path(looks))  # fmt: skip
         if rep["labelled"] == 0:
             raise DetectorError(
                 "invalid_input",

@@ -94,22 +94,26 @@ def pseudo_label_video(
     placement=None,
     calibration=None,
     progress: Callable[[int], None] | None = None,
+    looks: Path | None = None,
 ) -> dict:
     """Run the deployed pipeline over ``source`` (video, image folder, stream) and write
     the trusted frames to ``out/images/*.jpg`` with ``out/annotations.json`` (COCO).
 
     Returns {"frames" (read at the site rate), "labelled", "skipped": {reason: n}}.
-    ``progress(frames so far)`` is called after each frame."""
+    ``progress(frames so far)`` is called after each frame.  ``looks``: the all-looks
+    detector's folder, chosen beside ``weights`` per camera as every command does
+    (``pipeline.detector_choice``); the labels are the solver's reprojections either
+    way."""
     from vibrack.datasets.coco import CocoWriter
-    from vibrack.detect.runtime import rack_detector
-    from vibrack.pipeline import AnglePipeline, detector_keypoints, run_pipeline_frames
+    from vibrack.pipeline import AnglePipeline, run_pipeline_frames
+    from vibrack.pipeline.detector_choice import site_keypoints
     from vibrack.pipeline.sources import open_source
 
     out = Path(out)
     (out / "images").mkdir(parents=True, exist_ok=True)
     src = open_source(str(source), cfg.fps)
     pipe = AnglePipeline(
-        detector_keypoints(rack_detector(weights, refiner)),
+        site_keypoints(weights, refiner, looks),
         sequence=str(source),
         placement=placement,
         calibration=calibration,

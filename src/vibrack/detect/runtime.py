@@ -42,6 +42,11 @@ DEFAULT_REFINER: tuple[Path, ...] = (
     WEIGHTS_DIR / "rack_visibility.onnx",
 )
 
+#: the all-looks detector run beside the default one and chosen per camera where its
+#: keypoints fit the rack better (``vibrack.pipeline.detector_choice``; its README says
+#: what it was trained on)
+LOOKS_DIR = WEIGHTS_DIR / "looks"
+
 #: the pose model's ONNX Runtime threads.  The pipeline runs the pose model a frame
 #: ahead in a worker thread while the caller's thread refines the frame before and
 #: solves it (``vibrack.pipeline.prefetch``): a core for each.  A second pose thread took 28 % off

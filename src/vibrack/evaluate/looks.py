@@ -88,13 +88,13 @@ def condition_scenario(
     return Scenario.model_validate(data)
 
 
-def condition_calibration(sc: Scenario, runs: int):
+def condition_calibration(sc: Scenario, runs: int, first_episode: int = 0):
     """The camera calibration of a condition's episodes (one lens for all its runs: the
     condition fixes it), as ``vibrack calibrate-camera`` would measure it."""
     from vibrack.calibration import CameraCalibration
     from vibrack.sim.look import draw_look
 
-    looks = [draw_look(sc, run) for run in range(runs)]
+    looks = [draw_look(sc, first_episode + run) for run in range(runs)]
     lenses = {lk.camera.lens for lk in looks}
     if len(lenses) != 1:
         raise ValueError("a calibrated condition must give every run the same lens")
@@ -155,9 +155,11 @@ def evaluate_looks(
     runs: int = 1,
     progress=None,
     on_example=None,
+    first_episode: int = 0,
 ) -> dict[str, dict]:
     """{condition: row} (``score_condition``) for each condition, in order;
-    ``on_example(name, frame)`` sees each condition's first frame (a contact sheet)."""
+    ``on_example(name, frame)`` sees each condition's first frame (a contact sheet);
+    ``first_episode``: each condition's runs are its episodes from this one on."""
     from vibrack.evaluate.run import evaluate_runs
     from vibrack.sim.model import installed_camera_placement
 
@@ -172,8 +174,9 @@ def evaluate_looks(
             kept.append(record_frame(frame, kp, box, score))
 
         evaluate_runs(sc, runs, keypoints_from, progress=progress, on_frame=on_frame,
+                      first_episode=first_episode,
                       placement=installed_camera_placement(sc),
-                      calibration=condition_calibration(sc, runs) if name in CALIBRATED else None)  # fmt: skip
+                      calibration=condition_calibration(sc, runs, first_episode) if name in CALIBRATED else None)  # fmt: skip
         rows[name] = score_condition(kept)
     return rows
 

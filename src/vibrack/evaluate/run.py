@@ -78,6 +78,7 @@ def evaluate_runs(
     placement: CameraPlacement | None = None,
     revise_start_up: bool = True,
     calibration=None,
+    first_episode: int = 0,
 ) -> RunResult:
     """Score ``runs`` seeded episodes (episode index = run number); ``on_frame(frame,
     keypoints (10, 3) | None, box | None, score)`` sees every frame (e.g. a video), in
@@ -86,14 +87,16 @@ def evaluate_runs(
     for the images alone.  ``revise_start_up``: a camera's first frames get the answers
     given once its camera is known, as ``vibrack estimate`` gives them
     (``pipeline.StartUpHold``); False scores the first answers (a live terminal's).
-    ``calibration``: the camera's lens given to both solvers (``vibrack.calibration``)."""
+    ``calibration``: the camera's lens given to both solvers (``vibrack.calibration``).
+    ``first_episode``: the episode of run 0 (runs are episodes ``first_episode`` on;
+    fresh episodes of a scenario whose first ones guided a choice)."""
     out = RunResult()
     t0 = time.perf_counter()
     kp_fn = keypoints_from or oracle_keypoints
     for run in range(runs):
         if hasattr(kp_fn, "reset"):  # each run is another camera: no track carried over
             kp_fn.reset()
-        src = SimulatorSource(scenario, episode=run)
+        src = SimulatorSource(scenario, episode=first_episode + run)
         robust = AngleEstimator("robust", placement=placement, calibration=calibration)
         paper = AngleEstimator("paper", calibration=calibration)
         hold = StartUpHold(robust, f"run{run}", MAX_START_UP_HOLD_S if revise_start_up else None)
