@@ -8,8 +8,11 @@ own COCO file, what CVAT would export); for each N, ``vibrack adapt`` runs on N 
 shipped training data (``--sim``), and the adapted detector is scored end to end on
 test episodes of the same look (other seeds), as the look benchmark scores a condition.
 Row N = 0 is the shipped detector; "clean" is the shipped detector on the plain look,
-the reference the 50-frame point is held to (within 1.5x).  ``--video`` adds the row of
-pseudo-labels from an unlabelled clip of the look (``vibrack adapt --video``).
+the reference the 50-frame point is held to (within 1.5x); "0, with the all-looks
+detector" the pipeline's default (``pipeline.detector_choice``).  ``--video`` adds the
+row of pseudo-labels from an unlabelled clip of the look (``vibrack adapt --video``,
+which labels it with the shipped and the all-looks detector chosen per camera).  ``--ns
+""`` leaves the labelled rows out.
 
     python benchmarks/adapt_curve.py --sim DATA --work DIR [--ns 25,50,100,200]
         [--epochs 8] [--refiner-epochs 3] [--video] [--plot docs/images/adapt_curve.png]
@@ -61,16 +64,16 @@ def subset_coco(pool: Path, n: int, out: Path) -> Path:
     return out
 
 
-def score(weights: Path, stages, sc, runs: int) -> dict:
-    """The look benchmark's row (AP50, px, angle, refusals) of a detector on ``sc``."""
-    from vibrack.detect.runtime import rack_detector
+def score(weights: Path, stages, sc, runs: int, looks: Path | None = None) -> dict:
+    """The look benchmark's row (AP50, px, angle, refusals) of a detector on ``sc``
+    (with ``looks``, the all-looks detector chosen beside it per camera)."""
     from vibrack.evaluate.looks import record_frame, score_condition
     from vibrack.evaluate.run import evaluate_runs
-    from vibrack.pipeline import detector_keypoints
+    from vibrack.pipeline.detector_choice import site_keypoints
     from vibrack.sim.model import installed_camera_placement
 
     kept: list[dict] = []
-    kp = detector_keypoints(rack_detector(weights, tuple(stages)))
+    kp = site_keypoints(weights, tuple(stages), looks)
     evaluate_runs(sc, runs, kp, placement=installed_camera_placement(sc),
                   on_frame=lambda f, k, b, s: kept.append(record_frame(f, k, b, s)))  # fmt: skip
     return score_condition(kept)
@@ -120,13 +123,13 @@ def main() -> None:
                     help="the preset the purple rack is drawn on")  # fmt: skip
     a = ap.parse_args()
     look = LOOKS[a.look]
-    from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS
+    from vibrack.detect.runtime import DEFAULT_REFINER, DEFAULT_WEIGHTS, LOOKS_DIR
     from vibrack.sim.dataset import simulate
 
-    ns = [int(n) for n in a.ns.split(",")]
+    ns = [int(n) for n in a.ns.split(",") if n.strip()]  # "": the N = 0 rows alone
     a.work.mkdir(parents=True, exist_ok=True)
     pool = a.work / "pool"
-    if not (pool / "annotations.json").is_file():
+    if ns and not (pool / "annotations.json").is_file():
         simulate(scenario(POOL_SEED, 20, -(-max(ns) // 20), 0.5, look), pool, quiet=True)
     test = scenario(TEST_SEED, a.test_frames, 1, 2.0, look)
     common = dict(sim=a.sim.resolve(), epochs=a.epochs, refiner_epochs=a.refiner_epochs)
@@ -139,6 +142,8 @@ def main() -> None:
         )
     }
     results["0"] = score(DEFAULT_WEIGHTS, DEFAULT_REFINER, test, a.test_runs)
+    # the pipeline's default: the all-looks detector chosen beside the shipped one
+    results["0_pair"] = score(DEFAULT_WEIGHTS, DEFAULT_REFINER, test, a.test_runs, LOOKS_DIR)
     for n in ns:
         coco = subset_coco(pool, n, a.work / f"labels_{n}.json")
         pose, stages, _ = adapt(
@@ -158,6 +163,7 @@ def main() -> None:
                 **score(pose, stages, test, a.test_runs),
                 "pseudo": state["done"]["pseudo"],
             }
+            results["video_pair"] = score(pose, stages, test, a.test_runs, LOOKS_DIR)
         except RuntimeError as err:  # too few sure frames: the table says so
             state = a.work / "adapt_video" / "adapt.json"
             done = json.loads(state.read_text())["done"] if state.is_file() else {}
@@ -170,6 +176,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     print(row("shipped, plain look (clean)", "–", results["clean"]))
     print(row("shipped", 0, results["0"]))
+    print(row("shipped with the all-looks detector, chosen per camera", 0, results["0_pair"]))
     for n in ns:
         print(row("adapted", n, results[str(n)]))
     if "video" in results:
@@ -180,6 +187,9 @@ def main() -> None:
                 0,
                 results["video"],
             )
+        )
+        print(
+            row("the same with the all-looks detector, chosen per camera", 0, results["video_pair"])
         )
     if "video_failed" in results:
         v = results["video_failed"]

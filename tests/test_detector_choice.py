@@ -65,6 +65,12 @@ def frames(n: int, seed: int = 0) -> list[Frame]:
     return out
 
 
+def cfg(start: int, every: int, memory: int, ratio: float, longest: int | None = None):
+    """A choice config; the probe interval fixed unless ``longest`` is given."""
+    return ChoiceConfig(start_frames=start, probe_every_frames=every, memory_frames=memory,
+                        switch_ratio=ratio, max_probe_every_frames=longest or every)  # fmt: skip
+
+
 def run(choice: DetectorChoice, n: int) -> list[tuple]:
     return [choice(f) for f in frames(n)]
 
@@ -91,21 +97,29 @@ def test_the_rigid_fit_score_follows_the_keypoint_noise():
 
 
 def test_a_camera_whose_chosen_detector_loses_the_rack_looks_with_both_at_once():
-    """Night falls between two probes: each frame after a miss is run by both, and once
-    the misses are the most of the kept frames (the median) the camera switches."""
+    """Night falls between two probes: each frame located after a miss is known (two
+    frames on: what a frame ahead may know) is run by both, and once the misses are the
+    most of the kept frames (the median) the camera switches."""
     main, looks = FakeDetector(0.3, 1, blind_from=12), FakeDetector(1.0, 2)
-    choice = DetectorChoice({"main": main, "looks": looks}, ChoiceConfig(4, 10, 9, 1.25))
+    choice = DetectorChoice({"main": main, "looks": looks}, cfg(4, 10, 9, 1.25))
     outs = run(choice, 24)
-    assert looks.located[:8] == [0, 1, 2, 3, 4, 13, 14, 15]
+    assert looks.located[:10] == [0, 1, 2, 3, 4, 14, 15, 16, 17, 18]
     assert choice.chosen == "looks" and choice.switches == 1
-    # 5 frames both ran on at day, then the night's: the 5th of those decides (frame 17)
-    assert [o[0] is None for o in outs[12:18]] == [True] * 5 + [False]
-    assert all(o[0] is not None for o in outs[17:])
+    # 5 frames both ran on at day, then the night's: the 5th of those decides (frame 18)
+    assert [o[0] is None for o in outs[12:19]] == [True] * 6 + [False]
+    assert all(o[0] is not None for o in outs[18:])
+
+
+def test_the_probe_interval_doubles_while_the_choice_holds():
+    main, looks = FakeDetector(0.3, 1), FakeDetector(2.0, 2)
+    choice = DetectorChoice({"main": main, "looks": looks}, cfg(2, 5, 9, 2.0, longest=20))
+    run(choice, 80)
+    assert looks.located == [0, 1, 2, 12, 32, 52, 72]
 
 
 def test_a_camera_keeps_the_first_detector_where_its_keypoints_fit_best():
     main, looks = FakeDetector(0.3, 1), FakeDetector(2.0, 2)
-    choice = DetectorChoice({"main": main, "looks": looks}, ChoiceConfig(4, 5, 9, 1.25))
+    choice = DetectorChoice({"main": main, "looks": looks}, cfg(4, 5, 9, 1.25))
     outs = run(choice, 30)
     assert choice.chosen == "main" and choice.switches == 0
     assert len(main.located) == 30
@@ -116,7 +130,7 @@ def test_a_camera_keeps_the_first_detector_where_its_keypoints_fit_best():
 
 def test_a_camera_whose_first_detector_is_worse_switches_and_says_so():
     main, looks = FakeDetector(3.0, 1), FakeDetector(0.3, 2)
-    choice = DetectorChoice({"main": main, "looks": looks}, ChoiceConfig(4, 5, 9, 1.25))
+    choice = DetectorChoice({"main": main, "looks": looks}, cfg(4, 5, 9, 1.25))
     fs = frames(20)
     outs = [choice(f) for f in fs]
     assert choice.chosen == "looks" and choice.switches == 1
@@ -139,7 +153,7 @@ def test_a_detector_that_finds_no_rack_loses_on_the_first_frame():
 def test_noise_within_the_switch_margin_does_not_switch():
     """Two detectors alike within the margin: the camera stays with the first one."""
     main, looks = FakeDetector(1.0, 1), FakeDetector(0.9, 2)
-    choice = DetectorChoice({"main": main, "looks": looks}, ChoiceConfig(8, 2, 9, 1.5))
+    choice = DetectorChoice({"main": main, "looks": looks}, cfg(8, 2, 9, 1.5))
     run(choice, 30)
     assert choice.chosen == "main"
 
@@ -158,7 +172,7 @@ def test_a_camera_returns_to_the_first_detector_as_the_evidence_grows():
             return kp, box, n, mode
 
     main, looks = FirstFrameUnfitted(0.3, 1), FakeDetector(1.0, 2)
-    choice = DetectorChoice({"main": main, "looks": looks}, ChoiceConfig(8, 10, 9, 2.0))
+    choice = DetectorChoice({"main": main, "looks": looks}, cfg(8, 10, 9, 2.0))
     outs = run(choice, 12)
     assert outs[0][3] == "crop@looks"
     assert choice.chosen == "main" and choice.switches == 2
@@ -177,7 +191,13 @@ def test_reset_starts_the_next_camera_with_the_first_detector():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("start_frames", 0), ("probe_every_frames", 0), ("memory_frames", 0), ("switch_ratio", 0.9)],
+    [
+        ("start_frames", 0),
+        ("probe_every_frames", 0),
+        ("memory_frames", 0),
+        ("switch_ratio", 0.9),
+        ("max_probe_every_frames", 5),
+    ],
 )
 def test_config_is_checked(field, value):
     with pytest.raises(ValueError, match=f"ChoiceConfig.{field}"):
@@ -194,3 +214,27 @@ def test_a_looks_folder_without_its_files_is_a_one_line_error(tmp_path):
     with pytest.raises(DetectorError, match="rack_refine.onnx: no such file") as err:
         looks_detector_files(tmp_path)
     assert "\n" not in str(err.value)
+
+
+def test_the_choice_is_the_same_a_frame_ahead_as_frame_by_frame():
+    """With detection a frame ahead (``pipeline.prefetch``) a frame is located while the
+    one before may or may not be finished; the choice reads only frames two back, so
+    which detector runs and answers each frame is the same either way (a detector that
+    is slow to finish makes the worker run ahead)."""
+    import time
+
+    from vibrack.pipeline import AnglePipeline, run_pipeline
+
+    class SlowToFinish(FakeDetector):
+        def finish(self, frame, located):
+            time.sleep(0.002)
+            return super().finish(frame, located)
+
+    def answers(ahead: bool):
+        main, looks = SlowToFinish(3.0, 1, blind_from=20), FakeDetector(0.3, 2)
+        choice = DetectorChoice({"main": main, "looks": looks}, cfg(3, 4, 9, 2.0, longest=16))
+        pipe = AnglePipeline(choice, sequence="cab")
+        ests = list(run_pipeline(frames(40), pipe, detect_ahead=ahead))
+        return [e.detector_mode for e in ests], looks.located, main.located
+
+    assert answers(True) == answers(False)

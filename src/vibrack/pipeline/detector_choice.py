@@ -20,10 +20,11 @@ every detector scores the same (neither finds the rack) is not counted.  Over th
 ``memory_frames`` frames both were run on, each detector's score is the median.
 
 **The choice.** A camera starts with the first detector (the shipped one).  Both run on
-its first ``start_frames`` frames, then on one frame in ``probe_every_frames`` and on
-the frame after one the chosen detector found no rack on (the others run the chosen
-one alone, so a camera costs little more than one detector);
-after each frame both ran on, the camera is answered by the other detector while its
+its first ``start_frames`` frames, then on one frame in ``probe_every_frames``, the
+interval doubling (up to ``max_probe_every_frames``) each time such a frame leaves the
+choice as it was and back to the first when it changes it, and on the frame after the
+chosen detector found no rack (the others run the chosen one alone, so a camera costs
+little more than one detector); after each frame both ran on, the camera is answered by the other detector while its
 median is below the first one's divided by ``switch_ratio``, else by the first.  The
 first is preferred, not merely kept: on plain frames the all-looks detector's
 keypoints are about twice as far from the truth as the shipped ones' while its
@@ -31,9 +32,16 @@ rigid-fit residual is only 1.3-1.7 times larger (part of each error is absorbed 
 fit), so a residual ratio near 1 still means the first detector is the more precise,
 and a camera that left it on a few frames' thin evidence returns to it as the evidence
 grows.  The answer of a frame both ran on is the chosen detector's after that frame's
-update.  A further look
-at a refused frame (``looks.DetectorKeypoints.looks_again``) is taken by the detector
-that answered it.
+update.  A further look at a refused frame (``looks.DetectorKeypoints.looks_again``) is
+taken by the detector that answered it.
+
+**Threads.** ``locate`` runs a frame ahead in the pipeline's worker thread
+(``pipeline.prefetch``) and ``finish`` in the caller's, so when frame k is located,
+frame k - 1 may or may not be finished.  What ``locate`` decides (which detectors run)
+therefore depends on the frames finished up to k - 2 only, always finished by then;
+so the answers are the same frame by frame and a frame ahead.  Each frame keeps in its
+``meta`` which detectors located it and their track states, for ``finish`` and the
+further looks.
 """
 
 from __future__ import annotations
@@ -61,6 +69,8 @@ UNFITTED_PX = 1e3
 
 #: where ``DetectorChoice.locate`` keeps each detector's track state and mode of a frame
 EXPERTS_KEY = "detectors"
+#: where ``DetectorChoice.locate`` keeps a frame's index in the camera's frames
+INDEX_KEY = "choice_index"
 #: where ``DetectorChoice.finish`` keeps the name of the detector that answered a frame
 ANSWERED_BY_KEY = "answered_by"
 
@@ -71,7 +81,9 @@ class ChoiceConfig:
     detector must fit to be chosen (docs/experiments/detector-choice.md).
 
     start_frames: a camera's first frames that both detectors run on.
-    probe_every_frames: afterwards both run on one frame in this many.
+    probe_every_frames: afterwards both run on one frame in this many at first, the
+        interval doubling after each such frame that leaves the choice as it was.
+    max_probe_every_frames: the longest interval.
     memory_frames: the frames both ran on whose scores are kept, the latest.
     switch_ratio: another detector answers while its median rigid-fit residual is below
         the first one's divided by this (>= 1: the first is preferred; module docstring).
@@ -79,6 +91,7 @@ class ChoiceConfig:
 
     start_frames: int = 8
     probe_every_frames: int = 10
+    max_probe_every_frames: int = 80
     memory_frames: int = 9
     switch_ratio: float = 2.0
 
@@ -88,6 +101,11 @@ class ChoiceConfig:
                 raise ValueError(
                     f"ChoiceConfig.{name} must be at least 1, got {getattr(self, name)}"
                 )
+        if self.max_probe_every_frames < self.probe_every_frames:
+            raise ValueError(
+                f"ChoiceConfig.max_probe_every_frames ({self.max_probe_every_frames}) must be at "
+                f"least probe_every_frames ({self.probe_every_frames})"
+            )
         if not self.switch_ratio >= 1.0:
             raise ValueError(
                 f"ChoiceConfig.switch_ratio must be at least 1, got {self.switch_ratio}"
@@ -141,13 +159,34 @@ class DetectorChoice:
         self.chosen = self.names[0]
         self.frames_located = 0
         self.switches = 0
-        self._missed = False  # the chosen detector found no rack on the last frame finished
         self._scores = {n: deque(maxlen=self.config.memory_frames) for n in self.names}
+        # finish's outcome of each frame by its locate index, read by locate two frames on
+        self._outcomes: dict[int, tuple[str, bool, bool, bool]] = {}
+        # the locate side's own state, from the outcomes it has read
+        self._located_with = self.names[0]
+        self._missed = False
+        self._interval = self.config.probe_every_frames
+        self._last_probe = self.config.start_frames - self._interval
 
-    def _probing(self) -> bool:
-        c, k = self.config, self.frames_located
-        due = k < c.start_frames or (k - c.start_frames) % c.probe_every_frames == 0
-        return due or self._missed
+    def _read_outcome(self, k: int) -> None:
+        """The outcome of frame k (chosen after it, probed, changed, missed), once."""
+        out = self._outcomes.pop(k, None)
+        if out is None:
+            return
+        self._located_with, probed, changed, self._missed = out
+        c = self.config
+        if changed:
+            self._interval = c.probe_every_frames
+        elif probed and k >= c.start_frames:
+            self._interval = min(2 * self._interval, c.max_probe_every_frames)
+
+    def _probing(self, k: int) -> bool:
+        if k < self.config.start_frames or self._missed:
+            return True
+        if k >= self._last_probe + self._interval:
+            self._last_probe = k
+            return True
+        return False
 
     def __call__(self, frame: Frame):
         return self.finish(frame, self.locate(frame))
@@ -155,13 +194,16 @@ class DetectorChoice:
     def locate(self, frame: Frame) -> dict:
         """Each detector's rack of the frame before refinement: all of them on a frame
         both run on, else the chosen one's (in frame order, as ``DetectorKeypoints``)."""
-        names = self.names if self._probing() else [self.chosen]
+        k = self.frames_located
         self.frames_located += 1
+        self._read_outcome(k - 2)
+        names = self.names if self._probing(k) else [self._located_with]
         located, kept = {}, {}
         for n in names:
             located[n] = self.experts[n].locate(frame)
             kept[n] = (frame.meta.get(TRACK_STATE_KEY), frame.meta.get(MODE_KEY))
         frame.meta[EXPERTS_KEY] = kept
+        frame.meta[INDEX_KEY] = k
         return located
 
     def _as_seen_by(self, frame: Frame, name: str) -> None:
@@ -173,7 +215,7 @@ class DetectorChoice:
         """(kp (10, 3), box, racks in view, mode) of the detector that answers the frame;
         on a frame several detectors ran on, their scores are kept and the choice
         updated first."""
-        outs = {}
+        outs, before = {}, self.chosen
         for n, det in located.items():
             self._as_seen_by(frame, n)
             outs[n] = self.experts[n].finish(frame, det)
@@ -188,11 +230,13 @@ class DetectorChoice:
         self._as_seen_by(frame, name)
         frame.meta[ANSWERED_BY_KEY] = name
         kp, box, n_racks, mode = outs[name]
-        self._missed = kp is None
+        k = frame.meta.get(INDEX_KEY)
+        if k is not None:
+            self._outcomes[k] = (self.chosen, len(outs) > 1, self.chosen != before, kp is None)
         return kp, box, n_racks, mode if name == self.names[0] else f"{mode}@{name}"
 
     def median_scores(self) -> dict[str, float]:
-        """Each detector's median rigid-fit RMS (px) over the kept frames (inf: none)."""
+        """Each detector's median rigid-fit residual (px) over the kept frames (inf: none)."""
         return {n: float(np.median(s)) if s else np.inf for n, s in self._scores.items()}
 
     def _update_choice(self) -> None:
