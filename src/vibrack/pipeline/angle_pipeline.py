@@ -21,7 +21,6 @@ import numpy as np
 from vibrack.geometry import AngleEstimator, AngleResult, CameraPlacement
 from vibrack.pipeline.looks import (
     MIN_KEYPOINT_CONF,
-    DetectorKeypoints,
     KeypointsFn,
     solve_with_second_look,
 )
@@ -252,8 +251,10 @@ def run_pipeline(
     (docs/experiments/run-time-modes.md)."""
     sampled = at_site_rate(frames, site_fps)
     keypoints_from = pipeline.keypoints_from
-    if detect_ahead and isinstance(keypoints_from, DetectorKeypoints):
+    split = hasattr(keypoints_from, "locate") and hasattr(keypoints_from, "finish")
+    if detect_ahead and split:
         # the pose model a frame ahead; refinement and the solver in this thread
+        # (``DetectorKeypoints``, and ``detector_choice.DetectorChoice`` over several)
         for frame, located in detected_ahead(sampled, keypoints_from.locate):
             yield from pipeline.feed(frame, keypoints_from.finish(frame, located))
     elif detect_ahead:
