@@ -22,10 +22,11 @@ every detector scores the same (neither finds the rack) is not counted.  Over th
 **The choice.** A camera starts with the first detector (the shipped one).  Both run on
 its first ``start_frames`` frames, then on one frame in ``probe_every_frames``, the
 interval doubling (up to ``max_probe_every_frames``) each time such a frame leaves the
-choice as it was and back to the first when it changes it, and on the frame after the
-chosen detector found no rack (the others run the chosen one alone, so a camera costs
-little more than one detector); after each frame both ran on, the camera is answered by the other detector while its
-median is below the first one's divided by ``switch_ratio``, else by the first.  The
+choice as it was and back to the first when it changes it, and on every frame while
+the chosen detector's last known frame (two back, see Threads) had no rack (the others
+run the chosen one alone, so a camera costs little more than one detector); after each
+frame both ran on, the camera is answered by the other detector while its median is
+below the first one's divided by ``switch_ratio``, else by the first.  The
 first is preferred, not merely kept: on plain frames the all-looks detector's
 keypoints are about twice as far from the truth as the shipped ones' while its
 rigid-fit residual is only 1.3-1.7 times larger (part of each error is absorbed by the
