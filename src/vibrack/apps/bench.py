@@ -24,7 +24,7 @@ import numpy as np
 from vibrack.datasets.yolo import sequence_of
 from vibrack.detect.quantize import is_quantized
 from vibrack.detect.refine import REFINER_THREADS
-from vibrack.detect.runtime import POSE_THREADS, rack_detector
+from vibrack.detect.runtime import POSE_THREADS
 from vibrack.pipeline import AnglePipeline, run_pipeline
 from vibrack.pipeline.detector_choice import site_keypoints
 from vibrack.pipeline.sources import Frame
@@ -205,8 +205,8 @@ def bench(
         raise FileNotFoundError(f"{images_dir}: no .jpg frames")
     if passes < 1:
         raise ValueError(f"passes={passes}: give at least one pass")
-    size = rack_detector(onnx_path, None, track=False).size  # the pose model's input side
     keypoints = site_keypoints(onnx_path, refiner, looks, threads=threads)
+    size = getattr(keypoints, "first", keypoints).detector.size  # the pose model's input side
     theirs_timed = None
     # Ultralytics as it runs by default: torch's threads on every core
     theirs_threads = os.cpu_count() or 1

@@ -121,13 +121,14 @@ SHIPPED_ROOT = Path(__file__).resolve().parents[3]
 
 def shipped(path: Path) -> Path:
     """``path`` itself where it exists; a relative path that does not exist here but
-    names a shipped file (``weights/rack_pose_int8.onnx``) is that file, so the defaults
-    work from any working directory, not only the checkout's."""
+    names a shipped file or folder (``weights/rack_pose_int8.onnx``, ``weights/looks``)
+    is that one, so the defaults work from any working directory, not only the
+    checkout's."""
     path = Path(path)
     if path.exists() or path.is_absolute():
         return path
     candidate = SHIPPED_ROOT / path
-    return candidate if candidate.is_file() else path
+    return candidate if candidate.exists() else path
 
 
 def refiner_path(value: str) -> tuple[Path, ...] | None:
@@ -152,9 +153,7 @@ def looks_path(value: str) -> Path | None:
     ``none``; a folder that is not there is an error."""
     if value.strip().lower() == "none":
         return None
-    path = Path(value.strip())
-    if not path.exists() and not path.is_absolute() and (SHIPPED_ROOT / path).is_dir():
-        path = SHIPPED_ROOT / path
+    path = shipped(Path(value.strip()))
     if not path.is_dir():
         fail(f"--looks-detector {value}: no such folder (give weights/looks, or none)")
     return path

@@ -53,14 +53,15 @@ from pathlib import Path
 
 import numpy as np
 
+from vibrack.detect.runtime import DEFAULT_REFINER, INT8_WEIGHTS
 from vibrack.errors import GeometryDegenerate
 from vibrack.keypoints import RackObservation
 from vibrack.pipeline.looks import MODE_KEY, TRACK_STATE_KEY, DetectorKeypoints, keypoint_weights
 from vibrack.pipeline.sources import Frame
 
-#: the all-looks detector's files in its folder: the pose model, then its refiner stages
-LOOKS_FILES = ("rack_pose_int8.onnx", "rack_refine.onnx", "rack_refine_fine.onnx",
-               "rack_visibility.onnx")  # fmt: skip
+#: the all-looks detector's files in its folder, named as the shipped ones: the 8-bit pose
+#: model, then its refiner stages
+LOOKS_FILES = (INT8_WEIGHTS.name, *(p.name for p in DEFAULT_REFINER))
 #: the name of the all-looks detector in a ``DetectorChoice`` (and in a frame's mode)
 LOOKS_NAME = "looks"
 
@@ -152,6 +153,11 @@ class DetectorChoice:
         self.experts, self.config = dict(experts), config
         self.names = list(self.experts)
         self.reset()
+
+    @property
+    def first(self) -> DetectorKeypoints:
+        """The first detector (the default one)."""
+        return self.experts[self.names[0]]
 
     def reset(self) -> None:
         """Forget the camera: the next frame is another camera's (a new run or source)."""
